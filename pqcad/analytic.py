@@ -183,6 +183,40 @@ FREEFORM = MongePatch(
     fyy=lambda x, y: -0.02 * np.sin(x / 8.0) * np.cos(y / 10.0),
 )
 
+_CA, _CB = 48.5, 36.5  # court roof half sizes (m)
+
+
+def _court_f(x, y):
+    X, Y = (x / _CA) ** 2, (y / _CB) ** 2
+    return 8.0 - 3.0 * X - 3.0 * Y - 4.0 * X * Y + 4.0 * X * Y ** 2
+
+
+COURT_ROOF = MongePatch(
+    "court_roof", (-_CA, _CA), (-_CB, _CB), degree=3, poles=(25, 19),
+    description="z = 8 - 3 X - 3 Y - 4 X Y + 4 X Y^2 (X = (x/48.5)^2, Y = (y/36.5)^2) over 97 m x 73 m, "
+                "sagging to its edges, with a round courtyard hole of radius 12 m in the middle; "
+                "four star umbilics near (+-14.5, +-25.7) m; symmetric about x = 0 and y = 0",
+    f=_court_f,
+    fx=lambda x, y: (2 * x / _CA ** 2) * (-3.0 - 4.0 * (y / _CB) ** 2 + 4.0 * (y / _CB) ** 4),
+    fy=lambda x, y: (2 * y / _CB ** 2) * (-3.0 - 4.0 * (x / _CA) ** 2 + 8.0 * (x / _CA) ** 2 * (y / _CB) ** 2),
+    fxx=lambda x, y: (2 / _CA ** 2) * (-3.0 - 4.0 * (y / _CB) ** 2 + 4.0 * (y / _CB) ** 4) + 0 * x,
+    fxy=lambda x, y: (4 * x * y / (_CA ** 2 * _CB ** 2)) * (-4.0 + 8.0 * (y / _CB) ** 2),
+    fyy=lambda x, y: (2 / _CB ** 2) * (-3.0 - 4.0 * (x / _CA) ** 2 + 24.0 * (x / _CA) ** 2 * (y / _CB) ** 2),
+)
+#: radius (m) of the court roof's courtyard hole, centred at the origin
+COURT_HOLE = 12.0
+
+
+def court_loops(n: int = 64):
+    """Outer rectangle (the natural bounds) and the courtyard circle of the court roof, in uv."""
+    s = np.linspace(0.0, 1.0, 9)[:-1]
+    outer = np.concatenate([np.column_stack([s, 0 * s]), np.column_stack([1 + 0 * s, s]),
+                            np.column_stack([1 - s, 1 + 0 * s]), np.column_stack([0 * s, 1 - s])])
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    hole = np.column_stack([0.5 + COURT_HOLE / (2 * _CA) * np.cos(-t), 0.5 + COURT_HOLE / (2 * _CB) * np.sin(-t)])
+    return [outer, hole]
+
+
 #: trim loops of the freeform face, in its (u, v) in [0, 1]^2 domain: outer ellipse, hole
 FREEFORM_OUTER = (0.5, 0.5, 0.45, 0.42)  # centre u, centre v, semi-axis u, semi-axis v
 FREEFORM_HOLE = (0.62, 0.45, 0.1)  # centre u, centre v, radius (in u; v scaled the same)
@@ -234,4 +268,5 @@ def torus_curvature(v, major=TORUS["major"], minor=TORUS["minor"]):
     return 1.0 / minor + 0 * v, np.cos(v) / (major + minor * np.cos(v))
 
 
-MONGE_FIXTURES = {p.name: p for p in (ELLIPTIC_PARABOLOID, HYPERBOLIC_PARABOLOID, MONKEY_SADDLE, WAVE_ROOF, FREEFORM)}
+MONGE_FIXTURES = {p.name: p for p in (ELLIPTIC_PARABOLOID, HYPERBOLIC_PARABOLOID, MONKEY_SADDLE, WAVE_ROOF, FREEFORM,
+                                         COURT_ROOF)}

@@ -48,32 +48,51 @@ def lpc(surface, **kw):
     return sketch(_surface(surface), **kw)
 
 
-def topology(surface, panel_size: float, levels: int, layout: str = "grid", umbilics="auto",
+def topology(surface, panel_size: float, levels: int, layout: str = "auto", umbilics="auto",
              lines=None) -> Mesh:
     """Step 2: an automatic crude mesh for ``panel_size`` after ``levels`` subdivisions.
 
     Parameters
     ----------
-    layout : "grid" (iso-parametric, :func:`pqcad.topology.grid_layout`) or "lpc"
-        (along the lines of curvature, :func:`pqcad.topology.lpc_layout`)
+    layout : "auto" (curvature-aligned lattice, :func:`pqcad.topology.aligned_layout`,
+        falling back to the grid where it cannot be made valid, saying why in ``info``),
+        "grid" (iso-parametric, :func:`pqcad.topology.grid_layout`) or "lpc" (crossings of
+        traced curvature lines, :func:`pqcad.topology.lpc_layout`)
     umbilics : "auto", a list of :class:`pqcad.umbilics.Umbilic`, or None (lpc layout)
     lines : optional evenly spaced curvature lines (spacing = the crude edge) to reuse
     """
     from . import topology as topo
+    from .topology.quadmesh import LayoutError
 
     s = _surface(surface)
+    info = {"layout": layout, "panel_size": panel_size, "levels": levels,
+            "crude_edge": topo.crude_edge_length(panel_size, levels)}
+    if layout == "auto":
+        try:
+            V, F, uv, extra = topo.aligned_layout(s, panel_size, levels)
+            info.update(extra, ran="curvature-aligned", why="the curvature-aligned lattice is valid on this face")
+            return Mesh(V, F, uv, info)
+        except LayoutError as e:
+            info["why"] = f"fell back to the grid: {e}"
+            layout = "grid"
     if layout == "grid":
-        V, F, uv = topo.grid_layout(s, panel_size, levels)
+        try:
+            V, F, uv = topo.grid_layout(s, panel_size, levels)
+            info.setdefault("why", "grid layout asked for")
+            info["ran"] = "grid"
+        except LayoutError as e:
+            V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
+            info.update(ran="iso-grid", why=f"{info.get('why', 'grid')}; plain iso-grid: {e}")
     elif layout == "lpc":
         if isinstance(umbilics, str) and umbilics == "auto":
             from .umbilics import find
 
             umbilics = find(s)
         V, F, uv = topo.lpc_layout(s, panel_size, levels, umbilics=umbilics, lines=lines)
+        info.update(ran="lpc", why="traced-network layout asked for")
     else:
-        raise InputError(f"unknown layout {layout!r} (grid or lpc)")
-    return Mesh(V, F, uv, {"layout": layout, "panel_size": panel_size, "levels": levels,
-                           "crude_edge": topo.crude_edge_length(panel_size, levels)})
+        raise InputError(f"unknown layout {layout!r} (auto, grid or lpc)")
+    return Mesh(V, F, uv, info)
 
 
 def default_controls(surface, boundary: bool = True) -> list:

@@ -529,7 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--face", type=int)
     s.add_argument("--panel-size", required=True, help="target panel edge, e.g. 1.5 or 1500mm")
     s.add_argument("--levels", type=int, default=2, help="subdivision levels to come (default 2)")
-    s.add_argument("--layout", choices=["grid", "lpc"], default="grid",
+    s.add_argument("--layout", choices=["auto", "grid", "lpc"], default="auto",
                    help="iso-parametric grid or along the lines of curvature")
     s.add_argument("-o", "--output", required=True, metavar="CRUDE.obj")
     s.add_argument("--png", help="picture of the crude mesh")
@@ -592,7 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--panel-size", default="1.5m", help="target panel edge (default 1.5m)")
     s.add_argument("--tolerance", default="1%", help="planarity target: 1%% (rp) or a length (default 1%%)")
     s.add_argument("--thickness", default="24mm", help="panel thickness (default 24mm)")
-    s.add_argument("--layout", choices=["grid", "lpc", "bottom-up"], default="grid",
+    s.add_argument("--layout", choices=["auto", "grid", "lpc", "bottom-up"], default="auto",
                    help="topology: iso-grid, along curvature lines, or the thesis's bottom-up method (5.8)")
     s.add_argument("--topology", metavar="CRUDE.obj", help="your own topology mesh instead of an automatic one")
     s.add_argument("--levels", type=int, default=2)

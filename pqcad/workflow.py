@@ -123,7 +123,7 @@ def _versions() -> dict:
 
 
 def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1%", thickness="24mm",
-             layout="grid", levels=2, method="fast", face=None, topology_obj=None, side="out",
+             layout="auto", levels=2, method="fast", face=None, topology_obj=None, side="out",
              edges="square", gap="0", max_iter=None, log=print) -> dict:
     """Run the four steps and the fabrication output; return the report (also written).
 
@@ -133,7 +133,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     outdir : output folder (created; must not be a file)
     panel_size, thickness, gap : lengths (numbers in the model unit, or "1.5m", "24mm")
     tolerance : planarity target, "1%" (rp) or a length (ap)
-    layout : "grid" or "lpc" (automatic topology), ignored with ``topology_obj``
+    layout : "auto" (curvature-aligned, else the grid), "grid", "lpc" or "bottom-up";
+        ignored with ``topology_obj``
     method : "fast" or "dr"
 
     Returns
@@ -207,7 +208,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                              lines=sketch.lines if layout == "lpc" else None)
     write_obj(out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {surface_path}, unit {unit}"],
               protect=[surface_path, topology_obj])
-    log(f"      {len(crude.F)} crude faces")
+    log(f"      {len(crude.F)} crude faces, layout {(crude.info or {}).get('ran', layout)}: "
+        f"{(crude.info or {}).get('why', '')}")
     timings["topology"] = time.perf_counter() - t
     # ---------------------------------------------------------------- step 3
     t = stage(4, f"step 3: Catmull-Clark subdivision, {levels} levels, onto the surface")
@@ -285,7 +287,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         "umbilics": [u.to_dict() for u in umb],
         "lpc": {"max_lines": len(sketch.family("max")), "min_lines": len(sketch.family("min")),
                 "spacing": spacing, "step": sketch.params.get("step")},
-        "crude": {"n_vertices": int(len(crude.V)), "n_faces": int(len(crude.F))},
+        "crude": {"n_vertices": int(len(crude.V)), "n_faces": int(len(crude.F)),
+                  "layout": {k: v for k, v in (crude.info or {}).items() if k in
+                             ("layout", "ran", "why", "smoothing", "alignment_deg", "grid_alignment_deg")}},
         "subdivided": _summ(m_sub),
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
                       "iterations": int(res.iterations), "seconds": float(res.seconds)},

@@ -45,6 +45,9 @@ def build_all():
     p = analytic.FREEFORM
     geom = make.geom_bspline(p.bspline())
     out[p.name] = (make.trimmed_face(geom, analytic.freeform_loops()), p.unit, p.description)
+    p = analytic.COURT_ROOF
+    geom = make.geom_bspline(p.bspline())
+    out[p.name] = (make.trimmed_face(geom, analytic.court_loops()[1:], natural_outer=True), p.unit, p.description)
     a, b, c = analytic.ELLIPSOID_AXES
     out["half_ellipsoid"] = (half_ellipsoid_face(), "m",
                              f"upper half (z >= 0) of the ellipsoid x^2/{a:g}^2 + y^2/{b:g}^2 + z^2/{c:g}^2 = 1 "

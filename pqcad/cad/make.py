@@ -73,7 +73,7 @@ def bspline_face(data: BSplineSurfaceData):
     return face_from_geom(geom_bspline(data))
 
 
-def trimmed_face(surface, loops_uv, tol: float = 1e-7):
+def trimmed_face(surface, loops_uv, tol: float = 1e-7, natural_outer: bool = False):
     """A face on ``surface`` bounded by closed loops given in its parameter domain.
 
     Parameters
@@ -82,6 +82,9 @@ def trimmed_face(surface, loops_uv, tol: float = 1e-7):
     loops_uv : list of (k, 2) arrays
         Closed loops (first point not repeated), the outer one first, holes after; each is
         interpolated by a periodic 2D B-spline curve and becomes one edge.
+    natural_outer : bool
+        The outer boundary is the natural bounds of the surface (four edges, sharp corners)
+        and every loop in ``loops_uv`` is a hole.
 
     Returns
     -------
@@ -98,8 +101,8 @@ def trimmed_face(surface, loops_uv, tol: float = 1e-7):
         edge = BRepBuilderAPI_MakeEdge(interp.Curve(), surface).Edge()
         static(BRepLib, "BuildCurves3d")(edge, 1e-9)
         wires.append(BRepBuilderAPI_MakeWire(edge).Wire())
-    mk = BRepBuilderAPI_MakeFace(surface, wires[0], True)
-    for w in wires[1:]:
+    mk = BRepBuilderAPI_MakeFace(surface, tol) if natural_outer else BRepBuilderAPI_MakeFace(surface, wires[0], True)
+    for w in (wires if natural_outer else wires[1:]):
         mk.Add(w)
     fix = ShapeFix_Face(mk.Face())
     fix.Perform()

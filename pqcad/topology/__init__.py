@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from .errors import InputError
-from .mesh import validate
+from ..errors import InputError
+from ..mesh import validate
 
 
 def crude_edge_length(panel_size: float, levels: int) -> float:
@@ -52,8 +52,90 @@ def _iso_length(surface, along: int, n_lines: int = 5) -> float:
     return float(np.mean(lens))
 
 
-def grid_layout(surface, panel_size: float, levels: int):
-    """An iso-parametric crude quad grid sized for ``panel_size`` after ``levels`` subdivisions.
+def grid_layout(surface, panel_size: float, levels: int, options=None):
+    """An iso-parametric crude mesh sized for ``panel_size`` after ``levels`` subdivisions.
+
+    Cells of equal 3D arclength along u and v (the lattice of
+    :func:`pqcad.topology.quadmesh.lattice_mesh` on the arclength coordinates), with a
+    boundary ring that follows trims, holes and collapsed edges (no cell thinner than
+    ``0.3`` crude edges or with an angle below 20 deg). On an untrimmed face it is the
+    regular grid. Falls back to :func:`iso_grid_layout` (and says so in the result's
+    ``info``) where no valid ring exists.
+
+    Returns
+    -------
+    V : (n, 3), F : (m, k) padded with -1, uv : (n, 2)
+    """
+    from .field import sample_grid
+    from .quadmesh import RingOptions, StMap, lattice_mesh
+
+    edge = crude_edge_length(panel_size, levels)
+    _guard_size(surface, edge)
+    g = sample_grid(surface, edge / 3.0)
+    nu, nv = g.shape
+    S, T = np.meshgrid(np.linspace(0.0, 1.0, nu + 1), np.linspace(0.0, 1.0, nv + 1), indexing="ij")
+    from .field import _arclength_knots
+
+    Lu, Lv = _arclength_knots(surface, 0, 1)[1], _arclength_knots(surface, 1, 1)[1]
+    st = StMap(g.us, g.vs, S * Lu, T * Lv, np.ones(g.shape, bool))
+    opt = options or RingOptions(box_fit=True)
+    return lattice_mesh(surface, st, edge, opt)
+
+
+def _guard_size(surface, edge):
+    est = surface.area / edge ** 2
+    if est > 200_000:
+        raise InputError(f"about {est:.3g} crude cells: too fine, raise the panel size or the levels")
+
+
+def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.25, 0.5, 1.0), scale_weight=1.0):
+    """A crude mesh whose edges follow the lines of principal curvature, valid by construction.
+
+    Two coordinates ``(s, t)`` whose iso-lines follow the principal directions
+    (:mod:`pqcad.topology.field`: a smooth cross field continued through flat and spherical
+    regions, a vector field taking the nearest branch, least-squares integration) carry a
+    square lattice of the crude edge; the boundary ring of
+    :func:`pqcad.topology.quadmesh.lattice_mesh` closes it on trims, holes and corners.
+    The field is smoothed over ``smoothing`` crude edges, the least that keeps the map
+    injective.
+
+    Returns
+    -------
+    V, F, uv as :func:`grid_layout`, and a dict (``smoothing``, ``alignment_deg``: the
+    anisotropy-weighted mean angle between the lattice lines and the principal directions,
+    ``grid_alignment_deg``: the same for the parameter lines)
+    """
+    from . import field as fd
+    from .quadmesh import LayoutError, StMap, lattice_mesh
+
+    edge = crude_edge_length(panel_size, levels)
+    _guard_size(surface, edge)
+    g = fd.sample_grid(surface, edge / 3.0)
+    theta, weight, _ = fd.principal_directions(surface, g)
+    if not weight.any():
+        raise LayoutError("the face has no curvature direction worth following (flat or spherical)")
+    why = "no smoothing gives an injective map"
+    for lf in smoothing:
+        phi, mag = fd.aligned_vector_field(g, theta, weight, lf * edge)
+        trust = weight * np.clip(mag, 0.0, 1.0)
+        S = fd.fit_coordinate(g, phi, trust, scale_weight)
+        T = fd.fit_coordinate(g, phi + np.pi / 2, trust, scale_weight)
+        ok, _, bad = fd.jacobian_ok(g, S, T)
+        if not ok:
+            why = f"the curvature-aligned map folds in {int(bad.sum())} cell(s)"
+            continue
+        try:
+            V, F, uv = lattice_mesh(surface, StMap(g.us, g.vs, S, T, g.active), edge)
+        except LayoutError as e:
+            why = str(e)
+            continue
+        info = {"smoothing": lf, **fd.alignment_report(g, S, theta, weight)}
+        return V, F, uv, info
+    raise LayoutError(why)
+
+
+def iso_grid_layout(surface, panel_size: float, levels: int):
+    """The plain iso-parametric grid (the fallback of :func:`grid_layout`).
 
     The u and v divisions are placed at equal 3D arclength along the middle iso-lines, and
     their number makes crude edges of about ``panel_size * 2**levels``. On a trimmed face,
@@ -261,7 +343,7 @@ def lpc_layout(surface, panel_size: float, levels: int, umbilics=None, step=None
     -------
     V : (n, 3), F : (m, k) padded with -1, uv : (n, 2)
     """
-    from . import lpc as lpc_mod
+    from .. import lpc as lpc_mod
 
     edge = crude_edge_length(panel_size, levels)
     step = step if step is not None else min(lpc_mod.default_step(surface), edge / 8.0)
@@ -468,7 +550,7 @@ def lpc_layout(surface, panel_size: float, levels: int, umbilics=None, step=None
     used = np.unique(np.concatenate([np.asarray(f) for f in kept]))
     remap = -np.ones(len(node_uv), int)
     remap[used] = np.arange(len(used))
-    from .mesh import pad_faces
+    from ..mesh import pad_faces
 
     F = pad_faces([[int(remap[v]) for v in f] for f in kept])
     uv = node_uv[used]

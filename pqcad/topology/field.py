@@ -1,0 +1,401 @@
+"""Direction fields and field-aligned coordinates on a face's parameter domain (numpy/scipy).
+
+The curvature-line layout of pqcad (``--layout auto``) does not intersect traced lines:
+it computes two coordinates ``s``, ``t`` on the face whose iso-lines follow the lines of
+principal curvature, and lays a regular net of those iso-lines at the crude edge length
+(:mod:`pqcad.topology.quadmesh`). The steps, each a function here:
+
+1. :func:`sample_grid`: a tensor grid on the (u, v) domain, spaced by 3D arclength, with
+   the cells that touch the trimmed face marked active;
+2. :func:`principal_directions`: the max-curvature direction of every cell as an angle in
+   the cell's tangent frame, weighted by the anisotropy ``((k1 - k2) / ref)^2``: where the
+   surface is flat or spherical (umbilic regions) the weight vanishes and the direction is
+   left to the neighbours;
+3. :func:`smooth_vector_field`: the smoothest unit vector field best aligned with those
+   directions (smallest eigenvector of alignment + Dirichlet energy with the discrete
+   Levi-Civita connection, as in Knoeppel et al. 2013 "globally optimal direction fields",
+   here for a vector field against a line field, so no orientation has to be chosen);
+   near umbilics, where a line field cannot be the gradient direction of any function,
+   the misalignment is pushed where the anisotropy (and so the planarity cost) is small;
+4. :func:`fit_coordinate`: ``s`` with unit rate along the field and constant across it,
+   and ``t`` the other way, by weighted sparse least squares on the grid nodes;
+5. :func:`jacobian_ok`: the map ``(u, v) -> (s, t)`` must keep its orientation on every
+   active cell (a valid layout needs an injective map).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import eigsh, spsolve
+
+
+@dataclass
+class DomainGrid:
+    """A tensor grid on the parameter domain and the geometry at its cell centres.
+
+    Attributes
+    ----------
+    us : (nu + 1,), vs : (nv + 1,)  node parameters
+    active : (nu, nv) bool           cells that touch the face (plus one ring)
+    inside : (nu, nv) bool           cells whose centre is inside the trimmed face
+    uvc : (nu * nv, 2)               cell centres (cell ``c = i * nv + j``)
+    Su, Sv, n, f1, f2 : (nu * nv, 3) derivatives, unit normal, tangent frame (f1 along Su)
+    area : (nu * nv,)                3D area of each cell
+    """
+
+    us: np.ndarray
+    vs: np.ndarray
+    active: np.ndarray
+    inside: np.ndarray
+    uvc: np.ndarray
+    Su: np.ndarray
+    Sv: np.ndarray
+    n: np.ndarray
+    f1: np.ndarray
+    f2: np.ndarray
+    area: np.ndarray
+
+    @property
+    def shape(self):
+        return len(self.us) - 1, len(self.vs) - 1
+
+    def node_index(self):
+        """(nu + 1, nv + 1) node numbers."""
+        return np.arange(len(self.us) * len(self.vs)).reshape(len(self.us), len(self.vs))
+
+
+def _arclength_knots(surface, along: int, n: int, lines: int = 7, samples: int = 400):
+    """``n + 1`` parameters along u (``along=0``) or v, equally spaced in mean 3D arclength."""
+    u0, u1, v0, v1 = surface.bounds
+    a0, a1, b0, b1 = (u0, u1, v0, v1) if along == 0 else (v0, v1, u0, u1)
+    t = np.linspace(a0, a1, samples)
+    cum = np.zeros(samples)
+    for f in np.linspace(0.02, 0.98, lines):
+        b = b0 + f * (b1 - b0)
+        uv = np.column_stack([t, np.full(samples, b)]) if along == 0 else np.column_stack([np.full(samples, b), t])
+        P = surface.points(uv)
+        cum[1:] += np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))
+    cum = cum + 1e-9 * cum[-1] * np.linspace(0, 1, samples) + 1e-300  # strictly increasing at poles
+    return np.interp(np.linspace(0, cum[-1], n + 1), cum, t), cum[-1] / lines
+
+
+def sample_grid(surface, h: float, max_cells: int = 40_000, min_cells: int = 16) -> DomainGrid:
+    """A tensor grid with cells of about ``h`` (3D) on the domain of ``surface``.
+
+    Returns
+    -------
+    DomainGrid
+    """
+    _, Lu = _arclength_knots(surface, 0, 1)
+    _, Lv = _arclength_knots(surface, 1, 1)
+    nu = int(np.clip(np.ceil(Lu / h), min_cells, 400))
+    nv = int(np.clip(np.ceil(Lv / h), min_cells, 400))
+    if nu * nv > max_cells:
+        f = np.sqrt(max_cells / (nu * nv))
+        nu, nv = max(min_cells, int(nu * f)), max(min_cells, int(nv * f))
+    us, _ = _arclength_knots(surface, 0, nu)
+    vs, _ = _arclength_knots(surface, 1, nv)
+    UC, VC = np.meshgrid(0.5 * (us[1:] + us[:-1]), 0.5 * (vs[1:] + vs[:-1]), indexing="ij")
+    uvc = np.column_stack([UC.ravel(), VC.ravel()])
+    inside = surface.contains(uvc).reshape(nu, nv)
+    UN, VN = np.meshgrid(us, vs, indexing="ij")
+    node_in = surface.contains(np.column_stack([UN.ravel(), VN.ravel()])).reshape(nu + 1, nv + 1)
+    touch = inside | node_in[:-1, :-1] | node_in[1:, :-1] | node_in[:-1, 1:] | node_in[1:, 1:]
+    active = touch.copy()  # one more ring: the map must be defined a little beyond the trim
+    active[1:] |= touch[:-1]
+    active[:-1] |= touch[1:]
+    active[:, 1:] |= touch[:, :-1]
+    active[:, :-1] |= touch[:, 1:]
+    d = surface.evaluate(uvc, 1)
+    Su, Sv = d["Su"], d["Sv"]
+    nrm = np.cross(Su, Sv) * surface.sign
+    ln = np.linalg.norm(nrm, axis=1)
+    du = np.repeat(np.diff(us), nv)
+    dv = np.tile(np.diff(vs), nu)
+    area = ln * du * dv
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = nrm / ln[:, None]
+        lu = np.linalg.norm(Su, axis=1)
+        f1 = Su / lu[:, None]
+    bad = ~np.isfinite(n).all(axis=1) | ~np.isfinite(f1).all(axis=1) | (ln <= 1e-14 * (lu ** 2 + 1e-300))
+    active &= ~bad.reshape(nu, nv)
+    n[bad], f1[bad] = (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)
+    f2 = np.cross(n, f1)
+    return DomainGrid(us, vs, active, inside & active, uvc, Su, Sv, n, f1, f2, area)
+
+
+def principal_directions(surface, grid: DomainGrid, ref_quantile: float = 0.9):
+    """Max-curvature direction per cell and the confidence in it.
+
+    Returns
+    -------
+    theta : (nc,) angle of ``d1`` in the cell frame ``(f1, f2)``
+    weight : (nc,) ``min(1, ((k1 - k2) / ref)^2)``, ``ref`` the ``ref_quantile`` of
+        ``k1 - k2`` over the face; 0 on inactive cells
+    anis : (nc,) ``k1 - k2`` (1/length)
+    """
+    c = surface.curvature(grid.uvc)
+    anis = np.nan_to_num(c.k1 - c.k2)
+    theta = np.arctan2(np.einsum("ij,ij->i", c.d1, grid.f2), np.einsum("ij,ij->i", c.d1, grid.f1))
+    act = grid.inside.ravel() if grid.inside.any() else grid.active.ravel()
+    ref = float(np.quantile(anis[act], ref_quantile)) if act.any() else 0.0
+    weight = np.zeros_like(anis) if ref <= 0 else np.minimum(1.0, (anis / ref) ** 2)
+    weight[~grid.active.ravel()] = 0.0
+    return theta, weight, anis
+
+
+def _cell_adjacency(grid: DomainGrid):
+    """Pairs of active cells sharing an edge, ``(E, 2)``, and the dual-edge weights ``(E,)``."""
+    nu, nv = grid.shape
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    act = grid.active
+    pairs, w = [], []
+    for a, b, axis in ((idx[:-1, :], idx[1:, :], 0), (idx[:, :-1], idx[:, 1:], 1)):
+        ok = (act[:-1, :] & act[1:, :]) if axis == 0 else (act[:, :-1] & act[:, 1:])
+        pairs.append(np.column_stack([a[ok], b[ok]]))
+    E = np.concatenate(pairs)
+    # cotangent-like weight of a grid: dual edge length / primal distance, from 3D sizes
+    su = np.linalg.norm(grid.Su, axis=1) * np.repeat(np.diff(grid.us), nv)
+    sv = np.linalg.norm(grid.Sv, axis=1) * np.tile(np.diff(grid.vs), nu)
+    n0 = len(pairs[0])
+    w = np.empty(len(E))
+    i, j = E[:n0].T
+    w[:n0] = 0.5 * (sv[i] + sv[j]) / (0.5 * (su[i] + su[j]))
+    i, j = E[n0:].T
+    w[n0:] = 0.5 * (su[i] + su[j]) / (0.5 * (sv[i] + sv[j]))
+    return E, np.clip(np.nan_to_num(w, nan=1.0), 1e-3, 1e3)
+
+
+def _connection(grid: DomainGrid, E):
+    """Rotation angle taking frame coordinates of cell ``j`` to those of cell ``i``, per pair."""
+    i, j = E.T
+    f1i, f2i, f1j, f2j = grid.f1[i], grid.f2[i], grid.f1[j], grid.f2[j]
+    c = np.einsum("ij,ij->i", f1j, f1i) + np.einsum("ij,ij->i", f2j, f2i)
+    s = np.einsum("ij,ij->i", f1j, f2i) - np.einsum("ij,ij->i", f2j, f1i)
+    return np.arctan2(s, c)
+
+
+def _active_index(grid: DomainGrid):
+    nc = len(grid.uvc)
+    act = np.flatnonzero(grid.active.ravel())
+    loc = -np.ones(nc, int)
+    loc[act] = np.arange(len(act))
+    return act, loc
+
+
+def cross_field(grid: DomainGrid, theta, weight, length: float):
+    """The smoothest cross field (four-fold directions) near the principal directions.
+
+    Edges along either principal direction make planar quads, so the layout needs a cross
+    field, not a vector field: with ``W = exp(4 i psi)`` (Knoeppel et al. 2013) it minimises
+    ``sum_i A_i w_i |W_i - exp(4 i theta_i)|^2 + length^2 sum_ij w_ij |W_i - exp(4 i rho_ij) W_j|^2``
+    (one sparse Hermitian solve); where ``w`` vanishes (flat or spherical regions) the
+    directions are continued smoothly from the surroundings.
+
+    Returns
+    -------
+    psi : (nc,) one direction of the cross in each cell frame (0 on inactive cells)
+    """
+    act, loc = _active_index(grid)
+    m = len(act)
+    A = grid.area[act]
+    E, we = _cell_adjacency(grid)
+    rho = _connection(grid, E)
+    a, b = loc[E[:, 0]], loc[E[:, 1]]
+    we = we * length ** 2
+    c = A * weight[act] + 1e-6 * A  # a whisper of data everywhere keeps the system regular
+    diag = c + np.bincount(a, we, m) + np.bincount(b, we, m)
+    r4 = np.exp(4j * rho)
+    H = sp.csc_matrix((np.concatenate([diag, -we * r4, -we * np.conj(r4)]),
+                       (np.concatenate([np.arange(m), a, b]), np.concatenate([np.arange(m), b, a]))),
+                      shape=(m, m))
+    W = spsolve(H, c * np.exp(4j * theta[act]))
+    psi = np.zeros(len(grid.uvc))
+    psi[act] = np.angle(W) / 4.0
+    return psi
+
+
+def smooth_vector_field(grid: DomainGrid, theta, weight, length: float):
+    """The smoothest unit vector field aligned (up to sign) with the directions ``theta``.
+
+    Minimises ``sum_i A_i w_i (z_i . d_i^perp)^2 + length^2 sum_ij w_ij |z_i - R_ij z_j|^2``
+    over ``sum_i A_i |z_i|^2 = 1`` (smallest generalised eigenvector); ``length`` is how far
+    the field is smoothed (about the crude edge).
+
+    Returns
+    -------
+    phi : (nc,) angle of the field in each cell frame (0 on inactive cells)
+    mag : (nc,) its magnitude relative to the area-weighted rms (low where the field had to
+        bend away from the directions, e.g. around umbilics)
+    """
+    nc = len(grid.uvc)
+    act, loc = _active_index(grid)
+    m = len(act)
+    A = grid.area[act]
+    px, py = -np.sin(theta[act]), np.cos(theta[act])  # d^perp
+    wa = A * weight[act]
+    i2 = 2 * np.arange(m)
+    rows = [i2, i2, i2 + 1, i2 + 1]
+    cols = [i2, i2 + 1, i2, i2 + 1]
+    vals = [wa * px * px, wa * px * py, wa * py * px, wa * py * py]
+    E, we = _cell_adjacency(grid)
+    rho = _connection(grid, E)
+    a, b = loc[E[:, 0]], loc[E[:, 1]]
+    cr, sr = np.cos(rho), np.sin(rho)
+    we = we * length ** 2
+    # w |z_a - R z_b|^2 = w (z_a.z_a + z_b.z_b - 2 z_a^T R z_b)
+    for k in (0, 1):
+        rows += [2 * a + k, 2 * b + k]
+        cols += [2 * a + k, 2 * b + k]
+        vals += [we, we]
+    R = ((cr, -sr), (sr, cr))
+    for k in (0, 1):
+        for l in (0, 1):
+            rows += [2 * a + k, 2 * b + l]
+            cols += [2 * b + l, 2 * a + k]
+            vals += [-we * R[k][l], -we * R[k][l]]
+    H = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * m, 2 * m))
+    M = sp.diags(np.repeat(A, 2)).tocsc()
+    scale = float(H.diagonal().mean() / max(np.repeat(A, 2).mean(), 1e-300))
+    _, vec = eigsh(H, k=1, M=M, sigma=-1e-3 * scale, which="LM")
+    z = vec[:, 0].reshape(m, 2)
+    phi = np.zeros(nc)
+    mag = np.zeros(nc)
+    phi[act] = np.arctan2(z[:, 1], z[:, 0])
+    r = np.hypot(z[:, 0], z[:, 1])
+    mag[act] = r / max(np.sqrt(np.sum(A * r * r) / A.sum()), 1e-300)
+    return phi, mag
+
+
+def _nearest_branch(psi, phi):
+    """The direction ``psi + k pi/2`` nearest to ``phi`` (as lines, i.e. modulo pi)."""
+    k = np.round((phi - psi) / (np.pi / 2))
+    return psi + k * np.pi / 2
+
+
+def aligned_vector_field(grid: DomainGrid, theta, weight, length: float, rounds: int = 6):
+    """A smooth vector field following, in each cell, the nearest branch of the cross field.
+
+    Starts from the branch nearest to the parameter direction ``f1`` and alternates
+    :func:`smooth_vector_field` against the chosen branches with re-choosing them, so that
+    the field turns from one principal direction to the other where it must (around
+    umbilics) in the cells where that costs least.
+
+    Returns
+    -------
+    phi, mag : as :func:`smooth_vector_field`
+    """
+    psi = cross_field(grid, theta, weight, length)
+    phi = np.zeros_like(psi)
+    mag = np.ones_like(psi)
+    for _ in range(rounds):
+        d = _nearest_branch(psi, phi)
+        phi_new, mag = smooth_vector_field(grid, d, weight + 1e-3, length)
+        changed = np.any(np.abs(np.round((_nearest_branch(psi, phi_new) - d) / (np.pi / 2))) > 0)
+        phi = phi_new
+        if not changed:
+            break
+    return phi, mag
+
+
+def _frame_to_uv(grid: DomainGrid, phi):
+    """uv vectors ``(nc, 2)`` whose 3D images are the unit directions at angle ``phi``."""
+    a = np.cos(phi)[:, None] * grid.f1 + np.sin(phi)[:, None] * grid.f2
+    E = np.einsum("ij,ij->i", grid.Su, grid.Su)
+    Fm = np.einsum("ij,ij->i", grid.Su, grid.Sv)
+    G = np.einsum("ij,ij->i", grid.Sv, grid.Sv)
+    ra, rb = np.einsum("ij,ij->i", grid.Su, a), np.einsum("ij,ij->i", grid.Sv, a)
+    det = E * G - Fm * Fm
+    det = np.where(np.abs(det) > 0, det, 1.0)
+    return np.column_stack([(G * ra - Fm * rb) / det, (E * rb - Fm * ra) / det])
+
+
+def _gradient_operators(grid: DomainGrid):
+    """Sparse ``Du, Dv (nc, n_nodes)``: the bilinear gradient at each cell centre."""
+    nu, nv = grid.shape
+    node = grid.node_index()
+    c = np.arange(nu * nv)
+    i, j = np.divmod(c, nv)
+    du = np.diff(grid.us)[i]
+    dv = np.diff(grid.vs)[j]
+    n00, n10, n01, n11 = node[i, j], node[i + 1, j], node[i, j + 1], node[i + 1, j + 1]
+    N = node.size
+    rows = np.repeat(c, 4)
+    Du = sp.csr_matrix((np.column_stack([-1 / (2 * du), 1 / (2 * du), -1 / (2 * du), 1 / (2 * du)]).ravel(),
+                        (rows, np.column_stack([n00, n10, n01, n11]).ravel())), shape=(len(c), N))
+    Dv = sp.csr_matrix((np.column_stack([-1 / (2 * dv), -1 / (2 * dv), 1 / (2 * dv), 1 / (2 * dv)]).ravel(),
+                        (rows, np.column_stack([n00, n10, n01, n11]).ravel())), shape=(len(c), N))
+    return Du, Dv
+
+
+def fit_coordinate(grid: DomainGrid, phi, trust, scale_weight: float = 0.3):
+    """A coordinate increasing at unit rate along the field ``phi`` and constant across it.
+
+    Weighted least squares over the active cells, each weighted by its area:
+    ``trust (D_b s)^2 + scale_weight (D_a s - 1)^2`` with ``a`` the field direction and
+    ``b`` its perpendicular. ``trust`` (per cell, e.g. the anisotropy weight times the
+    field's magnitude) says where following the field matters; elsewhere the unit rate wins
+    and keeps the cells at the crude edge.
+
+    Returns
+    -------
+    s : (nu + 1, nv + 1) node values (mean zero over the active nodes)
+    """
+    Du, Dv = _gradient_operators(grid)
+    act = np.flatnonzero(grid.active.ravel())
+    ea = _frame_to_uv(grid, phi)[act]
+    eb = _frame_to_uv(grid, phi + np.pi / 2)[act]
+    Du, Dv = Du[act], Dv[act]
+    A = grid.area[act]
+    Da = sp.diags(ea[:, 0]) @ Du + sp.diags(ea[:, 1]) @ Dv
+    Db = sp.diags(eb[:, 0]) @ Du + sp.diags(eb[:, 1]) @ Dv
+    W1, W2 = sp.diags(A * scale_weight), sp.diags(A * np.clip(trust[act], 1e-3, None))
+    used = np.unique(np.concatenate([Du.indices, Dv.indices]))
+    N = Du.shape[1]
+    gauge = 1e-9 * float(A.sum()) / max(len(used), 1)
+    Hm = (Da.T @ W1 @ Da + Db.T @ W2 @ Db).tocsr()
+    rhs = Da.T @ (A * scale_weight)
+    keep = np.zeros(N, bool)
+    keep[used] = True
+    Hk = Hm[keep][:, keep] + gauge * sp.identity(int(keep.sum()))
+    s = np.zeros(N)
+    s[keep] = spsolve(Hk.tocsc(), rhs[keep])
+    s[keep] -= s[keep].mean()
+    return s.reshape(len(grid.us), len(grid.vs))
+
+
+def jacobian_ok(grid: DomainGrid, S, T, min_ratio: float = 0.02):
+    """Whether ``(u, v) -> (s, t)`` keeps its orientation on every active cell.
+
+    Returns
+    -------
+    ok : bool
+    sign : +1 or -1, the orientation of the map
+    bad : (nc,) bool cells that fold or collapse (``det`` below ``min_ratio`` of the median)
+    """
+    Du, Dv = _gradient_operators(grid)
+    s, t = S.ravel(), T.ravel()
+    det = (Du @ s) * (Dv @ t) - (Dv @ s) * (Du @ t)
+    act = grid.active.ravel()
+    med = float(np.median(det[act])) if act.any() else 0.0
+    sign = 1.0 if med >= 0 else -1.0
+    bad = act & (det * sign < min_ratio * abs(med))
+    return (not bad.any()) and med != 0.0, sign, bad
+
+
+def alignment_report(grid: DomainGrid, S, theta, weight) -> dict:
+    """Anisotropy-weighted mean angle (deg) of the iso-lines of ``S`` and of the parameter
+    lines to the nearest principal direction, over the cells inside the face."""
+    Du, Dv = _gradient_operators(grid)
+    su, sv = Du @ S.ravel(), Dv @ S.ravel()
+    e = -sv[:, None] * grid.Su + su[:, None] * grid.Sv  # along the iso-line of s
+    ang = np.arctan2(np.einsum("ij,ij->i", e, grid.f2), np.einsum("ij,ij->i", e, grid.f1))
+    dev = lambda x: np.abs(((x - theta + np.pi / 4) % (np.pi / 2)) - np.pi / 4)
+    act = grid.inside.ravel()
+    w = weight[act]
+    if w.sum() <= 0:
+        return {"alignment_deg": 0.0, "grid_alignment_deg": 0.0}
+    return {"alignment_deg": float(np.degrees(np.sum(w * dev(ang)[act]) / w.sum())),
+            "grid_alignment_deg": float(np.degrees(np.sum(w * dev(np.zeros_like(theta))[act]) / w.sum()))}
