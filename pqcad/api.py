@@ -67,23 +67,9 @@ def topology(surface, panel_size: float, levels: int, layout: str = "auto", umbi
     s = _surface(surface)
     info = {"layout": layout, "panel_size": panel_size, "levels": levels,
             "crude_edge": topo.crude_edge_length(panel_size, levels)}
-    if layout == "auto":
-        try:
-            V, F, uv, extra = topo.aligned_layout(s, panel_size, levels)
-            info.update(extra, ran="curvature-aligned", why="the curvature-aligned lattice is valid on this face")
-            return Mesh(V, F, uv, info)
-        except LayoutError as e:
-            info["why"] = f"fell back to the grid: {e}"
-            layout = "grid"
-    if layout == "grid":
-        try:
-            V, F, uv = topo.grid_layout(s, panel_size, levels)
-            info.setdefault("why", "grid layout asked for")
-            info["ran"] = "grid"
-        except LayoutError as e:
-            V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
-            info.update(ran="iso-grid", why=f"{info.get('why', 'grid')}; plain iso-grid: {e}")
-    elif layout == "lpc":
+    if layout in ("auto", "grid"):
+        return _lattice_topology(s, panel_size, levels, layout, info)
+    if layout == "lpc":
         if isinstance(umbilics, str) and umbilics == "auto":
             from .umbilics import find
 
@@ -92,6 +78,38 @@ def topology(surface, panel_size: float, levels: int, layout: str = "auto", umbi
         info.update(ran="lpc", why="traced-network layout asked for")
     else:
         raise InputError(f"unknown layout {layout!r} (auto, grid or lpc)")
+    return Mesh(V, F, uv, info)
+
+
+def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
+    """The auto / grid layouts; a face too narrow for the crude edge gets its topology mesh
+    one level finer (and one subdivision level less: ``info["levels"]``)."""
+    from . import topology as topo
+    from .topology.quadmesh import LayoutError
+
+    reasons = []
+    for lev in range(levels, -1, -1):
+        info["levels"] = lev
+        info["crude_edge"] = topo.crude_edge_length(panel_size, lev)
+        if layout == "auto":
+            try:
+                V, F, uv, extra = topo.aligned_layout(s, panel_size, lev)
+                info.update(extra, ran="curvature-aligned", why="; ".join(reasons + [
+                    "the curvature-aligned lattice is valid on this face"]))
+                return Mesh(V, F, uv, info)
+            except LayoutError as e:
+                reasons.append(f"curvature-aligned at {lev} level(s): {e}")
+        try:
+            V, F, uv = topo.grid_layout(s, panel_size, lev)
+            info.update(ran="grid", why="; ".join(reasons + ["grid layout" + (" asked for" if layout == "grid" else
+                                                                             " (fallback)")]))
+            return Mesh(V, F, uv, info)
+        except LayoutError as e:
+            reasons.append(f"grid at {lev} level(s): {e}")
+    info["levels"] = levels
+    info["crude_edge"] = topo.crude_edge_length(panel_size, levels)
+    V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
+    info.update(ran="iso-grid", why="; ".join(reasons + ["plain iso-grid"]))
     return Mesh(V, F, uv, info)
 
 

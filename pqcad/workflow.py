@@ -212,6 +212,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         f"{(crude.info or {}).get('why', '')}")
     timings["topology"] = time.perf_counter() - t
     # ---------------------------------------------------------------- step 3
+    levels = int((crude.info or {}).get("levels", levels))  # a narrow face: topology one level finer
     t = stage(4, f"step 3: Catmull-Clark subdivision, {levels} levels, onto the surface")
     mesh = api.subdivide(crude, s, levels=levels, callback=lambda k, r: log(f"      level {k}: {len(r.F)} faces"))
     write_obj(out / "subdivided.obj", mesh.V, mesh.F, header=[f"pqcad subdivided mesh, unit {unit}"],

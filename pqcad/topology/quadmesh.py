@@ -64,8 +64,12 @@ class StMap:
             remap[used] = np.arange(len(used))
             UN, VN = np.meshgrid(self.us, self.vs, indexing="ij")
             uvn = np.column_stack([UN.ravel(), VN.ravel()])[used]
-            tri = mtri.Triangulation(self.S.ravel()[used], self.T.ravel()[used], remap[tris])
-            self._tri = (tri, mtri.LinearTriInterpolator(tri, uvn[:, 0]), mtri.LinearTriInterpolator(tri, uvn[:, 1]))
+            try:
+                tri = mtri.Triangulation(self.S.ravel()[used], self.T.ravel()[used], remap[tris])
+                self._tri = (tri, mtri.LinearTriInterpolator(tri, uvn[:, 0]),
+                             mtri.LinearTriInterpolator(tri, uvn[:, 1]))
+            except (ValueError, RuntimeError) as e:  # overlapping triangles: the map is not injective
+                raise LayoutError(f"the (s, t) map is not injective ({e})") from None
         return self._tri
 
     def to_uv(self, st):
