@@ -86,6 +86,23 @@ def test_grid_layout_untrimmed_is_the_regular_grid():
     assert set(np.unique(counts)) <= {1, 2, 4}
 
 
+def _mirror_distance(V, axis):
+    """Largest distance from a vertex's mirror image to the nearest vertex."""
+    from scipy.spatial import cKDTree
+
+    W = V.copy()
+    W[:, axis] *= -1
+    return float(cKDTree(V).query(W)[0].max())
+
+
+@pytest.mark.parametrize("layout", ["auto", "grid"])
+def test_court_roof_layout_symmetric(layout):
+    s = pqcad.load(FIX / "court_roof.step")
+    m = api.topology(s, 2.0, 2, layout=layout)
+    for axis in (0, 1):  # the face is symmetric about x = 0 and y = 0
+        assert _mirror_distance(m.V, axis) <= 0.1 * 2.0
+
+
 def test_court_roof_panelize_default_layout(tmp_path):
     out = tmp_path / "court"
     r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(FIX / "court_roof.step"), "-o", str(out),
@@ -100,6 +117,9 @@ def test_court_roof_panelize_default_layout(tmp_path):
     assert s.closest_point(V).distance.max() <= 0.05
     items, unit = read_named_step(out / "panels.step")
     assert unit == "m" and len(items) == len(F)
+    V0, _ = read_obj(out / "crude.obj")
+    for axis in (0, 1):
+        assert _mirror_distance(V0, axis) <= 0.1 * 2.0
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")

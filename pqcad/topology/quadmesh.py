@@ -336,63 +336,88 @@ def _spokes(Xc, loop: _Loop, L):
     return out
 
 
+def _isotonic(y):
+    """Pool-adjacent-violators: the non-decreasing sequence nearest to ``y`` (least squares).
+
+    Symmetric under reversal (``-y[::-1]``), so mirrored inputs give mirrored outputs.
+    """
+    vals, counts = [], []
+    for x in y:
+        vals.append(float(x))
+        counts.append(1)
+        while len(vals) > 1 and vals[-2] > vals[-1]:
+            c = counts[-2] + counts[-1]
+            v = (vals[-2] * counts[-2] + vals[-1] * counts[-1]) / c
+            vals[-2:], counts[-2:] = [v], [c]
+    return np.repeat(vals, counts)
+
+
 def _order_spokes(spokes, P):
-    """Make the spoke arclengths non-decreasing along the loop (a backward step merges)."""
+    """Make the spoke arclengths non-decreasing along the loop (backward steps pool to their
+    mean), once round the loop at most."""
     sig = np.array([s for _, s in spokes])
-    best = None
-    for r in range(len(sig)):  # start where the fewest spokes have to merge
-        sr = np.roll(sig, -r)
-        d = np.mod(np.diff(sr) + 0.5 * P, P) - 0.5 * P  # signed steps
-        # a backward step merges with the spoke before; once round the loop at most: spokes
-        # that would pass the first one merge with it
-        u = np.maximum.accumulate(sr[0] + np.concatenate([[0.0], np.cumsum(d)]))
-        u = np.minimum(u, sr[0] + P)
-        lost = int(np.sum(np.diff(u) <= 0))
-        if best is None or lost < best[0]:
-            best = (lost, np.roll(np.mod(u, P), r))
-    return [(k, float(p)) for (k, _), p in zip(spokes, best[1])]
+    steps = np.mod(np.diff(np.concatenate([sig, sig[:1]])) + 0.5 * P, P) - 0.5 * P  # signed, cyclic
+    r = (int(np.argmax(steps)) + 1) % len(sig)  # cut the loop at its largest forward step
+    sr = np.roll(sig, -r)
+    u = _isotonic(sr[0] + np.concatenate([[0.0], np.cumsum(np.roll(steps, -r)[:-1])]))
+    u = np.minimum(u, u[0] + P)  # spokes that would pass the first one meet it
+    return [(k, float(p)) for (k, _), p in zip(spokes, np.roll(np.mod(u, P), r))]
+
+
+def _clusters(x, P, gap):
+    """Groups of sorted cyclic positions ``x`` whose neighbours are closer than ``gap``."""
+    n = len(x)
+    if n == 1:
+        return [[0]]
+    steps = np.diff(np.concatenate([x, [x[0] + P]]))
+    cuts = np.flatnonzero(steps >= gap)
+    if len(cuts) == 0:
+        return [list(range(n))]
+    groups, start = [], (cuts[-1] + 1) % n
+    cur = []
+    for k in range(n):
+        i = (start + k) % n
+        cur.append(i)
+        if i in set(cuts):
+            groups.append(cur)
+            cur = []
+    if cur:
+        groups.append(cur)
+    return groups
 
 
 def _boundary_vertices(spokes, loop: _Loop, L, opt: RingOptions):
-    """Sorted boundary vertex arclengths and each spoke's vertex index."""
+    """Sorted boundary vertex arclengths and each spoke's vertex index.
+
+    Spoke ends and face corners closer than ``opt.merge`` crude edges along the boundary
+    become one vertex (at the corner if the group holds one, else at the group's mean);
+    stretches longer than ``opt.split`` get evenly spaced extra vertices. Every rule is
+    symmetric, so a mirrored boundary gets mirrored vertices.
+    """
     P = loop.perimeter
-    pos = np.array([s for _, s in spokes])
-    # face corners: the nearest spoke snaps when close, else the corner is a vertex of its own
-    extra = []
-    for c in loop.corners:
-        dc = np.abs((pos - c + 0.5 * P) % P - 0.5 * P)
-        k = int(np.argmin(dc))
-        if dc[k] < 0.5 * L:
-            pos[pos == pos[k]] = c
-        else:
-            extra.append(c)
-    cand = np.unique(np.mod(np.concatenate([pos, extra]), P))
-    corner_set = set(np.round(np.mod(loop.corners, P), 9))
-    # merge vertices closer than opt.merge L (a corner keeps its place)
-    keep = [cand[0]]
-    for x in cand[1:]:
-        if x - keep[-1] < opt.merge * L:
-            if round(x, 9) in corner_set:
-                keep[-1] = x
+    pos = np.mod(np.array([s for _, s in spokes]), P)
+    corners = np.mod(np.asarray(loop.corners, float), P)
+    cand = np.concatenate([pos, corners])
+    is_corner = np.concatenate([np.zeros(len(pos), bool), np.ones(len(corners), bool)])
+    order = np.argsort(cand, kind="stable")
+    cand, is_corner = cand[order], is_corner[order]
+    keep = []
+    for g in _clusters(cand, P, opt.merge * L):
+        cs = [i for i in g if is_corner[i]]
+        if cs:
+            keep.extend(cand[i] for i in cs)
             continue
-        keep.append(x)
-    if len(keep) > 1 and keep[0] + P - keep[-1] < opt.merge * L:
-        if round(keep[0], 9) not in corner_set:
-            keep.pop(0)
-        else:
-            keep.pop()
-    keep = np.array(keep)
-    # split long stretches
+        # cyclic mean of the group, measured from its first member
+        x0 = cand[g[0]]
+        keep.append(np.mod(x0 + np.mean(np.mod(cand[g] - x0, P)), P))
+    keep = np.sort(np.mod(np.array(keep), P))
     gaps = np.diff(np.concatenate([keep, [keep[0] + P]]))
     pts = []
     for x, g in zip(keep, gaps):
         pts.append(x)
         n = int(round(g / L)) if g > opt.split * L else 1
         pts.extend(x + g * np.arange(1, n) / n)
-    bverts = np.mod(np.array(pts), P)
-    order = np.argsort(bverts)
-    bverts = bverts[order]
-    # each spoke to its nearest boundary vertex (cyclic)
+    bverts = np.sort(np.mod(np.array(pts), P))
     dd = np.abs((pos[:, None] - bverts[None, :] + 0.5 * P) % P - 0.5 * P)
     return bverts, np.argmin(dd, axis=1)
 
