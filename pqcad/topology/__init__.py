@@ -127,6 +127,8 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
         try:
             V, F, uv = lattice_mesh(surface, StMap(g.us, g.vs, S, T, g.active), edge)
         except LayoutError as e:
+            if e.narrow:
+                raise
             why = str(e)
             continue
         info = {"smoothing": lf, **fd.alignment_report(g, S, theta, weight)}

@@ -39,6 +39,7 @@ class DomainGrid:
     ----------
     us : (nu + 1,), vs : (nv + 1,)  node parameters
     active : (nu, nv) bool           cells that touch the face (plus one ring)
+    touch : (nu, nv) bool            cells that touch the face
     inside : (nu, nv) bool           cells whose centre is inside the trimmed face
     uvc : (nu * nv, 2)               cell centres (cell ``c = i * nv + j``)
     Su, Sv, n, f1, f2 : (nu * nv, 3) derivatives, unit normal, tangent frame (f1 along Su)
@@ -48,6 +49,7 @@ class DomainGrid:
     us: np.ndarray
     vs: np.ndarray
     active: np.ndarray
+    touch: np.ndarray
     inside: np.ndarray
     uvc: np.ndarray
     Su: np.ndarray
@@ -123,7 +125,7 @@ def sample_grid(surface, h: float, max_cells: int = 40_000, min_cells: int = 16)
     active &= ~bad.reshape(nu, nv)
     n[bad], f1[bad] = (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)
     f2 = np.cross(n, f1)
-    return DomainGrid(us, vs, active, inside & active, uvc, Su, Sv, n, f1, f2, area)
+    return DomainGrid(us, vs, active, touch & active, inside & active, uvc, Su, Sv, n, f1, f2, area)
 
 
 def principal_directions(surface, grid: DomainGrid, ref_quantile: float = 0.9):
@@ -367,7 +369,7 @@ def fit_coordinate(grid: DomainGrid, phi, trust, scale_weight: float = 0.3):
 
 
 def jacobian_ok(grid: DomainGrid, S, T, min_ratio: float = 0.02):
-    """Whether ``(u, v) -> (s, t)`` keeps its orientation on every active cell.
+    """Whether ``(u, v) -> (s, t)`` keeps its orientation on every cell touching the face.
 
     Returns
     -------
@@ -378,7 +380,9 @@ def jacobian_ok(grid: DomainGrid, S, T, min_ratio: float = 0.02):
     Du, Dv = _gradient_operators(grid)
     s, t = S.ravel(), T.ravel()
     det = (Du @ s) * (Dv @ t) - (Dv @ s) * (Du @ t)
-    act = grid.active.ravel()
+    act = grid.touch.ravel().copy()
+    if act.any():  # cells of (nearly) no area, along a collapsed edge, carry no layout
+        act &= grid.area >= 0.02 * float(np.median(grid.area[act]))
     med = float(np.median(det[act])) if act.any() else 0.0
     sign = 1.0 if med >= 0 else -1.0
     bad = act & (det * sign < min_ratio * abs(med))

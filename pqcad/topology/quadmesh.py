@@ -50,35 +50,70 @@ class StMap:
                        + a * b * X[i + 1, j + 1])
         return np.column_stack(out)
 
-    def _triangulation(self):
-        import matplotlib.tri as mtri
+    def _cells(self):
+        if getattr(self, "_cache", None) is None:
+            from scipy.spatial import cKDTree
 
-        if getattr(self, "_tri", None) is None:
-            nu, nv = self.active.shape
-            node = np.arange((nu + 1) * (nv + 1)).reshape(nu + 1, nv + 1)
             i, j = np.nonzero(self.active)
-            a, b, c, d = node[i, j], node[i + 1, j], node[i + 1, j + 1], node[i, j + 1]
-            tris = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
-            used = np.unique(tris)
-            remap = -np.ones(node.size, int)
-            remap[used] = np.arange(len(used))
-            UN, VN = np.meshgrid(self.us, self.vs, indexing="ij")
-            uvn = np.column_stack([UN.ravel(), VN.ravel()])[used]
-            try:
-                tri = mtri.Triangulation(self.S.ravel()[used], self.T.ravel()[used], remap[tris])
-                self._tri = (tri, mtri.LinearTriInterpolator(tri, uvn[:, 0]),
-                             mtri.LinearTriInterpolator(tri, uvn[:, 1]))
-            except (ValueError, RuntimeError) as e:  # overlapping triangles: the map is not injective
-                raise LayoutError(f"the (s, t) map is not injective ({e})") from None
-        return self._tri
+            Q = np.stack([np.stack([X[i, j], X[i + 1, j], X[i + 1, j + 1], X[i, j + 1]], axis=1)
+                          for X in (self.S, self.T)], axis=-1)  # (c, 4, 2) corners in (s, t)
+            self._cache = (i, j, Q, cKDTree(Q.mean(axis=1)), float(np.linalg.norm(Q[:, 2] - Q[:, 0], axis=1).max()))
+        return self._cache
 
-    def to_uv(self, st):
-        """Parameters of ``(s, t)`` points ``(N, 2)`` (NaN where the map is not defined)."""
+    def to_uv(self, st, k: int = 12):
+        """Parameters of ``(s, t)`` points ``(N, 2)`` (NaN where no cell of the map holds them).
+
+        Each point is looked for in the ``k`` cells with the nearest centres (Newton on the
+        bilinear map of each); the nearest cell that holds it wins.
+        """
         st = np.asarray(st, float).reshape(-1, 2)
-        _, iu, iv = self._triangulation()
-        u = np.ma.filled(iu(st[:, 0], st[:, 1]), np.nan)
-        v = np.ma.filled(iv(st[:, 0], st[:, 1]), np.nan)
-        return np.column_stack([u, v])
+        i, j, Q, tree, diam = self._cells()
+        out = np.full((len(st), 2), np.nan)
+        if len(st) == 0:
+            return out
+        kk = min(k, len(i))
+        _, cand = tree.query(st, k=kk)
+        cand = cand.reshape(len(st), kk)
+        for r in range(kk):
+            todo = np.flatnonzero(np.isnan(out[:, 0]))
+            if len(todo) == 0:
+                break
+            c = cand[todo, r]
+            a, b, ok = _invert_bilinear(Q[c], st[todo])
+            hit = todo[ok]
+            ci, cj = i[c[ok]], j[c[ok]]
+            out[hit, 0] = self.us[ci] + a[ok] * (self.us[ci + 1] - self.us[ci])
+            out[hit, 1] = self.vs[cj] + b[ok] * (self.vs[cj + 1] - self.vs[cj])
+        return out
+
+
+def _invert_bilinear(Q, X, iters: int = 12, eps: float = 1e-9):
+    """Local coordinates ``(a, b)`` of points ``X (N, 2)`` in bilinear quads ``Q (N, 4, 2)``.
+
+    Returns
+    -------
+    a, b : (N,), ok : (N,) bool (Newton converged inside the quad)
+    """
+    a = np.full(len(X), 0.5)
+    b = np.full(len(X), 0.5)
+    p00, p10, p11, p01 = Q[:, 0], Q[:, 1], Q[:, 2], Q[:, 3]
+    for _ in range(iters):
+        P = ((1 - a) * (1 - b))[:, None] * p00 + (a * (1 - b))[:, None] * p10 + (a * b)[:, None] * p11 \
+            + ((1 - a) * b)[:, None] * p01
+        Ja = (1 - b)[:, None] * (p10 - p00) + b[:, None] * (p11 - p01)
+        Jb = (1 - a)[:, None] * (p01 - p00) + a[:, None] * (p11 - p10)
+        det = Ja[:, 0] * Jb[:, 1] - Ja[:, 1] * Jb[:, 0]
+        det = np.where(np.abs(det) > 1e-300, det, 1e-300)
+        R = X - P
+        da = (R[:, 0] * Jb[:, 1] - R[:, 1] * Jb[:, 0]) / det
+        db = (Ja[:, 0] * R[:, 1] - Ja[:, 1] * R[:, 0]) / det
+        a, b = np.clip(a + da, -0.5, 1.5), np.clip(b + db, -0.5, 1.5)
+    P = ((1 - a) * (1 - b))[:, None] * p00 + (a * (1 - b))[:, None] * p10 + (a * b)[:, None] * p11 \
+        + ((1 - a) * b)[:, None] * p01
+    scale = np.linalg.norm(p11 - p00, axis=1) + np.linalg.norm(p10 - p01, axis=1)
+    ok = (a >= -eps) & (a <= 1 + eps) & (b >= -eps) & (b <= 1 + eps) & \
+         (np.linalg.norm(X - P, axis=1) <= 1e-7 * scale)
+    return np.clip(a, 0, 1), np.clip(b, 0, 1), ok
 
 
 @dataclass
@@ -404,8 +439,12 @@ def _boundary_vertices(spokes, loop: _Loop, L, opt: RingOptions):
     keep = []
     for g in _clusters(cand, P, opt.merge * L):
         cs = [i for i in g if is_corner[i]]
-        if cs:
-            keep.extend(cand[i] for i in cs)
+        if cs:  # the corners of the group, but none closer than the merge distance to another
+            kept = [cand[cs[0]]]
+            for i in cs[1:]:
+                if np.mod(cand[i] - kept[-1], P) >= opt.merge * L:
+                    kept.append(cand[i])
+            keep.extend(kept)
             continue
         # cyclic mean of the group, measured from its first member
         x0 = cand[g[0]]
@@ -465,7 +504,14 @@ def ring_cells(core_ids, spoke_k, spoke_b, nb):
 
 
 class LayoutError(InputError):
-    """A lattice layout could not be made valid on this face (the caller may fall back)."""
+    """A lattice layout could not be made valid on this face (the caller may fall back).
+
+    ``narrow`` is True when the face has no room for the lattice at this crude edge (no other
+    field will help; a finer crude edge may)."""
+
+    def __init__(self, message, narrow: bool = False):
+        super().__init__(message)
+        self.narrow = narrow
 
 
 def cell_quality(P, normal):
@@ -525,7 +571,7 @@ def _assign_loops(cloops_st, loops, L):
         out.append(int(np.argmax(votes)))
     if sorted(out) != list(range(len(loops))):
         raise LayoutError(f"the core of the layout has {len(cloops_st)} boundary loop(s) for the face's "
-                          f"{len(loops)} (a part of the face narrower than about two crude edges)")
+                          f"{len(loops)} (a part of the face narrower than about two crude edges)", narrow=True)
     return out
 
 
@@ -574,7 +620,8 @@ def lattice_mesh(surface, stmap: StMap, L: float, opt: RingOptions | None = None
     loops = boundary_loops(surface, stmap)
     core, uvn, X = core_cells(surface, stmap, loops, L, opt)
     if not core.any():
-        raise LayoutError(f"no crude cell of {L:.4g} fits inside the face: lower the panel size or the levels")
+        raise LayoutError(f"no crude cell of {L:.4g} fits inside the face: lower the panel size or the levels",
+                          narrow=True)
     ns, nt = X.shape[:2]
     node = np.arange(ns * nt).reshape(ns, nt)
     i, j = np.nonzero(core)
@@ -598,7 +645,17 @@ def lattice_mesh(surface, stmap: StMap, L: float, opt: RingOptions | None = None
     q0 = vid[quads[0]]
     flip = np.dot(np.cross(V[q0[2]] - V[q0[0]], V[q0[3]] - V[q0[1]]), N[q0].sum(axis=0)) < 0
 
+    memo = {}
+
     def ok_cell(ids):
+        key = tuple(ids)
+        if key not in memo:
+            memo[key] = _ok_cell(ids)
+        return memo[key]
+
+    def _ok_cell(ids):
+        if len(ids) > opt.max_sides:
+            return False, -1e9
         ids = ids[::-1] if flip else ids
         nrm = N[ids].sum(axis=0)
         ang, edge, simple = cell_quality(V[ids], nrm / np.linalg.norm(nrm))
