@@ -453,13 +453,23 @@ def cmd_panels(args) -> int:
         edges=args.edges, gap=gap, tolerance=tol, allow_nonplanar=args.allow_nonplanar, density=args.density,
         schedule=args.schedule, schedule_json=args.json, dxf=args.dxf, sheet=sheet,
         include_surface=args.include_surface)
-    n = len(F)
-    written = [x for x in (args.output, args.schedule, args.json, args.dxf) if x]
-    print(f"{args.mesh}: {n} panels, thickness {t:g} {unit} ({args.side}, {args.edges} edges), "
+    written = [x for x in (args.output, args.schedule, args.json, args.dxf, P.rejects_file) if x]
+    print(f"{args.mesh}: {P.count} panels, thickness {t:g} {unit} ({args.side}, {args.edges} edges), "
           f"verified on re-read; wrote {', '.join(map(str, written))} ({time.perf_counter() - t0:.1f} s)")
     for w in getattr(P, "warnings", [])[:5]:
-        _log(args, f"  warning: {w}")
+        if not w.endswith("faces rejected (" + _reject_summary(P) + ")"):
+            _log(args, f"  warning: {w}")
+    if P.rejects:
+        print(f"pqcad: {len(P.rejects)} of {len(F)} faces rejected ({_reject_summary(P)}): {P.rejects_file}",
+              file=sys.stderr)
+        return EXIT_NOT_REACHED
     return EXIT_OK
+
+
+def _reject_summary(P) -> str:
+    from .panels import reject_summary
+
+    return reject_summary(P.rejects)
 
 
 # ----------------------------------------------------------------------------- panelize
@@ -480,6 +490,10 @@ def cmd_panelize(args) -> int:
           f"{100 * pl['relative_planarity']['max']:.3g}%, max distance to the surface "
           f"{pl['surface_distance']['max']:.3g} {rep['params']['unit']}, panels verified on re-read "
           f"({rep['timings_s']['total']:.1f} s)")
+    rj = rep.get("rejects") or {}
+    if rj.get("count"):
+        print(f"pqcad: {rj['count']} of {rj['of_faces']} faces rejected ({rj['summary']}): "
+              f"{Path(args.output) / rj['file']}", file=sys.stderr)
     return EXIT_OK if rep["status"] == "ok" else EXIT_NOT_REACHED
 
 

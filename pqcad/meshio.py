@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tempfile
 
 import numpy as np
 
-from .errors import MeshError
+from .errors import InputError, MeshError
 from .mesh import _faces, pad_faces, validate
 
 __all__ = ["read_obj", "write_obj", "read_ply", "write_ply"]
@@ -66,18 +67,23 @@ def _obj_index(tok, nv, lineno, path):
     raise MeshError(f"line {lineno}: face index 0 is invalid (OBJ indices start at 1)", path)
 
 
-def read_obj(path):
+def read_obj(path, with_unit=False):
     """Read a Wavefront OBJ polygon mesh.
 
     Parameters
     ----------
     path : str or path-like
+    with_unit : bool
+        Also return the length unit the file declares in a ``# unit: m`` comment line
+        (what :func:`write_obj` writes), ``None`` when it declares none.
 
     Returns
     -------
     V : (n, 3) float64
     F : (m, k) int64
         Faces padded with -1 (any polygon size).
+    unit : str or None
+        Only with ``with_unit=True``: the canonical unit name (``"m"``, ``"mm"``, ...).
 
     Notes
     -----
@@ -103,7 +109,10 @@ def read_obj(path):
     face_lines = []
     pending = ""
     pending_line = 0
+    unit = None
     for lineno, raw in enumerate(text.split("\n"), start=1):
+        if unit is None and raw.lstrip().startswith("#"):
+            unit = _unit_comment(raw, lineno, p)
         line = raw.split("#", 1)[0].rstrip()
         if pending:
             line = pending + " " + line
@@ -160,7 +169,23 @@ def read_obj(path):
         raise MeshError(f"line {face_lines[f]}: face index {i + 1} out of range "
                         f"(file has {n} vertices)", p)
     validate(V, F, p)
-    return V, F
+    return (V, F, unit) if with_unit else (V, F)
+
+
+_UNIT_RE = re.compile(r"^\s*#\s*unit\s*[:=]\s*(\S+)\s*$", re.IGNORECASE)
+
+
+def _unit_comment(raw, lineno, path):
+    """The unit of a ``# unit: m`` comment line, or None for any other comment."""
+    mt = _UNIT_RE.match(raw)
+    if not mt:
+        return None
+    from .units import canonical_unit
+
+    try:
+        return canonical_unit(mt.group(1))
+    except InputError:
+        raise MeshError(f"line {lineno}: unknown length unit {mt.group(1)!r} in the unit comment", path) from None
 
 
 # ----------------------------------------------------------------------------------------
@@ -240,6 +265,8 @@ def _check_arrays(V, F, path):
 def _header_lines(header, prefix):
     if header is None:
         return []
+    if isinstance(header, (list, tuple)):
+        header = "\n".join(str(h) for h in header)
     return [f"{prefix}{line}".rstrip() + "\n" for line in str(header).splitlines()]
 
 
@@ -248,7 +275,7 @@ def _vertex_rows(V, prefix):
         yield f"{prefix}{x!r} {y!r} {z!r}\n"
 
 
-def write_obj(path, V, F, header=None, protect=None):
+def write_obj(path, V, F, header=None, protect=None, unit=None):
     """Write a polygon mesh as Wavefront OBJ, atomically.
 
     Parameters
@@ -257,10 +284,13 @@ def write_obj(path, V, F, header=None, protect=None):
     V : (n, 3) float array
     F : (m, k) int array
         Padded faces; padding is not written, indices become 1-based.
-    header : str, optional
+    header : str or list of str, optional
         Text written as ``#`` comment lines at the top (may contain newlines).
     protect : sequence of paths, optional
         Files that must not be overwritten (typically the input mesh).
+    unit : str, optional
+        Length unit of the coordinates, written as the first line ``# unit: m``
+        (read back by ``read_obj(path, with_unit=True)``).
 
     Raises
     ------
@@ -270,8 +300,17 @@ def write_obj(path, V, F, header=None, protect=None):
     """
     p = os.fspath(path)
     V, F = _check_arrays(V, F, p)
+    if unit is not None:
+        from .units import canonical_unit
+
+        try:
+            unit = canonical_unit(unit)
+        except InputError as exc:
+            raise MeshError(str(exc), p) from None
 
     def chunks():
+        if unit is not None:
+            yield f"# unit: {unit}\n"
         yield "".join(_header_lines(header, "# "))
         yield "".join(_vertex_rows(V, "v "))
         out = []

@@ -61,6 +61,7 @@ from .metrics import absolute_planarity, planarity_colors, relative_planarity
 from .units import METRES_PER_UNIT, canonical_unit
 
 __all__ = [
+    "FaceRejects",
     "Panels",
     "build_panels",
     "check_outputs",
@@ -74,6 +75,22 @@ SIDES = ("out", "in", "mid")
 EDGE_STYLES = ("square", "mitre")
 _EDGE_ALIASES = {"square": "square", "mitre": "mitre", "miter": "mitre", "mitred": "mitre",
                  "mitered": "mitre"}
+
+REJECT_REASONS = ("degenerate", "self-intersecting", "not planar within tolerance",
+                  "folds onto its neighbour", "straight corner", "inverted edge")
+
+
+class FaceRejects(InputError):
+    """Faces that cannot become panels (exit 2 when raised; ``rejects=True`` leaves them out).
+
+    ``faces`` holds the face indices (of the mesh given to the build) and ``reasons`` one
+    reason per face (one of :data:`REJECT_REASONS`).
+    """
+
+    def __init__(self, message, faces, reasons):
+        super().__init__(message)
+        self.faces = np.asarray(faces, dtype=np.int64)
+        self.reasons = list(reasons)
 
 
 # ----------------------------------------------------------------------------------------
@@ -128,6 +145,9 @@ class Panels:
     node_torsion_deg: np.ndarray  # (n,)
     node_axis: np.ndarray         # (n, 3)
     warnings: list = field(default_factory=list)
+    face_index: np.ndarray | None = None  # (m,) mesh face of each panel (rejects removed)
+    rejects: list = field(default_factory=list)  # [{"face", "centre", "reason"}] faces left out
+    rejects_file: str | None = None  # where the rejected faces were written (OBJ), if anywhere
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -279,7 +299,7 @@ def _poly_area(X, n):
 # ----------------------------------------------------------------------------------------
 def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance=None,
                  allow_nonplanar=False, normals=None, surface_distance=None, ids=None,
-                 solid=None) -> Panels:
+                 solid=None, rejects=False) -> Panels:
     """Planar panels with thickness from a mesh.
 
     Parameters
@@ -314,6 +334,12 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
         Panel names; default ``P-0001``... (row/column ids give ``R03-C07``).
     solid : bool, optional
         ``True`` demands solids (thickness > 0); default: solids when ``t > 0``.
+    rejects : bool
+        Leave out the faces that cannot become panels (degenerate, self-intersecting,
+        beyond the tolerance without ``allow_nonplanar``, folded onto a neighbour, straight
+        corner, inverted edge) instead of raising: they are listed in ``Panels.rejects``
+        (mesh face index, centre, reason), ``Panels.face_index`` maps panels to mesh faces
+        and default ids ``P-0001``... number the accepted faces in face order.
 
     Returns
     -------
@@ -322,11 +348,64 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
     Raises
     ------
     InputError
-        Invalid mesh, bad parameters, degenerate or self-intersecting faces, faces beyond
-        the planarity tolerance (listed), straight corners or inverted edges in a mitre.
+        Invalid mesh, bad parameters; without ``rejects`` (:class:`FaceRejects`):
+        degenerate or self-intersecting faces, faces beyond the planarity tolerance
+        (listed), straight corners or inverted edges in a mitre; with ``rejects``: no
+        face left.
     """
     V, F = _vertices(V), _faces(F)
     validate(V, F)
+    kw = dict(side=side, edges=edges, gap=gap, tolerance=tolerance, allow_nonplanar=allow_nonplanar,
+              normals=normals, solid=solid)
+    if not rejects:
+        P = _build(V, F, thickness, surface_distance=surface_distance, ids=ids, **kw)
+        P.face_index = np.arange(len(F))
+        return P
+    return _build_with_rejects(V, F, thickness, surface_distance, ids, kw)
+
+
+def _build_with_rejects(V, F, thickness, surface_distance, ids, kw) -> Panels:
+    """:func:`build_panels` leaving out, round by round, the faces that cannot be panels."""
+    m = len(F)
+    user_ids = None if ids is None else _panel_ids(ids, m)
+    sd = surface_distance
+    per_face = sd is not None and not callable(sd) and np.asarray(sd).size == m != len(V)
+    keep = np.arange(m)
+    out, why = [], []
+    while True:
+        Fk = F[keep]
+        Fk = Fk[:, : int(face_sizes(Fk).max())]
+        try:
+            P = _build(V, Fk, thickness, ids=None if user_ids is None else [user_ids[i] for i in keep],
+                       surface_distance=np.asarray(sd).ravel()[keep] if per_face else sd, **kw)
+            break
+        except FaceRejects as exc:
+            out += keep[exc.faces].tolist()
+            why += exc.reasons
+            keep = np.delete(keep, exc.faces)
+            if keep.size == 0:
+                raise InputError(f"no face can become a panel: {reject_summary(why)}; first: {exc}") from None
+    P.face_index = keep
+    order = np.argsort(out, kind="stable")
+    sizes = face_sizes(F)
+    P.rejects = [{"face": int(out[i]), "centre": V[F[out[i], :sizes[out[i]]]].mean(axis=0).tolist(),
+                  "reason": why[i]} for i in order]
+    if P.rejects:
+        P.warnings.append(f"{len(P.rejects)} of {m} faces rejected ({reject_summary(why)})")
+    return P
+
+
+def reject_summary(reasons) -> str:
+    """``"self-intersecting: 2, degenerate: 1"``: counts per reason, most frequent first."""
+    counts = {}
+    for r in (x["reason"] if isinstance(x, dict) else x for x in reasons):
+        counts[r] = counts.get(r, 0) + 1
+    return ", ".join(f"{k}: {v}" for k, v in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def _build(V, F, thickness, side="out", edges="square", gap=0.0, tolerance=None,
+           allow_nonplanar=False, normals=None, surface_distance=None, ids=None, solid=None) -> Panels:
+    """One build of every face of ``(V, F)`` (validated); raises :class:`FaceRejects`."""
     m, k = F.shape
     n = len(V)
     sizes = face_sizes(F)
@@ -402,14 +481,17 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
             crossing[idx] = bad
 
     degenerate = (vec_area <= 1e-12 * size * size) | (min_edge <= 1e-9 * size)
-    if degenerate.any():
-        bad = np.flatnonzero(degenerate)
-        raise InputError(f"{bad.size} degenerate face(s) (zero area or a zero-length edge) cannot "
-                         f"become panels: faces {_list_faces(bad, ids)}")
-    if crossing.any():
-        bad = np.flatnonzero(crossing)
-        raise InputError(f"{bad.size} self-intersecting face(s) cannot become panels: "
-                         f"faces {_list_faces(bad, ids)}")
+    crossing &= ~degenerate
+    if degenerate.any() or crossing.any():
+        bad = np.flatnonzero(degenerate | crossing)
+        why = ["degenerate" if degenerate[f] else "self-intersecting" for f in bad]
+        if degenerate.any():
+            d = np.flatnonzero(degenerate)
+            text = (f"{d.size} degenerate face(s) (zero area or a zero-length edge) cannot "
+                    f"become panels: faces {_list_faces(d, ids)}")
+        else:
+            text = f"{bad.size} self-intersecting face(s) cannot become panels: faces {_list_faces(bad, ids)}"
+        raise FaceRejects(text, bad, why)
 
     # ---- planarity against the tolerance
     ap = absolute_planarity(V, F)
@@ -431,8 +513,9 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
         text = (f"{bad.size} face(s) beyond the planarity tolerance ({what}; worst face {worst}: "
                 f"move {move[worst]:.4g}, rp {rp[worst]:.3g}): faces {_list_faces(bad, ids)}")
         if not allow_nonplanar:
-            raise InputError(text + "; planarise the mesh, raise the tolerance, or allow "
-                             "non-planar faces to write them flagged")
+            raise FaceRejects(text + "; planarise the mesh, raise the tolerance, or allow "
+                              "non-planar faces to write them flagged", bad,
+                              ["not planar within tolerance"] * bad.size)
         warnings.append(text + "; flattened and flagged")
 
     # ---- outside
@@ -491,8 +574,8 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
     folded = np.linalg.norm(msum, axis=1) < 1e-6
     if folded.any():
         bad = np.unique(np.concatenate([hface[prim][folded], g[folded]]))
-        raise InputError(f"neighbouring faces fold back onto each other (180 degree joint): faces "
-                         f"{_list_faces(bad, ids)}")
+        raise FaceRejects(f"neighbouring faces fold back onto each other (180 degree joint): faces "
+                          f"{_list_faces(bad, ids)}", bad, ["folds onto its neighbour"] * bad.size)
     sb = _unit(np.cross(u, msum))
     db = _dot(sb, Pm)
     bis_n[prim], bis_d[prim] = sb, db
@@ -533,8 +616,8 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
             dest[idx, :s] = np.linalg.solve(Msafe, rhs[..., None])[..., 0]
     if straight.any():
         bad = np.flatnonzero(straight)
-        raise InputError(f"{bad.size} face(s) have a straight (180 degree) corner, which cannot be "
-                         f"mitred or inset: faces {_list_faces(bad, ids)}")
+        raise FaceRejects(f"{bad.size} face(s) have a straight (180 degree) corner, which cannot be "
+                          f"mitred or inset: faces {_list_faces(bad, ids)}", bad, ["straight corner"] * bad.size)
     inverted = np.zeros(m, dtype=bool)
     if not shortcut:
         for s in np.unique(sizes):
@@ -547,8 +630,9 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
         if inverted.any():
             bad = np.flatnonzero(inverted)
             why = "the thickness is too large for the mitre angles" if style == "mitre" else "the gap is too large"
-            raise InputError(f"{bad.size} panel(s) would have an inverted or vanishing edge ({why}, "
-                             f"thickness {t:g}, gap {gap:g}): faces {_list_faces(bad, ids)}")
+            raise FaceRejects(f"{bad.size} panel(s) would have an inverted or vanishing edge ({why}, "
+                              f"thickness {t:g}, gap {gap:g}): faces {_list_faces(bad, ids)}", bad,
+                              ["inverted edge"] * bad.size)
 
     # ---- measures of the outline
     area = np.zeros(m)
@@ -755,7 +839,7 @@ def schedule_rows(panels: Panels, unit: str, density: float = 2500.0) -> dict:
                 for c, (a, b) in enumerate(panels.diagonal_pairs) if math.isfinite(panels.diagonals[i, c])]
         rows.append({
             "id": panels.ids[i],
-            "face": i,
+            "face": int(panels.face_index[i]) if panels.face_index is not None else i,
             "corners": X.tolist(),
             "area": float(panels.area[i]),
             "edge_lengths": panels.edge_lengths[i, :s].tolist(),
@@ -776,6 +860,7 @@ def schedule_rows(panels: Panels, unit: str, density: float = 2500.0) -> dict:
         "volume": float(panels.volume.sum()),
         "mass_kg": float(mass.sum()),
         "flagged": int(panels.flagged.sum()),
+        "rejected": len(panels.rejects),
         "max_planarity_abs": float(panels.planarity_abs.max()),
         "max_planarity_rel": float(panels.planarity_rel.max()),
         "max_flatten_move": float(panels.move.max()),
@@ -796,6 +881,7 @@ def schedule_rows(panels: Panels, unit: str, density: float = 2500.0) -> dict:
         "tolerance": panels.tolerance,
         "warnings": list(panels.warnings),
         "panels": rows,
+        "rejects": [dict(r) for r in panels.rejects],
         "totals": totals,
         "node_torsion": {"summary": panels.torsion_summary(), "nodes": nodes},
     }
@@ -845,6 +931,11 @@ def _csv_text(panels: Panels, data: dict) -> str:
         row.append(f(tot["max_surface_distance"]))
     row += [f(panels.thickness), f(tot["volume"]), f(tot["mass_kg"])]
     w.writerow(row)
+    if data.get("rejects"):  # a second table after a blank line: the faces left out
+        w.writerow([])
+        w.writerow(["rejected_face", f"centre_x_{u}", f"centre_y_{u}", f"centre_z_{u}", "reason"])
+        for r in data["rejects"]:
+            w.writerow([r["face"]] + [f(c) for c in r["centre"]] + [r["reason"]])
     return buf.getvalue()
 
 

@@ -22,8 +22,14 @@ DEFAULT_SURFACE = Path(__file__).resolve().parents[1] / "fixtures" / "wave_roof.
 
 def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface_path=None, side="out",
                edges="square", gap=0.0, tolerance=None, allow_nonplanar=False, density=2500.0,
-               schedule=None, schedule_json=None, dxf=None, sheet=None, ids=None, include_surface=False):
+               schedule=None, schedule_json=None, dxf=None, sheet=None, ids=None, include_surface=False,
+               rejects_obj=None):
     """Build, write and verify the panels of a planar mesh (``pqcad panels`` and ``panelize``).
+
+    Faces that cannot become panels (degenerate, self-intersecting, beyond the tolerance
+    without ``allow_nonplanar``, ...) are left out: ``panels.rejects`` lists them (mesh
+    face index, centre, reason) and, when there are any, they are written to
+    ``rejects_obj`` (default: ``<stem>.rejects.obj`` beside ``out_step``).
 
     Returns
     -------
@@ -40,8 +46,14 @@ def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface
         kw["normals"] = lambda X: surface.normals(surface.closest_point(X).uv)
         kw["surface_distance"] = lambda X: surface.closest_point(X).distance
     P = build_panels(V, F, thickness, side=side, edges=edges, gap=gap, tolerance=tolerance,
-                     allow_nonplanar=allow_nonplanar, ids=ids, **kw)
+                     allow_nonplanar=allow_nonplanar, ids=ids, rejects=True, **kw)
     times["build"] = time.perf_counter() - t
+    if rejects_obj is None:
+        rejects_obj = Path(out_step).with_name(Path(out_step).stem + ".rejects.obj")
+    P.rejects_file = None
+    if P.rejects:
+        write_rejects_obj(rejects_obj, V, F, P.rejects, unit, protect=[mesh_path, surface_path])
+        P.rejects_file = str(rejects_obj)
     protect = [p for p in (mesh_path, surface_path) if p]
     t = time.perf_counter()
     face = surface.face if (surface is not None and include_surface) else None
@@ -63,6 +75,26 @@ def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface
             sheet = (max(3.21 / m, side) * m, max(6.0 / m, side) * m)  # nest() takes metres
         write_dxf(dxf, P, unit, sheet=sheet, protect=protect)
     return P, info, check, times
+
+
+def write_rejects_obj(path, V, F, rejects, unit, protect=()):
+    """The faces that could not become panels, as an OBJ (own vertices, unit header).
+
+    The header lists ``face <mesh index>: <reason>`` in the order of the ``f`` lines.
+    """
+    from .mesh import face_sizes
+    from .meshio import write_obj
+
+    idx = np.array([r["face"] for r in rejects], dtype=np.int64)
+    Fr = F[idx]
+    Fr = Fr[:, : int(face_sizes(Fr).max())]
+    used = np.unique(Fr[Fr >= 0])
+    remap = np.full(len(V), -1, dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    Fn = np.where(Fr >= 0, remap[np.maximum(Fr, 0)], -1)
+    head = [f"pqcad rejects: {len(rejects)} face(s) that could not become panels (mesh face index: reason)"]
+    head += [f"face {r['face']}: {r['reason']}" for r in rejects]
+    write_obj(path, V[used], Fn, header=head, unit=unit, protect=[p for p in protect if p])
 
 
 def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attraction=0.5, method="fast",
@@ -101,6 +133,18 @@ def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attract
         log(f"      bottom-up round {k + 1}: max rp {100 * hist[-1]['max_rp']:.3g}%, "
             f"max distance {hist[-1]['max_distance']:.3g}")
     return X, F, hist
+
+
+def rejects_section(P, n_faces) -> dict:
+    """The rejects section of report.json: count, file, counts per reason and every face."""
+    from .panels import reject_summary
+
+    by = {}
+    for r in P.rejects:
+        by[r["reason"]] = by.get(r["reason"], 0) + 1
+    return {"count": len(P.rejects), "of_faces": int(n_faces),
+            "file": Path(P.rejects_file).name if P.rejects_file else None,
+            "by_reason": by, "summary": reject_summary(P.rejects), "faces": [dict(r) for r in P.rejects]}
 
 
 def _summ(report: dict) -> dict:
@@ -205,15 +249,15 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     else:
         crude = api.topology(s, panel, levels, layout="grid" if layout == "bottom-up" else layout, umbilics=umb,
                              lines=sketch.lines if layout == "lpc" else None)
-    write_obj(out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {surface_path}, unit {unit}"],
-              protect=[surface_path, topology_obj])
+    write_obj(out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {surface_path}"],
+              protect=[surface_path, topology_obj], unit=unit)
     log(f"      {len(crude.F)} crude faces")
     timings["topology"] = time.perf_counter() - t
     # ---------------------------------------------------------------- step 3
     t = stage(4, f"step 3: Catmull-Clark subdivision, {levels} levels, onto the surface")
     mesh = api.subdivide(crude, s, levels=levels, callback=lambda k, r: log(f"      level {k}: {len(r.F)} faces"))
-    write_obj(out / "subdivided.obj", mesh.V, mesh.F, header=[f"pqcad subdivided mesh, unit {unit}"],
-              protect=[surface_path])
+    write_obj(out / "subdivided.obj", mesh.V, mesh.F, header=["pqcad subdivided mesh"],
+              protect=[surface_path], unit=unit)
     d_sub = s.closest_point(mesh.V, uv0=mesh.uv).distance
     m_sub = metrics.mesh_report(mesh.V, mesh.F, surface_distance=d_sub)
     timings["subdivide"] = time.perf_counter() - t
@@ -241,7 +285,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     planar_name = "planar.obj" if reached else "planar.NOT-REACHED.obj"
     write_obj(out / planar_name, res.V, res.F, header=[
         f"pqcad planar mesh ({method}), {kind} tolerance {tol:g}: " + ("reached" if reached else "NOT reached")],
-        protect=[surface_path])
+        protect=[surface_path], unit=unit)
     d_pl = s.closest_point(res.V).distance
     m_pl = metrics.mesh_report(res.V, res.F, V_ref=mesh.V if len(res.V) == len(mesh.V) else None,
                                surface_distance=d_pl)
@@ -256,7 +300,13 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         None, res.V, res.F, out / panels_name, t_mm, unit, surface=s, surface_path=str(surface_path),
         side=side, edges=edges, gap=gap_v, tolerance=(kind, tol) if reached else None,
         allow_nonplanar=not reached, schedule=out / "schedule.csv", schedule_json=out / "schedule.json",
-        dxf=out / "flat.dxf")
+        dxf=out / "flat.dxf", rejects_obj=out / "rejects.obj")
+    if not P.rejects and (out / "rejects.obj").exists():
+        (out / "rejects.obj").unlink()  # stale, from an earlier run into the same folder
+    if P.rejects:
+        from .panels import reject_summary
+
+        log(f"      {len(P.rejects)} of {len(res.F)} faces rejected ({reject_summary(P.rejects)}): rejects.obj")
     timings["panels"] = time.perf_counter() - t
     # ---------------------------------------------------------------- pictures
     t = time.perf_counter()
@@ -280,6 +330,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     timings["pictures"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_all
     status = "ok" if reached and check.get("ok", True) else ("tolerance not reached" if not reached else "failed")
+    if status == "ok" and P.rejects:
+        status = "panels rejected"
     report = {
         "status": status, "params": params, "versions": _versions(), "timings_s": timings,
         "umbilics": [u.to_dict() for u in umb],
@@ -290,8 +342,10 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
                       "iterations": int(res.iterations), "seconds": float(res.seconds)},
         "planar": _summ(m_pl),
-        "panels": {"file": panels_name, "count": int(len(res.F)), "verified": check, "step": info,
+        "panels": {"file": panels_name, "count": int(P.count), "faces": int(len(res.F)), "verified": check,
+                   "step": info,
                    "times_s": ptimes, "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
+        "rejects": rejects_section(P, len(res.F)),
         "outputs": sorted(p.name for p in out.iterdir() if not p.name.startswith(".")),
     }
     if topdown is not None:
@@ -299,7 +353,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                                "final_max_surface_distance": float(d_pl.max()), "top_down": topdown}
     write_json(out / "report.json", report)
     sections = [
-        ("Summary", f"status: {status}; {len(res.F)} panels of about {panel:g} {unit}, {method} planarisation "
+        ("Summary", f"status: {status}; {P.count} panels of about {panel:g} {unit}, {method} planarisation "
                     f"{'reached' if reached else 'did NOT reach'} {tolerance} in {res.iterations} iterations; "
                     f"total {timings['total']:.1f} s", [], {k: round(v, 3) for k, v in timings.items()}),
         ("Step 1: lines of principal curvature and topology", f"{len(umb)} umbilic(s)", ["lpc.png"], None),

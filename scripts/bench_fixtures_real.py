@@ -1,0 +1,94 @@
+#!/usr/bin/env python
+"""``pqcad panelize`` on every file of shared/fixtures-real (issue 11): one row per file.
+
+Each file's largest freeform face (the default face), a panel size of about 1/30 of the
+face's size (bounding-box diagonal), the default layout and tolerance. Prints exit code,
+status line, panels written and rejects. Run from the project root:
+
+    python scripts/bench_fixtures_real.py [--code DIR] [--timeout S] [--only NAME ...]
+
+``--code DIR`` runs another copy of the pqcad sources (e.g. an exported older commit) for a
+before/after table. Runs one job at a time.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+REAL = ROOT.parent / "shared" / "fixtures-real"
+if not REAL.is_dir():
+    REAL = Path("/work/shared/fixtures-real")
+
+
+def panel_sizes(files):
+    """Panel size (1/30 of the default face's bounding-box diagonal) and unit per file."""
+    sys.path.insert(0, str(ROOT))
+    from pqcad.cad import load_surface
+
+    out = {}
+    for f in files:
+        try:
+            s = load_surface(f)
+            out[f] = (s.size / 30.0, s.unit)
+        except Exception as exc:  # noqa: BLE001  (reported in the table)
+            out[f] = (None, f"{type(exc).__name__}: {exc}")
+    return out
+
+
+def run_one(path, panel, code, timeout):
+    outdir = Path(tempfile.mkdtemp(prefix="pqcad-real-"))
+    env = dict(os.environ)
+    flags = []
+    if code:  # no site processing: the editable install of this checkout would win over PYTHONPATH
+        import site
+
+        env["PYTHONPATH"] = os.pathsep.join([str(code)] + site.getsitepackages())
+        flags = ["-S"]
+    cmd = [sys.executable, *flags, "-c", "import sys; from pqcad.cli import main; sys.exit(main())",
+           "panelize", str(path), "-o", str(outdir), "--panel-size", repr(panel), "-q"]
+    t = time.perf_counter()
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+        rc, msg = p.returncode, (p.stderr.strip().splitlines() or p.stdout.strip().splitlines() or [""])[-1]
+    except subprocess.TimeoutExpired:
+        rc, msg = "timeout", f"> {timeout} s"
+    secs = time.perf_counter() - t
+    panels = rejects = "-"
+    rep = outdir / "report.json"
+    if rep.exists():
+        r = json.loads(rep.read_text())
+        panels = r.get("panels", {}).get("count", "-")
+        rejects = r.get("rejects", {}).get("count", 0)
+    return rc, panels, rejects, secs, msg, outdir
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--code", help="folder holding the pqcad package to run (default: this one)")
+    ap.add_argument("--timeout", type=float, default=400.0)
+    ap.add_argument("--only", nargs="*", help="file names to run")
+    args = ap.parse_args()
+    files = sorted(p for p in REAL.iterdir() if p.suffix.lower() in (".step", ".stp", ".iges", ".igs"))
+    if args.only:
+        files = [f for f in files if f.name in args.only]
+    sizes = panel_sizes(files)
+    print(f"| file | panel | exit | panels | rejects | s | last line |", flush=True)
+    print("|---|---|---|---|---|---|---|", flush=True)
+    for f in files:
+        panel, unit = sizes[f]
+        if panel is None:
+            print(f"| {f.name} | - | - | - | - | - | {unit} |", flush=True)
+            continue
+        rc, n, rj, secs, msg, outdir = run_one(f, panel, args.code, args.timeout)
+        print(f"| {f.name} | {panel:.3g} {unit} | {rc} | {n} | {rj} | {secs:.0f} | {msg[:150]} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
