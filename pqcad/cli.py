@@ -102,12 +102,13 @@ def cmd_check(args) -> int:
     from . import metrics
     from .meshio import read_obj
 
-    V, F = read_obj(args.mesh)
+    V, F, obj_unit = read_obj(args.mesh, with_unit=True)
     surface_distance = None
     if args.surface:
         from .cad import load_surface
 
         surf = load_surface(args.surface, args.face)
+        V = _convert_obj(args, V, obj_unit, surf.unit)
         surface_distance = surf.closest_point(V).distance
     V_ref = None
     if args.reference:
@@ -281,8 +282,13 @@ def _load_controls_file(path, unit):
         raise PqcadError(str(exc), path) from None
 
 
-def _mesh_and_surface(args, *outputs):
-    """Check the outputs, read ``args.mesh`` and, when given, ``args.surface`` (and its unit)."""
+def _mesh_and_surface(args, *outputs, near=None):
+    """Check the outputs, read ``args.mesh`` and, when given, ``args.surface`` (and its unit).
+
+    The OBJ's declared unit (``# unit: mm``) is checked against ``--unit`` and converted to
+    the surface unit. With ``near``, a mesh farther from the surface than ``near`` times its
+    mean edge is refused.
+    """
     from pathlib import Path
 
     from .meshio import read_obj
@@ -292,14 +298,69 @@ def _mesh_and_surface(args, *outputs):
         out = getattr(args, name, None)
         if out and Path(out).resolve() == Path(args.mesh).resolve():
             raise PqcadError("refusing to overwrite an input file", out)
-    V, F = read_obj(args.mesh)
-    surf, unit = None, getattr(args, "unit", None) or "m"
+    V, F, obj_unit = read_obj(args.mesh, with_unit=True)
+    given = getattr(args, "unit", None)
+    if given and obj_unit:
+        from .units import canonical_unit
+
+        if canonical_unit(given) != obj_unit:
+            raise PqcadError(f"the OBJ declares unit {obj_unit} ('# unit: {obj_unit}'), --unit says {given}",
+                             args.mesh)
+    surf, unit = None, given or obj_unit or "m"
     if args.surface:
         from .cad import load_surface
 
         surf = load_surface(args.surface, args.face)
+        V = _convert_obj(args, V, obj_unit, surf.unit)
         unit = surf.unit
+        if near is not None:
+            _check_near(args, V, F, surf, near)
     return V, F, surf, unit
+
+
+def _convert_obj(args, V, obj_unit, unit):
+    """Coordinates of an OBJ in the surface unit (converted, and said so, when the OBJ declares another)."""
+    if not obj_unit or obj_unit == unit:
+        return V
+    from .units import scale
+
+    f = scale(obj_unit, unit)
+    _log(args, f"{args.mesh}: unit {obj_unit}, converted to the surface unit {unit} (x {f:g})")
+    return V * f
+
+
+NEAR_FRACTION = 0.10  # a mesh farther than this fraction of its mean edge from --surface is refused
+
+
+def _check_near(args, V, F, surf, fraction):
+    """Refuse a mesh that does not lie on the surface: max distance > ``fraction`` of the mean edge."""
+    import numpy as np
+
+    from .mesh import edges
+
+    E = edges(F)
+    mean_edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    d = float(surf.closest_point(V).distance.max())
+    if d > fraction * mean_edge:
+        raise PqcadError(f"the mesh lies up to {d:.4g} {surf.unit} from the surface {args.surface} "
+                         f"({d / mean_edge:.3g} of its mean edge {mean_edge:.4g} {surf.unit}; at most "
+                         f"{100 * fraction:g}% allowed): wrong surface, face or unit?", args.mesh)
+
+
+def _guard_subdivide(args, F):
+    """Refuse a subdivision whose face count (k quads per k-gon, then x4 a level) is out of proportion."""
+    from .mesh import face_sizes
+    from .workflow import BYTES_PER_FACE, MAX_PANELS, describe_estimate
+
+    if args.levels < 0:
+        raise PqcadError(f"--levels must not be negative, got {args.levels}")
+    faces = float(len(F)) if args.levels == 0 else float(face_sizes(F).sum()) * 4.0 ** (args.levels - 1)
+    if faces > MAX_PANELS and not args.force:
+        est = {"panels": faces, "faces": faces, "crude_faces": float(len(F)), "area": float("nan"),
+               "memory_bytes": faces * BYTES_PER_FACE}
+        text = describe_estimate(est, "").split("), ", 1)[1]
+        raise PqcadError(f"job out of proportion: {len(F)} faces x 4^{args.levels} levels = {text}; the limit is "
+                         f"{MAX_PANELS:,} faces: lower --levels or pass --force", args.mesh)
 
 
 def cmd_topology(args) -> int:
@@ -318,7 +379,7 @@ def cmd_topology(args) -> int:
     write_obj(args.output, crude.V, crude.F, header=[
         f"pqcad topology mesh ({args.layout} layout) of {args.surface}, unit {surf.unit}",
         f"panel size {panel:g} {surf.unit}, levels {args.levels}, crude edge {crude.info['crude_edge']:g}"],
-        protect=[args.surface])
+        protect=[args.surface], unit=surf.unit)
     if args.png:
         from .lpc import Sketch
         from .report import plot_sketch
@@ -341,14 +402,15 @@ def cmd_subdivide(args) -> int:
     from .meshio import write_obj
 
     t0 = time.perf_counter()
-    V, F, surf, unit = _mesh_and_surface(args, "output", "png")
+    V, F, surf, unit = _mesh_and_surface(args, "output", "png", near=NEAR_FRACTION)
+    _guard_subdivide(args, F)
     controls = _load_controls_file(args.controls, unit) if args.controls else ()
     log = (lambda step, res: _log(args, f"  level {step}: {len(res.F)} faces")) if not args.quiet else None
     mesh = api.subdivide((V, F), surf, levels=args.levels, smooth=args.smooth, naked=args.naked,
                          controls=controls, callback=log)
     write_obj(args.output, mesh.V, mesh.F, header=[
         f"pqcad subdivision of {args.mesh}: levels {args.levels}, smooth {args.smooth}, naked {args.naked}"
-        + (f", on {args.surface} (unit {unit})" if surf is not None else "")], protect=[args.mesh, args.surface])
+        + (f", on {args.surface}" if surf is not None else "")], protect=[args.mesh, args.surface], unit=unit)
     info = {"mesh": str(args.output), "n_vertices": int(len(mesh.V)), "n_faces": int(len(mesh.F)),
             "seconds": round(time.perf_counter() - t0, 3)}
     if surf is not None:
@@ -394,7 +456,7 @@ def cmd_planarize(args) -> int:
     from .planarize import planarize
 
     t0 = time.perf_counter()
-    V, F, surf, unit = _mesh_and_surface(args, "output", "log", "png")
+    V, F, surf, unit = _mesh_and_surface(args, "output", "log", "png", near=NEAR_FRACTION)
     kind, tol = _tolerance(args, unit)
     controls = _load_controls_file(args.controls, unit) if args.controls else ()
     before = metrics.mesh_report(V, F, surface_distance=surf.closest_point(V).distance if surf else None)
@@ -409,7 +471,8 @@ def cmd_planarize(args) -> int:
     out = args.output if res.converged else not_reached_name(args.output)
     write_obj(out, res.V, res.F, header=[
         f"pqcad planarize ({args.method}) of {args.mesh}: {kind} tolerance {tol:g}, "
-        + ("reached" if res.converged else f"NOT reached ({res.reason})")], protect=[args.mesh, args.surface])
+        + ("reached" if res.converged else f"NOT reached ({res.reason})")], protect=[args.mesh, args.surface],
+        unit=unit)
     after = metrics.mesh_report(res.V, res.F, V_ref=V if len(res.V) == len(V) else None,
                                 surface_distance=surf.closest_point(res.V).distance if surf else None)
     if args.png:
@@ -483,7 +546,7 @@ def cmd_panelize(args) -> int:
     rep = panelize(args.surface, args.output, panel_size=args.panel_size, tolerance=args.tolerance,
                    thickness=args.thickness, layout=args.layout, levels=args.levels, method=args.method,
                    face=args.face, topology_obj=args.topology, side=args.side, edges=args.edges,
-                   gap=args.gap, max_iter=args.max_iter,
+                   gap=args.gap, max_iter=args.max_iter, force=args.force,
                    log=(lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True)))
     pl = rep["planar"]
     print(f"{args.output}: {rep['status']}; {rep['panels']['count']} panels, max rp "
@@ -560,6 +623,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--controls", metavar="FILE", help="JSON list of control objects")
     s.add_argument("-o", "--output", required=True, metavar="MESH.obj")
     s.add_argument("--json", action="store_true", help="print a JSON summary")
+    s.add_argument("--force", action="store_true", help="run even beyond 200,000 faces")
     s.add_argument("-q", "--quiet", action="store_true")
     s.set_defaults(func=cmd_subdivide)
 
@@ -588,7 +652,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--allow-nonplanar", action="store_true", help="write faces beyond the tolerance, flagged")
     s.add_argument("--surface", help="design surface: outside side, distance to it, units")
     s.add_argument("--face", type=int)
-    s.add_argument("--unit", default="m", help="model unit of the OBJ when no surface is given (default m)")
+    s.add_argument("--unit", help="model unit of the OBJ when no surface is given (default: the OBJ's "
+                   "'# unit:' line, else m)")
     s.add_argument("--include-surface", action="store_true", help="also write the design surface into the STEP")
     s.add_argument("--density", type=float, default=2500.0, help="kg/m^3 for the masses (glass 2500)")
     s.add_argument("--sheet", help="sheet size for the flat patterns, e.g. 3.21mx6m")
@@ -615,6 +680,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--side", choices=["out", "in", "mid"], default="out")
     s.add_argument("--edges", choices=["square", "mitre"], default="square")
     s.add_argument("--gap", default="0", help="joint gap (default 0)")
+    s.add_argument("--force", action="store_true",
+                   help="run a job estimated beyond 200,000 panels or faces (refused otherwise)")
     s.add_argument("-q", "--quiet", action="store_true")
     s.set_defaults(func=cmd_panelize)
 

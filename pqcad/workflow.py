@@ -135,6 +135,76 @@ def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attract
     return X, F, hist
 
 
+MAX_PANELS = 200_000  # a job estimated beyond this many panels or faces needs force=True (--force)
+BYTES_PER_FACE = 3300  # measured: 328k faces took about 1 GB in step 3
+MAX_RELATIVE_TOLERANCE = 0.20
+
+
+def estimate_job(surface, panel, levels, crude_F=None) -> dict:
+    """The size of a panelize job before any step, from the surface and the parameters.
+
+    Panels: area / panel_size^2. Faces after subdivision: the crude grid (iso-line lengths
+    / crude edge, at least 1 x 1), or the faces of the user's crude mesh ``crude_F`` (a
+    k-gon makes k quads at the first level), times ``4**levels``. Memory:
+    :data:`BYTES_PER_FACE` per face.
+
+    Returns
+    -------
+    dict: panels, crude_faces, faces, memory_bytes, area
+    """
+    from .topology import _iso_length, crude_edge_length
+
+    area = float(surface.area)
+    panels = area / (panel * panel)
+    if crude_F is not None:
+        from .mesh import face_sizes
+
+        crude = float(len(crude_F))
+        first = float(face_sizes(crude_F).sum())
+        faces = crude if levels == 0 else first * 4.0 ** (int(levels) - 1)
+    else:
+        edge = crude_edge_length(panel, levels)
+        with np.errstate(over="ignore"):
+            nu = max(1.0, round(_iso_length(surface, 0) / edge))
+            nv = max(1.0, round(_iso_length(surface, 1) / edge))
+        crude = nu * nv
+        faces = crude * 4.0 ** int(levels)
+    return {"panels": float(panels), "crude_faces": crude, "faces": float(faces),
+            "memory_bytes": float(max(faces, panels) * BYTES_PER_FACE), "area": area}
+
+
+def describe_estimate(est, unit) -> str:
+    """One line: ``about 9.6e+09 panels (area 9600 m^2), 9.6e+09 faces after subdivision, ~32 TB``."""
+    def num(x):
+        return f"{x:,.0f}" if x < 1e7 else f"{x:.3g}"
+
+    mem = est["memory_bytes"]
+    mtxt = next(f"{mem / f:.3g} {u}" for f, u in ((1e12, "TB"), (1e9, "GB"), (1e6, "MB"), (1, "B")) if mem >= f or u == "B")
+    crude = f" ({num(est['crude_faces'])} crude)" if est.get("crude_faces") else ""
+    return (f"about {num(est['panels'])} panels (area {est['area']:.4g} {unit}^2), {num(est['faces'])} faces after "
+            f"subdivision{crude}, ~{mtxt} of memory")
+
+
+def check_proportions(surface, panel, thickness, kind, tol) -> None:
+    """Refuse parameters out of proportion with the surface (exit 2, one line each).
+
+    A panel size above the surface size (bounding-box diagonal), a thickness above the
+    panel size, a relative tolerance above 20 % or an absolute one above 20 % of the panel.
+    """
+    u = surface.unit
+    if panel > surface.size:
+        raise InputError(f"--panel-size {panel:g} {u} is larger than the surface ({surface.size:.4g} {u} "
+                         f"across): at most one panel would fit")
+    if thickness > panel:
+        raise InputError(f"--thickness {thickness:g} {u} is larger than a panel ({panel:g} {u}): "
+                         f"check the unit (e.g. 24mm)")
+    if kind == "relative" and tol > MAX_RELATIVE_TOLERANCE:
+        raise InputError(f"--tolerance {100 * tol:g}% is above {100 * MAX_RELATIVE_TOLERANCE:g}%: "
+                         f"such panels are not planar (did you mean {tol:g}%?)")
+    if kind == "absolute" and tol > MAX_RELATIVE_TOLERANCE * panel:
+        raise InputError(f"--tolerance {tol:g} {u} is above 20% of the panel size {panel:g} {u}")
+
+
 def rejects_section(P, n_faces) -> dict:
     """The rejects section of report.json: count, file, counts per reason and every face."""
     from .panels import reject_summary
@@ -168,7 +238,7 @@ def _versions() -> dict:
 
 def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1%", thickness="24mm",
              layout="grid", levels=2, method="fast", face=None, topology_obj=None, side="out",
-             edges="square", gap="0", max_iter=None, log=print) -> dict:
+             edges="square", gap="0", max_iter=None, log=print, force=False) -> dict:
     """Run the four steps and the fabrication output; return the report (also written).
 
     Parameters
@@ -179,10 +249,18 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     tolerance : planarity target, "1%" (rp) or a length (ap)
     layout : "grid" or "lpc" (automatic topology), ignored with ``topology_obj``
     method : "fast" or "dr"
+    force : run a job whose estimate (:func:`estimate_job`) is beyond :data:`MAX_PANELS`
 
     Returns
     -------
-    dict: the report; ``report["status"]`` is "ok" or "tolerance not reached"
+    dict: the report; ``report["status"]`` is "ok", "tolerance not reached" or "panels rejected"
+
+    Raises
+    ------
+    InputError
+        Bad file or parameters (a thickness above the panel size, a tolerance above 20 %,
+        a panel larger than the surface), or a job out of proportion without ``force``;
+        nothing is written then.
     """
     from . import api, metrics, report as rep
     from .cad import load_surface
@@ -206,7 +284,6 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     t = stage(1, f"surface {surface_path}")
     s = load_surface(surface_path, face)
     unit = s.unit
-    out.mkdir(parents=True, exist_ok=True)
     panel = parse_length(panel_size, unit, "--panel-size")
     t_mm = parse_length(thickness, unit, "--thickness")
     gap_v = parse_length(gap, unit, "--gap") if gap else 0.0
@@ -217,6 +294,14 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         raise InputError(f"--panel-size must be positive, got {panel_size!r}")
     if t_mm < 0:
         raise InputError(f"--thickness must not be negative, got {thickness!r}")
+    user_crude = read_obj(topology_obj, with_unit=True) if topology_obj is not None else None
+    est = estimate_job(s, panel, levels, None if user_crude is None else user_crude[1])
+    log(f"      estimate: {describe_estimate(est, unit)}")
+    if not force and max(est["panels"], est["faces"]) > MAX_PANELS:
+        raise InputError(f"job out of proportion: {describe_estimate(est, unit)}; the limit is "
+                         f"{MAX_PANELS:,} panels: raise --panel-size, lower --levels, or pass --force", surface_path)
+    check_proportions(s, panel, t_mm, kind, tol)
+    out.mkdir(parents=True, exist_ok=True)
     params = {"surface": str(surface_path), "face": face, "unit": unit, "panel_size": panel,
               "tolerance": {"kind": kind, "value": tol}, "thickness": t_mm, "layout": layout if topology_obj is None
               else f"user mesh {topology_obj}", "levels": levels, "method": method, "side": side, "edges": edges,
@@ -241,7 +326,12 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     if topology_obj is not None:
         from .topology import validate_crude
 
-        V0, F0 = read_obj(topology_obj)
+        V0, F0, obj_unit = user_crude
+        if obj_unit and obj_unit != unit:
+            from .units import scale
+
+            V0 = V0 * scale(obj_unit, unit)
+            log(f"      {topology_obj}: unit {obj_unit}, converted to the surface unit {unit}")
         chk = validate_crude(V0, F0, s, path=topology_obj)
         if len(chk["far"]):
             log(f"      warning: {len(chk['far'])} crude vertices are more than 5% of the size off the surface")

@@ -55,7 +55,7 @@ def run_one(path, panel, code, timeout):
            "panelize", str(path), "-o", str(outdir), "--panel-size", repr(panel), "-q"]
     t = time.perf_counter()
     try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=outdir)
         rc, msg = p.returncode, (p.stderr.strip().splitlines() or p.stdout.strip().splitlines() or [""])[-1]
     except subprocess.TimeoutExpired:
         rc, msg = "timeout", f"> {timeout} s"

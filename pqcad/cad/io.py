@@ -75,6 +75,40 @@ def _check_readable(path: Path) -> None:
         raise InputError("file is empty", path)
 
 
+def _check_complete(path: Path, fmt: str) -> None:
+    """Refuse a cut-off STEP or IGES file (the readers take the half they get as a valid model).
+
+    STEP: the file must end with ``END-ISO-10303-21;``. IGES: the last record must be the
+    terminate (T) section and its S/G/D/P counts must match the records in the file.
+    """
+    if fmt == "step":
+        with open(path, "rb") as fh:
+            fh.seek(max(0, path.stat().st_size - 4096))
+            tail = fh.read().upper()
+        if b"END-ISO-10303-21" not in tail:
+            raise InputError("truncated STEP file: it does not end with END-ISO-10303-21; "
+                             "(cut off while copying or downloading?)", path)
+        return
+    with open(path, "rb") as fh:
+        lines = [ln.rstrip(b"\r\n") for ln in fh.read().splitlines()]
+    lines = [ln for ln in lines if ln.strip()]
+    if not lines or len(lines[-1]) < 73 or lines[-1][72:73] != b"T":
+        raise InputError("truncated IGES file: no terminate (T) section at its end "
+                         "(cut off while copying or downloading?)", path)
+    counts = {}
+    for ln in lines:
+        if len(ln) >= 73:
+            key = ln[72:73]
+            counts[key] = counts.get(key, 0) + 1
+    term = lines[-1][:32].decode("ascii", "replace")
+    for j in range(0, 32, 8):
+        field = term[j:j + 8]
+        letter, number = field[:1], field[1:].strip()
+        if letter in "SGDP" and number.isdigit() and int(number) != counts.get(letter.encode(), 0):
+            raise InputError(f"truncated or damaged IGES file: the terminate section announces {int(number)} "
+                             f"{letter} records, the file holds {counts.get(letter.encode(), 0)}", path)
+
+
 def _step_unit(reader: STEPControl_Reader, path: Path) -> str:
     names, angles, solids = (TColStd_SequenceOfAsciiString() for _ in range(3))
     reader.FileUnits(names, angles, solids)
@@ -118,6 +152,7 @@ def read_cad(path) -> CadFile:
     path = Path(path)
     _check_readable(path)
     fmt = _sniff_format(path)
+    _check_complete(path, fmt)
     if fmt == "step":
         reader = STEPControl_Reader()
         status = reader.ReadFile(str(path))
