@@ -49,12 +49,15 @@ def cmd_info(args) -> int:
         print(json.dumps(info, indent=2))
         return EXIT_OK
     u = info["unit"]
-    size = max(b - a for a, b in zip(info["bbox"][:3], info["bbox"][3:]))
-    info["bbox"] = [0.0 if abs(v) < 1e-6 * size else v for v in info["bbox"]]  # hide tolerance gaps
     print(f"{info['path']}: {info['format'].upper()}, unit {u}, {info['n_faces']} face(s) "
           f"in {info['n_shells']} shell(s)")
-    bb = info["bbox"]
-    print(f"  bounding box [{', '.join(_fmt(v) for v in bb[:3])}] .. [{', '.join(_fmt(v) for v in bb[3:])}] {u}")
+    if info["bbox"] is not None:
+        size = max(b - a for a, b in zip(info["bbox"][:3], info["bbox"][3:]))
+        info["bbox"] = [0.0 if abs(v) < 1e-6 * size else v for v in info["bbox"]]  # hide tolerance gaps
+        bb = info["bbox"]
+        print(f"  bounding box [{', '.join(_fmt(v) for v in bb[:3])}] .. [{', '.join(_fmt(v) for v in bb[3:])}] {u}")
+    else:
+        print("  bounding box: void (degenerate faces only)")
     print(f"  {'face':>4s} {'shell':>5s} {'type':9s} {'degree':7s} {'poles':8s} {'rational':8s} "
           f"{'trimmed':7s} {'area (' + u + '^2)':>14s}  size ({u})")
     for f in info["faces"]:
@@ -63,7 +66,7 @@ def cmd_info(args) -> int:
         rat = "yes" if f.get("rational") else "no"
         trim = "-" if f.get("trimmed") is None else ("yes" if f["trimmed"] else "no")
         b = f["bbox"]
-        size = " x ".join(_fmt(b[i + 3] - b[i], 3) for i in range(3))
+        size = " x ".join(_fmt(b[i + 3] - b[i], 3) for i in range(3)) if b is not None else "void box"
         print(f"  {f['index']:4d} {f['shell']:5d} {f['type']:9s} {deg:7s} {poles:8s} {rat:8s} {trim:7s} "
               f"{f['area']:14.6g}  {size}")
         if "curvature" in f:
@@ -699,6 +702,10 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_INPUT
+    import warnings
+
+    # numpy's RuntimeWarnings (NaN at a degenerate point, handled where it matters) are not for users
+    warnings.simplefilter("ignore", RuntimeWarning)
     try:
         return int(args.func(args) or 0)
     except PqcadError as exc:

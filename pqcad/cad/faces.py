@@ -10,14 +10,15 @@ from .surface import Surface
 FREEFORM_TYPES = {"bspline", "bezier"}
 
 
-def face_info(face, index: int, shell: int = -1) -> dict:
+def face_info(face, index: int, shell: int = -1, unit: str = "mm") -> dict:
     """Properties of one face: type, degree, poles, rational, trimmed, area, bounding box."""
     stype = surface_type(face)
+    bb = bounding_box(face)
     info = {"index": index, "shell": shell, "type": stype, "area": face_area(face),
-            "bbox": list(bounding_box(face))}
+            "bbox": None if bb is None else list(bb)}
     if stype != "plane":
         try:
-            s = Surface(face)
+            s = Surface(face, unit=unit, name=f"face {index}")
             info.update(degree=list(s.degree), poles=list(s.n_poles), rational=s.data.rational,
                         trimmed=bool(s.trimmed), domain=list(s.data.domain))
         except InputError as exc:
@@ -30,10 +31,21 @@ def face_info(face, index: int, shell: int = -1) -> dict:
 def list_faces(path) -> dict:
     """Read a STEP/IGES file and describe it: unit, format and every face (JSON-ready)."""
     cad = read_cad(path)
-    faces = [face_info(f, i, s) for i, (f, s) in enumerate(zip(cad.faces, cad.shell_of_face))]
+    faces = [face_info(f, i, s, cad.unit) for i, (f, s) in enumerate(zip(cad.faces, cad.shell_of_face))]
     return {"path": cad.path, "format": cad.format, "unit": cad.unit, "n_faces": len(faces),
             "n_shells": len({s for s in cad.shell_of_face if s >= 0}),
-            "bbox": list(bounding_box(cad.shape)), "faces": faces}
+            "bbox": _overall_bbox(cad.shape, faces), "faces": faces}
+
+
+def _overall_bbox(shape, faces):
+    """The file's bounding box; from the faces' boxes when OpenCascade finds it void."""
+    bb = bounding_box(shape)
+    if bb is not None:
+        return list(bb)
+    boxes = [f["bbox"] for f in faces if f["bbox"] is not None]
+    if not boxes:
+        return None
+    return [min(b[i] for b in boxes) for i in range(3)] + [max(b[i] for b in boxes) for i in range(3, 6)]
 
 
 def _name(cad: CadFile, i: int) -> str:

@@ -232,20 +232,34 @@ def surface_type(face) -> str:
 
 
 def bounding_box(shape, tight: bool = True):
-    """Axis-aligned bounding box ``(xmin, ymin, zmin, xmax, ymax, zmax)`` of a shape."""
+    """Axis-aligned bounding box ``(xmin, ymin, zmin, xmax, ymax, zmax)`` of a shape.
+
+    ``None`` when the box is void (a degenerate face with no extent OpenCascade can bound).
+    """
     box = Bnd_Box()
-    if tight:
-        static(BRepBndLib, "AddOptimal")(shape, box, True, False)
-    else:
-        static(BRepBndLib, "Add")(shape, box)
+    try:
+        if tight:
+            static(BRepBndLib, "AddOptimal")(shape, box, True, False)
+        else:
+            static(BRepBndLib, "Add")(shape, box)
+        if box.IsVoid() and tight:
+            static(BRepBndLib, "Add")(shape, box)
+    except Exception:  # noqa: BLE001  (OCCT raises Standard_Failure on some degenerate faces)
+        return None
+    if box.IsVoid():
+        return None
     return tuple(float(x) for x in box.Get())
 
 
 def face_area(face) -> float:
     """Area of a (trimmed) face."""
     props = GProp_GProps()
-    static(BRepGProp, "SurfaceProperties")(face, props, 1e-9)  # adaptive; the default is ~0.3% off on rational faces
-    return float(props.Mass())
+    try:
+        static(BRepGProp, "SurfaceProperties")(face, props, 1e-9)  # adaptive; the default is ~0.3% off on rational faces
+    except Exception:  # noqa: BLE001  (OCCT fails on some degenerate faces: no area)
+        return 0.0
+    area = float(props.Mass())
+    return area if area == area else 0.0  # NaN on a degenerate face
 
 
 def make_compound(shapes) -> TopoDS_Compound:

@@ -149,9 +149,15 @@ class Surface:
         self.bounds = (ad.FirstUParameter(), ad.LastUParameter(), ad.FirstVParameter(), ad.LastVParameter())
         self._samples_per_edge = samples_per_edge
         bb = bounding_box(self.face)
+        if bb is None:
+            raise InputError(f"{self.name} is degenerate: its bounding box is void (no extent)")
         self.bbox = np.array(bb).reshape(2, 3)
         #: model size: the bounding-box diagonal, the scale for every relative tolerance
         self.size = float(np.linalg.norm(self.bbox[1] - self.bbox[0]))
+        ext = np.sort(self.bbox[1] - self.bbox[0])
+        if not self.size > 0 or self.area <= 1e-10 * self.size ** 2:
+            raise InputError(f"{self.name} is degenerate: zero area ({self.area:.3g} {unit}^2 for a "
+                             f"{self.size:.4g} {unit} bounding box; {ext[-1]:.3g} x {ext[-2]:.3g} {unit})")
 
     # ------------------------------------------------------------------ description
     @cached_property
@@ -185,7 +191,8 @@ class Surface:
         """Unit face normals ``(N, 3)`` (face orientation respected)."""
         d = self.evaluate(uv, 1)
         n = np.cross(d["Su"], d["Sv"]) * self.sign
-        return n / np.linalg.norm(n, axis=1, keepdims=True)
+        with np.errstate(divide="ignore", invalid="ignore"):  # NaN at a collapsed edge (pole)
+            return n / np.linalg.norm(n, axis=1, keepdims=True)
 
     def curvature(self, uv) -> Curvature:
         """Principal curvatures and directions, Gaussian and mean curvature at ``uv (N, 2)``.
@@ -567,6 +574,11 @@ def shape_operator(d: dict, sign: float = 1.0):
     T : (N, 2, 2) array
         Columns: ``S_u`` and ``S_v`` in frame coordinates (maps uv vectors to the frame).
     """
+    with np.errstate(divide="ignore", invalid="ignore"):  # NaN where the surface degenerates (poles)
+        return _shape_operator(d, sign)
+
+
+def _shape_operator(d: dict, sign: float = 1.0):
     Su, Sv = d["Su"], d["Sv"]
     n = np.cross(Su, Sv) * sign
     n /= np.linalg.norm(n, axis=1, keepdims=True)
