@@ -81,7 +81,11 @@ def _check_complete(path: Path, fmt: str) -> None:
     STEP: the file must end with ``END-ISO-10303-21;``. IGES: the last record must be the
     terminate (T) section and its S/G/D/P counts must match the records in the file.
     """
+    with open(path, "rb") as fh:
+        head = fh.read(200)
     if fmt == "step":
+        if not head.lstrip().upper().startswith(b"ISO-10303-21"):
+            return  # not a STEP file at all: the reader says so
         with open(path, "rb") as fh:
             fh.seek(max(0, path.stat().st_size - 4096))
             tail = fh.read().upper()
@@ -89,6 +93,9 @@ def _check_complete(path: Path, fmt: str) -> None:
             raise InputError("truncated STEP file: it does not end with END-ISO-10303-21; "
                              "(cut off while copying or downloading?)", path)
         return
+    first = head.split(b"\n", 1)[0].rstrip(b"\r")
+    if len(first) < 73 or first[72:73] not in (b"S", b"G"):
+        return  # not a fixed-format IGES file: the reader says so
     with open(path, "rb") as fh:
         lines = [ln.rstrip(b"\r\n") for ln in fh.read().splitlines()]
     lines = [ln for ln in lines if ln.strip()]
