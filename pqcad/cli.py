@@ -73,7 +73,8 @@ def cmd_info(args) -> int:
             c = f["curvature"]
             print(f"       curvature on a {c['grid']}x{c['grid']} grid: max |k| {_fmt(c['max_abs_k'])}/{u} "
                   f"(min radius {_fmt(c['min_radius'])} {u}), K>0 {c['synclastic']}, K<0 {c['anticlastic']}, "
-                  f"near-umbilic samples {c['near_umbilic']}")
+                  f"near-umbilic samples {c['near_umbilic']}"
+                  + (f", degenerate samples {c['degenerate_samples']}" if c["degenerate_samples"] else ""))
         if "error" in f:
             print(f"       ! {f['error']}")
     return EXIT_OK
@@ -88,13 +89,16 @@ def curvature_stats(surface, grid: int = 25) -> dict:
     uv = np.column_stack([U.ravel(), V.ravel()])
     uv = uv[surface.contains(uv)]
     c = surface.curvature(uv)
-    kmax = np.maximum(np.abs(c.k1), np.abs(c.k2))
+    ok = np.isfinite(c.k1) & np.isfinite(c.k2)  # NaN at degenerate points (a collapsed edge, a pole)
+    k1, k2, K = c.k1[ok], c.k2[ok], c.K[ok]
+    kmax = np.maximum(np.abs(k1), np.abs(k2))
+    top = float(kmax.max()) if kmax.size else float("nan")
     scale = np.maximum(kmax, 1e-300)
-    clear = np.abs(c.k2 * c.k1) > (1e-3 * scale) ** 2
-    rel = np.abs(c.k1 - c.k2) / np.maximum(np.abs(c.k1) + np.abs(c.k2), 1.0 / surface.size)
-    return {"grid": grid, "samples": int(len(uv)), "max_abs_k": float(kmax.max()),
-            "min_radius": float(1.0 / kmax.max()) if kmax.max() > 0 else float("inf"),
-            "synclastic": int(np.sum(clear & (c.K > 0))), "anticlastic": int(np.sum(clear & (c.K < 0))),
+    clear = np.abs(k2 * k1) > (1e-3 * scale) ** 2
+    rel = np.abs(k1 - k2) / np.maximum(np.abs(k1) + np.abs(k2), 1.0 / surface.size)
+    return {"grid": grid, "samples": int(len(uv)), "degenerate_samples": int(np.sum(~ok)), "max_abs_k": top,
+            "min_radius": float(1.0 / top) if top > 0 else float("inf"),
+            "synclastic": int(np.sum(clear & (K > 0))), "anticlastic": int(np.sum(clear & (K < 0))),
             "near_umbilic": int(np.sum(rel < 1e-3))}
 
 
@@ -556,6 +560,9 @@ def cmd_panelize(args) -> int:
           f"{100 * pl['relative_planarity']['max']:.3g}%, max distance to the surface "
           f"{pl['surface_distance']['max']:.3g} {rep['params']['unit']}, panels verified on re-read "
           f"({rep['timings_s']['total']:.1f} s)")
+    for w in rep.get("warnings", [])[:5]:
+        if "faces rejected" not in w:
+            print(f"pqcad: warning: {w}", file=sys.stderr)
     rj = rep.get("rejects") or {}
     if rj.get("count"):
         print(f"pqcad: {rj['count']} of {rj['of_faces']} faces rejected ({rj['summary']}): "

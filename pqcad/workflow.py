@@ -185,24 +185,28 @@ def describe_estimate(est, unit) -> str:
             f"subdivision{crude}, ~{mtxt} of memory")
 
 
-def check_proportions(surface, panel, thickness, kind, tol) -> None:
+def check_proportions(surface, panel, thickness, kind, tol) -> list:
     """Refuse parameters out of proportion with the surface (exit 2, one line each).
 
-    A panel size above the surface size (bounding-box diagonal), a thickness above the
-    panel size, a relative tolerance above 20 % or an absolute one above 20 % of the panel.
+    Refused: a panel size above the surface size (bounding-box diagonal), a relative
+    tolerance above 20 % or an absolute one above 20 % of the panel. A thickness above the
+    panel size is only warned about (the default 24 mm on a small part in mm); the
+    warnings are returned.
     """
     u = surface.unit
+    warnings = []
     if panel > surface.size:
         raise InputError(f"--panel-size {panel:g} {u} is larger than the surface ({surface.size:.4g} {u} "
                          f"across): at most one panel would fit")
     if thickness > panel:
-        raise InputError(f"--thickness {thickness:g} {u} is larger than a panel ({panel:g} {u}): "
-                         f"check the unit (e.g. 24mm)")
+        warnings.append(f"the thickness {thickness:g} {u} is larger than a panel ({panel:g} {u}): "
+                        f"check --thickness and its unit")
     if kind == "relative" and tol > MAX_RELATIVE_TOLERANCE:
         raise InputError(f"--tolerance {100 * tol:g}% is above {100 * MAX_RELATIVE_TOLERANCE:g}%: "
                          f"such panels are not planar (did you mean {tol:g}%?)")
     if kind == "absolute" and tol > MAX_RELATIVE_TOLERANCE * panel:
         raise InputError(f"--tolerance {tol:g} {u} is above 20% of the panel size {panel:g} {u}")
+    return warnings
 
 
 def rejects_section(P, n_faces) -> dict:
@@ -300,7 +304,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     if not force and max(est["panels"], est["faces"]) > MAX_PANELS:
         raise InputError(f"job out of proportion: {describe_estimate(est, unit)}; the limit is "
                          f"{MAX_PANELS:,} panels: raise --panel-size, lower --levels, or pass --force", surface_path)
-    check_proportions(s, panel, t_mm, kind, tol)
+    warnings = check_proportions(s, panel, t_mm, kind, tol)
+    for w in warnings:
+        log(f"      warning: {w}")
     out.mkdir(parents=True, exist_ok=True)
     params = {"surface": str(surface_path), "face": face, "unit": unit, "panel_size": panel,
               "tolerance": {"kind": kind, "value": tol}, "thickness": t_mm, "layout": layout if topology_obj is None
@@ -436,6 +442,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                    "step": info,
                    "times_s": ptimes, "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
         "rejects": rejects_section(P, len(res.F)),
+        "warnings": warnings + list(P.warnings),
         "outputs": sorted(p.name for p in out.iterdir() if not p.name.startswith(".")),
     }
     if topdown is not None:
