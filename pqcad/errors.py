@@ -31,3 +31,9 @@ class NotReachedError(PqcadError):
     """A solver stopped before its target (exit code 3); outputs are still written, marked."""
 
     exit_code = 3
+
+
+class InternalError(PqcadError):
+    """pqcad's own output failed a check (e.g. a written STEP that does not read back): exit code 1."""
+
+    exit_code = 1

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import InputError
+from .errors import InputError, InternalError
 
 DEFAULT_SURFACE = Path(__file__).resolve().parents[1] / "fixtures" / "wave_roof.step"
 
@@ -60,7 +60,10 @@ def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface
     info = write_panels_step(out_step, P, unit, surface_face=face, protect=protect)
     times["write"] = time.perf_counter() - t
     t = time.perf_counter()
-    check = verify_step(out_step, P, unit=unit)
+    try:
+        check = verify_step(out_step, P, unit=unit)
+    except InputError as exc:  # the file pqcad just wrote does not read back right: pqcad's fault
+        raise InternalError(f"internal error: {exc}") from None
     times["verify"] = time.perf_counter() - t
     if schedule or schedule_json:
         write_schedule(schedule, schedule_json, P, unit, density=density, protect=protect)
@@ -450,7 +453,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                                "final_max_surface_distance": float(d_pl.max()), "top_down": topdown}
     write_json(out / "report.json", report)
     sections = [
-        ("Summary", f"status: {status}; {P.count} panels of about {panel:g} {unit}, {method} planarisation "
+        ("Summary", f"status: {status}; {P.count} panels of about {panel:g} {unit}"
+                    + (f" ({len(P.rejects)} faces rejected: {report['rejects']['summary']}, see rejects.obj)"
+                       if P.rejects else "") + f", {method} planarisation "
                     f"{'reached' if reached else 'did NOT reach'} {tolerance} in {res.iterations} iterations; "
                     f"total {timings['total']:.1f} s", [], {k: round(v, 3) for k, v in timings.items()}),
         ("Step 1: lines of principal curvature and topology", f"{len(umb)} umbilic(s)", ["lpc.png"], None),
