@@ -155,7 +155,10 @@ def write_panels(mesh, path, thickness, surface=None, unit=None, schedule=None, 
 
     ``thickness`` may carry a unit (``"24mm"``). Faces are flattened within ``tolerance``
     (default: the target of a :func:`planarize` result passed as ``mesh``, else exactly
-    planar faces only). Returns ``(panels, step_info, check)``.
+    planar faces only). Faces that cannot become panels are left out and listed in
+    ``panels.rejects`` (mesh face index, centre, reason), written to
+    ``<stem>.rejects.obj`` beside ``path`` (``panels.rejects_file``). Returns
+    ``(panels, step_info, check)``.
     """
     from .workflow import run_panels
     from .units import parse_length

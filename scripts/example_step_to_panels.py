@@ -28,11 +28,12 @@ def main(surface=ROOT / "fixtures" / "wave_roof.step", outdir="example-out"):
     crude = api.topology(s, panel_size=1.5, levels=2)          # step 2: 6 m crude edges
     mesh = api.subdivide(crude, s, levels=2)                   # step 3: 1.5 m faces on the surface
     res = api.planarize(mesh, "0.3%", surface=s)               # step 4: rp <= 0.3 %, staying on it
-    write_obj(out / "planar.obj", res.V, res.F)
+    write_obj(out / "planar.obj", res.V, res.F, unit=s.unit)
     panels, info, check = api.write_panels(res, out / "panels.step", "24mm", surface=s,
                                            schedule=out / "schedule.csv", dxf=out / "flat.dxf")
     rp = metrics.relative_planarity(res.V, res.F).max()
-    print(f"{len(res.F)} panels, max rp {100 * rp:.3g}%, max distance to the surface "
+    print(f"{panels.count} panels ({len(panels.rejects)} faces rejected), max rp {100 * rp:.3g}%, "
+          f"max distance to the surface "
           f"{res.max_surface_distance:.3g} {s.unit}, {res.iterations} iterations; verified: {check['ok']}")
 
 
