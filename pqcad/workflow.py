@@ -15,15 +15,21 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import InputError
+from .errors import InputError, InternalError
 
 DEFAULT_SURFACE = Path(__file__).resolve().parents[1] / "fixtures" / "wave_roof.step"
 
 
 def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface_path=None, side="out",
                edges="square", gap=0.0, tolerance=None, allow_nonplanar=False, density=2500.0,
-               schedule=None, schedule_json=None, dxf=None, sheet=None, ids=None, include_surface=False):
+               schedule=None, schedule_json=None, dxf=None, sheet=None, ids=None, include_surface=False,
+               rejects_obj=None):
     """Build, write and verify the panels of a planar mesh (``pqcad panels`` and ``panelize``).
+
+    Faces that cannot become panels (degenerate, self-intersecting, beyond the tolerance
+    without ``allow_nonplanar``, ...) are left out: ``panels.rejects`` lists them (mesh
+    face index, centre, reason) and, when there are any, they are written to
+    ``rejects_obj`` (default: ``<stem>.rejects.obj`` beside ``out_step``).
 
     Returns
     -------
@@ -40,15 +46,24 @@ def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface
         kw["normals"] = lambda X: surface.normals(surface.closest_point(X).uv)
         kw["surface_distance"] = lambda X: surface.closest_point(X).distance
     P = build_panels(V, F, thickness, side=side, edges=edges, gap=gap, tolerance=tolerance,
-                     allow_nonplanar=allow_nonplanar, ids=ids, **kw)
+                     allow_nonplanar=allow_nonplanar, ids=ids, rejects=True, **kw)
     times["build"] = time.perf_counter() - t
+    if rejects_obj is None:
+        rejects_obj = Path(out_step).with_name(Path(out_step).stem + ".rejects.obj")
+    P.rejects_file = None
+    if P.rejects:
+        write_rejects_obj(rejects_obj, V, F, P.rejects, unit, protect=[mesh_path, surface_path])
+        P.rejects_file = str(rejects_obj)
     protect = [p for p in (mesh_path, surface_path) if p]
     t = time.perf_counter()
     face = surface.face if (surface is not None and include_surface) else None
     info = write_panels_step(out_step, P, unit, surface_face=face, protect=protect)
     times["write"] = time.perf_counter() - t
     t = time.perf_counter()
-    check = verify_step(out_step, P, unit=unit)
+    try:
+        check = verify_step(out_step, P, unit=unit)
+    except InputError as exc:  # the file pqcad just wrote does not read back right: pqcad's fault
+        raise InternalError(f"internal error: {exc}") from None
     times["verify"] = time.perf_counter() - t
     if schedule or schedule_json:
         write_schedule(schedule, schedule_json, P, unit, density=density, protect=protect)
@@ -63,6 +78,26 @@ def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface
             sheet = (max(3.21 / m, side) * m, max(6.0 / m, side) * m)  # nest() takes metres
         write_dxf(dxf, P, unit, sheet=sheet, protect=protect)
     return P, info, check, times
+
+
+def write_rejects_obj(path, V, F, rejects, unit, protect=()):
+    """The faces that could not become panels, as an OBJ (own vertices, unit header).
+
+    The header lists ``face <mesh index>: <reason>`` in the order of the ``f`` lines.
+    """
+    from .mesh import face_sizes
+    from .meshio import write_obj
+
+    idx = np.array([r["face"] for r in rejects], dtype=np.int64)
+    Fr = F[idx]
+    Fr = Fr[:, : int(face_sizes(Fr).max())]
+    used = np.unique(Fr[Fr >= 0])
+    remap = np.full(len(V), -1, dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    Fn = np.where(Fr >= 0, remap[np.maximum(Fr, 0)], -1)
+    head = [f"pqcad rejects: {len(rejects)} face(s) that could not become panels (mesh face index: reason)"]
+    head += [f"face {r['face']}: {r['reason']}" for r in rejects]
+    write_obj(path, V[used], Fn, header=head, unit=unit, protect=[p for p in protect if p])
 
 
 def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attraction=0.5, method="fast",
@@ -103,6 +138,92 @@ def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attract
     return X, F, hist
 
 
+MAX_PANELS = 200_000  # a job estimated beyond this many panels or faces needs force=True (--force)
+BYTES_PER_FACE = 3300  # measured: 328k faces took about 1 GB in step 3
+MAX_RELATIVE_TOLERANCE = 0.20
+
+
+def estimate_job(surface, panel, levels, crude_F=None) -> dict:
+    """The size of a panelize job before any step, from the surface and the parameters.
+
+    Panels: area / panel_size^2. Faces after subdivision: the crude grid (iso-line lengths
+    / crude edge, at least 1 x 1), or the faces of the user's crude mesh ``crude_F`` (a
+    k-gon makes k quads at the first level), times ``4**levels``. Memory:
+    :data:`BYTES_PER_FACE` per face.
+
+    Returns
+    -------
+    dict: panels, crude_faces, faces, memory_bytes, area
+    """
+    from .topology import _iso_length, crude_edge_length
+
+    area = float(surface.area)
+    panels = area / (panel * panel)
+    if crude_F is not None:
+        from .mesh import face_sizes
+
+        crude = float(len(crude_F))
+        first = float(face_sizes(crude_F).sum())
+        faces = crude if levels == 0 else first * 4.0 ** (int(levels) - 1)
+    else:
+        edge = crude_edge_length(panel, levels)
+        with np.errstate(over="ignore"):
+            nu = max(1.0, round(_iso_length(surface, 0) / edge))
+            nv = max(1.0, round(_iso_length(surface, 1) / edge))
+        crude = nu * nv
+        faces = crude * 4.0 ** int(levels)
+    return {"panels": float(panels), "crude_faces": crude, "faces": float(faces),
+            "memory_bytes": float(max(faces, panels) * BYTES_PER_FACE), "area": area}
+
+
+def describe_estimate(est, unit) -> str:
+    """One line: ``about 9.6e+09 panels (area 9600 m^2), 9.6e+09 faces after subdivision, ~32 TB``."""
+    def num(x):
+        return f"{x:,.0f}" if x < 1e7 else f"{x:.3g}"
+
+    mem = est["memory_bytes"]
+    mtxt = next(f"{mem / f:.3g} {u}" for f, u in ((1e12, "TB"), (1e9, "GB"), (1e6, "MB"), (1, "B")) if mem >= f or u == "B")
+    crude = f" ({num(est['crude_faces'])} crude)" if est.get("crude_faces") else ""
+    return (f"about {num(est['panels'])} panels (area {est['area']:.4g} {unit}^2), {num(est['faces'])} faces after "
+            f"subdivision{crude}, ~{mtxt} of memory")
+
+
+def check_proportions(surface, panel, thickness, kind, tol) -> list:
+    """Refuse parameters out of proportion with the surface (exit 2, one line each).
+
+    Refused: a panel size above the surface size (bounding-box diagonal), a relative
+    tolerance above 20 % or an absolute one above 20 % of the panel. A thickness above the
+    panel size is only warned about (the default 24 mm on a small part in mm); the
+    warnings are returned.
+    """
+    u = surface.unit
+    warnings = []
+    if panel > surface.size:
+        raise InputError(f"--panel-size {panel:g} {u} is larger than the surface ({surface.size:.4g} {u} "
+                         f"across): at most one panel would fit")
+    if thickness > panel:
+        warnings.append(f"the thickness {thickness:g} {u} is larger than a panel ({panel:g} {u}): "
+                        f"check --thickness and its unit")
+    if kind == "relative" and tol > MAX_RELATIVE_TOLERANCE:
+        raise InputError(f"--tolerance {100 * tol:g}% is above {100 * MAX_RELATIVE_TOLERANCE:g}%: "
+                         f"such panels are not planar (did you mean {tol:g}%?)")
+    if kind == "absolute" and tol > MAX_RELATIVE_TOLERANCE * panel:
+        raise InputError(f"--tolerance {tol:g} {u} is above 20% of the panel size {panel:g} {u}")
+    return warnings
+
+
+def rejects_section(P, n_faces) -> dict:
+    """The rejects section of report.json: count, file, counts per reason and every face."""
+    from .panels import reject_summary
+
+    by = {}
+    for r in P.rejects:
+        by[r["reason"]] = by.get(r["reason"], 0) + 1
+    return {"count": len(P.rejects), "of_faces": int(n_faces),
+            "file": Path(P.rejects_file).name if P.rejects_file else None,
+            "by_reason": by, "summary": reject_summary(P.rejects), "faces": [dict(r) for r in P.rejects]}
+
+
 def _summ(report: dict) -> dict:
     """The maxima and means worth a line in report.json."""
     out = {k: report[k] for k in ("n_vertices", "n_faces", "face_sizes")}
@@ -124,7 +245,7 @@ def _versions() -> dict:
 
 def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1%", thickness="24mm",
              layout="auto", levels=2, method="fast", face=None, topology_obj=None, side="out",
-             edges="square", gap="0", max_iter=None, log=print) -> dict:
+             edges="square", gap="0", max_iter=None, log=print, force=False) -> dict:
     """Run the four steps and the fabrication output; return the report (also written).
 
     Parameters
@@ -136,10 +257,18 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     layout : "auto" (curvature-aligned, else the grid), "grid", "lpc" or "bottom-up";
         ignored with ``topology_obj``
     method : "fast" or "dr"
+    force : run a job whose estimate (:func:`estimate_job`) is beyond :data:`MAX_PANELS`
 
     Returns
     -------
-    dict: the report; ``report["status"]`` is "ok" or "tolerance not reached"
+    dict: the report; ``report["status"]`` is "ok", "tolerance not reached" or "panels rejected"
+
+    Raises
+    ------
+    InputError
+        Bad file or parameters (a thickness above the panel size, a tolerance above 20 %,
+        a panel larger than the surface), or a job out of proportion without ``force``;
+        nothing is written then.
     """
     from . import api, metrics, report as rep
     from .cad import load_surface
@@ -163,7 +292,6 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     t = stage(1, f"surface {surface_path}")
     s = load_surface(surface_path, face)
     unit = s.unit
-    out.mkdir(parents=True, exist_ok=True)
     panel = parse_length(panel_size, unit, "--panel-size")
     t_mm = parse_length(thickness, unit, "--thickness")
     gap_v = parse_length(gap, unit, "--gap") if gap else 0.0
@@ -174,6 +302,16 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         raise InputError(f"--panel-size must be positive, got {panel_size!r}")
     if t_mm < 0:
         raise InputError(f"--thickness must not be negative, got {thickness!r}")
+    user_crude = read_obj(topology_obj, with_unit=True) if topology_obj is not None else None
+    est = estimate_job(s, panel, levels, None if user_crude is None else user_crude[1])
+    log(f"      estimate: {describe_estimate(est, unit)}")
+    if not force and max(est["panels"], est["faces"]) > MAX_PANELS:
+        raise InputError(f"job out of proportion: {describe_estimate(est, unit)}; the limit is "
+                         f"{MAX_PANELS:,} panels: raise --panel-size, lower --levels, or pass --force", surface_path)
+    warnings = check_proportions(s, panel, t_mm, kind, tol)
+    for w in warnings:
+        log(f"      warning: {w}")
+    out.mkdir(parents=True, exist_ok=True)
     params = {"surface": str(surface_path), "face": face, "unit": unit, "panel_size": panel,
               "tolerance": {"kind": kind, "value": tol}, "thickness": t_mm, "layout": layout if topology_obj is None
               else f"user mesh {topology_obj}", "levels": levels, "method": method, "side": side, "edges": edges,
@@ -198,7 +336,12 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     if topology_obj is not None:
         from .topology import validate_crude
 
-        V0, F0 = read_obj(topology_obj)
+        V0, F0, obj_unit = user_crude
+        if obj_unit and obj_unit != unit:
+            from .units import scale
+
+            V0 = V0 * scale(obj_unit, unit)
+            log(f"      {topology_obj}: unit {obj_unit}, converted to the surface unit {unit}")
         chk = validate_crude(V0, F0, s, path=topology_obj)
         if len(chk["far"]):
             log(f"      warning: {len(chk['far'])} crude vertices are more than 5% of the size off the surface")
@@ -206,8 +349,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     else:
         crude = api.topology(s, panel, levels, layout="grid" if layout == "bottom-up" else layout, umbilics=umb,
                              lines=sketch.lines if layout == "lpc" else None)
-    write_obj(out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {surface_path}, unit {unit}"],
-              protect=[surface_path, topology_obj])
+    write_obj(out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {surface_path}"],
+              protect=[surface_path, topology_obj], unit=unit)
     log(f"      {len(crude.F)} crude faces, layout {(crude.info or {}).get('ran', layout)}: "
         f"{(crude.info or {}).get('why', '')}")
     timings["topology"] = time.perf_counter() - t
@@ -215,8 +358,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     levels = int((crude.info or {}).get("levels", levels))  # a narrow face: topology one level finer
     t = stage(4, f"step 3: Catmull-Clark subdivision, {levels} levels, onto the surface")
     mesh = api.subdivide(crude, s, levels=levels, callback=lambda k, r: log(f"      level {k}: {len(r.F)} faces"))
-    write_obj(out / "subdivided.obj", mesh.V, mesh.F, header=[f"pqcad subdivided mesh, unit {unit}"],
-              protect=[surface_path])
+    write_obj(out / "subdivided.obj", mesh.V, mesh.F, header=["pqcad subdivided mesh"],
+              protect=[surface_path], unit=unit)
     d_sub = s.closest_point(mesh.V, uv0=mesh.uv).distance
     m_sub = metrics.mesh_report(mesh.V, mesh.F, surface_distance=d_sub)
     timings["subdivide"] = time.perf_counter() - t
@@ -244,7 +387,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     planar_name = "planar.obj" if reached else "planar.NOT-REACHED.obj"
     write_obj(out / planar_name, res.V, res.F, header=[
         f"pqcad planar mesh ({method}), {kind} tolerance {tol:g}: " + ("reached" if reached else "NOT reached")],
-        protect=[surface_path])
+        protect=[surface_path], unit=unit)
     d_pl = s.closest_point(res.V).distance
     m_pl = metrics.mesh_report(res.V, res.F, V_ref=mesh.V if len(res.V) == len(mesh.V) else None,
                                surface_distance=d_pl)
@@ -259,7 +402,13 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         None, res.V, res.F, out / panels_name, t_mm, unit, surface=s, surface_path=str(surface_path),
         side=side, edges=edges, gap=gap_v, tolerance=(kind, tol) if reached else None,
         allow_nonplanar=not reached, schedule=out / "schedule.csv", schedule_json=out / "schedule.json",
-        dxf=out / "flat.dxf")
+        dxf=out / "flat.dxf", rejects_obj=out / "rejects.obj")
+    if not P.rejects and (out / "rejects.obj").exists():
+        (out / "rejects.obj").unlink()  # stale, from an earlier run into the same folder
+    if P.rejects:
+        from .panels import reject_summary
+
+        log(f"      {len(P.rejects)} of {len(res.F)} faces rejected ({reject_summary(P.rejects)}): rejects.obj")
     timings["panels"] = time.perf_counter() - t
     # ---------------------------------------------------------------- pictures
     t = time.perf_counter()
@@ -283,6 +432,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     timings["pictures"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_all
     status = "ok" if reached and check.get("ok", True) else ("tolerance not reached" if not reached else "failed")
+    if status == "ok" and P.rejects:
+        status = "panels rejected"
     report = {
         "status": status, "params": params, "versions": _versions(), "timings_s": timings,
         "umbilics": [u.to_dict() for u in umb],
@@ -295,8 +446,11 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
                       "iterations": int(res.iterations), "seconds": float(res.seconds)},
         "planar": _summ(m_pl),
-        "panels": {"file": panels_name, "count": int(len(res.F)), "verified": check, "step": info,
+        "panels": {"file": panels_name, "count": int(P.count), "faces": int(len(res.F)), "verified": check,
+                   "step": info,
                    "times_s": ptimes, "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
+        "rejects": rejects_section(P, len(res.F)),
+        "warnings": warnings + list(P.warnings),
         "outputs": sorted(p.name for p in out.iterdir() if not p.name.startswith(".")),
     }
     if topdown is not None:
@@ -304,7 +458,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                                "final_max_surface_distance": float(d_pl.max()), "top_down": topdown}
     write_json(out / "report.json", report)
     sections = [
-        ("Summary", f"status: {status}; {len(res.F)} panels of about {panel:g} {unit}, {method} planarisation "
+        ("Summary", f"status: {status}; {P.count} panels of about {panel:g} {unit}"
+                    + (f" ({len(P.rejects)} faces rejected: {report['rejects']['summary']}, see rejects.obj)"
+                       if P.rejects else "") + f", {method} planarisation "
                     f"{'reached' if reached else 'did NOT reach'} {tolerance} in {res.iterations} iterations; "
                     f"total {timings['total']:.1f} s", [], {k: round(v, 3) for k, v in timings.items()}),
         ("Step 1: lines of principal curvature and topology", f"{len(umb)} umbilic(s)", ["lpc.png"], None),
