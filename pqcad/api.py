@@ -81,36 +81,48 @@ def topology(surface, panel_size: float, levels: int, layout: str = "auto", umbi
     return Mesh(V, F, uv, info)
 
 
+def _plain_grid_valid(s) -> bool:
+    """An untrimmed face without collapsed edges: its iso-parametric grid is valid as it is."""
+    if s.trimmed:
+        return False
+    return not any(e.degenerated or float(np.linalg.norm(np.diff(e.points, axis=0), axis=1).sum()) < 1e-6 * s.size
+                   for e in s.boundary_edges)
+
+
 def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
-    """The auto / grid layouts; a face too narrow for the crude edge gets its topology mesh
-    one level finer (and one subdivision level less: ``info["levels"]``)."""
+    """The auto / grid layouts.
+
+    ``auto`` tries the curvature-aligned lattice at ``levels``, then (a face too narrow for
+    the crude edge) one level finer and so on, with one subdivision level less each time
+    (``info["levels"]``); then the grid. The grid is the plain iso-parametric grid on an
+    untrimmed face without collapsed edges, else the lattice with a boundary ring (at fewer
+    levels where the face is too narrow), else the plain grid.
+    """
     from . import topology as topo
     from .topology.quadmesh import LayoutError
 
     reasons = []
-    for lev in range(levels, -1, -1):
-        info["levels"] = lev
-        info["crude_edge"] = topo.crude_edge_length(panel_size, lev)
-        if layout == "auto":
+
+    def done(V, F, uv, lev, ran, extra=None):
+        info.update(extra or {}, levels=lev, crude_edge=topo.crude_edge_length(panel_size, lev), ran=ran,
+                    why="; ".join(reasons + [f"{ran} layout at {lev} level(s)"]))
+        return Mesh(V, F, uv, info)
+
+    if layout == "auto":
+        for lev in range(levels, -1, -1):
             try:
                 V, F, uv, extra = topo.aligned_layout(s, panel_size, lev)
-                info.update(extra, ran="curvature-aligned", why="; ".join(reasons + [
-                    "the curvature-aligned lattice is valid on this face"]))
-                return Mesh(V, F, uv, info)
+                return done(V, F, uv, lev, "curvature-aligned", extra)
             except LayoutError as e:
                 reasons.append(f"curvature-aligned at {lev} level(s): {e}")
+    if _plain_grid_valid(s):
+        return done(*topo.iso_grid_layout(s, panel_size, levels), levels, "grid")
+    for lev in range(levels, -1, -1):
         try:
-            V, F, uv = topo.grid_layout(s, panel_size, lev)
-            info.update(ran="grid", why="; ".join(reasons + ["grid layout" + (" asked for" if layout == "grid" else
-                                                                             " (fallback)")]))
-            return Mesh(V, F, uv, info)
+            return done(*topo.grid_layout(s, panel_size, lev), lev, "grid")
         except LayoutError as e:
             reasons.append(f"grid at {lev} level(s): {e}")
-    info["levels"] = levels
-    info["crude_edge"] = topo.crude_edge_length(panel_size, levels)
-    V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
-    info.update(ran="iso-grid", why="; ".join(reasons + ["plain iso-grid"]))
-    return Mesh(V, F, uv, info)
+    return done(*topo.iso_grid_layout(s, panel_size, levels), levels, "iso-grid")
 
 
 def default_controls(surface, boundary: bool = True) -> list:

@@ -1,0 +1,103 @@
+#!/usr/bin/env python
+"""Grid against the curvature-aligned layout (issue 10): ``pqcad panelize`` on each surface.
+
+One row per surface and layout: crude faces, the layout that ran, panels written and
+rejected, max rp, max distance of the planar mesh to the surface (absolute and over the
+panel size), status and seconds. Fixtures at the sizes of the tests, real files at a panel
+of 1/30 of the face's size. Run from the project root:
+
+    python scripts/bench_layouts.py [--only NAME ...] [--tolerance 1%]
+
+Jobs run one at a time, in this process.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_kernel import machine  # noqa: E402
+
+from pqcad.errors import PqcadError  # noqa: E402
+from pqcad.workflow import panelize  # noqa: E402
+
+FIX = ROOT / "fixtures"
+REAL = ROOT.parent / "shared" / "fixtures-real"
+#: (name, path, face, panel size or None for 1/30 of the face's size)
+CASES = [
+    ("court roof", FIX / "court_roof.step", None, "2m"),
+    ("wave roof", FIX / "wave_roof.step", None, "1.5m"),
+    ("half-ellipsoid", FIX / "half_ellipsoid.step", None, "2m"),
+    ("monkey saddle", FIX / "monkey_saddle.step", None, "0.6m"),
+    ("trimmed freeform", FIX / "trimmed_freeform.step", None, "1m"),
+    ("hullmod hull", REAL / "hullmod_rhino_hull.igs", None, None),
+    ("OptiWISE face 3", REAL / "neumannkelvin_optiwise_hull.step", 3, None),
+    ("BladeX blade", REAL / "bladex_blade_upper.iges", None, None),
+    ("Wigley hull", REAL / "dealii_wigley.step", None, None),
+]
+
+
+def run(path, face, panel, layout, tolerance):
+    from pqcad.cad import load_surface
+
+    s = load_surface(path, face)
+    panel = panel or repr(s.size / 30.0)
+    out = Path(tempfile.mkdtemp(prefix="pqcad-lay-"))
+    t = time.perf_counter()
+    try:
+        rep = panelize(path, out, panel_size=panel, tolerance=tolerance, layout=layout, face=face,
+                       log=lambda *a: None)
+        status = rep["status"]
+    except PqcadError as e:
+        rep, status = None, f"{type(e).__name__}: {str(e)[:60]}"
+        import json
+
+        if (out / "report.json").exists():
+            rep = json.loads((out / "report.json").read_text())
+    secs = time.perf_counter() - t
+    shutil.rmtree(out, ignore_errors=True)
+    from pqcad.units import parse_length
+
+    p = parse_length(panel, s.unit)
+    if rep is None:
+        return dict(unit=s.unit, panel=p, status=status, secs=secs)
+    pl = rep.get("planar", {})
+    dist = pl.get("surface_distance", {}).get("max")
+    return dict(unit=s.unit, panel=p, status=status, secs=secs, crude=rep["crude"]["n_faces"],
+                ran=rep["crude"].get("layout", {}).get("ran", layout), panels=rep["panels"]["count"],
+                rejects=rep.get("rejects", {}).get("count", 0),
+                rp=pl.get("relative_planarity", {}).get("max"), dist=dist,
+                rel=None if dist is None else dist / p)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="*", help="case names (substring) to run")
+    ap.add_argument("--tolerance", default="1%")
+    args = ap.parse_args()
+    print(machine())
+    print("| surface | layout | ran | crude faces | panels | rejects | max rp | max distance | / panel | status | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for name, path, face, panel in CASES:
+        if args.only and not any(o.lower() in name.lower() for o in args.only):
+            continue
+        if not path.exists():
+            print(f"| {name} | - | {path} absent |")
+            continue
+        for layout in ("grid", "auto"):
+            r = run(path, face, panel, layout, args.tolerance)
+            f = lambda k, fmt: (fmt.format(r[k]) if r.get(k) is not None else "-")  # noqa: E731
+            print(f"| {name} | {layout} | {r.get('ran', '-')} | {f('crude', '{}')} | {f('panels', '{}')} | "
+                  f"{f('rejects', '{}')} | {100 * r['rp']:.3g} % | {r['dist']:.3g} {r['unit']} | "
+                  f"{100 * r['rel']:.2g} % | {r['status']} | {r['secs']:.0f} |" if r.get("rp") is not None else
+                  f"| {name} | {layout} | - | - | - | - | - | - | - | {r['status']} | {r['secs']:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
