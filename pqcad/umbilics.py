@@ -30,7 +30,9 @@ is ``W`` relative to the curvature there, at a flat one (monkey saddle, ``k1 = k
 
 Public API
 ----------
-:func:`find`            locate, refine, merge, trim-filter and classify all umbilics.
+:func:`find_all`        isolated umbilics and umbilic regions (:class:`UmbilicSearch`), across
+                        the seam of closed surfaces and at poles.
+:func:`find`            the isolated umbilics only (``find_all(...).points``).
 :func:`classify`        index, number of lines and type of one umbilic (loop and cubic form).
 :func:`refine`          vectorised Newton iteration on ``F = 0`` from many starts.
 :func:`local_monge`     the local Monge form ``z(x, y)`` fitted from exact surface samples.
@@ -40,13 +42,16 @@ Public API
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Umbilic", "classify", "classify_cubic", "find", "local_monge", "refine", "umbilic_function"]
+__all__ = ["Umbilic", "UmbilicRegion", "UmbilicSearch", "classify", "classify_cubic", "collapsed_edges",
+           "curvature_scale", "find", "find_all", "local_monge", "periodic_directions", "pole_umbilics", "refine",
+           "umbilic_function"]
 
 #: a sample with relative residual |f| below this counts as umbilic for the
 #: "umbilic everywhere" test (round-off on a sphere patch is ~1e-15)
@@ -62,6 +67,17 @@ _RGEO = 0.05
 _NUMERIC_GAP = 1e-7
 #: at most this many cells are refined per quadtree level (the most promising ones)
 _MAX_CELLS = 4096
+#: a sample is *flat* (umbilic region) if max(|k1|, |k2|) < FLAT_TOL * kappa, kappa the
+#: typical curvature of the face (:func:`curvature_scale`): on the hullmod hull's bottom
+#: max|k| / kappa is ~5e-4 (median), the bilge next to it ~1e-1
+FLAT_TOL = 1e-2
+#: a sample is *spherical* (umbilic region) if the relative residual |f| < SPHERE_TOL; near a
+#: non-generic isolated umbilic (f quadratic) the disc where this holds is smaller than a
+#: starting cell, so it does not make a region
+SPHERE_TOL = 1e-4
+#: at least this many refined umbilics within neighbouring starting cells make a curve of
+#: umbilics (an umbilic region of shape "curve"), not isolated points
+_CURVE_POINTS = 6
 
 
 # ----------------------------------------------------------------------------- results
@@ -114,6 +130,83 @@ class Umbilic:
             "n_lines": int(self.n_lines),
             "cubic_kind": str(self.cubic_kind),
         }
+
+
+@dataclass(eq=False)
+class UmbilicRegion:
+    """An area of the face on which the surface is umbilic (flat or spherical).
+
+    Attributes
+    ----------
+    kind : str
+        "flat" (both principal curvatures negligible against the face's typical curvature)
+        or "spherical" (``k1 = k2 != 0``).
+    area : float
+        Area of the region's starting cells inside the face (model units squared).
+    centre : (3,) array
+        The region's sample nearest to its area centroid (a point on the surface).
+    centre_uv : (2,) array
+        Its parameters.
+    bbox : (2, 3) array
+        3D bounding box (min, max) of the region's samples.
+    uv_bbox : (2, 2) array
+        Parameter bounding box (min, max).
+    k : float
+        Area-weighted mean curvature ``H`` over the region (signed w.r.t. the face normal).
+    gap : float
+        Largest ``(k1 - k2)/2`` on the region's samples, relative to the curvature scale.
+    n_cells : int
+        Number of starting cells of the search grid in (or crossed by) the region.
+    shape : str
+        "area" (an area of umbilic cells) or "curve" (a curve of umbilic points, e.g. a line
+        of planar points: non-generic; ``area`` is 0 then).
+    n_points : int
+        For a curve: the number of refined umbilic points on it (0 for an area).
+    """
+
+    kind: str
+    area: float
+    centre: np.ndarray
+    centre_uv: np.ndarray
+    bbox: np.ndarray
+    uv_bbox: np.ndarray
+    k: float
+    gap: float
+    n_cells: int
+    shape: str = "area"
+    n_points: int = 0
+
+    def to_dict(self) -> dict:
+        """Plain floats, ints and strings (JSON ready)."""
+        return {"kind": str(self.kind), "area": float(self.area),
+                "centre": [float(x) for x in self.centre], "centre_uv": [float(x) for x in self.centre_uv],
+                "bbox": [[float(x) for x in row] for row in self.bbox],
+                "uv_bbox": [[float(x) for x in row] for row in self.uv_bbox],
+                "k": float(self.k), "gap": float(self.gap), "n_cells": int(self.n_cells),
+                "shape": str(self.shape), "n_points": int(self.n_points)}
+
+
+@dataclass(eq=False)
+class UmbilicSearch:
+    """Result of :func:`find_all`: isolated umbilics and umbilic regions.
+
+    Attributes
+    ----------
+    points : list of Umbilic
+    regions : list of UmbilicRegion (largest first)
+    kappa : float, the curvature scale of the region test (:func:`curvature_scale`)
+    seconds : float, time of the search
+    """
+
+    points: list = field(default_factory=list)
+    regions: list = field(default_factory=list)
+    kappa: float = 0.0
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        """``{"umbilics": [...], "regions": [...], "curvature_scale": kappa}`` (JSON ready)."""
+        return {"umbilics": [u.to_dict() for u in self.points], "regions": [r.to_dict() for r in self.regions],
+                "curvature_scale": float(self.kappa)}
 
 
 # ----------------------------------------------------------------------------- field
@@ -281,13 +374,15 @@ def _ring(s):
 
 
 def _cells(surface, lo, hi, s):
-    """Sample ``s x s`` points in each cell ``[lo, hi]``: uv (M, s, s, 2) and f (M, s, s)."""
+    """Sample ``s x s`` points in each cell ``[lo, hi]``: uv (M, s, s, 2), f (M, s, s) and
+    ``max(|k1|, |k2|) = |H| + |F|`` (M, s, s)."""
     t = np.linspace(0.0, 1.0, s)
     U = lo[:, 0, None, None] + (hi - lo)[:, 0, None, None] * t[None, :, None]
     V = lo[:, 1, None, None] + (hi - lo)[:, 1, None, None] * t[None, None, :]
     uv = np.stack(np.broadcast_arrays(U, V), axis=-1)
-    f = _f(surface, uv.reshape(-1, 2)).reshape(len(lo), s, s)
-    return uv, f
+    F, H, sc = umbilic_function(surface, uv.reshape(-1, 2))
+    f = (F / sc).reshape(len(lo), s, s)
+    return uv, f, (np.abs(H) + np.abs(F)).reshape(len(lo), s, s)
 
 
 def _cell_tests(f, s):
@@ -312,6 +407,25 @@ def _cell_tests(f, s):
 def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> list[Umbilic]:
     """All isolated umbilics of a (trimmed) face, refined to round-off and classified.
 
+    The isolated points of :func:`find_all` (which see); umbilic *regions* (flat or spherical
+    areas) are left out of the search and not returned here.
+
+    Returns
+    -------
+    list of Umbilic, sorted by ``(u, v)``.
+
+    Raises
+    ------
+    InputError
+        If the surface is umbilic everywhere (spherical or planar).
+    """
+    return find_all(surface, grid=grid, depth=depth, tol=tol).points
+
+
+def find_all(surface, grid: int = 32, depth: int = 8, tol: float | None = None,
+             flat_tol: float = FLAT_TOL, sphere_tol: float = SPHERE_TOL) -> UmbilicSearch:
+    """Isolated umbilics and umbilic regions of a (trimmed) face.
+
     The search is the adaptive quadtree of thesis section 4.2.5 on the scale-aware umbilic
     function ``f = F / sqrt(H^2 + L^-2)`` (module docstring; ``w = |f|^2`` is ``H^2 - K``
     made dimensionless), followed by Newton refinement:
@@ -319,7 +433,19 @@ def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> l
     1. The uv box is divided into ``grid x grid`` cells (the thesis's ``ku x kv``), each
        sampled on a 5 x 5 grid (sub-grid ``gs`` constant, so the sampling density doubles with
        each level, as in the thesis).
-    2. A cell *may hold an umbilic* if either test passes:
+    2. **Umbilic regions.** With ``kappa`` the typical curvature of the face (95th percentile
+       of ``max(|k1|, |k2|)`` over its samples, at least ``1/L``), a sample is *flat* if
+       ``max(|k1|, |k2|) < flat_tol * kappa`` and *spherical* if ``|f| < sphere_tol``. A
+       starting cell all of whose samples inside the face are flat or spherical is an
+       umbilic cell; connected groups of at least two such cells (8-neighbours, across the
+       seam of a closed surface) are the umbilic regions, reported with area, centre,
+       bounding box and kind ("flat" if most of the samples are flat, else "spherical").
+       A flat region is umbilic in the sense that matters for curvature lines: ``k1 - k2``
+       is negligible against the curvature elsewhere, so the directions are noise. The
+       quadtree does not enter region cells, nor sub-cells next to a region that are umbilic
+       throughout (this bounds the cost on flat bottoms), and points found inside or
+       next to a region (within one starting cell) are dropped.
+    3. A cell *may hold an umbilic* if either test passes:
 
        * **minimum test** -- ``min |f| <= 2 * (D_u + D_v) / 2`` over its samples, where
          ``D_u``, ``D_v`` are the largest changes of ``f`` between neighbouring samples: a
@@ -335,21 +461,25 @@ def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> l
        The minimum test alone also flags near-umbilic regions that hold no umbilic; they are
        discarded as the threshold tightens or later by Newton. The index test alone would
        miss non-generic umbilics of index 0; using both is robust and cheap.
-    3. Flagged cells are split in four, ``depth`` times (at most 4096 cells per level, those
+    4. Flagged cells are split in four, ``depth`` times (at most 4096 cells per level, those
        with the smallest ``min |f|``).
-    4. From the best sample of each surviving cell :func:`refine` runs Newton's method on
+    5. From the best sample of each surviving cell :func:`refine` runs Newton's method on
        ``a - c = 0``, ``b = 0`` to round-off; converged points (relative residual ``<=
        tol``) are merged within ``1e-6 * size``, points outside the trimmed face
        (``surface.contains``) are dropped (thesis: trims are applied after the search), and
        each is classified (:func:`classify`).
+    6. **Closed surfaces.** If the surface closes on itself across a parameter edge (the
+       two edges coincide, with the same normals: a periodic direction) the search is run
+       again on the domain shifted by half a period, so that an umbilic on the seam lies
+       inside a search domain; each point is taken from the search in which it lies in the
+       middle half of the periodic direction(s). **Poles** (an edge collapsed to a point,
+       where the parametrisation is singular) are never reported from the quadtree; a pole
+       is reported (kind "unknown", its ``index`` from the direction field around it) only
+       if ``f`` tends to 0 there, checked on small rings around it.
 
-    A region on which the surface is umbilic everywhere (sphere or plane patch) has no
+    A face on which the surface is umbilic everywhere (sphere or plane patch) has no
     curvature network: if most samples of the face are umbilic (``|f| < 1e-6``) an
-    :class:`~pqcad.errors.InputError` is raised; smaller umbilic regions (starting cells all
-    of whose samples are umbilic) are left out of the search, as are points whose
-    classification loop is umbilic throughout. Points on the border of such a region may
-    still be reported (kind "unknown"): a partly spherical/planar face has no isolated
-    umbilics there to find.
+    :class:`~pqcad.errors.InputError` is raised.
 
     Parameters
     ----------
@@ -361,17 +491,47 @@ def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> l
     tol : float, optional
         Acceptance threshold on the relative residual ``|f|`` after Newton refinement
         (default ``1e-9``; Newton typically reaches ``1e-16``).
+    flat_tol, sphere_tol : float
+        Thresholds of the region test (above).
 
     Returns
     -------
-    list of Umbilic, sorted by ``(u, v)``.
+    UmbilicSearch
+        ``points`` (isolated umbilics, sorted by ``(u, v)``), ``regions``, the curvature
+        scale ``kappa`` and the search time.
 
     Raises
     ------
     InputError
         If the surface is umbilic everywhere (spherical or planar).
     """
+    t0 = time.perf_counter()
     tol = 1e-9 if tol is None else float(tol)
+    opts = (grid, depth, tol, flat_tol, sphere_tol)
+    per = periodic_directions(surface)
+    base = _search(surface, *opts, periodic=per)
+    points = base["points"]
+    if any(per):
+        points = _keep_middle(surface, points, (0.0, 0.0), per)
+        u0, u1, v0, v1 = surface.bounds
+        half = (0.5 * (u1 - u0), 0.5 * (v1 - v0))
+        shifts = [(su, sv) for su in ((0.0, half[0]) if per[0] else (0.0,))
+                  for sv in ((0.0, half[1]) if per[1] else (0.0,))][1:]
+        for sh in shifts:
+            w = _Shifted(surface, sh)
+            found = _search(w, *opts, periodic=per, kappa=base["kappa"])["points"]
+            for m in _keep_middle(w, found, sh, per):
+                m.uv = w.wrap(m.uv[None, :])[0]
+                points.append(m)
+        points = _merge_points(surface, points)
+    points = _drop_in_regions(points, base["mask"], base["grid_lo"], base["grid_step"], grid, per)
+    points += pole_umbilics(surface, collapsed_edges(surface), points)
+    points.sort(key=lambda m: (float(m.uv[0]), float(m.uv[1])))
+    return UmbilicSearch(points, base["regions"], float(base["kappa"]), time.perf_counter() - t0)
+
+
+def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, False), kappa=None) -> dict:
+    """One quadtree search over ``surface.bounds``: isolated points, regions and the region mask."""
     s = 5
     u0, u1, v0, v1 = surface.bounds
     gu = np.linspace(u0, u1, grid + 1)
@@ -379,12 +539,11 @@ def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> l
     I, J = np.meshgrid(np.arange(grid), np.arange(grid), indexing="ij")
     lo = np.column_stack([gu[I.ravel()], gv[J.ravel()]])
     hi = np.column_stack([gu[I.ravel() + 1], gv[J.ravel() + 1]])
-    uv, f = _cells(surface, lo, hi, s)
+    uv, f, samp = _start_cells(surface, lo, hi, s)
     fmin, thr, wind, af = _cell_tests(f, s)
 
-    # --- umbilic everywhere (sphere, plane) and umbilic regions
-    flat_uv = uv.reshape(-1, 2)
-    inside = np.asarray(surface.contains(flat_uv), bool)
+    # --- umbilic everywhere (sphere, plane)
+    inside = samp["inside"]
     umb = af.reshape(-1) < UMBILIC_EVERYWHERE_TOL
     n_in = max(int(inside.sum()), 1)
     frac = float((umb & inside).sum()) / n_in
@@ -393,10 +552,17 @@ def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> l
         raise InputError(
             f"{name}: the surface is umbilic everywhere (spherical or planar): k1 = k2 at "
             f"{100 * frac:.0f}% of the samples, so no curvature network exists")
-    region = np.all(af.reshape(len(af), -1) < UMBILIC_EVERYWHERE_TOL, axis=1)
-    # umbilic-region cells of the starting grid: left out (only there: a small cell near a
-    # non-generic umbilic, where f vanishes quadratically, also looks umbilic throughout)
-    region_lo, region_hi = lo[region], hi[region]
+    # --- umbilic regions (flat or spherical areas)
+    if kappa is None:
+        kappa = curvature_scale(samp["kmax"][inside], float(surface.size))
+    like = _umbilic_like(samp["kmax"], af.reshape(-1), kappa, flat_tol, sphere_tol)
+    mask, labels = _region_cells(like, inside, grid, s, periodic)
+    regions = _regions(surface, uv, samp, labels, like, kappa, flat_tol)
+    near = _dilate(mask, periodic).reshape(-1)
+    on_face = _dilate(inside.reshape(grid, grid, -1).any(axis=2), periodic).reshape(-1)
+    region = mask.reshape(-1) | ~on_face
+    step_uv = np.array([(u1 - u0) / grid, (v1 - v0) / grid])
+    grid_lo = np.array([u0, v0])
 
     for _level in range(depth + 1):
         keep = ((fmin <= thr) | (wind != 0)) & ~region & np.isfinite(fmin)
@@ -405,19 +571,21 @@ def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> l
             idx = idx[np.argsort(fmin[idx])[:_MAX_CELLS]]
         if _level == depth or idx.size == 0:
             break
-        lo, hi = lo[idx], hi[idx]
-        mid = 0.5 * (lo + hi)
-        clo = np.concatenate([lo, np.column_stack([mid[:, 0], lo[:, 1]]),
-                              np.column_stack([lo[:, 0], mid[:, 1]]), mid])
-        chi = np.concatenate([mid, np.column_stack([hi[:, 0], mid[:, 1]]),
-                              np.column_stack([mid[:, 0], hi[:, 1]]), hi])
-        lo, hi = clo, chi
-        uv, f = _cells(surface, lo, hi, s)
+        lo, hi = _split(lo[idx], hi[idx])
+        uv, f, kmax = _cells(surface, lo, hi, s)
         fmin, thr, wind, af = _cell_tests(f, s)
-        region = np.zeros(len(lo), bool)
+        # sub-cells away from the face, or next to a region and umbilic throughout: left out
+        # (bounded cost on flat bottoms and on the untrimmed rest of a trimmed surface)
+        ci = _cell_index(0.5 * (lo + hi), grid_lo, step_uv, grid)
+        region = ~on_face[ci]
+        cell_near = near[ci] & ~region
+        if cell_near.any():
+            lk = _umbilic_like(kmax[cell_near].reshape(-1), af[cell_near].reshape(-1), kappa, flat_tol, sphere_tol)
+            region[np.flatnonzero(cell_near)] = lk.reshape(-1, s * s).all(axis=1)
+    out = {"points": [], "regions": regions, "mask": mask, "kappa": kappa, "grid_lo": grid_lo,
+           "grid_step": step_uv}
     if idx.size == 0:
-        return []
-
+        return out
     best = np.argmin(af[idx].reshape(len(idx), -1), axis=1)
     seeds = uv[idx].reshape(len(idx), -1, 2)[np.arange(len(idx)), best]
     # one seed per distinct start (many leaf cells share a best corner)
@@ -427,11 +595,23 @@ def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> l
     ruv, res = ruv[ok], res[ok]
     if len(ruv):
         ins = np.asarray(surface.contains(ruv), bool)
-        for a, b in zip(region_lo, region_hi):
-            ins &= ~np.all((ruv >= a) & (ruv <= b), axis=1)
+        ins &= ~near[_cell_index(ruv, grid_lo, step_uv, grid)]
         ruv, res = ruv[ins], res[ins]
+    out["points"], curves = _classified(surface, ruv, res, step_uv, kappa, flat_tol)
+    out["regions"] = regions + curves
+    return out
+
+
+def _classified(surface, ruv, res, step, kappa, flat_tol):
+    """Merge refined candidates within ``1e-6 size``, group the rest and classify them.
+
+    Candidates closer than 1.5 starting cells (in each parameter) are grouped; a group of
+    at least ``_CURVE_POINTS`` points is a curve of umbilics (non-generic: e.g. a line of
+    planar points), reported as one :class:`UmbilicRegion` of shape "curve" instead of as
+    points. Returns ``(points, curve_regions)``.
+    """
     if len(ruv) == 0:
-        return []
+        return [], []
     pts = surface.points(ruv)
     merge = 1e-6 * float(surface.size)
     order = np.argsort(res)
@@ -439,25 +619,383 @@ def find(surface, grid: int = 32, depth: int = 8, tol: float | None = None) -> l
     for i in order:
         if all(np.linalg.norm(pts[i] - pts[j]) > merge for j in chosen):
             chosen.append(i)
+    chosen = np.array(chosen)
+    groups = _groups(ruv[chosen], step)
+    out, curves = [], []
+    for g in groups:
+        if len(g) >= _CURVE_POINTS:
+            curves.append(_curve_region(surface, ruv[chosen[g]], step, kappa, flat_tol))
+            continue
+        for i in chosen[g]:
+            m = _classified_point(surface, ruv[i], pts[i], res[i])
+            if m is not None:
+                out.append(m)
+    return out, curves
+
+
+def _classified_point(surface, uv, point, res):
+    """The classified :class:`Umbilic` at a refined candidate, or None (degenerate, region)."""
+    # a candidate on a degenerate point of the parametrisation (S_u x S_v = 0, e.g. the
+    # pointed end of a trimmed hull, a pole) has no tangent plane: it is no umbilic
+    d1 = surface.evaluate(uv[None, :], 1)
+    nrm = np.linalg.norm(np.cross(d1["Su"], d1["Sv"]))
+    scale2 = float(np.linalg.norm(d1["Su"]) * np.linalg.norm(d1["Sv"]))
+    if not np.isfinite(nrm) or nrm <= 1e-10 * max(scale2, 1e-300):
+        return None
+    try:
+        c = _classify(surface, uv, None)
+    except np.linalg.LinAlgError:  # the local fit broke down (NaN samples): not classifiable
+        return None
+    if c["umbilic_region"]:
+        return None
+    return Umbilic(uv=uv.copy(), point=point.copy(), k=c["k"], residual=float(res), kind=c["kind"],
+                   index=c["index"], n_lines=c["n_lines"], cubic_kind=c["cubic_kind"])
+
+
+def _groups(uv, step) -> list:
+    """Index groups of parameters linked within 1.5 cells (Chebyshev, cell units)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    x = np.asarray(uv, float).reshape(-1, 2) / step
+    pairs = cKDTree(x).query_pairs(1.5, p=np.inf, output_type="ndarray")
+    n = len(x)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) \
+        else coo_matrix((n, n))
+    k, lab = connected_components(g, directed=False)
+    return [np.flatnonzero(lab == i) for i in range(k)]
+
+
+def _curve_region(surface, uv, step, kappa, flat_tol):
+    """An :class:`UmbilicRegion` of shape "curve" from a group of umbilic points."""
+    P = surface.points(uv)
+    F, H, _ = umbilic_function(surface, uv)
+    j = int(np.argmin(np.linalg.norm(P - P.mean(axis=0), axis=1)))
+    cells = np.unique(np.floor(uv / step).astype(int), axis=0)
+    flat = float(np.nanmedian(np.abs(H) + np.abs(F))) < flat_tol * kappa
+    return UmbilicRegion(kind="flat" if flat else "spherical", area=0.0, centre=P[j].copy(),
+                         centre_uv=uv[j].copy(), bbox=np.array([P.min(axis=0), P.max(axis=0)]),
+                         uv_bbox=np.array([uv.min(axis=0), uv.max(axis=0)]), k=float(np.nanmean(H)),
+                         gap=float(np.nanmax(np.abs(F)) / kappa), n_cells=len(cells), shape="curve",
+                         n_points=len(uv))
+
+
+def _split(lo, hi):
+    """Each cell ``[lo, hi]`` split in four (the quadtree step)."""
+    mid = 0.5 * (lo + hi)
+    clo = np.concatenate([lo, np.column_stack([mid[:, 0], lo[:, 1]]),
+                          np.column_stack([lo[:, 0], mid[:, 1]]), mid])
+    chi = np.concatenate([mid, np.column_stack([hi[:, 0], mid[:, 1]]),
+                          np.column_stack([mid[:, 0], hi[:, 1]]), hi])
+    return clo, chi
+
+
+# ----------------------------------------------------------------------------- regions
+def _start_cells(surface, lo, hi, s):
+    """Samples of the starting cells: uv (M, s, s, 2), f (M, s, s) and per-sample data.
+
+    The per-sample dict holds ``inside`` (in the trimmed face), ``kmax`` ``max(|k1|, |k2|)``,
+    ``H`` and the area element ``dA`` (trapezoid weights times ``|S_u x S_v|``), all (M s s,).
+    """
+    t = np.linspace(0.0, 1.0, s)
+    U = lo[:, 0, None, None] + (hi - lo)[:, 0, None, None] * t[None, :, None]
+    V = lo[:, 1, None, None] + (hi - lo)[:, 1, None, None] * t[None, None, :]
+    uv = np.stack(np.broadcast_arrays(U, V), axis=-1)
+    flat_uv = uv.reshape(-1, 2)
+    fr = _frame(surface, flat_uv)
+    F = 0.5 * (fr["a"] - fr["c"]) + 1j * fr["b"]
+    H = 0.5 * (fr["a"] + fr["c"])
+    f = (F / np.sqrt(H * H + 1.0 / float(surface.size) ** 2)).reshape(len(lo), s, s)
+    w = np.full(s, 1.0)
+    w[[0, -1]] = 0.5
+    wt = (w[:, None] * w[None, :]).ravel() / (s - 1) ** 2
+    cell = np.prod(hi - lo, axis=1)
+    with np.errstate(invalid="ignore"):
+        dA = np.abs(fr["p"] * fr["r"]) * (cell[:, None] * wt[None, :]).ravel()
+    samp = {"inside": np.asarray(surface.contains(flat_uv), bool), "kmax": np.abs(H) + np.abs(F),
+            "H": H, "dA": np.nan_to_num(dA), "S": fr["S"]}
+    return uv, f, samp
+
+
+def curvature_scale(kmax, size: float) -> float:
+    """Typical curvature of a face: 95th percentile of ``max(|k1|, |k2|)``, at least ``1/size``."""
+    k = np.asarray(kmax, float)
+    k = k[np.isfinite(k)]
+    k95 = float(np.percentile(k, 95)) if k.size else 0.0
+    return max(k95, 1.0 / size)
+
+
+def _umbilic_like(kmax, af, kappa, flat_tol, sphere_tol):
+    """Per sample: 1 flat (both curvatures negligible), 2 spherical (``|f|`` negligible), else 0."""
+    out = np.zeros(len(kmax), np.int8)
+    with np.errstate(invalid="ignore"):
+        out[np.asarray(af) < sphere_tol] = 2
+        out[np.asarray(kmax) < flat_tol * kappa] = 1
+    return out
+
+
+def _region_cells(like, inside, grid, s, periodic):
+    """Starting cells that are umbilic throughout, grouped: mask (grid, grid), labels (grid, grid).
+
+    A cell counts if it has a sample inside the face and every inside sample with a finite
+    value is flat or spherical; groups (8-neighbours, wrapped across a periodic seam) of
+    fewer than two cells are dropped. Labels are 1..n (0 = no region).
+    """
+    from scipy import ndimage
+
+    lk = like.reshape(grid * grid, s * s)
+    ins = inside.reshape(grid * grid, s * s)
+    cell = (ins.any(axis=1) & np.all((lk > 0) | ~ins, axis=1)).reshape(grid, grid)
+    lab, n = ndimage.label(cell, structure=np.ones((3, 3), int))
+    parent = list(range(n + 1))
+
+    def root(a):
+        while parent[a] != a:
+            a = parent[a]
+        return a
+
+    for k in (0, 1):
+        if not periodic[k]:
+            continue
+        a, b = (lab[0, :], lab[-1, :]) if k == 0 else (lab[:, 0], lab[:, -1])
+        for sh in (-1, 0, 1):
+            bb = np.roll(b, sh)
+            for x, y in zip(a, bb):
+                if x and y:
+                    parent[root(x)] = root(y)
+    lab = np.vectorize(root, otypes=[int])(lab) if n else lab
+    ids, counts = np.unique(lab[lab > 0], return_counts=True)
+    big = ids[counts >= 2]
+    lab = np.where(np.isin(lab, big), lab, 0)
+    _, lab = np.unique(lab, return_inverse=True)  # relabel 0..n
+    lab = lab.reshape(grid, grid)
+    return lab > 0, lab
+
+
+def _dilate(mask, periodic):
+    """The mask grown by one cell (8-neighbours), wrapping in the periodic directions."""
+    out = mask.copy()
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            m = np.roll(mask, (di, dj), axis=(0, 1))
+            if not periodic[0]:
+                if di == 1:
+                    m[0, :] = False
+                elif di == -1:
+                    m[-1, :] = False
+            if not periodic[1]:
+                if dj == 1:
+                    m[:, 0] = False
+                elif dj == -1:
+                    m[:, -1] = False
+            out |= m
+    return out
+
+
+def _cell_index(uv, grid_lo, step, grid):
+    """Flat index ``i * grid + j`` of the starting cell holding each ``uv (N, 2)``."""
+    ij = np.clip(np.floor((np.asarray(uv).reshape(-1, 2) - grid_lo) / step).astype(int), 0, grid - 1)
+    return ij[:, 0] * grid + ij[:, 1]
+
+
+def _regions(surface, uv, samp, labels, like, kappa, flat_tol) -> list:
+    """One :class:`UmbilicRegion` per label of the starting grid."""
+    grid = labels.shape[0]
+    n = int(labels.max())
+    if n == 0:
+        return []
+    flat_uv = uv.reshape(-1, 2)
+    per_sample = np.repeat(labels.reshape(-1), uv.shape[1] * uv.shape[2])
     out = []
-    for i in chosen:
-        # a candidate on a degenerate point of the parametrisation (S_u x S_v = 0, e.g. the
-        # pointed end of a trimmed hull) has no tangent plane: it is no umbilic
-        d1 = surface.evaluate(ruv[i][None, :], 1)
-        nrm = np.linalg.norm(np.cross(d1["Su"], d1["Sv"]))
-        scale2 = float(np.linalg.norm(d1["Su"]) * np.linalg.norm(d1["Sv"]))
-        if not np.isfinite(nrm) or nrm <= 1e-10 * max(scale2, 1e-300):
+    for k in range(1, n + 1):
+        m = (per_sample == k) & samp["inside"] & np.isfinite(samp["kmax"])
+        if not m.any():
             continue
-        try:
-            c = _classify(surface, ruv[i], None)
-        except np.linalg.LinAlgError:  # the local fit broke down (NaN samples): not classifiable
+        w = samp["dA"][m]
+        P = samp["S"][m]
+        area = float(w.sum())
+        c3 = (w[:, None] * P).sum(axis=0) / max(area, 1e-300)
+        j = int(np.argmin(np.linalg.norm(P - c3, axis=1)))
+        cuv = flat_uv[m][j]
+        flat = float(np.mean(like[m] == 1)) >= 0.5
+        H = samp["H"][m]
+        out.append(UmbilicRegion(
+            kind="flat" if flat else "spherical", area=area, centre=P[j].copy(), centre_uv=cuv.copy(),
+            bbox=np.array([P.min(axis=0), P.max(axis=0)]),
+            uv_bbox=np.array([flat_uv[m].min(axis=0), flat_uv[m].max(axis=0)]),
+            k=float((w * H).sum() / max(area, 1e-300)),
+            gap=float(np.max(samp["kmax"][m] - np.abs(H)) / kappa),
+            n_cells=int((labels == k).sum())))
+    out.sort(key=lambda r: -r.area)
+    return out
+
+
+def _drop_in_regions(points, mask, grid_lo, step, grid, periodic) -> list:
+    """Isolated points not inside (or one cell next to) a region of the unshifted grid."""
+    if not mask.any() or not points:
+        return points
+    near = _dilate(mask, periodic).reshape(-1)
+    uv = np.array([m.uv for m in points])
+    keep = ~near[_cell_index(uv, grid_lo, step, grid)]
+    return [m for m, k in zip(points, keep) if k]
+
+
+# ----------------------------------------------------------------------------- seams, poles
+def periodic_directions(surface, n: int = 17) -> tuple:
+    """Whether the surface closes smoothly across its u and its v parameter edges.
+
+    Closed in u if ``S(u0, v) = S(u1, v)`` (within ``1e-9 size``) with the same unit normal
+    (within 1e-6) at ``n`` values of ``v`` (points where the normal is undefined, e.g. poles,
+    are not compared), and likewise in v.
+    """
+    u0, u1, v0, v1 = surface.bounds
+    tol = 1e-9 * float(surface.size)
+    out = []
+    for k in (0, 1):
+        t = np.linspace(v0, v1, n) if k == 0 else np.linspace(u0, u1, n)
+        a = np.column_stack([np.full(n, u0), t]) if k == 0 else np.column_stack([t, np.full(n, v0)])
+        b = np.column_stack([np.full(n, u1), t]) if k == 0 else np.column_stack([t, np.full(n, v1)])
+        da, db = surface.evaluate(a, 1), surface.evaluate(b, 1)
+        same = np.linalg.norm(da["S"] - db["S"], axis=1).max() <= tol
+        with np.errstate(invalid="ignore", divide="ignore"):
+            na = np.cross(da["Su"], da["Sv"])
+            nb = np.cross(db["Su"], db["Sv"])
+            na /= np.linalg.norm(na, axis=1, keepdims=True)
+            nb /= np.linalg.norm(nb, axis=1, keepdims=True)
+            dn = np.linalg.norm(na - nb, axis=1)
+        dn = dn[np.isfinite(dn)]
+        out.append(bool(same and dn.size and dn.max() <= 1e-6))
+    return tuple(out)
+
+
+def collapsed_edges(surface, n: int = 17) -> list:
+    """Parameter edges collapsed to one point (poles): list of ``(k, value)``, ``k`` the
+    parameter held fixed there (0: ``u = value``, 1: ``v = value``)."""
+    u0, u1, v0, v1 = surface.bounds
+    tol = 1e-9 * float(surface.size)
+    out = []
+    for k, val in ((0, u0), (0, u1), (1, v0), (1, v1)):
+        t = np.linspace(v0, v1, n) if k == 0 else np.linspace(u0, u1, n)
+        uv = np.column_stack([np.full(n, val), t]) if k == 0 else np.column_stack([t, np.full(n, val)])
+        P = surface.points(uv)
+        if np.linalg.norm(P - P[0], axis=1).max() <= tol:
+            out.append((k, float(val)))
+    return out
+
+
+def pole_umbilics(surface, edges, found=(), n: int = 64) -> list:
+    """Umbilics at poles: a pole is one if ``f`` tends to 0 on rings closing in on it.
+
+    The rings are the parameter lines at ``1e-3``, ``1e-4`` and ``1e-5`` of the span from
+    the collapsed edge; ``f`` must stay below ``1e-3`` and decrease towards the pole on them.
+    The index is the turn of the principal direction ``d1`` around the innermost ring in a
+    fixed frame of the tangent plane at the pole, divided by ``2 pi``; the kind is
+    "unknown" (a pole umbilic is not generic, e.g. index 1 on a surface of revolution).
+    """
+    out = []
+    u0, u1, v0, v1 = surface.bounds
+    lo, span = np.array([u0, v0]), np.array([u1 - u0, v1 - v0])
+    merge = 1e-6 * float(surface.size)
+    for k, val in edges:
+        o = 1 - k
+        t = lo[o] + span[o] * (np.arange(n) + 0.5) / n
+        inward = 1.0 if np.isclose(val, lo[k]) else -1.0
+        rings, fmax = [], []
+        for h in (1e-3, 1e-4, 1e-5):
+            uv = np.empty((n, 2))
+            uv[:, o], uv[:, k] = t, val + inward * h * span[k]
+            f = np.abs(_f(surface, uv))
+            rings.append(uv)
+            fmax.append(float(np.max(f)) if np.all(np.isfinite(f)) else np.inf)
+        if not (fmax[-1] < 1e-3 and fmax[-1] < fmax[0]):
             continue
-        if c["umbilic_region"]:
+        uvp = np.empty(2)
+        uvp[o], uvp[k] = lo[o] + 0.5 * span[o], val
+        P = surface.points(uvp[None, :])[0]
+        if any(np.linalg.norm(P - m.point) <= merge for m in found):
             continue
-        out.append(Umbilic(uv=ruv[i].copy(), point=pts[i].copy(), k=c["k"], residual=float(res[i]),
-                           kind=c["kind"], index=c["index"], n_lines=c["n_lines"],
-                           cubic_kind=c["cubic_kind"]))
-    out.sort(key=lambda m: (float(m.uv[0]), float(m.uv[1])))
+        ring = rings[-1]
+        nrm = surface.normals(ring).mean(axis=0)
+        nrm /= np.linalg.norm(nrm)
+        e1 = np.cross(nrm, [1.0, 0, 0] if abs(nrm[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(nrm, e1)
+        cv = surface.curvature(np.vstack([ring, ring[:1]]))
+        theta = np.unwrap(2 * np.arctan2(cv.d1 @ e2, cv.d1 @ e1)) / 2
+        D = surface.points(ring) - P
+        psi = np.unwrap(np.arctan2(D @ e2, D @ e1))
+        sense = np.sign(psi[-1] - psi[0]) or 1.0
+        index = float(np.round(sense * (theta[-1] - theta[0]) / np.pi) / 2)
+        _, H, _ = umbilic_function(surface, ring)
+        out.append(Umbilic(uv=uvp, point=P, k=float(np.mean(H)), residual=fmax[-1], kind="unknown",
+                           index=index, n_lines=0, cubic_kind="unknown"))
+    return out
+
+
+class _Shifted:
+    """A closed surface seen through its parameter domain shifted by ``shift = (su, sv)``
+    (half a period in a periodic direction): the seam lies inside the shifted domain."""
+
+    def __init__(self, surface, shift):
+        self._s = surface
+        u0, u1, v0, v1 = surface.bounds
+        self._lo = np.array([u0, v0])
+        self._per = np.array([u1 - u0, v1 - v0])
+        self.shift = np.asarray(shift, float)
+        self.bounds = (u0 + shift[0], u1 + shift[0], v0 + shift[1], v1 + shift[1])
+        self.size = surface.size
+        self.sign = getattr(surface, "sign", 1.0)
+        self.name = getattr(surface, "name", "surface")
+
+    def wrap(self, uv) -> np.ndarray:
+        """Parameters of the shifted domain back on the surface's own domain."""
+        uv = np.array(uv, float).reshape(-1, 2)
+        for k in (0, 1):
+            if self.shift[k]:
+                uv[:, k] = self._lo[k] + np.mod(uv[:, k] - self._lo[k], self._per[k])
+        return uv
+
+    def evaluate(self, uv, nd: int = 0) -> dict:
+        return self._s.evaluate(self.wrap(uv), nd)
+
+    def points(self, uv):
+        return self._s.points(self.wrap(uv))
+
+    def normals(self, uv):
+        return self._s.normals(self.wrap(uv))
+
+    def curvature(self, uv):
+        return self._s.curvature(self.wrap(uv))
+
+    def contains(self, uv):
+        return self._s.contains(self.wrap(uv))
+
+
+def _keep_middle(surface, points, shift, periodic) -> list:
+    """Points in the middle half ``[start + P/4, start + 3P/4)`` of every periodic direction
+    of ``surface``'s domain (the shifted and unshifted searches partition the seam)."""
+    u0, u1, v0, v1 = surface.bounds
+    lo, per = np.array([u0, v0]), np.array([u1 - u0, v1 - v0])
+    out = []
+    for m in points:
+        ok = True
+        for k in (0, 1):
+            if periodic[k]:
+                x = (m.uv[k] - lo[k]) / per[k]
+                ok &= 0.25 <= x < 0.75
+        if ok:
+            out.append(m)
+    return out
+
+
+def _merge_points(surface, points) -> list:
+    """Points closer than ``1e-6 size`` merged (the smaller residual kept)."""
+    merge = 1e-6 * float(surface.size)
+    out = []
+    for m in sorted(points, key=lambda m: m.residual):
+        if all(np.linalg.norm(m.point - o.point) > merge for o in out):
+            out.append(m)
     return out
 
 
