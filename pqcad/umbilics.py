@@ -275,7 +275,8 @@ def umbilic_function(surface, uv):
 
 def _f(surface, uv):
     F, _, s = umbilic_function(surface, uv)
-    return F / s
+    with np.errstate(invalid="ignore"):
+        return F / s
 
 
 # ----------------------------------------------------------------------------- Newton
@@ -381,7 +382,8 @@ def _cells(surface, lo, hi, s):
     V = lo[:, 1, None, None] + (hi - lo)[:, 1, None, None] * t[None, None, :]
     uv = np.stack(np.broadcast_arrays(U, V), axis=-1)
     F, H, sc = umbilic_function(surface, uv.reshape(-1, 2))
-    f = (F / sc).reshape(len(lo), s, s)
+    with np.errstate(invalid="ignore"):
+        f = (F / sc).reshape(len(lo), s, s)
     return uv, f, (np.abs(H) + np.abs(F)).reshape(len(lo), s, s)
 
 
@@ -509,7 +511,8 @@ def find_all(surface, grid: int = 32, depth: int = 8, tol: float | None = None,
     tol = 1e-9 if tol is None else float(tol)
     opts = (grid, depth, tol, flat_tol, sphere_tol)
     per = periodic_directions(surface)
-    base = _search(surface, *opts, periodic=per)
+    poles = collapsed_edges(surface)
+    base = _search(surface, *opts, periodic=per, poles=poles)
     points = base["points"]
     if any(per):
         points = _keep_middle(surface, points, (0.0, 0.0), per)
@@ -519,19 +522,27 @@ def find_all(surface, grid: int = 32, depth: int = 8, tol: float | None = None,
                   for sv in ((0.0, half[1]) if per[1] else (0.0,))][1:]
         for sh in shifts:
             w = _Shifted(surface, sh)
-            found = _search(w, *opts, periodic=per, kappa=base["kappa"])["points"]
+            wp = [(k, v + 2 * sh[k]) for k, v in poles]  # u0 + P sits mid-domain when shifted
+            found = _search(w, *opts, periodic=per, kappa=base["kappa"], poles=wp)["points"]
             for m in _keep_middle(w, found, sh, per):
                 m.uv = w.wrap(m.uv[None, :])[0]
                 points.append(m)
         points = _merge_points(surface, points)
     points = _drop_in_regions(points, base["mask"], base["grid_lo"], base["grid_step"], grid, per)
-    points += pole_umbilics(surface, collapsed_edges(surface), points)
+    points += pole_umbilics(surface, poles, points)
     points.sort(key=lambda m: (float(m.uv[0]), float(m.uv[1])))
     return UmbilicSearch(points, base["regions"], float(base["kappa"]), time.perf_counter() - t0)
 
 
-def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, False), kappa=None) -> dict:
-    """One quadtree search over ``surface.bounds``: isolated points, regions and the region mask."""
+def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, False), kappa=None,
+            poles=()) -> dict:
+    """One quadtree search over ``surface.bounds``: isolated points, regions and the region mask.
+
+    ``poles``: collapsed edges ``(k, value)`` (:func:`collapsed_edges`); from the third level
+    on, cells touching one are dropped (the frame ``S_u/|S_u|`` winds around a pole, so every
+    cell along it would pass the index test; an umbilic at the pole is
+    :func:`pole_umbilics`'s job).
+    """
     s = 5
     u0, u1, v0, v1 = surface.bounds
     gu = np.linspace(u0, u1, grid + 1)
@@ -578,6 +589,9 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
         # (bounded cost on flat bottoms and on the untrimmed rest of a trimmed surface)
         ci = _cell_index(0.5 * (lo + hi), grid_lo, step_uv, grid)
         region = ~on_face[ci]
+        if _level >= 1:
+            for k, val in poles:
+                region |= (lo[:, k] <= val) & (hi[:, k] >= val)
         cell_near = near[ci] & ~region
         if cell_near.any():
             lk = _umbilic_like(kmax[cell_near].reshape(-1), af[cell_near].reshape(-1), kappa, flat_tol, sphere_tol)
@@ -706,7 +720,8 @@ def _start_cells(surface, lo, hi, s):
     fr = _frame(surface, flat_uv)
     F = 0.5 * (fr["a"] - fr["c"]) + 1j * fr["b"]
     H = 0.5 * (fr["a"] + fr["c"])
-    f = (F / np.sqrt(H * H + 1.0 / float(surface.size) ** 2)).reshape(len(lo), s, s)
+    with np.errstate(invalid="ignore"):
+        f = (F / np.sqrt(H * H + 1.0 / float(surface.size) ** 2)).reshape(len(lo), s, s)
     w = np.full(s, 1.0)
     w[[0, -1]] = 0.5
     wt = (w[:, None] * w[None, :]).ravel() / (s - 1) ** 2
@@ -887,8 +902,9 @@ def collapsed_edges(surface, n: int = 17) -> list:
 def pole_umbilics(surface, edges, found=(), n: int = 64) -> list:
     """Umbilics at poles: a pole is one if ``f`` tends to 0 on rings closing in on it.
 
-    The rings are the parameter lines at ``1e-3``, ``1e-4`` and ``1e-5`` of the span from
-    the collapsed edge; ``f`` must stay below ``1e-3`` and decrease towards the pole on them.
+    The rings are the parameter lines at ``1e-2`` and ``1e-3`` of the span from the collapsed
+    edge (closer in, round-off of the singular parametrisation takes over); ``f`` must be
+    below ``1e-3`` on the inner ring and at most half its value on the outer one.
     The index is the turn of the principal direction ``d1`` around the innermost ring in a
     fixed frame of the tangent plane at the pole, divided by ``2 pi``; the kind is
     "unknown" (a pole umbilic is not generic, e.g. index 1 on a surface of revolution).
@@ -902,13 +918,13 @@ def pole_umbilics(surface, edges, found=(), n: int = 64) -> list:
         t = lo[o] + span[o] * (np.arange(n) + 0.5) / n
         inward = 1.0 if np.isclose(val, lo[k]) else -1.0
         rings, fmax = [], []
-        for h in (1e-3, 1e-4, 1e-5):
+        for h in (1e-2, 1e-3):
             uv = np.empty((n, 2))
             uv[:, o], uv[:, k] = t, val + inward * h * span[k]
             f = np.abs(_f(surface, uv))
             rings.append(uv)
             fmax.append(float(np.max(f)) if np.all(np.isfinite(f)) else np.inf)
-        if not (fmax[-1] < 1e-3 and fmax[-1] < fmax[0]):
+        if not (fmax[-1] < 1e-3 and fmax[-1] <= 0.5 * fmax[0]):
             continue
         uvp = np.empty(2)
         uvp[o], uvp[k] = lo[o] + 0.5 * span[o], val

@@ -280,3 +280,107 @@ def test_to_dict_is_json(found):
     assert set(back) == {"uv", "point", "k", "residual", "kind", "index", "n_lines", "cubic_kind"}
     assert back["kind"] == "star" and back["index"] == -0.5 and back["n_lines"] == 3
     assert all(isinstance(x, float) for x in back["uv"] + back["point"])
+
+
+# ----------------------------------------------------------------------------- seams and poles
+SEAM_AXES = (30.0, 20.0, 12.0)
+
+
+def test_ellipsoid_lemon_on_the_seam():
+    # periodic rational B-spline zone of a stretched unit sphere: latitude 0.2 .. pi/2 (the
+    # north pole is a collapsed edge, not an umbilic there); the umbilics (+-x0, 0, z0) lie on
+    # the meridians u = 0 (the seam) and u = pi
+    s = Surface(make.stretched_sphere_face(SEAM_AXES, 0.2, np.pi / 2), "m")
+    assert umbilics.periodic_directions(s) == (True, False)
+    assert umbilics.collapsed_edges(s) == [(1, pytest.approx(np.pi / 2))]
+    ref = analytic.ellipsoid_umbilics(SEAM_AXES)
+    ref = ref[ref[:, 2] > 0]
+    us = umbilics.find(s)
+    assert [u.kind for u in us] == ["lemon", "lemon"]
+    pts = np.array([u.point for u in us])
+    assert nearest(pts, ref).max() < 1e-6 * s.size and nearest(ref, pts).max() < 1e-6 * s.size
+    u_par = sorted(float(u.uv[0]) for u in us)
+    assert min(u_par[0], 2 * np.pi - u_par[-1]) < 1e-9  # one on the seam u = 0 = 2 pi
+    assert u_par[1] == pytest.approx(np.pi, abs=1e-9)
+    # without the shifted search the seam lemon is missed (what this guards against)
+    plain = umbilics._search(s, 32, 8, 1e-9, umbilics.FLAT_TOL, umbilics.SPHERE_TOL, poles=umbilics.collapsed_edges(s))
+    assert len(plain["points"]) == 1
+
+
+def test_pole_of_a_spheroid_is_found_with_index_one():
+    # prolate spheroid (12, 12, 30): the pole (0, 0, 30) is the only umbilic of the zone,
+    # k = c / a^2 there (surface of revolution: index 1, not one of the generic kinds)
+    a, c = 12.0, 30.0
+    s = Surface(make.stretched_sphere_face((a, a, c), 0.2, np.pi / 2), "m")
+    us = umbilics.find(s)
+    assert len(us) == 1
+    u = us[0]
+    assert np.linalg.norm(u.point - [0, 0, c]) < 1e-6 * s.size
+    assert u.index == 1.0 and u.kind == "unknown"
+    assert abs(abs(u.k) - c / a ** 2) < 1e-4 * c / a ** 2
+
+
+# ----------------------------------------------------------------------------- umbilic regions
+REAL = Path(__file__).resolve().parents[2] / "shared" / "fixtures-real"
+
+
+def _real(name, face=None):
+    path = REAL / name
+    if not path.exists():
+        pytest.skip(f"{path} is absent (shared real fixtures)")
+    return load_surface(path, face)
+
+
+def _area_where(s, keep, n=300):
+    """Area of the samples of an n x n midpoint grid where keep(points, normals) holds."""
+    u0, u1, v0, v1 = s.bounds
+    du, dv = (u1 - u0) / n, (v1 - v0) / n
+    U, V = np.meshgrid(u0 + du * (np.arange(n) + 0.5), v0 + dv * (np.arange(n) + 0.5), indexing="ij")
+    uv = np.column_stack([U.ravel(), V.ravel()])
+    d = s.evaluate(uv, 1)
+    N = np.cross(d["Su"], d["Sv"])
+    dA = np.linalg.norm(N, axis=1) * du * dv
+    m = keep(d["S"], N / np.linalg.norm(N, axis=1, keepdims=True)) & s.contains(uv)
+    return float(dA[m].sum())
+
+
+def test_hullmod_flat_bottom_is_one_region_not_points():
+    s = _real("hullmod_rhino_hull.igs")
+    r = umbilics.find_all(s)
+    z_bottom = float(s.bbox[0, 2])  # the keel plane, -8 m
+
+    def on_bottom(P, n):
+        return (P[:, 2] < z_bottom + 0.1) & (np.abs(n[:, 2]) > 0.999)
+
+    bottom = _area_where(s, on_bottom)
+    assert bottom > 300.0  # an independent measure of the flat bottom (~458 m^2)
+    # no isolated umbilic on the bottom (there were 1,545 candidates on flat parts)
+    pts = np.array([u.point for u in r.points]).reshape(-1, 3)
+    nrm = s.normals(np.array([u.uv for u in r.points]).reshape(-1, 2)) if r.points else np.zeros((0, 3))
+    assert not np.any(on_bottom(pts, nrm))
+    assert len(r.points) <= 10
+    # one area region on the bottom: centre on it, a sizeable fraction of its area
+    flat = [g for g in r.regions if g.shape == "area" and abs(s.normals(g.centre_uv[None, :])[0, 2]) > 0.999]
+    assert len(flat) == 1
+    g = flat[0]
+    assert g.kind == "flat" and abs(g.centre[2] - z_bottom) < 0.05
+    assert 0.4 * bottom < g.area < 1.2 * bottom
+    assert np.allclose(s.points(g.centre_uv[None, :])[0], g.centre, atol=1e-9 * s.size)
+    d = json.loads(json.dumps(r.to_dict()))
+    assert len(d["regions"]) == len(r.regions) and d["regions"][0]["kind"] in ("flat", "spherical")
+
+
+def test_optiwise_face3_a_few_regions_few_points():
+    s = _real("neumannkelvin_optiwise_hull.step", 3)
+    r = umbilics.find_all(s)
+    assert 1 <= len(r.regions) <= 10  # there were 2,613 isolated "umbilics" before
+    assert len(r.points) <= 36
+    big = r.regions[0]
+    assert big.shape == "area" and big.kind == "flat"
+    # the flat bottom strip: normal vertical, area against an independent measure
+    assert abs(s.normals(big.centre_uv[None, :])[0, 2]) > 0.999
+
+    def flat_bottom(P, n):
+        return np.abs(n[:, 2]) > 0.9999
+
+    assert 0.5 * _area_where(s, flat_bottom) < big.area < 1.5 * _area_where(s, flat_bottom)

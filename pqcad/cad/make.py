@@ -136,3 +136,23 @@ def patch_face(surface, u0, u1, v0, v1, tol: float = 1e-7):
     if not mk.IsDone():
         raise RuntimeError("BRepBuilderAPI_MakeFace failed")
     return mk.Face()
+
+
+def stretched_sphere_face(axes, v0: float, v1: float):
+    """A closed ellipsoid zone: the unit sphere's zone ``v0 <= latitude <= v1`` (full turn in u,
+    seam on the half-plane ``y = 0, x > 0``; a pole if ``v1 = pi/2`` or ``v0 = -pi/2``) as a
+    periodic rational B-spline face, scaled by ``axes = (a, b, c)`` along x, y, z
+    (``BRepBuilderAPI_NurbsConvert`` then ``BRepBuilderAPI_GTransform``: exact for NURBS).
+    """
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_GTransform, BRepBuilderAPI_NurbsConvert
+    from OCP.gp import gp_GTrsf, gp_Mat, gp_XYZ
+    from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopExp import TopExp_Explorer
+
+    face = patch_face(sphere(1.0), 0.0, 2 * np.pi, float(v0), float(v1))
+    nurbs = BRepBuilderAPI_NurbsConvert(face, True).Shape()
+    a, b, c = (float(x) for x in axes)
+    gt = gp_GTrsf(gp_Mat(a, 0, 0, 0, b, 0, 0, 0, c), gp_XYZ(0, 0, 0))
+    shape = BRepBuilderAPI_GTransform(nurbs, gt, True).Shape()
+    exp = TopExp_Explorer(shape, TopAbs_FACE)
+    return static(TopoDS, "Face")(exp.Current())
