@@ -444,9 +444,12 @@ def find_all(surface, grid: int = 32, depth: int = 8, tol: float | None = None,
        bounding box and kind ("flat" if most of the samples are flat, else "spherical").
        A flat region is umbilic in the sense that matters for curvature lines: ``k1 - k2``
        is negligible against the curvature elsewhere, so the directions are noise. The
-       quadtree does not enter region cells, nor sub-cells next to a region that are umbilic
-       throughout (this bounds the cost on flat bottoms), and points found inside or
-       next to a region (within one starting cell) are dropped.
+       quadtree enters neither region cells nor their neighbours (the border of a flat
+       region is a curve on which ``f`` nearly vanishes: followed level after level it cost
+       15-30 s and gave thousands of "umbilics" on real hulls), nor cells away from the
+       face, and points found inside or next to a region are dropped. Six or more
+       refined points in neighbouring cells are a *curve* of umbilics (e.g. a line of
+       planar points), reported as a region of shape "curve", not as points.
     3. A cell *may hold an umbilic* if either test passes:
 
        * **minimum test** -- ``min |f| <= 2 * (D_u + D_v) / 2`` over its samples, where
@@ -538,7 +541,7 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
             poles=()) -> dict:
     """One quadtree search over ``surface.bounds``: isolated points, regions and the region mask.
 
-    ``poles``: collapsed edges ``(k, value)`` (:func:`collapsed_edges`); from the third level
+    ``poles``: collapsed edges ``(k, value)`` (:func:`collapsed_edges`); from the second level
     on, cells touching one are dropped (the frame ``S_u/|S_u|`` winds around a pole, so every
     cell along it would pass the index test; an umbilic at the pole is
     :func:`pole_umbilics`'s job).
@@ -571,7 +574,10 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
     regions = _regions(surface, uv, samp, labels, like, kappa, flat_tol)
     near = _dilate(mask, periodic).reshape(-1)
     on_face = _dilate(inside.reshape(grid, grid, -1).any(axis=2), periodic).reshape(-1)
-    region = mask.reshape(-1) | ~on_face
+    # regions and the cells next to them are left out of the quadtree (points found there
+    # would be dropped: the border of a flat region is a curve on which f nearly vanishes,
+    # which the quadtree would follow level after level), as are cells away from the face
+    region = near | ~on_face
     step_uv = np.array([(u1 - u0) / grid, (v1 - v0) / grid])
     grid_lo = np.array([u0, v0])
 
@@ -583,19 +589,13 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
         if _level == depth or idx.size == 0:
             break
         lo, hi = _split(lo[idx], hi[idx])
-        uv, f, kmax = _cells(surface, lo, hi, s)
+        uv, f, _ = _cells(surface, lo, hi, s)
         fmin, thr, wind, af = _cell_tests(f, s)
-        # sub-cells away from the face, or next to a region and umbilic throughout: left out
-        # (bounded cost on flat bottoms and on the untrimmed rest of a trimmed surface)
+        # sub-cells away from the face, or along a collapsed edge: left out
         ci = _cell_index(0.5 * (lo + hi), grid_lo, step_uv, grid)
         region = ~on_face[ci]
-        if _level >= 1:
-            for k, val in poles:
-                region |= (lo[:, k] <= val) & (hi[:, k] >= val)
-        cell_near = near[ci] & ~region
-        if cell_near.any():
-            lk = _umbilic_like(kmax[cell_near].reshape(-1), af[cell_near].reshape(-1), kappa, flat_tol, sphere_tol)
-            region[np.flatnonzero(cell_near)] = lk.reshape(-1, s * s).all(axis=1)
+        for k, val in poles:
+            region |= (lo[:, k] <= val) & (hi[:, k] >= val)
     out = {"points": [], "regions": regions, "mask": mask, "kappa": kappa, "grid_lo": grid_lo,
            "grid_step": step_uv}
     if idx.size == 0:
