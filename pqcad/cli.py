@@ -243,15 +243,19 @@ def cmd_lpc(args) -> int:
 
 def cmd_umbilics(args) -> int:
     from .cad import load_surface
-    from .umbilics import find
+    from .umbilics import find_all
 
     surf = load_surface(args.surface, args.face)
-    umb = find(surf)
+    search = find_all(surf)
+    umb = search.points
     if args.json:
         print(json.dumps({"surface": str(args.surface), "unit": surf.unit,
-                          "umbilics": [x.to_dict() for x in umb]}, indent=2))
+                          "umbilics": [x.to_dict() for x in umb],
+                          "regions": [g.to_dict() for g in search.regions]}, indent=2))
         return EXIT_OK
-    print(f"{args.surface}: {len(umb)} umbilic(s)")
+    print(f"{args.surface}: {len(umb)} umbilic(s), {len(search.regions)} umbilic region(s)")
+    for g in search.regions:
+        print(f"  {g.kind} {g.shape}: area {_fmt(g.area)} {surf.unit}^2 around ({', '.join(_fmt(v, 7) for v in g.centre)})")
     for k, x in enumerate(umb, 1):
         p = ", ".join(_fmt(v, 7) for v in x.point)
         print(f"  {k:2d} {x.kind:8s} index {x.index:+.1f}, {x.n_lines} line(s), at ({p}) {surf.unit}, "

@@ -181,11 +181,13 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     # ---------------------------------------------------------------- step 1
     t = stage(2, "step 1: umbilics and lines of principal curvature")
     from .topology import crude_edge_length
-    from .umbilics import find
+    from .umbilics import find_all
 
-    umb = find(s)
+    search = find_all(s)
+    umb = search.points
     write_json(out / "umbilics.json", {"surface": str(surface_path), "unit": unit,
-                                       "umbilics": [u.to_dict() for u in umb]})
+                                       "umbilics": [u.to_dict() for u in umb],
+                                       "regions": [g.to_dict() for g in search.regions]})
     spacing = crude_edge_length(panel, levels)
     sketch = api.lpc(s, spacing=spacing, umbilics=umb)
     write_sketch_step(out / "lpc.step", sketch, protect=[surface_path])
