@@ -270,3 +270,85 @@ def test_cli_umbilics(capsys):
     assert np.abs(got - want).max() < 1e-4 * 30.0
     assert main(["umbilics", str(FIX / "monkey_saddle.step")]) == 0
     assert "star" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------- writing the sketch
+def _helix(n):
+    t = np.linspace(0.0, 6 * np.pi, n)
+    return np.column_stack([10 * np.cos(t), 10 * np.sin(t), 2.0 * t]), t
+
+
+def test_fit_polyline_few_nodes_within_tolerance():
+    from scipy.interpolate import BSpline
+
+    P, _ = _helix(5000)  # a traced line with thousands of nodes
+    tol = 1e-3
+    fit = lpc.fit_polyline(P, tol)
+    assert len(fit.nodes) < 200 and fit.deviation <= tol
+    # independent check: distance of every node to a dense sampling of the spline
+    spl = BSpline(fit.knots, fit.poles, fit.degree)
+    Q = spl(np.linspace(fit.knots[0], fit.knots[-1], 200001))
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(Q).query(P)
+    assert d.max() <= tol + 1e-4  # the dense sampling is 1e-4 apart at most
+    # a polyline needs more nodes (chord sagitta kappa h^2 / 8: 210 evenly spaced at 1e-2)
+    keep = lpc.polyline_nodes(P, 1e-2, max_points=1000)
+    dev, _ = lpc._chord_deviation(P, keep)
+    assert dev.max() <= 1e-2 and 210 <= len(keep) < 2 * 210
+    assert len(lpc.polyline_nodes(P, 1e-3, max_points=64)) == 64
+
+
+def _segments(shape):
+    """End points (m, 2, 3) of the straight edges of a shape (a written polyline)."""
+    from OCP.BRep import BRep_Tool
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp, TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    exp = TopExp_Explorer(shape, TopAbs_EDGE)
+    out = []
+    while exp.More():
+        e = TopoDS.Edge_s(exp.Current())
+        a, b = (BRep_Tool.Pnt_s(v) for v in (TopExp.FirstVertex_s(e), TopExp.LastVertex_s(e)))
+        out.append([(a.X(), a.Y(), a.Z()), (b.X(), b.Y(), b.Z())])
+        exp.Next()
+    return np.array(out)
+
+
+def test_written_sketch_within_tolerance_of_every_node(roof, roof_sketch, tmp_path):
+    from OCP.BRep import BRep_Tool
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    from pqcad.cad.curves import sketch_tolerance, write_sketch_step
+
+    tol = sketch_tolerance(roof_sketch)
+    assert tol == pytest.approx(1e-3 * 10 * 0.4)
+    lines = [ln for ln in roof_sketch.lines if len(ln.points) >= 2]
+    path = tmp_path / "lpc.step"
+    assert write_sketch_step(path, roof_sketch) == len(lines)
+    items, _ = read_named_step(path)
+    assert len(items) == len(lines)
+    poles = 0
+    for it, ln in zip(items, lines):
+        edge = TopoDS.Edge_s(TopExp_Explorer(it.shape, TopAbs_EDGE).Current())
+        curve = BRep_Tool.Curve_s(edge, 0.0, 1.0)
+        assert curve_deviation(curve, ln.points) <= tol
+        poles += curve.NbPoles()
+    nodes = sum(len(ln.points) for ln in lines)
+    assert poles < nodes / 4  # a few dozen poles a line, not one per traced node
+    # polylines where asked: every node within tol of its wire
+    path2 = tmp_path / "lpc_poly.step"
+    assert write_sketch_step(path2, roof_sketch, polylines=True) == len(lines)
+    items2, _ = read_named_step(path2)
+    assert len(items2) == len(lines)
+    for it, ln in zip(items2, lines):
+        W = _segments(it.shape)
+        assert 1 <= len(W) < len(ln.points)
+        A, B = W[:, 0], W[:, 1]
+        d = B - A
+        t = np.clip(np.einsum("nmk,mk->nm", ln.points[:, None, :] - A[None], d) / np.einsum("mk,mk->m", d, d), 0, 1)
+        dist = np.linalg.norm(A[None] + t[..., None] * d[None] - ln.points[:, None, :], axis=2).min(axis=1)
+        assert dist.max() <= tol * (1 + 1e-9)

@@ -1,4 +1,4 @@
-"""Curves out of polylines: fitted B-spline edges, points, and the LPC sketch as STEP."""
+"""Curves out of polylines: fitted B-spline edges (or polylines), points, and the LPC sketch as STEP."""
 from __future__ import annotations
 
 import numpy as np
@@ -48,21 +48,81 @@ def curve_deviation(curve, points) -> float:
     return worst
 
 
-def sketch_items(sketch, tol: float | None = None) -> list:
-    """XCAF items for an LPC sketch: one fitted B-spline edge per line (``LPC-max-0001``,
-    red, layer ``LPC max``; ``LPC-min-...`` blue, layer ``LPC min``) and one vertex per
-    umbilic (``UMB-01-lemon``, layer ``umbilics``)."""
+#: the lines of a sketch are written within this fraction of the line spacing (or of ten
+#: tracing steps, for a seed-grid sketch) of their traced nodes
+SKETCH_TOL = 1e-3
+#: at most this many nodes of a traced line go into the fitted curve (or the polyline)
+SKETCH_MAX_POINTS = 256
+
+
+def sketch_tolerance(sketch) -> float:
+    """Default deviation allowed between a written curve and its traced nodes:
+    ``SKETCH_TOL`` times the line spacing (``10 x step`` if the sketch has no spacing)."""
+    p = getattr(sketch, "params", {}) or {}
+    scale = p.get("spacing") or 10.0 * float(p.get("step") or 0.0)
+    if not scale:
+        segs = [np.median(np.linalg.norm(np.diff(ln.points, axis=0), axis=1)) for ln in sketch.lines
+                if len(ln.points) > 1]
+        scale = 10.0 * float(np.median(segs)) if segs else 1.0
+    return SKETCH_TOL * float(scale)
+
+
+def bspline_curve(degree: int, knots, poles):
+    """A ``Geom_BSplineCurve`` from a full (clamped) knot vector and poles ``(m, 3)``."""
+    from OCP.Geom import Geom_BSplineCurve
+    from OCP.TColStd import TColStd_Array1OfInteger, TColStd_Array1OfReal
+
+    t = np.asarray(knots, float)
+    u, mult = np.unique(t, return_counts=True)
+    P = np.asarray(poles, float).reshape(-1, 3)
+    kn, mu = TColStd_Array1OfReal(1, len(u)), TColStd_Array1OfInteger(1, len(u))
+    for i, (x, m) in enumerate(zip(u, mult)):
+        kn.SetValue(i + 1, float(x))
+        mu.SetValue(i + 1, int(m))
+    arr = TColgp_Array1OfPnt(1, len(P))
+    for i, p in enumerate(P):
+        arr.SetValue(i + 1, gp_Pnt(*map(float, p)))
+    return Geom_BSplineCurve(arr, kn, mu, int(degree))
+
+
+def line_shape(points, tol: float, polyline: bool = False, max_points: int = SKETCH_MAX_POINTS):
+    """One traced line as an edge (cubic B-spline) or a wire (polyline) within ``tol`` of
+    every traced node, through a few dozen to a few hundred of them, not thousands
+    (:func:`pqcad.lpc.fit_polyline`, :func:`pqcad.lpc.polyline_nodes`)."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakePolygon
+
+    from ..lpc import fit_polyline, polyline_nodes
+
+    if not polyline:
+        fit = fit_polyline(points, tol, max_points)
+        return BRepBuilderAPI_MakeEdge(bspline_curve(fit.degree, fit.knots, fit.poles)).Edge()
+    P = np.asarray(points, float).reshape(-1, 3)
+    poly = BRepBuilderAPI_MakePolygon()
+    last = None
+    for p in P[polyline_nodes(P, tol, 4 * max_points)]:  # chords need more nodes than cubics
+        if last is not None and np.linalg.norm(p - last) <= 1e-12 * max(tol, 1e-300):
+            continue
+        poly.Add(gp_Pnt(*map(float, p)))
+        last = p
+    if not poly.IsDone():
+        raise InputError("a polyline needs at least two distinct points")
+    return poly.Wire()
+
+
+def sketch_items(sketch, tol: float | None = None, polylines: bool = False) -> list:
+    """XCAF items for an LPC sketch: one edge per line (``LPC-max-0001``, red, layer ``LPC
+    max``; ``LPC-min-...`` blue, layer ``LPC min``): a B-spline fitted within ``tol``
+    (default :func:`sketch_tolerance`) of the traced nodes, or a polyline wire if
+    ``polylines``; and one vertex per umbilic (``UMB-01-lemon``, layer ``umbilics``)."""
     items = []
     count = {"max": 0, "min": 0}
+    t = tol if tol is not None else max(sketch_tolerance(sketch), 1e-9)
     for ln in sketch.lines:
         if len(ln.points) < 2:
             continue
         count[ln.family] += 1
-        seg = float(np.median(np.linalg.norm(np.diff(ln.points, axis=0), axis=1)))
-        t = tol if tol is not None else max(1e-3 * seg, 1e-9)
-        edge = BRepBuilderAPI_MakeEdge(fit_bspline_curve(ln.points, t)).Edge()
-        items.append(Item(edge, f"LPC-{ln.family}-{count[ln.family]:04d}", LPC_COLOURS[ln.family],
-                          f"LPC {ln.family}"))
+        items.append(Item(line_shape(ln.points, t, polylines), f"LPC-{ln.family}-{count[ln.family]:04d}",
+                          LPC_COLOURS[ln.family], f"LPC {ln.family}"))
     for k, u in enumerate(sketch.umbilics, 1):
         kind = getattr(u, "kind", "unknown")
         v = BRepBuilderAPI_MakeVertex(gp_Pnt(*map(float, u.point))).Vertex()
@@ -71,14 +131,17 @@ def sketch_items(sketch, tol: float | None = None) -> list:
     return items
 
 
-def write_sketch_step(path, sketch, tol: float | None = None, protect=()) -> int:
+def write_sketch_step(path, sketch, tol: float | None = None, protect=(), polylines: bool = False) -> int:
     """Write an LPC sketch to STEP (named, coloured, layered curves and umbilic points).
+
+    Each line is written within ``tol`` (default :func:`sketch_tolerance`, 1e-3 of the line
+    spacing) of its traced nodes, as a fitted B-spline or, if ``polylines``, a polyline.
 
     Returns
     -------
     int, the number of items written
     """
-    items = sketch_items(sketch, tol)
+    items = sketch_items(sketch, tol, polylines)
     if not items:
         raise InputError("the sketch has no line and no umbilic to write", path)
     write_named_step(path, items, sketch.unit, protect=protect)
