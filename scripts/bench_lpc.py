@@ -1,9 +1,12 @@
 #!/usr/bin/env python
-"""LPC sketch and umbilic search timings (issue 3), printed as a table.
+"""LPC sketch and umbilic search timings (issues 3, 10, 15), printed as a table.
 
 The thesis's own example (appendix 7.4): seed grid 10, step 0.2 m, step limit 800. Here on
 the 120 m x 24 m wave roof fixture, 4 branches per seed; the umbilic search on the
-half-ellipsoid. Run from the project root:  python scripts/bench_lpc.py
+half-ellipsoid, on the shared real hulls (hullmod: flat bottom and side; OptiWISE face 3:
+flat bottom strip), isolated points and umbilic regions; writing lpc.step: the fitted
+spline through a few nodes (now) against GeomAPI_PointsToBSpline through every node at
+1e-3 of a step (before). Run from the project root:  python scripts/bench_lpc.py
 """
 from __future__ import annotations
 
@@ -13,11 +16,47 @@ import pstats
 import time
 from pathlib import Path
 
+import numpy as np
+
 from pqcad import lpc
 from pqcad.cad import load_surface
-from pqcad.umbilics import find
+from pqcad.umbilics import find, find_all
 
 ROOT = Path(__file__).resolve().parents[1]
+REAL = ROOT.parent / "shared" / "fixtures-real"
+
+
+def real_rows():
+    """find_all on the shared real hulls (skipped if absent)."""
+    rows = []
+    for name, face in (("hullmod_rhino_hull.igs", None), ("neumannkelvin_optiwise_hull.step", 3)):
+        if not (REAL / name).exists():
+            continue
+        s = load_surface(REAL / name, face)
+        t = time.perf_counter()
+        r = find_all(s)
+        rows.append((name.split("_")[0] + ("" if face is None else f" f{face}"), "umbilic search (find_all)",
+                     f"{len(r.points)} pts, {len(r.regions)} regions", time.perf_counter() - t))
+    return rows
+
+
+def write_rows(sk, label):
+    """Writing one sketch's lines: now (few-node cubic) and before (every node)."""
+    from pqcad.cad.curves import fit_bspline_curve, line_shape, sketch_tolerance
+
+    tol = sketch_tolerance(sk)
+    t = time.perf_counter()
+    for ln in sk.lines:
+        line_shape(ln.points, tol)
+    now = time.perf_counter() - t
+    t = time.perf_counter()
+    for ln in sk.lines:
+        seg = float(np.median(np.linalg.norm(np.diff(ln.points, axis=0), axis=1)))
+        fit_bspline_curve(ln.points, max(1e-3 * seg, 1e-9))
+    before = time.perf_counter() - t
+    nodes = sum(len(ln.points) for ln in sk.lines)
+    return [(label, f"lpc.step curves, tol {tol:.3g} (fit_polyline)", f"{nodes} nodes", now),
+            (label, "lpc.step curves, before (PointsToBSpline, all nodes)", f"{len(sk.lines)} lines", before)]
 
 
 def main():
@@ -48,6 +87,9 @@ def main():
     t = time.perf_counter()
     sk3 = lpc.sketch(ell, spacing=3.0, umbilics=umb)
     rows.append(("half ellipsoid", "evenly spaced network, 3 m", f"{len(sk3.lines)} lines", time.perf_counter() - t))
+    rows += write_rows(sk, "wave roof grid")
+    rows += write_rows(sk2, "wave roof 3 m")
+    rows += real_rows()
     print(f"machine: {machine()}")
     print(f"{'surface':16s} {'job':50s} {'result':24s} {'seconds':>8s}")
     for r in rows:
