@@ -78,6 +78,10 @@ SPHERE_TOL = 1e-4
 #: at least this many refined umbilics within neighbouring starting cells make a curve of
 #: umbilics (an umbilic region of shape "curve"), not isolated points
 _CURVE_POINTS = 6
+#: quadtree level from which cells touching a collapsed edge (pole) are dropped: an umbilic
+#: closer to a pole than 1/16 of a starting cell is not searched for (e.g. a star at 0.5 %
+#: of the span from the nose of the OCCT fuselage is still found)
+_POLE_LEVEL = 4
 
 
 # ----------------------------------------------------------------------------- results
@@ -541,8 +545,8 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
             poles=()) -> dict:
     """One quadtree search over ``surface.bounds``: isolated points, regions and the region mask.
 
-    ``poles``: collapsed edges ``(k, value)`` (:func:`collapsed_edges`); from the second level
-    on, cells touching one are dropped (the frame ``S_u/|S_u|`` winds around a pole, so every
+    ``poles``: collapsed edges ``(k, value)`` (:func:`collapsed_edges`); from level
+    ``_POLE_LEVEL`` on (cells 1/16 of a starting cell), cells touching one are dropped (the frame ``S_u/|S_u|`` winds around a pole, so every
     cell along it would pass the index test; an umbilic at the pole is
     :func:`pole_umbilics`'s job).
     """
@@ -591,10 +595,10 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
         lo, hi = _split(lo[idx], hi[idx])
         uv, f, _ = _cells(surface, lo, hi, s)
         fmin, thr, wind, af = _cell_tests(f, s)
-        # sub-cells away from the face, or along a collapsed edge: left out
+        # sub-cells away from the face, or (from level _POLE_LEVEL on) along a collapsed edge
         ci = _cell_index(0.5 * (lo + hi), grid_lo, step_uv, grid)
         region = ~on_face[ci]
-        for k, val in poles:
+        for k, val in poles if _level + 1 >= _POLE_LEVEL else ():
             region |= (lo[:, k] <= val) & (hi[:, k] >= val)
     out = {"points": [], "regions": regions, "mask": mask, "kappa": kappa, "grid_lo": grid_lo,
            "grid_step": step_uv}
