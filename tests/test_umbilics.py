@@ -383,4 +383,5 @@ def test_optiwise_face3_a_few_regions_few_points():
     def flat_bottom(P, n):
         return np.abs(n[:, 2]) > 0.9999
 
-    assert 0.5 * _area_where(s, flat_bottom) < big.area < 1.5 * _area_where(s, flat_bottom)
+    ref = _area_where(s, flat_bottom, n=200)
+    assert 0.5 * ref < big.area < 1.5 * ref
