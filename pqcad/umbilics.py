@@ -146,7 +146,8 @@ class UmbilicRegion:
         "flat" (both principal curvatures negligible against the face's typical curvature)
         or "spherical" (``k1 = k2 != 0``).
     area : float
-        Area of the region's starting cells inside the face (model units squared).
+        Area inside the face (model units squared): the region's starting cells plus the
+        umbilic samples of the cells around them (trapezoid rule on the 5 x 5 samples).
     centre : (3,) array
         The region's sample nearest to its area centroid (a point on the surface).
     centre_uv : (2,) array
@@ -575,7 +576,7 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
         kappa = curvature_scale(samp["kmax"][inside], float(surface.size))
     like = _umbilic_like(samp["kmax"], af.reshape(-1), kappa, flat_tol, sphere_tol)
     mask, labels = _region_cells(like, inside, grid, s, periodic)
-    regions = _regions(surface, uv, samp, labels, like, kappa, flat_tol)
+    regions = _regions(surface, uv, samp, labels, like, kappa, flat_tol, periodic)
     near = _dilate(mask, periodic).reshape(-1)
     on_face = _dilate(inside.reshape(grid, grid, -1).any(axis=2), periodic).reshape(-1)
     # regions and the cells next to them are left out of the quadtree (points found there
@@ -818,7 +819,7 @@ def _cell_index(uv, grid_lo, step, grid):
     return ij[:, 0] * grid + ij[:, 1]
 
 
-def _regions(surface, uv, samp, labels, like, kappa, flat_tol) -> list:
+def _regions(surface, uv, samp, labels, like, kappa, flat_tol, periodic=(False, False)) -> list:
     """One :class:`UmbilicRegion` per label of the starting grid."""
     grid = labels.shape[0]
     n = int(labels.max())
@@ -827,8 +828,13 @@ def _regions(surface, uv, samp, labels, like, kappa, flat_tol) -> list:
     flat_uv = uv.reshape(-1, 2)
     per_sample = np.repeat(labels.reshape(-1), uv.shape[1] * uv.shape[2])
     out = []
+    ns = uv.shape[1] * uv.shape[2]
     for k in range(1, n + 1):
-        m = (per_sample == k) & samp["inside"] & np.isfinite(samp["kmax"])
+        # the region's cells and the umbilic samples of the cells around them (the border
+        # runs through those): the area is not rounded down to whole cells
+        own = per_sample == k
+        ring = np.repeat(_dilate(labels == k, periodic).reshape(-1), ns) & ~own & (like > 0)
+        m = (own | ring) & samp["inside"] & np.isfinite(samp["kmax"])
         if not m.any():
             continue
         w = samp["dA"][m]

@@ -385,3 +385,35 @@ def test_optiwise_face3_a_few_regions_few_points():
 
     ref = _area_where(s, flat_bottom, n=200)
     assert 0.5 * ref < big.area < 1.5 * ref
+
+
+def _partly_flat_face():
+    """Cubic x quadratic B-spline over [0, 30] x [0, 10] m, x = 10 u: the first knot span
+    (x < 10) depends only on poles of height 0, so it is exactly planar (100 m^2); beyond it
+    the surface rises and bends in both directions."""
+    from pqcad.bspline import BSplineSurfaceData
+
+    uk = np.array([0, 0, 0, 0, 1, 2, 3, 3, 3, 3], float)
+    vk = np.array([0, 0, 0, 1, 1, 1], float)
+    gu = np.array([0, 1 / 3, 1, 2, 8 / 3, 3])  # Greville abscissae: x = 10 u exactly
+    gv = np.array([0, 0.5, 1])
+    poles = np.zeros((6, 3, 3))
+    poles[..., 0] = 10 * gu[:, None]
+    poles[..., 1] = 10 * gv[None, :]
+    poles[4, :, 2] = [2.0, 3.0, 2.0]
+    poles[5, :, 2] = [6.0, 9.0, 6.0]
+    return Surface(make.bspline_face(BSplineSurfaceData(3, 2, uk, vk, poles)), "m")
+
+
+def test_exactly_flat_part_is_one_flat_region():
+    s = _partly_flat_face()
+    r = umbilics.find_all(s)
+    areas = [g for g in r.regions if g.shape == "area"]
+    assert len(areas) == 1
+    g = areas[0]
+    assert g.kind == "flat" and abs(g.k) < 1e-3 * r.kappa
+    # the planar span is 100 m^2; the region is made of starting cells (1/32 of the
+    # width each) plus the flat samples around them, which may reach just beyond the knot
+    assert 95.0 < g.area < 110.0
+    assert g.bbox[0, 0] < 1e-9 and 9.0 < g.bbox[1, 0] < 13.0 and g.centre[0] < 10.0
+    assert all(u.point[0] > 13.0 for u in r.points)  # no isolated point on the plane
