@@ -265,6 +265,7 @@ def test_cli_umbilics(capsys):
     assert main(["umbilics", str(FIX / "half_ellipsoid.step"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["unit"] == "m" and [u["kind"] for u in d["umbilics"]] == ["lemon", "lemon"]
+    assert d["regions"] == []  # a smooth ellipsoid has no flat or spherical area
     got = np.array(sorted(u["point"] for u in d["umbilics"]))
     want = np.array(sorted(ellipsoid_umbilics()[:2].tolist()))
     assert np.abs(got - want).max() < 1e-4 * 30.0
