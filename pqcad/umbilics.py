@@ -547,9 +547,9 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
     """One quadtree search over ``surface.bounds``: isolated points, regions and the region mask.
 
     ``poles``: collapsed edges ``(k, value)`` (:func:`collapsed_edges`); from level
-    ``_POLE_LEVEL`` on (cells 1/16 of a starting cell), cells touching one are dropped (the frame ``S_u/|S_u|`` winds around a pole, so every
-    cell along it would pass the index test; an umbilic at the pole is
-    :func:`pole_umbilics`'s job).
+    ``_POLE_LEVEL`` on (cells 1/16 of a starting cell), cells touching one are dropped (the
+    frame ``S_u/|S_u|`` winds around a pole, so every cell along it would pass the index
+    test; an umbilic at the pole is :func:`pole_umbilics`'s job).
     """
     s = 5
     u0, u1, v0, v1 = surface.bounds
