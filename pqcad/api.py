@@ -89,6 +89,15 @@ def _plain_grid_valid(s) -> bool:
                    for e in s.boundary_edges)
 
 
+def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
+    """Every quad of ``F (m, 4)``: corner angles >= ``min_angle_deg``, edges >= ``min_edge * L``."""
+    P = V[F]
+    e = np.roll(P, -1, axis=1) - P
+    ln = np.linalg.norm(e, axis=2)
+    cosang = np.einsum("mki,mki->mk", -np.roll(e, 1, axis=1), e) / np.maximum(np.roll(ln, 1, axis=1) * ln, 1e-300)
+    return bool(np.degrees(np.arccos(np.clip(cosang, -1, 1))).min() >= min_angle_deg and ln.min() >= min_edge * L)
+
+
 def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     """The auto / grid layouts.
 
@@ -111,12 +120,16 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     if layout == "auto":
         for lev in range(levels, -1, -1):
             try:
-                V, F, uv, extra = topo.aligned_layout(s, panel_size, lev)
+                smoothing = (0.15, 0.25, 0.5, 1.0) if lev == levels else (0.25, 1.0)
+                V, F, uv, extra = topo.aligned_layout(s, panel_size, lev, smoothing=smoothing)
                 return done(V, F, uv, lev, "curvature-aligned", extra)
             except LayoutError as e:
                 reasons.append(f"curvature-aligned at {lev} level(s): {e}")
     if _plain_grid_valid(s):
-        return done(*topo.iso_grid_layout(s, panel_size, levels), levels, "grid")
+        V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
+        if _cells_ok(V, F, topo.crude_edge_length(panel_size, levels)):
+            return done(V, F, uv, levels, "grid")
+        reasons.append("the plain iso-grid has slivers")
     for lev in range(levels, -1, -1):
         try:
             return done(*topo.grid_layout(s, panel_size, lev), lev, "grid")
