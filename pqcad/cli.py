@@ -404,8 +404,13 @@ def cmd_planarize(args) -> int:
             _log(args, f"  iteration {it}")
         return True
 
+    from .planarize import mean_edge, parse_deviation
+
+    max_dev = parse_deviation(args.max_deviation, unit, mean_edge(V, F)) if surf is not None else None
+    if args.max_deviation is not None and surf is None:
+        raise PqcadError("--max-deviation needs --surface (the distance is to the design surface)")
     res = planarize(V, F, tol, kind=kind, method=args.method, surface=surf, controls=controls,
-                    max_iter=args.max_iter, log=args.log, progress=progress)
+                    max_iter=args.max_iter, log=args.log, progress=progress, max_deviation=max_dev)
     out = args.output if res.converged else not_reached_name(args.output)
     write_obj(out, res.V, res.F, header=[
         f"pqcad planarize ({args.method}) of {args.mesh}: {kind} tolerance {tol:g}, "
@@ -473,7 +478,7 @@ def cmd_panelize(args) -> int:
     rep = panelize(args.surface, args.output, panel_size=args.panel_size, tolerance=args.tolerance,
                    thickness=args.thickness, layout=args.layout, levels=args.levels, method=args.method,
                    face=args.face, topology_obj=args.topology, side=args.side, edges=args.edges,
-                   gap=args.gap, max_iter=args.max_iter,
+                   gap=args.gap, max_iter=args.max_iter, max_deviation=args.max_deviation,
                    log=(lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True)))
     pl = rep["planar"]
     print(f"{args.output}: {rep['status']}; {rep['panels']['count']} panels, max rp "
@@ -557,6 +562,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--measure", choices=["rp", "ap", "diagonal"], help="override the measure of --tolerance")
     s.add_argument("--method", choices=["fast", "dr", "shapeup"], default="fast")
     s.add_argument("--controls", metavar="FILE", help="JSON list of control objects")
+    s.add_argument("--max-deviation", metavar="D", help="largest distance to --surface, part of the target: a length "
+                   "(2cm) or a percentage of the mean edge (2.5%%, the fast solver's default)")
     s.add_argument("--max-iter", type=int, help="iteration (DR: cycle) limit")
     s.add_argument("--log", metavar="LOG.csv", help="per-iteration log")
     s.add_argument("--png", help="convergence plot")
@@ -598,6 +605,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--levels", type=int, default=2)
     s.add_argument("--method", choices=["fast", "dr"], default="fast")
     s.add_argument("--max-iter", type=int)
+    s.add_argument("--max-deviation", metavar="D", help="largest distance of the panels to the surface, part of the "
+                   "target: a length (2cm) or a percentage of the panel size (default 2.5%% with the fast solver)")
     s.add_argument("--side", choices=["out", "in", "mid"], default="out")
     s.add_argument("--edges", choices=["square", "mitre"], default="square")
     s.add_argument("--gap", default="0", help="joint gap (default 0)")

@@ -38,6 +38,15 @@ class PlanarizeResult:
     max_surface_distance: float = math.nan
     skipped_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     log_rows: list = field(default_factory=list)
+    #: largest distance to the surface allowed (model units; inf: no deviation target)
+    max_deviation: float = math.inf
+    planarity_reached: bool = False
+    deviation_reached: bool = True
+    #: smallest final / start edge length, smallest signed corner sine (< 0: a folded quad),
+    #: smallest final / start signed corner-triangle area (:mod:`pqcad.nofold`)
+    min_edge_ratio: float = math.nan
+    min_corner_sine: float = math.nan
+    min_signed_area_ratio: float = math.nan
 
 
 def _measure(V, F, kind):
@@ -49,7 +58,7 @@ def _measure(V, F, kind):
 
 def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fast", surface=None,
               fixed=None, controls=(), max_iter: int | None = None, boundary: str = "slide",
-              log=None, progress=None, **options) -> PlanarizeResult:
+              log=None, progress=None, max_deviation=None, **options) -> PlanarizeResult:
     """Make the quads of a mesh planar to ``tolerance``.
 
     Parameters
@@ -66,7 +75,14 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
     max_iter : iteration / cycle limit
     log : optional path of a per-iteration CSV log (the thesis's columns for DR)
     progress : optional ``progress(iteration) -> bool | None``; returning False stops
-    options : passed to the method (e.g. ``fairness``, ``damping``, ``edge_stiffness``)
+    max_deviation : float, optional
+        Largest distance of a vertex to ``surface`` (model units), part of the target:
+        ``converged`` only when both planarity and deviation hold (``planarity_reached``,
+        ``deviation_reached``, and ``reason`` says which one failed). Default for the fast
+        solver: 2.5 % of the mean edge length of the input; for DR and ShapeUp (which do not
+        keep to the surface) only a given value is a target.
+    options : passed to the method (e.g. ``fairness``, ``damping``, ``edge_stiffness``;
+        ``guard=FoldGuard(...)`` for the no-fold guard of the fast solver and DR)
     """
     from .mesh import corner_vertices
 
@@ -100,18 +116,29 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         surf_ctrl = SurfaceControl(surface)
         if boundary == "slide":
             bnd_ctrl = BoundaryControl(surface)
+    if max_deviation is not None and not (isinstance(max_deviation, (int, float)) and max_deviation > 0):
+        raise InputError(f"max_deviation must be a positive length, got {max_deviation!r}")
     if method == "fast":
-        from .planarize_fast import planarize as fast
+        from .planarize_fast import FastOptions, FoldGuard, planarize as fast
 
+        guard = options.pop("guard", None)
+        from dataclasses import replace
+
+        opts = replace(options.pop("options", None) or FastOptions())
+        if max_deviation is not None:
+            opts.max_deviation = float(max_deviation)
+        if guard is not None:
+            opts.guard = guard if isinstance(guard, FoldGuard) else FoldGuard(enabled=bool(guard))
         res = fast(V, F, tolerance, kind=kind, surface=surf_ctrl, boundary=bnd_ctrl, fixed=mask,
-                   controls=controls, max_iter=max_iter or 100, progress=progress, **options)
-        if not res.converged and res.reason == "stagnation" and "fairness" not in options:
+                   controls=controls, max_iter=max_iter or 100, progress=progress, options=opts, **options)
+        if not res.converged and res.stop == "stagnation" and "fairness" not in options:
             # fairness can hold a strongly curved mesh away from the target (the Wigley hull's
-            # pointed ends): try again with a tenth, then none, and keep the first that gets there
+            # pointed ends): try again with a tenth, then none, and keep the first that gets
+            # there; a retry counts only when it meets the deviation target too (converged)
             for fair in (1e-3, 0.0):
                 retry = fast(V, F, tolerance, kind=kind, surface=surf_ctrl, boundary=bnd_ctrl, fixed=mask,
                              controls=controls, max_iter=max_iter or 100, progress=progress,
-                             fairness=fair, **options)
+                             fairness=fair, options=opts, **options)
                 if retry.converged:
                     retry.reason = f"{retry.reason} (fairness {fair:g} after stagnation)"
                     res = retry
@@ -119,10 +146,16 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         hist = {"planarity": [h.planarity for h in res.history],
                 "surface_distance": [h.surface_distance for h in res.history],
                 "seconds": [h.seconds for h in res.history] if hasattr(res.history[0], "seconds") else []}
+        hist["min_edge_ratio"] = [h.min_edge_ratio for h in res.history]
+        hist["min_corner_sine"] = [h.min_corner_sine for h in res.history]
         out = PlanarizeResult(res.V, F, method, kind, tolerance, res.converged, res.reason, res.iterations,
-                              res.seconds, hist, res.max_planarity, res.max_surface_distance, res.skipped_faces)
-        rows = [{"iteration": h.iteration, "max_planarity": h.planarity, "max_surface_distance": h.surface_distance}
-                for h in res.history]
+                              res.seconds, hist, res.max_planarity, res.max_surface_distance, res.skipped_faces,
+                              max_deviation=res.max_deviation, planarity_reached=res.planarity_reached,
+                              deviation_reached=res.deviation_reached, min_edge_ratio=res.min_edge_ratio,
+                              min_corner_sine=res.min_corner_sine,
+                              min_signed_area_ratio=res.min_signed_area_ratio)
+        rows = [{"iteration": h.iteration, "max_planarity": h.planarity, "max_surface_distance": h.surface_distance,
+                 "min_edge_ratio": h.min_edge_ratio, "min_corner_sine": h.min_corner_sine} for h in res.history]
         out.log_rows = rows
     else:
         if kind == "diagonal":
@@ -135,18 +168,67 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         else:
             from .shapeup import shapeup
 
+            options.pop("guard", None)  # the baseline has no guard
             res = shapeup(V, F, tolerance, kind=kind, fixed=mask, max_iter=max_iter or 10000,
                           progress=progress, **options)
         key = "max_rp" if kind == "relative" else "max_ap"
         hist = {"planarity": [r.get(key, math.nan) for r in res.log_rows]}
+        for k in ("min_edge_ratio", "min_corner_sine"):
+            if res.log_rows and k in res.log_rows[0]:
+                hist[k] = [r.get(k, math.nan) for r in res.log_rows]
         out = PlanarizeResult(res.V, res.F, method, kind, tolerance, res.converged, res.reason, res.iterations,
                               res.seconds, hist, _measure(res.V, res.F, kind), math.nan,
                               getattr(res, "ignored_faces", np.zeros(0, np.int64)), list(res.log_rows))
+        out.planarity_reached = bool(res.converged)
+        for k in ("min_edge_ratio", "min_corner_sine", "min_signed_area_ratio"):
+            setattr(out, k, float(getattr(res, k, math.nan)))
     if surface is not None:
         out.max_surface_distance = float(surface.closest_point(out.V).distance.max())
+        if method != "fast" and max_deviation is not None:
+            _deviation_target(out, float(max_deviation))
     if log is not None:
         write_log(log, out.log_rows)
     return out
+
+
+def _deviation_target(out, max_deviation):
+    """DR / ShapeUp with a given deviation: converged only when the mesh keeps to it."""
+    out.max_deviation = max_deviation
+    out.deviation_reached = out.max_surface_distance <= max_deviation
+    if not out.deviation_reached:
+        out.converged = False
+        missed = [] if out.planarity_reached else ["planarity not reached"]
+        missed.append(f"max distance to the surface {out.max_surface_distance:.3g} > {max_deviation:.3g}")
+        out.reason = f"{out.reason}: " + "; ".join(missed)
+
+
+def parse_deviation(text, unit, panel):
+    """A max deviation as given by a user: a length (``"2cm"``, ``0.02``) in the model
+    ``unit`` or a percentage of ``panel`` (the panel size / mean edge, ``"2.5%"``)."""
+    from .units import parse_length
+
+    if text is None:
+        return None
+    t = str(text).strip()
+    if t.endswith("%"):
+        try:
+            pct = float(t[:-1])
+        except ValueError:
+            raise InputError(f"--max-deviation: not a percentage: {text!r}") from None
+        value = pct / 100.0 * float(panel)
+    else:
+        value = parse_length(t, unit, "--max-deviation")
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"--max-deviation must be positive, got {text!r}")
+    return float(value)
+
+
+def mean_edge(V, F) -> float:
+    """Mean edge length of a mesh (the panel size when none is given)."""
+    from .mesh import edges
+
+    E = edges(np.asarray(F))
+    return float(np.mean(np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1))) if len(E) else 0.0
 
 
 def write_log(path, rows) -> None:

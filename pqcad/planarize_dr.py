@@ -95,6 +95,7 @@ from .errors import InputError
 from .io_util import write_text
 from .mesh import _corner_table, _faces, edge_faces, edges, face_sizes, validate
 from .metrics import _angle, _vertex_classes
+from .nofold import FoldGuard, Guard
 
 __all__ = [
     "LOG_COLUMNS",
@@ -142,6 +143,8 @@ class DRResult:
         Final largest relative / absolute planarity of the quads.
     time_step : float
         Time step used (auto step or the given one).
+    min_edge_ratio, min_corner_sine, min_signed_area_ratio : float
+        No-fold summary of the final mesh (:meth:`pqcad.nofold.Guard.summary`).
     """
 
     V: np.ndarray
@@ -156,6 +159,9 @@ class DRResult:
     max_rp: float = math.nan
     max_ap: float = math.nan
     time_step: float = math.nan
+    min_edge_ratio: float = math.nan
+    min_corner_sine: float = math.nan
+    min_signed_area_ratio: float = math.nan
 
 
 # ----------------------------------------------------------------------------------------
@@ -459,7 +465,7 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
           residual=0.0, damping=1.0, edge_stiffness=0.0, max_displacement=0.0,
           nodal_load=0.0, mass=1.0, time_step=0.01, auto_step=True, smoothing_every=0,
           merge_tol=None, log=None, progress=None, kinetic=False, continuity=True,
-          control_kind=None):
+          control_kind=None, guard=None):
     """Planarise the quads of a mesh by dynamic relaxation (thesis 4.5, "Planar Rlx").
 
     Parameters
@@ -510,6 +516,13 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
     control_kind : (n,) int array, optional
         Vertex kinds for controls with ``applies_to="boundary"/"corners"``; computed with
         :func:`pqcad.subdivide.vertex_kind` when needed and not given.
+    guard : :class:`pqcad.nofold.FoldGuard`, optional
+        No-fold guard (default on: corners convex, no edge below 0.3 of its start length):
+        a cycle that would fold or collapse a quad is shortened (move and velocities halved
+        until it does not, up to 10 times), then the vertices of the offending quads are
+        *held* at their previous positions (velocity zeroed). The log rows get
+        ``min_edge_ratio``, ``min_corner_sine`` (in the tangent planes of the previous
+        cycle), ``held`` (vertices held) and ``step_fraction``.
 
     Returns
     -------
@@ -586,8 +599,13 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         except ImportError:  # pragma: no cover
             smooth_fn = None
     ev = _QuadEval(Fq, len(V))
+    gset = guard if guard is not None else FoldGuard()
+    grd = Guard(V, Fq, edges(F), gset) if gset.enabled else None
     rp_, ap_, f_cur = ev(V)
     rows = [mon.row(V, 0, math.nan, dt, rp_, ap_)]
+    if grd is not None:
+        _, _, s0_, r0_ = grd.check(V)
+        rows[0].update(min_edge_ratio=float(r0_.min()), min_corner_sine=float(s0_.min()), held=0)
     val = rows[0]["max_rp"] if kind == "relative" else rows[0]["max_ap"]
     reason = "tolerance" if val <= tol else "cycles"
     it = 0
@@ -629,6 +647,15 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         Vn[fx] = V0[fx]
         vel[fx] = 0.0
         acc[fx] = 0.0
+        ginfo = None
+        if grd is not None:  # a quad that would fold or collapse is held where it was
+            Vn, alpha, held, smin, rmin = grd.hold(V, Vn)
+            if alpha < 1.0:  # the step was shortened: so is the velocity (less kinetic energy)
+                vel *= alpha
+                acc *= alpha
+            vel[held] = 0.0
+            acc[held] = 0.0
+            ginfo = dict(min_edge_ratio=rmin, min_corner_sine=smin, held=int(held.sum()), step_fraction=alpha)
         f_prev = f
         R = float(np.sqrt(((Vn - V) ** 2).sum(axis=1)).sum())      # eq. 4.32-4.33
         V = Vn
@@ -644,6 +671,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
                 if len(quads) == 0:
                     raise InputError("no quad faces left after merging close vertices")
                 Fq = F[quads][:, :4]
+                if grd is not None:  # merged: the floors restart from the merged mesh
+                    grd = Guard(V, Fq, edges(F), gset)
                 cab = _perimeter_edges(F) if edge_stiffness > 0 else None
                 mon = PlanarityMonitor(V0, F, quads, continuity=continuity)
                 ev = _QuadEval(Fq, len(V))
@@ -655,6 +684,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
                         kind_arr = vertex_kind(V, F)
         rp_, ap_, f_cur = ev(V)
         row = mon.row(V, it, R, dt, rp_, ap_)
+        if ginfo is not None:
+            row.update(ginfo)
         rows.append(row)
         if progress is not None and progress(row) is False:
             reason = "aborted"
@@ -671,6 +702,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
                    log_rows=rows, seconds=time.perf_counter() - t0, F=F, fixed=fx,
                    ignored_faces=ignored_faces, max_rp=last["max_rp"], max_ap=last["max_ap"],
                    time_step=dt)
+    summ = (grd if grd is not None else Guard(V0, Fq, edges(F), FoldGuard())).summary(V)
+    res.min_edge_ratio, res.min_corner_sine, res.min_signed_area_ratio = summ
     if log is not None:
         write_log_csv(log, rows)
     res.seconds = time.perf_counter() - t0

@@ -90,8 +90,10 @@ import scipy.sparse.linalg as spl
 from . import mesh as _mesh
 from .errors import InputError
 from .metrics import absolute_planarity, diagonal_planarity, relative_planarity
+from .nofold import FoldGuard, Guard, tangent_normals
 
-__all__ = ["planarize", "FastResult", "HistoryEntry", "planarity_values", "KINDS"]
+__all__ = ["planarize", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry", "planarity_values",
+           "KINDS", "DEFAULT_DEVIATION"]
 
 KINDS = ("relative", "absolute", "diagonal")
 _MARGIN = 0.8  # planarity dead zone as a fraction of the tolerance
@@ -100,6 +102,8 @@ _LM_TRIES = 8  # step attempts (damping x 10 each) before giving up
 _REF_ANCHOR = 0.1  # without a surface: pull to the input positions, relative to closeness
 _MAX_STEP = 0.5  # largest vertex move per step, in mean edge lengths
 _CORNER_DEG = 30.0  # boundary turning angle above which a boundary vertex is a corner
+DEFAULT_DEVIATION = 0.025  # default max distance to the surface, as a fraction of the mean edge
+_HALVINGS = 30  # step halvings before a step that folds a quad is given up
 
 
 class HistoryEntry(NamedTuple):
@@ -111,6 +115,32 @@ class HistoryEntry(NamedTuple):
     seconds: float  #: wall time since the start of :func:`planarize`
     weight: float  #: planarity weight relative to the soft terms used for this step
     cg_iterations: int  #: conjugate-gradient iterations of the accepted step
+    min_edge_ratio: float = math.nan  #: smallest edge length / its start length
+    min_corner_sine: float = math.nan  #: smallest signed corner sine of the quads (< 0: folded)
+    halvings: int = 0  #: times the step was halved because it would fold or collapse a quad
+
+
+@dataclass
+class FastOptions:
+    """Settings of :func:`planarize` beyond the weights.
+
+    Attributes
+    ----------
+    max_deviation : float or None
+        Largest distance of a vertex to the surface (model units), part of the target when a
+        surface is given: ``None`` = ``DEFAULT_DEVIATION`` (2.5 %) of the mean edge length
+        of the input mesh, ``math.inf`` = no deviation target. A hinge term (weight
+        ``deviation_weight``, doubled after each iteration that misses it) pulls vertices
+        farther than 0.8 of it back to their tangent planes.
+    guard : FoldGuard
+        The no-fold guard (:mod:`pqcad.nofold`): corner sines and edge-length floor.
+    deviation_weight : float > 0
+        Initial weight of the deviation term relative to the planarity term.
+    """
+
+    max_deviation: float | None = None
+    guard: FoldGuard = field(default_factory=FoldGuard)
+    deviation_weight: float = 1.0
 
 
 @dataclass
@@ -118,8 +148,15 @@ class FastResult:
     """Outcome of :func:`planarize`.
 
     ``V`` are the new vertex positions (model units): the final iterate when the target
-    was reached, else the iterate with the smallest max planarity. ``reason`` is one of
-    ``"target reached"``, ``"max_iter"``, ``"stagnation"``, ``"stopped by progress"``.
+    was reached, else the iterate closest to it (smallest ``max(planarity / tolerance,
+    distance / max_deviation)``). ``stop`` is one of ``"target reached"``, ``"max_iter"``,
+    ``"stagnation"``, ``"stopped by progress"``; ``reason`` is ``stop`` followed by what
+    was missed, e.g. ``"stagnation: planarity not reached (0.012 > 0.01)"`` or
+    ``"max_iter: max distance to the surface 0.41 > 0.0375"``. ``converged`` iff both the
+    planarity and (with a surface) the deviation target hold (``planarity_reached``,
+    ``deviation_reached``). ``min_edge_ratio`` is the smallest final / start edge length,
+    ``min_corner_sine`` the smallest signed corner sine (< 0: a folded or non-convex quad),
+    ``min_signed_area_ratio`` the smallest final / start signed corner-triangle area.
     ``history`` holds one :class:`HistoryEntry` per iteration (0 = input).
     ``skipped_faces`` lists the faces (indices into ``F``) that are not quads and were
     left out of the planarity terms; ``notes`` says so in words. ``planarity`` holds the
@@ -142,6 +179,13 @@ class FastResult:
     skipped_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     notes: list = field(default_factory=list)
     surface_state: object = None
+    stop: str = ""
+    max_deviation: float = math.inf
+    planarity_reached: bool = False
+    deviation_reached: bool = True
+    min_edge_ratio: float = math.nan
+    min_corner_sine: float = math.nan
+    min_signed_area_ratio: float = math.nan
 
     def __repr__(self) -> str:  # short: the arrays are large
         return (f"FastResult({self.reason!r}, converged={self.converged}, iterations={self.iterations}, "
@@ -301,7 +345,7 @@ def _control_mask(c, n, kind):
 def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fixed=None,
               controls=(), fairness=0.01, closeness=1.0, max_iter=100, progress=None, *,
               boundary_weight=10.0, control_weight=1.0, damping=1e-3, cg_tol=1e-4,
-              cg_max_iter=200) -> FastResult:
+              cg_max_iter=200, options: FastOptions | None = None) -> FastResult:
     """Planarise the quads of ``(V, F)`` to ``tolerance`` while staying on ``surface``.
 
     Parameters
@@ -353,6 +397,11 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         Initial Levenberg-Marquardt damping, relative to the soft terms.
     cg_tol, cg_max_iter
         Relative residual and iteration cap of the conjugate-gradient solve per step.
+    options : FastOptions, optional
+        Deviation target and no-fold guard (default ``FastOptions()``: 2.5 % of the mean
+        edge, corners kept convex, no edge below 0.3 of its start length). Every step is
+        checked: one that would fold a quad or collapse an edge is halved until it does
+        not (the guard's penalty then stiffens).
 
     Returns
     -------
@@ -556,20 +605,45 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         dmax = float(np.nanmax(dist)) if dist is not None and np.isfinite(dist).any() else math.nan
         return pv, float(np.max(pv)), dmax
 
+    # ------------------------------------------------------------------ guard, deviation
+    opts = options if options is not None else FastOptions()
+    if not isinstance(opts, FastOptions):
+        raise InputError(f"options must be a FastOptions, got {type(opts).__name__}")
+    guard = Guard(X0, Fq, E, opts.guard if opts.guard is not None else FoldGuard())
+    maxdev = math.inf
+    if surface is not None:
+        md = opts.max_deviation
+        maxdev = DEFAULT_DEVIATION * h if md is None else \
+            math.inf if md == math.inf else _check_positive(md, "max_deviation")
+    tau_d = _MARGIN * maxdev / h  # dead zone of the deviation term, scaled units
+    w_dev = _check_positive(opts.deviation_weight, "deviation_weight")
+
+    def extra(Xs, gg, N, w_d):
+        """The guard's penalty rows and the deviation hinge at ``Xs`` (normals ``N``)."""
+        rows = guard.rows(Xs, N) if guard.enabled else []
+        dev = None
+        if math.isfinite(tau_d):
+            dev = w_d * _hinge(_dot(gg["nu"], Xs - gg["q"]), tau_d)
+        return rows, dev
+
+    def score(pm, dm):  # <= 1: target reached
+        return max(pm / tol, dm / maxdev if math.isfinite(dm) and math.isfinite(maxdev) else 0.0)
+
     # ------------------------------------------------------------------ iteration
     g = refresh(X)
     r, G = planarity_model(X)
     pv, pmax, dmax = measure(X, g)
     p0 = pmax
-    history = [HistoryEntry(0, pmax, dmax, time.perf_counter() - t_start, 0.0, 0)]
-    best = (pmax, X, g, pv, dmax)
+    summ = guard.summary(X)
+    history = [HistoryEntry(0, pmax, dmax, time.perf_counter() - t_start, 0.0, 0, summ[0], summ[1])]
+    best = (score(pmax, dmax), X, g, pv, pmax, dmax)
     soft = 1.0  # weight of the soft terms relative to planarity (continuation)
     lm = 1.0  # Levenberg-Marquardt multiplier of the damping
     reason = None
     it = 0
     since_best = 0
     while True:
-        if pmax <= tol:
+        if score(pmax, dmax) <= 1.0:
             reason = "target reached"
             break
         if it >= max_iter:
@@ -578,10 +652,14 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         it += 1
         decay = min(1.0, max(0.01, (pmax - tol) / (p0 - tol))) if p0 > tol else 0.01
         w_f = fairness * soft * decay
-        phi0 = _merit(X, g, r, tau, soft, w_f, Lf)
+        N = tangent_normals(X, Fq)  # the tangent planes of this iterate, frozen for the step
+        s_ref = _corner_sines_now(X, Fq, N) if guard.enabled else None
+        rows, dev = extra(X, g, N, w_dev)
+        phi0 = _merit(X, g, r, tau, soft, w_f, Lf) + _extra_merit(rows, dev)
         nu, cw = g["nu"], g["c"] * soft
         beta, btan, kap = g["beta"] * soft, g["btan"], g["kap"] * soft
         Gf = G.reshape(-1, 3)
+        Jx, rx = _rows_matrix(rows, n)
         b = Bq @ (np.repeat(_hinge(r, tau), 4)[:, None] * Gf)
         b += nu * (cw * _dot(nu, X - g["q"]))[:, None]
         bd = X - g["by"]
@@ -589,25 +667,36 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         b += kap[:, None] * (X - g["ktar"])
         if w_f > 0:
             b += w_f * (LtL @ X)
+        cdev = np.zeros(n)
+        if dev is not None:
+            b += nu * (w_dev * dev)[:, None]
+            cdev = np.where(dev != 0, w_dev * w_dev, 0.0)
+        if Jx is not None:
+            b += (Jx.T @ rx).reshape(n, 3)
         b *= freef[:, None]
-        # 3 x 3 blocks of the non-planarity terms (fairness: its diagonal only)
-        Kb = (cw[:, None, None] * nu[:, :, None] * nu[:, None, :]
+        # 3 x 3 blocks of the non-planarity terms (fairness, guard rows: their diagonal only)
+        Kb = ((cw + cdev)[:, None, None] * nu[:, :, None] * nu[:, None, :]
               + beta[:, None, None] * (np.eye(3) - btan[:, :, None] * btan[:, None, :]))
+        Kb += _rows_blocks(rows, n)
         accepted = False
+        halvings = 0
         for _attempt in range(_LM_TRIES):
             diag = kap + damping * soft * lm
             K = Kb + (diag + w_f * dL)[:, None, None] * np.eye(3)
+            K += (1e-12 * np.trace(K, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(3)
             Kinv = np.linalg.inv(K) * freef[:, None, None]
             pre = _Woodbury(Kinv, G, Fq, Bq, n)
 
             def matvec(Y, diag=diag):
                 JY = np.einsum("fki,fki->f", G, Y[Fq])
                 out = Bq @ (np.repeat(JY, 4)[:, None] * Gf)
-                out += nu * (cw * _dot(nu, Y))[:, None]
+                out += nu * ((cw + cdev) * _dot(nu, Y))[:, None]
                 out += beta[:, None] * (Y - btan * _dot(btan, Y)[:, None])
                 out += diag[:, None] * Y
                 if w_f > 0:
                     out += w_f * (LtL @ Y)
+                if Jx is not None:
+                    out += (Jx.T @ (Jx @ Y.ravel())).reshape(n, 3)
                 out *= freef[:, None]
                 return out
 
@@ -615,11 +704,22 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
             step = float(np.sqrt(np.max(_dot(delta, delta))))
             if step > _MAX_STEP:  # trust region: the linear models are local
                 delta *= _MAX_STEP / step
+            if guard.enabled:  # line search back from a fold or a collapsed edge
+                for _ in range(_HALVINGS):
+                    bq, be = guard.violations(X + delta, N, s_ref)
+                    if not (bq.any() or be.any()):
+                        break
+                    delta *= 0.5
+                    halvings += 1
+                else:
+                    lm *= 10.0
+                    continue
             Xt = X + delta
             saved = dict(st, controls=list(st["controls"]))
             gt = refresh(Xt)
             rt, Gt = planarity_model(Xt)
-            if _merit(Xt, gt, rt, tau, soft, w_f, Lf) <= phi0 * (1.0 + 1e-12):
+            phit = _merit(Xt, gt, rt, tau, soft, w_f, Lf) + _extra_merit(*extra(Xt, gt, N, w_dev))
+            if phit <= phi0 * (1.0 + 1e-12):
                 accepted = True
                 lm = max(1.0, lm * 0.3)
                 break
@@ -628,19 +728,20 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         if accepted:
             X, g, r, G = Xt, gt, rt, Gt
             pv, pmax, dmax = measure(X, g)
+        if halvings:
+            guard.stiffen()
+        summ = guard.summary(X)
         entry = HistoryEntry(it, pmax, dmax, time.perf_counter() - t_start, 1.0 / soft,
-                             ncg if accepted else 0)
+                             ncg if accepted else 0, summ[0], summ[1], halvings)
         history.append(entry)
-        if pmax < best[0] * 0.99:
-            since_best = 0
-        else:
-            since_best += 1
-        if pmax < best[0]:
-            best = (pmax, X, g, pv, dmax)
+        sc = score(pmax, dmax)
+        since_best = 0 if sc < best[0] * 0.99 else since_best + 1
+        if sc < best[0]:
+            best = (sc, X, g, pv, pmax, dmax)
         if progress is not None and progress(entry) is False:
             reason = "stopped by progress"
             break
-        if not accepted or (soft <= _SOFT_MIN and since_best >= 10):
+        if not accepted or ((soft <= _SOFT_MIN or pmax <= tol) and since_best >= 10):
             reason = "stagnation"
             break
         if pmax > tol:
@@ -648,19 +749,71 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
             # the soft weight, so divide it by the factor the excess asks for (2..10)
             grow = (pmax - _MARGIN * tol) / ((1.0 - _MARGIN) * tol)
             soft = max(soft / min(max(grow, 2.0), 10.0), _SOFT_MIN)
+        if math.isfinite(dmax) and dmax > maxdev:
+            w_dev = min(2.0 * w_dev, 1e3 * opts.deviation_weight)  # the deviation term stiffens
 
-    if reason != "target reached" and best[0] < pmax:
-        pmax, X, g, pv, dmax = best
+    if reason != "target reached" and best[0] < score(pmax, dmax):
+        _, X, g, pv, pmax, dmax = best
         notes.append(f"stopped ({reason}) without reaching the target: returning the iterate "
-                     f"with the smallest max planarity ({pmax:.3g})")
+                     f"closest to it (max planarity {pmax:.3g}, max distance {dmax:.3g})")
+    p_ok = pmax <= tol
+    d_ok = not (math.isfinite(dmax) and dmax > maxdev)
+    stop = reason
+    if not (p_ok and d_ok):
+        missed = ([] if p_ok else [f"planarity not reached ({pmax:.3g} > {tol:g})"]) + \
+            ([] if d_ok else [f"max distance to the surface {dmax:.3g} > {maxdev:.3g}"])
+        reason = f"{stop}: " + "; ".join(missed)
     pv_full = np.full(len(F), np.nan)
     pv_full[quads] = pv
+    summ = guard.summary(X)
     return FastResult(
-        V=to_model(X), iterations=it, converged=reason == "target reached", reason=reason,
+        V=to_model(X), iterations=it, converged=p_ok and d_ok, reason=reason,
         history=history, seconds=time.perf_counter() - t_start, kind=kind, tolerance=tol,
         max_planarity=pmax, max_surface_distance=dmax, planarity=pv_full,
         surface_distance=None if g["dist"] is None else g["dist"].copy(),
-        skipped_faces=skipped, notes=notes, surface_state=st["surface"])
+        skipped_faces=skipped, notes=notes, surface_state=st["surface"], stop=stop,
+        max_deviation=maxdev, planarity_reached=p_ok, deviation_reached=d_ok,
+        min_edge_ratio=summ[0], min_corner_sine=summ[1], min_signed_area_ratio=summ[2])
+
+
+def _corner_sines_now(X, Fq, N):
+    from .nofold import corner_sines
+
+    return corner_sines(X, Fq, N)
+
+
+def _rows_matrix(rows, n):
+    """Penalty rows (list of :class:`pqcad.nofold.Rows`) as a sparse ``(k, 3n)`` Jacobian
+    and the residual vector; ``(None, None)`` when there is none."""
+    if not rows:
+        return None, None
+    mats, res = [], []
+    off = 0
+    for R in rows:
+        k, m = R.vid.shape
+        ri = np.repeat(np.arange(k) + off, 3 * m)
+        ci = (3 * R.vid[:, :, None] + np.arange(3)).ravel()
+        mats.append((R.grad.ravel(), ri, ci))
+        res.append(R.r)
+        off += k
+    vals, ri, ci = (np.concatenate(x) for x in zip(*mats))
+    return sp.csr_matrix((vals, (ri, ci)), shape=(off, 3 * n)), np.concatenate(res)
+
+
+def _rows_blocks(rows, n):
+    """The vertex-diagonal 3 x 3 blocks ``(n, 3, 3)`` of ``J^T J`` of the penalty rows."""
+    out = np.zeros((n, 3, 3))
+    for R in rows:
+        outer = R.grad[:, :, :, None] * R.grad[:, :, None, :]
+        np.add.at(out, R.vid.ravel(), outer.reshape(-1, 3, 3))
+    return out
+
+
+def _extra_merit(rows, dev):
+    e = sum(float(R.r @ R.r) for R in rows)
+    if dev is not None:
+        e += float(dev @ dev)
+    return e
 
 
 def _hinge(r, tau):

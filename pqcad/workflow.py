@@ -124,7 +124,7 @@ def _versions() -> dict:
 
 def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1%", thickness="24mm",
              layout="grid", levels=2, method="fast", face=None, topology_obj=None, side="out",
-             edges="square", gap="0", max_iter=None, log=print) -> dict:
+             edges="square", gap="0", max_iter=None, log=print, max_deviation=None) -> dict:
     """Run the four steps and the fabrication output; return the report (also written).
 
     Parameters
@@ -135,6 +135,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     tolerance : planarity target, "1%" (rp) or a length (ap)
     layout : "grid" or "lpc" (automatic topology), ignored with ``topology_obj``
     method : "fast" or "dr"
+    max_deviation : largest distance to the surface, part of the target: a length or a
+        percentage of ``panel_size`` ("2.5%"); default 2.5 % of the mean edge for the fast
+        solver, none for DR. A missed deviation counts as "not reached" like a missed planarity.
 
     Returns
     -------
@@ -235,8 +238,11 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                    "max_surface_distance": float(td_d.max()), "seconds": float(td.seconds)}
         Vb, Fb, bu_hist = bottom_up(s, panel, tol, kind=kind, method=method, log=log)
         mesh = api.Mesh(Vb, Fb, None, {"layout": "bottom-up"})
+    from .planarize import parse_deviation
+
     res = api.planarize((mesh.V, mesh.F), tol, surface=s, kind=kind, method=method, max_iter=max_iter,
-                        progress=progress, log=out / "convergence.csv")
+                        progress=progress, log=out / "convergence.csv",
+                        max_deviation=parse_deviation(max_deviation, unit, panel))
     reached = bool(res.converged)
     planar_name = "planar.obj" if reached else "planar.NOT-REACHED.obj"
     write_obj(out / planar_name, res.V, res.F, header=[
@@ -288,7 +294,10 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         "crude": {"n_vertices": int(len(crude.V)), "n_faces": int(len(crude.F))},
         "subdivided": _summ(m_sub),
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
-                      "iterations": int(res.iterations), "seconds": float(res.seconds)},
+                      "iterations": int(res.iterations), "seconds": float(res.seconds),
+                      "max_deviation": float(res.max_deviation), "planarity_reached": bool(res.planarity_reached),
+                      "deviation_reached": bool(res.deviation_reached), "min_edge_ratio": float(res.min_edge_ratio),
+                      "min_corner_sine": float(res.min_corner_sine)},
         "planar": _summ(m_pl),
         "panels": {"file": panels_name, "count": int(len(res.F)), "verified": check, "step": info,
                    "times_s": ptimes, "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},

@@ -1,0 +1,292 @@
+"""Guards against folded and degenerate quads, shared by the planarisation solvers.
+
+A planarity residual is zero for a collapsed or inverted quad as much as for a good one, so
+a solver left alone reaches a tight tolerance by shrinking an edge to nothing or by folding
+a thin quad into a bow-tie. The guard keeps, for every quad,
+
+- its four *corner sines* positive: corner ``i`` with the edges ``u = p_{i+1} - p_i`` and
+  ``w = p_{i-1} - p_i`` has ``s_i = n . (u x w) / (|u| |w|)`` in the tangent plane of the
+  mesh at the quad at the *start* (``n`` the mean of the vertex normals of its corners,
+  :func:`tangent_normals`; fixed for the solve: a normal that followed the quad could turn
+  over with it, and a thin noisy quad's own normal says little). All four
+  are positive iff the quad, seen along ``n``, is convex; a bow-tie or a dart has one or
+  two negative;
+- every edge at least ``min_edge_ratio`` of its starting length.
+
+Two mechanisms, in the style of guided projection (Tang et al. 2014): *penalty rows* (each
+term a small function returning residuals and their Jacobian rows, one hinge residual
+``weight * (activation - value)`` per corner / edge that comes near its floor), which a
+Gauss-Newton solver adds to its least squares system, and a *hard check* of a trial
+position (:meth:`Guard.violations`): a step that takes a quad below its floor is shortened
+or rejected by the solver (the dynamic relaxation holds the vertices of that quad). The
+floors of a quad that starts thin are relative to its start (half its starting sine), so a
+nearly degenerate input quad is held where it is, not forced open.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["FoldGuard", "Guard", "Rows", "corner_sines", "quad_normals", "tangent_normals", "edge_ratio_floor"]
+
+
+@dataclass
+class FoldGuard:
+    """Settings of the no-fold guard.
+
+    Attributes
+    ----------
+    enabled : bool
+        False: no penalty, no check (the solvers as they were; for comparisons).
+    min_edge_ratio : float in [0, 1)
+        No edge shrinks below this fraction of its starting length (0: no floor).
+    min_angle : float, degrees in (0, 90)
+        Corner sines are held above ``sin(min_angle)`` or half their starting value,
+        whichever is smaller (hard floor: half of that); the penalty starts at the floor.
+    weight : float > 0
+        Weight of the penalty rows relative to the planarity rows (it grows by 3 each time
+        a step had to be shortened, up to 1e4 times).
+    """
+
+    enabled: bool = True
+    min_edge_ratio: float = 0.3
+    min_angle: float = 10.0
+    weight: float = 1.0
+
+    def checked(self) -> "FoldGuard":
+        r = self.min_edge_ratio
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.0 <= r < 1.0:
+            raise InputError(f"min_edge_ratio must be a number in [0, 1), got {r!r}")
+        if not isinstance(self.min_angle, (int, float)) or not 0.0 < self.min_angle < 90.0:
+            raise InputError(f"min_angle must be in (0, 90) degrees, got {self.min_angle!r}")
+        if not isinstance(self.weight, (int, float)) or not (self.weight > 0 and math.isfinite(self.weight)):
+            raise InputError(f"guard weight must be a finite number > 0, got {self.weight!r}")
+        return self
+
+
+class Rows(NamedTuple):
+    """Penalty rows: ``r`` (k,) residuals, ``vid`` (k, m) vertices, ``grad`` (k, m, 3) the
+    derivatives of each residual with respect to the positions of its vertices."""
+
+    r: np.ndarray
+    vid: np.ndarray
+    grad: np.ndarray
+
+
+def _cross(a, b):
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def quad_normals(X, Fq):
+    """Unit normals ``(mq, 3)`` of the quads: the cross product of their diagonals (zero
+    when the diagonals are parallel)."""
+    P = X[Fq]
+    N = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    L = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, L, out=np.zeros_like(N), where=L > 0)
+
+
+def tangent_normals(X, Fq):
+    """Unit normals ``(mq, 3)`` of the mesh's tangent planes at the quads: the mean of the
+    area-weighted vertex normals of the quad's corners (the quad's own diagonal normal
+    where that is zero). Smoother than a thin or twisted quad's own normal."""
+    P = X[Fq]
+    A = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
+    n = int(Fq.max()) + 1 if Fq.size else 0
+    VN = np.zeros((max(n, len(X)), 3))
+    np.add.at(VN, Fq.ravel(), np.repeat(A, 4, axis=0))
+    L = np.linalg.norm(VN, axis=1, keepdims=True)
+    VN = np.divide(VN, L, out=np.zeros_like(VN), where=L > 0)
+    N = VN[Fq].sum(axis=1)
+    L = np.linalg.norm(N, axis=1, keepdims=True)
+    N = np.divide(N, L, out=np.zeros_like(N), where=L > 0)
+    bad = L[:, 0] == 0
+    N[bad] = quad_normals(X, Fq[bad])
+    return N
+
+
+def _corner_parts(X, Fq, N):
+    P = X[Fq]
+    u = np.roll(P, -1, axis=1) - P  # to the next corner
+    w = np.roll(P, 1, axis=1) - P  # to the previous corner
+    L = np.linalg.norm(u, axis=2) * np.linalg.norm(w, axis=2)
+    a = np.einsum("fki,fi->fk", _cross(u, w), N)
+    return u, w, L, a
+
+
+def corner_sines(X, Fq, N=None):
+    """Signed corner sines ``(mq, 4)`` in the plane of the normals ``N`` (default: the
+    diagonal normals at ``X``); a zero-length edge gives 0."""
+    N = quad_normals(X, Fq) if N is None else N
+    _, _, L, a = _corner_parts(X, Fq, N)
+    return np.divide(a, L, out=np.zeros_like(a), where=L > 0)
+
+
+def edge_ratio_floor(guard: FoldGuard) -> float:
+    """The length ratio below which an edge's penalty row is active (above the hard floor)."""
+    r = guard.min_edge_ratio
+    return r + 0.1 * (1.0 - r) if r > 0 else 0.0
+
+
+class Guard:
+    """The guard of one solve: floors from the start positions ``X0`` (any scale).
+
+    Parameters
+    ----------
+    X0 : (n, 3) float array, the start positions
+    Fq : (mq, 4) int array, the quads
+    E : (e, 2) int array, the edges to keep from collapsing
+    settings : FoldGuard
+    """
+
+    def __init__(self, X0, Fq, E, settings: FoldGuard):
+        self.settings = settings.checked()
+        self.Fq, self.E = np.asarray(Fq), np.asarray(E)
+        self.l0 = np.linalg.norm(X0[self.E[:, 1]] - X0[self.E[:, 0]], axis=1)
+        self.N0 = tangent_normals(X0, self.Fq)
+        s0 = corner_sines(X0, self.Fq, self.N0)
+        self.s0 = s0
+        self.corner_area0 = _corner_parts(X0, self.Fq, self.N0)[3]
+        smin = math.sin(math.radians(settings.min_angle))
+        # penalty from min(sin(min_angle), s0 / 2), hard floor at half of it; a corner that
+        # starts folded (s0 <= 0) may not get worse
+        self.s_act = np.where(s0 > 0, np.minimum(smin, 0.5 * s0), s0)
+        self.s_hard = np.where(s0 > 0, 0.5 * self.s_act, s0 - 1e-9)
+        ok = self.l0 > 0
+        self.l_hard = np.where(ok, settings.min_edge_ratio * self.l0, -1.0)
+        self.l_act = np.where(ok, edge_ratio_floor(settings) * self.l0, -1.0)
+        self.weight = float(settings.weight)
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.settings.enabled)
+
+    def stiffen(self, factor=3.0):
+        """Raise the penalty weight (after a step had to be shortened)."""
+        self.weight = min(self.weight * factor, 1e4 * self.settings.weight)
+
+    # ------------------------------------------------------------------ hard check
+    def violations(self, X, N=None, s_ref=None):
+        """``(bad_quads, bad_edges)`` boolean masks of the floors broken at ``X``.
+
+        ``N``: normals to measure the sines in (default: the start normals);
+        ``s_ref``: sines of the current accepted iterate, which a corner already below its
+        floor (by a change of normal) only has to keep.
+        """
+        bad_q, bad_e, _, _ = self.check(X, N, s_ref)
+        return bad_q, bad_e
+
+    def check(self, X, N=None, s_ref=None):
+        """As :meth:`violations`, plus the corner sines ``(mq, 4)`` and the edge length
+        ratios ``(e,)`` at ``X``."""
+        s = corner_sines(X, self.Fq, self.N0 if N is None else N)
+        floor = self.s_hard if s_ref is None else np.minimum(self.s_hard, s_ref)
+        bad_q = np.any(s < floor, axis=1)
+        le = np.linalg.norm(X[self.E[:, 1]] - X[self.E[:, 0]], axis=1)
+        bad_e = le < self.l_hard
+        ratio = np.divide(le, self.l0, out=np.ones_like(le), where=self.l0 > 0)
+        return bad_q, bad_e, s, ratio
+
+    def hold(self, X_old, X_new, halvings=10, max_rounds=12):
+        """A move ``X_old -> X_new`` that keeps every quad unfolded: the whole move is halved
+        (up to ``halvings`` times) while it would fold or collapse a quad; if that is not
+        enough, the vertices of the offending quads / edges are held at ``X_old`` (repeated:
+        holding a vertex can break a neighbour). ``X_old`` must satisfy the floors.
+
+        Returns ``(X, alpha, held mask, min corner sine, min edge ratio)``: ``alpha`` the
+        fraction of the move kept (1: untouched).
+        """
+        N = tangent_normals(X_old, self.Fq)
+        s_ref = corner_sines(X_old, self.Fq, N)
+        D = X_new - X_old
+        alpha = 1.0
+        held = np.zeros(len(X_old), bool)
+        for _ in range(halvings + 1):
+            X = X_old + alpha * D
+            bq, be, s, ratio = self.check(X, N, s_ref)
+            if not (bq.any() or be.any()):
+                return X, alpha, held, float(s.min()) if s.size else 1.0, float(ratio.min()) if ratio.size else 1.0
+            alpha *= 0.5
+        alpha *= 2.0
+        for _ in range(max_rounds):
+            idx = np.unique(np.concatenate([self.Fq[bq].ravel(), self.E[be].ravel()]))
+            X[idx] = X_old[idx]
+            held[idx] = True
+            bq, be, s, ratio = self.check(X, N, s_ref)
+            if not (bq.any() or be.any()):
+                break
+        else:  # still broken: nothing moves
+            X, held = X_old.copy(), np.ones(len(X_old), bool)
+            _, _, s, ratio = self.check(X, N, s_ref)
+        return X, alpha, held, float(s.min()) if s.size else 1.0, float(ratio.min()) if ratio.size else 1.0
+
+    # ------------------------------------------------------------------ penalty rows
+    def corner_rows(self, X, N):
+        """Hinge rows ``weight * (s_act - s)`` of the corners below ``s_act`` (normals
+        ``N`` and the lengths in the sine frozen at ``X``)."""
+        u, w, L, a = _corner_parts(X, self.Fq, N)
+        Ls = np.where(L > 0, L, 1.0)
+        s = a / Ls
+        act = (s < self.s_act) & (L > 0)
+        f, k = np.nonzero(act)
+        if len(f) == 0:
+            return Rows(np.zeros(0), np.zeros((0, 3), np.int64), np.zeros((0, 3, 3)))
+        n = N[f]
+        gb = _cross(w[f, k], n) / Ls[f, k][:, None]  # d s / d p_{i+1}
+        gc = _cross(n, u[f, k]) / Ls[f, k][:, None]  # d s / d p_{i-1}
+        ga = -(gb + gc)
+        vid = np.stack([self.Fq[f, k], self.Fq[f, (k + 1) % 4], self.Fq[f, (k - 1) % 4]], axis=1)
+        sa, sh = self.s_act[f, k], self.s_hard[f, k]
+        span = np.maximum(sa - sh, 1e-9)
+        gap = np.maximum(s[f, k] - sh, 0.05 * span)  # barrier: grows without bound at the floor
+        r = self.weight * (sa - s[f, k]) / gap
+        dr = -self.weight * span / gap ** 2  # d r / d s
+        return Rows(r, vid, dr[:, None, None] * np.stack([ga, gb, gc], axis=1))
+
+    def edge_rows(self, X):
+        """Hinge rows ``weight * (l_act - l) / l0`` of the edges shorter than ``l_act``."""
+        d = X[self.E[:, 1]] - X[self.E[:, 0]]
+        le = np.linalg.norm(d, axis=1)
+        act = np.flatnonzero((le < self.l_act) & (self.l0 > 0))
+        if len(act) == 0:
+            return Rows(np.zeros(0), np.zeros((0, 2), np.int64), np.zeros((0, 2, 3)))
+        t = np.divide(d[act], le[act, None], out=np.zeros_like(d[act]), where=le[act, None] > 0)
+        l0, la, lh = self.l0[act], self.l_act[act], self.l_hard[act]
+        gap = np.maximum(le[act] - lh, 0.05 * (la - lh))  # barrier: grows without bound at the floor
+        r = self.weight * (la - le[act]) / gap
+        dr = -self.weight * (la - lh) / gap ** 2  # d r / d length
+        g = dr[:, None] * t
+        return Rows(r, self.E[act], np.stack([-g, g], axis=1))
+
+    def rows(self, X, N=None):
+        """All active penalty rows at ``X`` (a list of :class:`Rows`; sines in the planes of
+        ``N``, default the start normals)."""
+        if not self.enabled:
+            return []
+        N = self.N0 if N is None else N
+        out = [self.corner_rows(X, N)]
+        if self.settings.min_edge_ratio > 0:
+            out.append(self.edge_rows(X))
+        return [r for r in out if len(r.r)]
+
+    # ------------------------------------------------------------------ report
+    def summary(self, X):
+        """``(min_edge_ratio, min_corner_sine, min_signed_area_ratio)`` at ``X``: the smallest
+        final / start edge length, the smallest corner sine (< 0: a fold) and the smallest
+        final / start signed corner-triangle area (each in the tangent plane of the quad's
+        start normal)."""
+        le = np.linalg.norm(X[self.E[:, 1]] - X[self.E[:, 0]], axis=1)
+        ok = self.l0 > 0
+        er = float(np.min(le[ok] / self.l0[ok])) if ok.any() else 1.0
+        s = corner_sines(X, self.Fq, self.N0)
+        a = _corner_parts(X, self.Fq, self.N0)[3]
+        pos = self.corner_area0 > 0
+        ar = float(np.min(a[pos] / self.corner_area0[pos])) if pos.any() else math.nan
+        return er, float(s.min()) if s.size else 1.0, ar
