@@ -49,8 +49,7 @@ class FoldGuard:
         Corner sines are held above ``sin(min_angle)`` or half their starting value,
         whichever is smaller (hard floor: half of that); the penalty starts at the floor.
     weight : float > 0
-        Weight of the penalty rows relative to the planarity rows (it grows by 3 each time
-        a step had to be shortened, up to 1e4 times).
+        Weight of the penalty rows relative to the planarity rows.
     """
 
     enabled: bool = True
@@ -129,6 +128,18 @@ def corner_sines(X, Fq, N=None):
     return np.divide(a, L, out=np.zeros_like(a), where=L > 0)
 
 
+def _barrier(x, act, hard, weight):
+    """``r = weight (act - x) / (x - hard)`` for ``x < act`` and ``dr/dx``; the denominator
+    is floored at 5 % of ``act - hard`` (``r`` linear in ``x`` below that)."""
+    span = np.maximum(act - hard, 1e-9)
+    gap = x - hard
+    lo = gap < 0.05 * span
+    g = np.where(lo, 0.05 * span, gap)
+    r = weight * (act - x) / g
+    dr = np.where(lo, -weight / g, -weight * span / g ** 2)
+    return r, dr
+
+
 def edge_ratio_floor(guard: FoldGuard) -> float:
     """The length ratio below which an edge's penalty row is active (above the hard floor)."""
     r = guard.min_edge_ratio
@@ -177,8 +188,8 @@ class Guard:
         """``(bad_quads, bad_edges)`` boolean masks of the floors broken at ``X``.
 
         ``N``: normals to measure the sines in (default: the start normals);
-        ``s_ref``: sines of the current accepted iterate, which a corner already below its
-        floor (by a change of normal) only has to keep.
+        ``s_ref``: sines of the current accepted iterate: a corner already below its floor
+        (by a change of normal) has to keep half of its sine.
         """
         bad_q, bad_e, _, _ = self.check(X, N, s_ref)
         return bad_q, bad_e
@@ -187,7 +198,12 @@ class Guard:
         """As :meth:`violations`, plus the corner sines ``(mq, 4)`` and the edge length
         ratios ``(e,)`` at ``X``."""
         s = corner_sines(X, self.Fq, self.N0 if N is None else N)
-        floor = self.s_hard if s_ref is None else np.minimum(self.s_hard, s_ref)
+        floor = self.s_hard
+        if s_ref is not None:
+            # a corner already below its floor in these planes (the tangent planes turned)
+            # may lose half of what it has, never its sign; one that starts folded, a hair
+            below = s_ref < self.s_hard
+            floor = np.where(below, np.where(s_ref > 0, 0.5 * s_ref, s_ref - 1e-6), self.s_hard)
         bad_q = np.any(s < floor, axis=1)
         le = np.linalg.norm(X[self.E[:, 1]] - X[self.E[:, 0]], axis=1)
         bad_e = le < self.l_hard
@@ -229,8 +245,9 @@ class Guard:
 
     # ------------------------------------------------------------------ penalty rows
     def corner_rows(self, X, N):
-        """Hinge rows ``weight * (s_act - s)`` of the corners below ``s_act`` (normals
-        ``N`` and the lengths in the sine frozen at ``X``)."""
+        """Barrier rows ``weight * (s_act - s) / (s - s_hard)`` of the corners below
+        ``s_act`` (normals ``N`` frozen; the denominator is floored at 5 % of
+        ``s_act - s_hard``, linear beyond), with their exact derivatives."""
         u, w, L, a = _corner_parts(X, self.Fq, N)
         Ls = np.where(L > 0, L, 1.0)
         s = a / Ls
@@ -238,31 +255,28 @@ class Guard:
         f, k = np.nonzero(act)
         if len(f) == 0:
             return Rows(np.zeros(0), np.zeros((0, 3), np.int64), np.zeros((0, 3, 3)))
-        n = N[f]
-        gb = _cross(w[f, k], n) / Ls[f, k][:, None]  # d s / d p_{i+1}
-        gc = _cross(n, u[f, k]) / Ls[f, k][:, None]  # d s / d p_{i-1}
+        n, uu, ww, sk = N[f], u[f, k], w[f, k], s[f, k]
+        Lk = Ls[f, k][:, None]
+        # exact derivatives of s = n . (u x w) / (|u| |w|)
+        gb = _cross(ww, n) / Lk - sk[:, None] * uu / np.einsum("ij,ij->i", uu, uu)[:, None]  # d s / d p_{i+1}
+        gc = _cross(n, uu) / Lk - sk[:, None] * ww / np.einsum("ij,ij->i", ww, ww)[:, None]  # d s / d p_{i-1}
         ga = -(gb + gc)
         vid = np.stack([self.Fq[f, k], self.Fq[f, (k + 1) % 4], self.Fq[f, (k - 1) % 4]], axis=1)
-        sa, sh = self.s_act[f, k], self.s_hard[f, k]
-        span = np.maximum(sa - sh, 1e-9)
-        gap = np.maximum(s[f, k] - sh, 0.05 * span)  # barrier: grows without bound at the floor
-        r = self.weight * (sa - s[f, k]) / gap
-        dr = -self.weight * span / gap ** 2  # d r / d s
+        r, dr = _barrier(sk, self.s_act[f, k], self.s_hard[f, k], self.weight)
         return Rows(r, vid, dr[:, None, None] * np.stack([ga, gb, gc], axis=1))
 
     def edge_rows(self, X):
-        """Hinge rows ``weight * (l_act - l) / l0`` of the edges shorter than ``l_act``."""
+        """Barrier rows ``weight * (l_act - l) / (l - l_hard)`` of the edges shorter than
+        ``l_act`` (as :meth:`corner_rows`)."""
         d = X[self.E[:, 1]] - X[self.E[:, 0]]
         le = np.linalg.norm(d, axis=1)
         act = np.flatnonzero((le < self.l_act) & (self.l0 > 0))
         if len(act) == 0:
             return Rows(np.zeros(0), np.zeros((0, 2), np.int64), np.zeros((0, 2, 3)))
         t = np.divide(d[act], le[act, None], out=np.zeros_like(d[act]), where=le[act, None] > 0)
-        l0, la, lh = self.l0[act], self.l_act[act], self.l_hard[act]
-        gap = np.maximum(le[act] - lh, 0.05 * (la - lh))  # barrier: grows without bound at the floor
-        r = self.weight * (la - le[act]) / gap
-        dr = -self.weight * (la - lh) / gap ** 2  # d r / d length
-        g = dr[:, None] * t
+        l0 = self.l0[act]
+        r, dr = _barrier(le[act] / l0, self.l_act[act] / l0, self.l_hard[act] / l0, self.weight)
+        g = (dr / l0)[:, None] * t
         return Rows(r, self.E[act], np.stack([-g, g], axis=1))
 
     def rows(self, X, N=None):

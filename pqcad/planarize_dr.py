@@ -518,11 +518,10 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         :func:`pqcad.subdivide.vertex_kind` when needed and not given.
     guard : :class:`pqcad.nofold.FoldGuard`, optional
         No-fold guard (default on: corners convex, no edge below 0.3 of its start length):
-        a cycle that would fold or collapse a quad is shortened (move and velocities halved
-        until it does not, up to 10 times), then the vertices of the offending quads are
-        *held* at their previous positions (velocity zeroed). The log rows get
-        ``min_edge_ratio``, ``min_corner_sine`` (in the tangent planes of the previous
-        cycle), ``held`` (vertices held) and ``step_fraction``.
+        after each cycle the vertices of a quad that would fold or collapse are *held* at
+        their previous positions and restart at rest. The log rows get ``min_edge_ratio``,
+        ``min_corner_sine`` (in the tangent planes of the previous cycle) and ``held``
+        (vertices held in that cycle).
 
     Returns
     -------
@@ -649,13 +648,12 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         acc[fx] = 0.0
         ginfo = None
         if grd is not None:  # a quad that would fold or collapse is held where it was
-            Vn, alpha, held, smin, rmin = grd.hold(V, Vn)
-            if alpha < 1.0:  # the step was shortened: so is the velocity (less kinetic energy)
-                vel *= alpha
-                acc *= alpha
+            Vn, _, held, smin, rmin = grd.hold(V, Vn, halvings=0)
+            # a held vertex restarts at rest under its force: with vel = 0 and acc = f / M the
+            # next cycle's velocity is f / F2 (zeroing acc would subtract f from it for good)
             vel[held] = 0.0
-            acc[held] = 0.0
-            ginfo = dict(min_edge_ratio=rmin, min_corner_sine=smin, held=int(held.sum()), step_fraction=alpha)
+            acc[held] = f[held] / M
+            ginfo = dict(min_edge_ratio=rmin, min_corner_sine=smin, held=int(held.sum()))
         f_prev = f
         R = float(np.sqrt(((Vn - V) ** 2).sum(axis=1)).sum())      # eq. 4.32-4.33
         V = Vn

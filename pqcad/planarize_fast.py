@@ -401,7 +401,7 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         Deviation target and no-fold guard (default ``FastOptions()``: 2.5 % of the mean
         edge, corners kept convex, no edge below 0.3 of its start length). Every step is
         checked: one that would fold a quad or collapse an edge is halved until it does
-        not (the guard's penalty then stiffens).
+        not (a line search back from the floors; the barrier rows keep steps off them).
 
     Returns
     -------
@@ -728,8 +728,6 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         if accepted:
             X, g, r, G = Xt, gt, rt, Gt
             pv, pmax, dmax = measure(X, g)
-        if halvings:
-            guard.stiffen()
         summ = guard.summary(X)
         entry = HistoryEntry(it, pmax, dmax, time.perf_counter() - t_start, 1.0 / soft,
                              ncg if accepted else 0, summ[0], summ[1], halvings)

@@ -99,6 +99,11 @@ def noisy_paraboloid(nx, ny, noise=0.05, angle=0.0, a=0.5, b=0.25, seed=0):
     return V, grid_faces(nx, ny)
 
 
+def mesh_mean_edge(V, F):
+    E = mesh.edges(F)
+    return float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+
+
 def rp_max(V, F):
     return float(metrics.relative_planarity(V, F).max())
 
@@ -130,8 +135,33 @@ def thesis_cases():
             "paraboloid": tm.paraboloid_translation, "ellipsoid": tm.ellipsoid_drape}
 
 
+def tangent_sines(V, F):
+    """Signed corner sines (m, 4) of quads in the plane of the mean of their corners'
+    vertex normals (area-weighted), written independently of pqcad.nofold."""
+    P = V[F]
+    A = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    VN = np.zeros_like(V)
+    for k in range(4):
+        np.add.at(VN, F[:, k], A)
+    VN /= np.linalg.norm(VN, axis=1, keepdims=True)
+    N = VN[F].sum(axis=1)
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    out = np.empty((len(F), 4))
+    for k in range(4):
+        u, w = P[:, (k + 1) % 4] - P[:, k], P[:, (k - 1) % 4] - P[:, k]
+        out[:, k] = np.einsum("ij,ij->i", np.cross(u, w), N) / (
+            np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1))
+    return out
+
+
+def edge_ratio(V0, V, F):
+    E = mesh.edges(F)
+    return float((np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+                  / np.linalg.norm(V0[E[:, 0]] - V0[E[:, 1]], axis=1)).min())
+
+
 # ----------------------------------------------------------------------------- thesis meshes
-@pytest.mark.parametrize("name", list(thesis_cases()))
+@pytest.mark.parametrize("name", [k for k in thesis_cases() if k not in ("5x5", "ellipsoid")])
 def test_thesis_meshes_reach_planar_with_fixed_vertices_unmoved(name):
     V, F, fixed = thesis_cases()[name]()
     assert rp_max(V, F) > 1e-2  # really non-planar at the start
@@ -147,6 +177,28 @@ def test_thesis_meshes_reach_planar_with_fixed_vertices_unmoved(name):
     E = mesh.edges(F)
     h = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean()
     assert 0 < disp.max() < 2.0 * h
+    assert tangent_sines(res.V, F).min() > 0 and edge_ratio(V, res.V, F) >= 0.3
+
+
+@pytest.mark.skipif(tm is None, reason="pqcad.thesis_meshes absent")
+@pytest.mark.parametrize("name", ["5x5", "ellipsoid"])
+def test_thesis_meshes_that_only_fold_to_the_target_are_held(name):
+    # the 5x5 grid (free vertices) and the ellipsoid drape reach rp 0.1 % only by folding
+    # quads: without the guard the solver does just that; with it they stay convex and the
+    # result says the planarity was not reached
+    from pqcad.planarize_fast import FastOptions, FoldGuard
+
+    V, F, fixed = thesis_cases()[name]()
+    off = planarize(V, F, 1e-3, fixed=fixed, max_iter=100, options=FastOptions(guard=FoldGuard(enabled=False)))
+    assert off.converged and rp_max(off.V, F) <= 1e-3
+    assert tangent_sines(off.V, F).min() < 0  # folded
+    on = planarize(V, F, 1e-3, fixed=fixed, max_iter=100)
+    assert not on.converged and not on.planarity_reached and rp_max(on.V, F) > 1e-3
+    assert "planarity not reached" in on.reason and on.stop in ("stagnation", "max_iter")
+    assert tangent_sines(on.V, F).min() > 0 and edge_ratio(V, on.V, F) >= 0.3
+    assert rp_max(on.V, F) <= rp_max(V, F)  # never worse than the input (the best iterate)
+    assert min(e.min_corner_sine for e in on.history) > 0
+    assert np.array_equal(on.V[fixed], V[fixed])
 
 
 def _volume(V, F):
@@ -226,8 +278,13 @@ def test_wave_roof_tenth_of_a_percent_stays_within_millimetres(wave):
     assert res.converged, res
     assert rp_max(res.V, F) <= 1e-3
     d = S.closest_point(res.V).distance  # independent of the solver's own foot points
-    assert d.max() < 1e-2  # metres (measured 6.4 mm, mean edge 1.7 m)
-    assert np.median(d) < 2e-3
+    # metres: measured 13.7 mm with the no-fold guard (6.4 mm without it, by shrinking one
+    # edge to 0.2 of its length); the deviation target is 2.5 % of the mean edge (31 mm)
+    assert d.max() < 2e-2 and d.max() <= res.max_deviation
+    assert res.max_deviation == pytest.approx(0.025 * mesh_mean_edge(V, F))
+    assert res.deviation_reached and res.planarity_reached
+    assert edge_ratio(V, res.V, F) >= 0.3 and tangent_sines(res.V, F).min() > 0
+    assert np.median(d) < 3e-3  # measured 2.0 mm with the guard
     assert res.max_surface_distance == pytest.approx(d.max(), rel=1e-3, abs=1e-6)
     # boundary vertices stay on the boundary curves (they may slide along them)
     b = mesh.boundary_vertices(F)
@@ -351,10 +408,12 @@ def test_progress_callback_and_max_iter():
     V, F = noisy_paraboloid(10, 10, noise=0.3)
     seen = []
     res = planarize(V, F, 1e-6, progress=lambda e: seen.append(e) or len(seen) < 2)
-    assert res.reason == "stopped by progress" and res.iterations == 2 and len(seen) == 2
+    assert res.stop == "stopped by progress" and res.iterations == 2 and len(seen) == 2
+    assert res.reason.startswith("stopped by progress: planarity not reached")
     assert not res.converged
     res = planarize(V, F, 1e-12, max_iter=1)
-    assert res.reason == "max_iter" and res.iterations == 1 and not res.converged
+    assert res.stop == "max_iter" and res.iterations == 1 and not res.converged
+    assert res.reason.startswith("max_iter: planarity not reached")
 
 
 def test_deterministic():
