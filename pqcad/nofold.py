@@ -219,7 +219,7 @@ class Guard:
         Returns ``(X, alpha, held mask, min corner sine, min edge ratio)``: ``alpha`` the
         fraction of the move kept (1: untouched).
         """
-        N = tangent_normals(X_old, self.Fq)
+        N = self.N0
         s_ref = corner_sines(X_old, self.Fq, N)
         D = X_new - X_old
         alpha = 1.0

@@ -90,7 +90,7 @@ import scipy.sparse.linalg as spl
 from . import mesh as _mesh
 from .errors import InputError
 from .metrics import absolute_planarity, diagonal_planarity, relative_planarity
-from .nofold import FoldGuard, Guard, tangent_normals
+from .nofold import FoldGuard, Guard
 
 __all__ = ["planarize", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry", "planarity_values",
            "KINDS", "DEFAULT_DEVIATION"]
@@ -104,6 +104,7 @@ _MAX_STEP = 0.5  # largest vertex move per step, in mean edge lengths
 _CORNER_DEG = 30.0  # boundary turning angle above which a boundary vertex is a corner
 DEFAULT_DEVIATION = 0.025  # default max distance to the surface, as a fraction of the mean edge
 _HALVINGS = 30  # step halvings before a step that folds a quad is given up
+_LINE_SEARCH = 1  # step lengths tried (1, 1/4, 1/16, ...) before the damping grows
 
 
 class HistoryEntry(NamedTuple):
@@ -131,7 +132,9 @@ class FastOptions:
         surface is given: ``None`` = ``DEFAULT_DEVIATION`` (2.5 %) of the mean edge length
         of the input mesh, ``math.inf`` = no deviation target. A hinge term (weight
         ``deviation_weight``, doubled after each iteration that misses it) pulls vertices
-        farther than 0.8 of it back to their tangent planes.
+        farther than 0.8 of it back to their tangent planes; it joins once the planarity
+        is met (or stalls) with the mesh off the surface (from the start it would hold the
+        mesh from the detours that lead it back).
     guard : FoldGuard
         The no-fold guard (:mod:`pqcad.nofold`): corner sines and edge-length floor.
     deviation_weight : float > 0
@@ -148,8 +151,8 @@ class FastResult:
     """Outcome of :func:`planarize`.
 
     ``V`` are the new vertex positions (model units): the final iterate when the target
-    was reached, else the iterate closest to it (smallest ``max(planarity / tolerance,
-    distance / max_deviation)``). ``stop`` is one of ``"target reached"``, ``"max_iter"``,
+    was reached, else the flattest iterate within the max deviation (the input if none;
+    without any, the smallest ``max(planarity / tolerance, distance / max_deviation)``). ``stop`` is one of ``"target reached"``, ``"max_iter"``,
     ``"stagnation"``, ``"stopped by progress"``; ``reason`` is ``stop`` followed by what
     was missed, e.g. ``"stagnation: planarity not reached (0.012 > 0.01)"`` or
     ``"max_iter: max distance to the surface 0.41 > 0.0375"``. ``converged`` iff both the
@@ -618,16 +621,22 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
     tau_d = _MARGIN * maxdev / h  # dead zone of the deviation term, scaled units
     w_dev = _check_positive(opts.deviation_weight, "deviation_weight")
 
+    dev_on = [False]
+
     def extra(Xs, gg, N, w_d):
         """The guard's penalty rows and the deviation hinge at ``Xs`` (normals ``N``)."""
         rows = guard.rows(Xs, N) if guard.enabled else []
         dev = None
-        if math.isfinite(tau_d):
+        if math.isfinite(tau_d) and dev_on[0]:
             dev = w_d * _hinge(_dot(gg["nu"], Xs - gg["q"]), tau_d)
         return rows, dev
 
     def score(pm, dm):  # <= 1: target reached
         return max(pm / tol, dm / maxdev if math.isfinite(dm) and math.isfinite(maxdev) else 0.0)
+
+    def rank(pm, dm):  # the iterate returned: within the deviation first, then the flattest
+        near = not (math.isfinite(dm) and dm > maxdev)
+        return (0, pm / tol) if near else (1, score(pm, dm))
 
     # ------------------------------------------------------------------ iteration
     g = refresh(X)
@@ -636,7 +645,8 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
     p0 = pmax
     summ = guard.summary(X)
     history = [HistoryEntry(0, pmax, dmax, time.perf_counter() - t_start, 0.0, 0, summ[0], summ[1])]
-    best = (score(pmax, dmax), X, g, pv, pmax, dmax)
+    best = (rank(pmax, dmax), X, g, pv, pmax, dmax)
+    best_sc = score(pmax, dmax)
     soft = 1.0  # weight of the soft terms relative to planarity (continuation)
     lm = 1.0  # Levenberg-Marquardt multiplier of the damping
     reason = None
@@ -652,7 +662,7 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         it += 1
         decay = min(1.0, max(0.01, (pmax - tol) / (p0 - tol))) if p0 > tol else 0.01
         w_f = fairness * soft * decay
-        N = tangent_normals(X, Fq)  # the tangent planes of this iterate, frozen for the step
+        N = guard.N0  # the tangent planes of the start (a normal that follows a quad turns over with it)
         s_ref = _corner_sines_now(X, Fq, N) if guard.enabled else None
         rows, dev = extra(X, g, N, w_dev)
         phi0 = _merit(X, g, r, tau, soft, w_f, Lf) + _extra_merit(rows, dev)
@@ -714,16 +724,20 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
                 else:
                     lm *= 10.0
                     continue
-            Xt = X + delta
             saved = dict(st, controls=list(st["controls"]))
-            gt = refresh(Xt)
-            rt, Gt = planarity_model(Xt)
-            phit = _merit(Xt, gt, rt, tau, soft, w_f, Lf) + _extra_merit(*extra(Xt, gt, N, w_dev))
-            if phit <= phi0 * (1.0 + 1e-12):
-                accepted = True
+            for _ls in range(_LINE_SEARCH):  # the step, then a quarter, a sixteenth of it
+                Xt = X + delta
+                gt = refresh(Xt)
+                rt, Gt = planarity_model(Xt)
+                phit = _merit(Xt, gt, rt, tau, soft, w_f, Lf) + _extra_merit(*extra(Xt, gt, N, w_dev))
+                if phit <= phi0 * (1.0 + 1e-12):
+                    accepted = True
+                    break
+                st.update(saved)  # rejected: restore the warm starts
+                delta *= 0.25
+            if accepted:
                 lm = max(1.0, lm * 0.3)
                 break
-            st.update(saved)  # rejected: restore the warm starts
             lm *= 10.0
         if accepted:
             X, g, r, G = Xt, gt, rt, Gt
@@ -733,13 +747,21 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
                              ncg if accepted else 0, summ[0], summ[1], halvings)
         history.append(entry)
         sc = score(pmax, dmax)
-        since_best = 0 if sc < best[0] * 0.99 else since_best + 1
-        if sc < best[0]:
-            best = (sc, X, g, pv, pmax, dmax)
+        since_best = 0 if sc < best_sc * 0.99 else since_best + 1
+        best_sc = min(best_sc, sc)
+        if rank(pmax, dmax) < best[0]:
+            best = (rank(pmax, dmax), X, g, pv, pmax, dmax)
         if progress is not None and progress(entry) is False:
             reason = "stopped by progress"
             break
-        if not accepted or ((soft <= _SOFT_MIN or pmax <= tol) and since_best >= 10):
+        stalled = not accepted or ((soft <= _SOFT_MIN or pmax <= tol) and since_best >= 10)
+        off_surface = math.isfinite(dmax) and dmax > maxdev
+        if off_surface and not dev_on[0] and (pmax <= tol or stalled):
+            # the deviation term joins when planarity is met (or stalls) off the surface:
+            # from the start it would hold the mesh from the detours that lead it back
+            dev_on[0], since_best, best_sc = True, 0, sc
+            continue
+        if stalled:
             reason = "stagnation"
             break
         if pmax > tol:
@@ -747,13 +769,13 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
             # the soft weight, so divide it by the factor the excess asks for (2..10)
             grow = (pmax - _MARGIN * tol) / ((1.0 - _MARGIN) * tol)
             soft = max(soft / min(max(grow, 2.0), 10.0), _SOFT_MIN)
-        if math.isfinite(dmax) and dmax > maxdev:
+        if off_surface and dev_on[0]:
             w_dev = min(2.0 * w_dev, 1e3 * opts.deviation_weight)  # the deviation term stiffens
 
-    if reason != "target reached" and best[0] < score(pmax, dmax):
+    if reason != "target reached" and best[0] < rank(pmax, dmax):
         _, X, g, pv, pmax, dmax = best
-        notes.append(f"stopped ({reason}) without reaching the target: returning the iterate "
-                     f"closest to it (max planarity {pmax:.3g}, max distance {dmax:.3g})")
+        notes.append(f"stopped ({reason}) without reaching the target: returning the flattest iterate "
+                     f"within the deviation (max planarity {pmax:.3g}, max distance {dmax:.3g})")
     p_ok = pmax <= tol
     d_ok = not (math.isfinite(dmax) and dmax > maxdev)
     stop = reason
