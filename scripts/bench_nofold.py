@@ -6,7 +6,8 @@ the tolerance; the table gives iterations, seconds, max rp, max distance to the 
 the smallest final/initial edge length ratio and the smallest corner sine. Run from the
 project root:
 
-    python scripts/bench_nofold.py [case ...]      (cases: wave, wigley, hullmod, wavy)
+    python scripts/bench_nofold.py [case[:method] ...]   (cases: wave, wave03, wave3m, wigley,
+                                                          hullmod; method fast (default) or dr)
 """
 from __future__ import annotations
 
@@ -26,6 +27,8 @@ from pqcad.cad import load_surface  # noqa: E402
 from pqcad.planarize import planarize  # noqa: E402
 
 CASES = {"wave": (ROOT / "fixtures" / "wave_roof.step", 1.5, 0.01),
+         "wave03": (ROOT / "fixtures" / "wave_roof.step", 1.5, 0.003),
+         "wave3m": (ROOT / "fixtures" / "wave_roof.step", 3.0, 0.003),
          "wigley": (REAL / "dealii_wigley.step", 0.08, 0.005),
          "hullmod": (REAL / "hullmod_rhino_hull.igs", 5.0, 0.01)}
 

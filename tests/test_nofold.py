@@ -253,3 +253,23 @@ def test_cli_planarize_exits_3_when_the_deviation_is_missed(tmp_path):
     assert metrics.relative_planarity(Vp, Fp).max() <= 5e-4 * (1 + 1e-9)
     p = run("--max-deviation", "-2cm")
     assert p.returncode == 2 and "max-deviation" in p.stderr
+
+
+@pytest.mark.skipif(not WAVE.exists(), reason=f"{WAVE} absent")
+def test_panelize_max_deviation_counts_as_not_reached(tmp_path):
+    def run(out, *extra):
+        p = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", "-o", str(out), "--panel-size", "6m",
+                            "--levels", "1", "--tolerance", "0.2%", "-q", *extra],
+                           capture_output=True, text=True, timeout=300)
+        return p, json.loads((out / "report.json").read_text())
+
+    p, rep = run(tmp_path / "default")  # default: 2.5 % of the mean edge (about the panel size)
+    assert p.returncode == 0, p.stderr
+    pl = rep["planarize"]
+    assert pl["converged"] and pl["deviation_reached"] and 0.02 * 6 < pl["max_deviation"] < 0.03 * 6
+    assert rep["planar"]["surface_distance"]["max"] <= pl["max_deviation"]
+    p, rep = run(tmp_path / "tight", "--max-deviation", "0.05mm")
+    assert p.returncode == 3, p.stderr
+    assert rep["status"] == "tolerance not reached" and rep["planarize"]["max_deviation"] == pytest.approx(5e-5)
+    assert rep["planar"]["surface_distance"]["max"] <= 5e-5 or "max distance" in rep["planarize"]["reason"]
+    assert (tmp_path / "tight" / "NOT-REACHED.txt").exists()

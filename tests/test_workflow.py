@@ -54,19 +54,27 @@ def test_panelize_fixture(tmp_path, name, panel, tol):
 @pytest.mark.skipif(not REAL.exists(), reason="../shared/fixtures-real not present")
 def test_panelize_real_wigley_hull(tmp_path):
     out = tmp_path / "wigley"
-    # the hull's pointed bow and stern: the fast solver stagnates with its default fairness
-    # and gets there on its retry with less (reported in the reason)
+    # the grid layout's quads at the hull's keel/stem corners (a hyperbolic patch) reach rp
+    # 0.5 % near the hull only by folding (the fast solver did so before the no-fold guard:
+    # a corner sine of -0.17, an edge at 0.11 of its length, 7.9 mm off the hull); now it
+    # keeps them convex and within 2.5 % of the panel size, and says the planarity was missed
     p = panelize(REAL / "dealii_wigley.step", "-o", out, "--panel-size", "0.08m", "--tolerance", "0.5%",
                  "--thickness", "6mm")
-    assert p.returncode == 0, p.stderr
-    rep = check_outputs(out, 0.005, "m")
-    assert rep["planar"]["surface_distance"]["max"] < 0.02  # metres, on a 2.5 m hull
-    # the thesis's DR reaches the target too, but leaves the hull further
+    assert p.returncode == 3, p.stderr
+    rep = json.loads((out / "report.json").read_text())
+    pl = rep["planarize"]
+    assert rep["status"] == "tolerance not reached" and not pl["converged"]
+    assert not pl["planarity_reached"] and pl["deviation_reached"] and "planarity not reached" in pl["reason"]
+    assert pl["min_corner_sine"] > 0 and pl["min_edge_ratio"] >= 0.3
+    assert rep["planar"]["surface_distance"]["max"] <= pl["max_deviation"] < 0.025 * 0.09
+    assert (out / "planar.NOT-REACHED.obj").exists() and (out / "NOT-REACHED.txt").exists()
+    # the thesis's DR reaches the target without folding too, but leaves the hull further
     out_dr = tmp_path / "wigley-dr"
     p = panelize(REAL / "dealii_wigley.step", "-o", out_dr, "--panel-size", "0.08m", "--tolerance", "0.5%",
                  "--thickness", "6mm", "--method", "dr")
     assert p.returncode == 0, p.stderr
     rep_dr = check_outputs(out_dr, 0.005, "m")
+    assert rep_dr["planarize"]["min_corner_sine"] > 0
     assert rep["planar"]["surface_distance"]["max"] < rep_dr["planar"]["surface_distance"]["max"]
 
 
