@@ -179,10 +179,6 @@ class Guard:
     def enabled(self) -> bool:
         return bool(self.settings.enabled)
 
-    def stiffen(self, factor=3.0):
-        """Raise the penalty weight (after a step had to be shortened)."""
-        self.weight = min(self.weight * factor, 1e4 * self.settings.weight)
-
     # ------------------------------------------------------------------ hard check
     def violations(self, X, N=None, s_ref=None):
         """``(bad_quads, bad_edges)`` boolean masks of the floors broken at ``X``.

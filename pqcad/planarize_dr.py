@@ -24,6 +24,11 @@ The algorithm (thesis 4.5.3-4.5.4), per cycle ``i``, vectorised over all vertice
 6. nodal residual ``r = p[i] - p[i-1]`` (eq. 4.32), global residual ``R = sum |r|``
    (eq. 4.33).
 
+Not in the thesis: the no-fold guard (:mod:`pqcad.nofold`, ``guard=FoldGuard()``, on by
+default): after step 5 the vertices of every quad that the cycle would fold (a corner sine
+in the start tangent plane below its floor) or collapse (an edge below 0.3 of its start
+length) are held at their previous positions and restart at rest.
+
 Stop when the largest relative planarity (``kind="relative"``, "Planar Rlx %") or
 absolute planarity (``kind="absolute"``, "Planar Rlx abs") of the quads is ``<=
 tolerance`` (reason ``"tolerance"``, converged), when ``R < residual`` (``"residual"``),

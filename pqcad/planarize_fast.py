@@ -50,6 +50,24 @@ the input vertices, plus a pull to the input positions with a tenth of the weigh
 Fixed vertices are hard (zero displacement; their output coordinates are the input ones,
 bit for bit; so are those of every vertex that did not move).
 
+No fold, max deviation
+----------------------
+A planar residual is as small for a collapsed or folded quad as for a good one; left
+alone the solver reached tight tolerances by shrinking an edge to 1-2 % of its length or
+folding a thin quad into a bow-tie. The guard of :mod:`pqcad.nofold` (settings
+``FastOptions.guard``, a :class:`~pqcad.nofold.FoldGuard`) adds barrier rows (residuals +
+Jacobian rows, like the planarity rows) for corners whose sine in the start tangent plane
+falls below ``sin(10 deg)`` (or half its start value) and for edges shorter than
+``min_edge_ratio + 0.1 (1 - min_edge_ratio)`` of their start length; their vertex-diagonal
+3 x 3 blocks go into the preconditioner, the rest into the CG products. Every step is then
+checked against the hard floors (corner sines > half the barrier's start, edges >=
+``min_edge_ratio`` = 0.3 of their start length) and halved until it passes: no iterate
+folds or collapses a quad. With a surface, ``FastOptions.max_deviation`` (default 2.5 % of
+the mean edge) is part of the target: a per-vertex hinge on the tangent-plane distance
+(dead zone 0.8 of it, not softened, doubled after every iteration that misses it) joins once
+the planarity is met (or stalls) with the mesh off the surface. ``converged`` needs both;
+the result says which one failed.
+
 Linear algebra
 --------------
 The step solves the ``3n x 3n`` normal equations ``(K + J^T J + s w_f L^T L) delta = -b`` by
@@ -90,7 +108,7 @@ import scipy.sparse.linalg as spl
 from . import mesh as _mesh
 from .errors import InputError
 from .metrics import absolute_planarity, diagonal_planarity, relative_planarity
-from .nofold import FoldGuard, Guard
+from .nofold import FoldGuard, Guard, corner_sines
 
 __all__ = ["planarize", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry", "planarity_values",
            "KINDS", "DEFAULT_DEVIATION"]
@@ -663,7 +681,7 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         decay = min(1.0, max(0.01, (pmax - tol) / (p0 - tol))) if p0 > tol else 0.01
         w_f = fairness * soft * decay
         N = guard.N0  # the tangent planes of the start (a normal that follows a quad turns over with it)
-        s_ref = _corner_sines_now(X, Fq, N) if guard.enabled else None
+        s_ref = corner_sines(X, Fq, N) if guard.enabled else None
         rows, dev = extra(X, g, N, w_dev)
         phi0 = _merit(X, g, r, tau, soft, w_f, Lf) + _extra_merit(rows, dev)
         nu, cw = g["nu"], g["c"] * soft
@@ -794,12 +812,6 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         skipped_faces=skipped, notes=notes, surface_state=st["surface"], stop=stop,
         max_deviation=maxdev, planarity_reached=p_ok, deviation_reached=d_ok,
         min_edge_ratio=summ[0], min_corner_sine=summ[1], min_signed_area_ratio=summ[2])
-
-
-def _corner_sines_now(X, Fq, N):
-    from .nofold import corner_sines
-
-    return corner_sines(X, Fq, N)
 
 
 def _rows_matrix(rows, n):
