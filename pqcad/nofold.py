@@ -112,11 +112,20 @@ def tangent_normals(X, Fq):
 
 
 def _corner_parts(X, Fq, N):
+    """Per corner ``(mq, 4)``: the edge vectors ``u`` to the next and ``w`` to the previous
+    corner ``(mq, 4, 3)``, ``|u| |w|`` and ``a = n . (u x w)`` (twice the signed area of the
+    corner triangle in the plane of ``n``). ``w_i = -u_{i-1}``, so one set of edges does."""
     P = X[Fq]
-    u = np.roll(P, -1, axis=1) - P  # to the next corner
-    w = np.roll(P, 1, axis=1) - P  # to the previous corner
-    L = np.linalg.norm(u, axis=2) * np.linalg.norm(w, axis=2)
-    a = np.einsum("fki,fi->fk", _cross(u, w), N)
+    u = np.roll(P, -1, axis=1) - P
+    w = -np.roll(u, 1, axis=1)
+    lu = np.sqrt(np.einsum("fki,fki->fk", u, u))
+    L = lu * np.roll(lu, 1, axis=1)
+    n = N[:, None, :]
+    # n . (u x w) = n . (u_prev x u)
+    p = w
+    a = (n[..., 0] * (u[..., 1] * p[..., 2] - u[..., 2] * p[..., 1])
+         + n[..., 1] * (u[..., 2] * p[..., 0] - u[..., 0] * p[..., 2])
+         + n[..., 2] * (u[..., 0] * p[..., 1] - u[..., 1] * p[..., 0]))
     return u, w, L, a
 
 
@@ -295,8 +304,8 @@ class Guard:
         le = np.linalg.norm(X[self.E[:, 1]] - X[self.E[:, 0]], axis=1)
         ok = self.l0 > 0
         er = float(np.min(le[ok] / self.l0[ok])) if ok.any() else 1.0
-        s = corner_sines(X, self.Fq, self.N0)
-        a = _corner_parts(X, self.Fq, self.N0)[3]
+        _, _, L, a = _corner_parts(X, self.Fq, self.N0)
+        s = np.divide(a, L, out=np.zeros_like(a), where=L > 0)
         pos = self.corner_area0 > 0
         ar = float(np.min(a[pos] / self.corner_area0[pos])) if pos.any() else math.nan
         return er, float(s.min()) if s.size else 1.0, ar
