@@ -176,6 +176,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         raise InputError(f"--panel-size must be positive, got {panel_size!r}")
     if t_mm < 0:
         raise InputError(f"--thickness must not be negative, got {thickness!r}")
+    from .planarize import parse_deviation
+
+    max_dev = parse_deviation(max_deviation, unit, panel)  # None: the solver's default
     params = {"surface": str(surface_path), "face": face, "unit": unit, "panel_size": panel,
               "tolerance": {"kind": kind, "value": tol}, "thickness": t_mm, "layout": layout if topology_obj is None
               else f"user mesh {topology_obj}", "levels": levels, "method": method, "side": side, "edges": edges,
@@ -238,11 +241,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                    "max_surface_distance": float(td_d.max()), "seconds": float(td.seconds)}
         Vb, Fb, bu_hist = bottom_up(s, panel, tol, kind=kind, method=method, log=log)
         mesh = api.Mesh(Vb, Fb, None, {"layout": "bottom-up"})
-    from .planarize import parse_deviation
-
     res = api.planarize((mesh.V, mesh.F), tol, surface=s, kind=kind, method=method, max_iter=max_iter,
-                        progress=progress, log=out / "convergence.csv",
-                        max_deviation=parse_deviation(max_deviation, unit, panel))
+                        progress=progress, log=out / "convergence.csv", max_deviation=max_dev)
     reached = bool(res.converged)
     planar_name = "planar.obj" if reached else "planar.NOT-REACHED.obj"
     write_obj(out / planar_name, res.V, res.F, header=[
@@ -295,7 +295,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         "subdivided": _summ(m_sub),
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
                       "iterations": int(res.iterations), "seconds": float(res.seconds),
-                      "max_deviation": float(res.max_deviation), "planarity_reached": bool(res.planarity_reached),
+                      "max_deviation": float(res.max_deviation) if np.isfinite(res.max_deviation) else None,
+                      "planarity_reached": bool(res.planarity_reached),
                       "deviation_reached": bool(res.deviation_reached), "min_edge_ratio": float(res.min_edge_ratio),
                       "min_corner_sine": float(res.min_corner_sine)},
         "planar": _summ(m_pl),

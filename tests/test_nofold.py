@@ -251,8 +251,8 @@ def test_cli_planarize_exits_3_when_the_deviation_is_missed(tmp_path):
     h = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
     assert S.closest_point(Vp).distance.max() <= 0.05 * h
     assert metrics.relative_planarity(Vp, Fp).max() <= 5e-4 * (1 + 1e-9)
-    p = run("--max-deviation", "-2cm")
-    assert p.returncode == 2 and "max-deviation" in p.stderr
+    p = run("--max-deviation=-2cm")
+    assert p.returncode == 2 and "--max-deviation must be positive" in p.stderr
 
 
 @pytest.mark.skipif(not WAVE.exists(), reason=f"{WAVE} absent")
