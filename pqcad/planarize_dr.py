@@ -526,7 +526,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         after each cycle the vertices of a quad that would fold or collapse are *held* at
         their previous positions and restart at rest. The log rows get ``min_edge_ratio``,
         ``min_corner_sine`` (in the tangent planes of the previous cycle) and ``held``
-        (vertices held in that cycle).
+        (vertices held in that cycle). With ``merge_tol`` (merging collapses edges on
+        purpose) the default is no guard.
 
     Returns
     -------
@@ -603,7 +604,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         except ImportError:  # pragma: no cover
             smooth_fn = None
     ev = _QuadEval(Fq, len(V))
-    gset = guard if guard is not None else FoldGuard()
+    # merging close vertices collapses edges on purpose: no default guard then
+    gset = guard if guard is not None else FoldGuard(enabled=merge_tol is None)
     grd = Guard(V, Fq, edges(F), gset) if gset.enabled else None
     rp_, ap_, f_cur = ev(V)
     rows = [mon.row(V, 0, math.nan, dt, rp_, ap_)]
