@@ -24,6 +24,11 @@ The algorithm (thesis 4.5.3-4.5.4), per cycle ``i``, vectorised over all vertice
 6. nodal residual ``r = p[i] - p[i-1]`` (eq. 4.32), global residual ``R = sum |r|``
    (eq. 4.33).
 
+Not in the thesis: the no-fold guard (:mod:`pqcad.nofold`, ``guard=FoldGuard()``, on by
+default): after step 5 the vertices of every quad that the cycle would fold (a corner sine
+in the start tangent plane below its floor) or collapse (an edge below 0.3 of its start
+length) are held at their previous positions and restart at rest.
+
 Stop when the largest relative planarity (``kind="relative"``, "Planar Rlx %") or
 absolute planarity (``kind="absolute"``, "Planar Rlx abs") of the quads is ``<=
 tolerance`` (reason ``"tolerance"``, converged), when ``R < residual`` (``"residual"``),
@@ -95,6 +100,7 @@ from .errors import InputError
 from .io_util import write_text
 from .mesh import _corner_table, _faces, edge_faces, edges, face_sizes, validate
 from .metrics import _angle, _vertex_classes
+from .nofold import FoldGuard, Guard
 
 __all__ = [
     "LOG_COLUMNS",
@@ -142,6 +148,8 @@ class DRResult:
         Final largest relative / absolute planarity of the quads.
     time_step : float
         Time step used (auto step or the given one).
+    min_edge_ratio, min_corner_sine, min_signed_area_ratio : float
+        No-fold summary of the final mesh (:meth:`pqcad.nofold.Guard.summary`).
     """
 
     V: np.ndarray
@@ -156,6 +164,9 @@ class DRResult:
     max_rp: float = math.nan
     max_ap: float = math.nan
     time_step: float = math.nan
+    min_edge_ratio: float = math.nan
+    min_corner_sine: float = math.nan
+    min_signed_area_ratio: float = math.nan
 
 
 # ----------------------------------------------------------------------------------------
@@ -459,7 +470,7 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
           residual=0.0, damping=1.0, edge_stiffness=0.0, max_displacement=0.0,
           nodal_load=0.0, mass=1.0, time_step=0.01, auto_step=True, smoothing_every=0,
           merge_tol=None, log=None, progress=None, kinetic=False, continuity=True,
-          control_kind=None):
+          control_kind=None, guard=None):
     """Planarise the quads of a mesh by dynamic relaxation (thesis 4.5, "Planar Rlx").
 
     Parameters
@@ -510,6 +521,13 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
     control_kind : (n,) int array, optional
         Vertex kinds for controls with ``applies_to="boundary"/"corners"``; computed with
         :func:`pqcad.subdivide.vertex_kind` when needed and not given.
+    guard : :class:`pqcad.nofold.FoldGuard`, optional
+        No-fold guard (default on: corners convex, no edge below 0.3 of its start length):
+        after each cycle the vertices of a quad that would fold or collapse are *held* at
+        their previous positions and restart at rest. The log rows get ``min_edge_ratio``,
+        ``min_corner_sine`` (in the tangent planes of the previous cycle) and ``held``
+        (vertices held in that cycle). With ``merge_tol`` (merging collapses edges on
+        purpose) the default is no guard.
 
     Returns
     -------
@@ -586,8 +604,14 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         except ImportError:  # pragma: no cover
             smooth_fn = None
     ev = _QuadEval(Fq, len(V))
+    # merging close vertices collapses edges on purpose: no default guard then
+    gset = guard if guard is not None else FoldGuard(enabled=merge_tol is None)
+    grd = Guard(V, Fq, edges(F), gset) if gset.enabled else None
     rp_, ap_, f_cur = ev(V)
     rows = [mon.row(V, 0, math.nan, dt, rp_, ap_)]
+    if grd is not None:
+        _, _, s0_, r0_ = grd.check(V)
+        rows[0].update(min_edge_ratio=float(r0_.min()), min_corner_sine=float(s0_.min()), held=0)
     val = rows[0]["max_rp"] if kind == "relative" else rows[0]["max_ap"]
     reason = "tolerance" if val <= tol else "cycles"
     it = 0
@@ -629,6 +653,14 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         Vn[fx] = V0[fx]
         vel[fx] = 0.0
         acc[fx] = 0.0
+        ginfo = None
+        if grd is not None:  # a quad that would fold or collapse is held where it was
+            Vn, _, held, smin, rmin = grd.hold(V, Vn, halvings=0)
+            # a held vertex restarts at rest under its force: with vel = 0 and acc = f / M the
+            # next cycle's velocity is f / F2 (zeroing acc would subtract f from it for good)
+            vel[held] = 0.0
+            acc[held] = f[held] / M
+            ginfo = dict(min_edge_ratio=rmin, min_corner_sine=smin, held=int(held.sum()))
         f_prev = f
         R = float(np.sqrt(((Vn - V) ** 2).sum(axis=1)).sum())      # eq. 4.32-4.33
         V = Vn
@@ -644,6 +676,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
                 if len(quads) == 0:
                     raise InputError("no quad faces left after merging close vertices")
                 Fq = F[quads][:, :4]
+                if grd is not None:  # merged: the floors restart from the merged mesh
+                    grd = Guard(V, Fq, edges(F), gset)
                 cab = _perimeter_edges(F) if edge_stiffness > 0 else None
                 mon = PlanarityMonitor(V0, F, quads, continuity=continuity)
                 ev = _QuadEval(Fq, len(V))
@@ -655,6 +689,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
                         kind_arr = vertex_kind(V, F)
         rp_, ap_, f_cur = ev(V)
         row = mon.row(V, it, R, dt, rp_, ap_)
+        if ginfo is not None:
+            row.update(ginfo)
         rows.append(row)
         if progress is not None and progress(row) is False:
             reason = "aborted"
@@ -671,6 +707,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
                    log_rows=rows, seconds=time.perf_counter() - t0, F=F, fixed=fx,
                    ignored_faces=ignored_faces, max_rp=last["max_rp"], max_ap=last["max_ap"],
                    time_step=dt)
+    summ = (grd if grd is not None else Guard(V0, Fq, edges(F), FoldGuard())).summary(V)
+    res.min_edge_ratio, res.min_corner_sine, res.min_signed_area_ratio = summ
     if log is not None:
         write_log_csv(log, rows)
     res.seconds = time.perf_counter() - t0

@@ -245,7 +245,7 @@ def _versions() -> dict:
 
 def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1%", thickness="24mm",
              layout="auto", levels=2, method="fast", face=None, topology_obj=None, side="out",
-             edges="square", gap="0", max_iter=None, log=print, force=False) -> dict:
+             edges="square", gap="0", max_iter=None, log=print, force=False, max_deviation=None) -> dict:
     """Run the four steps and the fabrication output; return the report (also written).
 
     Parameters
@@ -258,6 +258,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         ignored with ``topology_obj``
     method : "fast" or "dr"
     force : run a job whose estimate (:func:`estimate_job`) is beyond :data:`MAX_PANELS`
+    max_deviation : largest distance to the surface, part of the target: a length or a
+        percentage of ``panel_size`` ("2.5%"); default 2.5 % of the mean edge for the fast
+        solver, none for DR. A missed deviation counts as "not reached" like a missed planarity.
 
     Returns
     -------
@@ -311,6 +314,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     warnings = check_proportions(s, panel, t_mm, kind, tol)
     for w in warnings:
         log(f"      warning: {w}")
+    from .planarize import parse_deviation
+
+    max_dev = parse_deviation(max_deviation, unit, panel)  # None: the solver's default
     out.mkdir(parents=True, exist_ok=True)
     params = {"surface": str(surface_path), "face": face, "unit": unit, "panel_size": panel,
               "tolerance": {"kind": kind, "value": tol}, "thickness": t_mm, "layout": layout if topology_obj is None
@@ -384,7 +390,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         Vb, Fb, bu_hist = bottom_up(s, panel, tol, kind=kind, method=method, log=log)
         mesh = api.Mesh(Vb, Fb, None, {"layout": "bottom-up"})
     res = api.planarize((mesh.V, mesh.F), tol, surface=s, kind=kind, method=method, max_iter=max_iter,
-                        progress=progress, log=out / "convergence.csv")
+                        progress=progress, log=out / "convergence.csv", max_deviation=max_dev)
     reached = bool(res.converged)
     planar_name = "planar.obj" if reached else "planar.NOT-REACHED.obj"
     write_obj(out / planar_name, res.V, res.F, header=[
@@ -446,7 +452,11 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                              ("layout", "ran", "why", "smoothing", "alignment_deg", "grid_alignment_deg")}},
         "subdivided": _summ(m_sub),
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
-                      "iterations": int(res.iterations), "seconds": float(res.seconds)},
+                      "iterations": int(res.iterations), "seconds": float(res.seconds),
+                      "max_deviation": float(res.max_deviation) if np.isfinite(res.max_deviation) else None,
+                      "planarity_reached": bool(res.planarity_reached),
+                      "deviation_reached": bool(res.deviation_reached), "min_edge_ratio": float(res.min_edge_ratio),
+                      "min_corner_sine": float(res.min_corner_sine)},
         "planar": _summ(m_pl),
         "panels": {"file": panels_name, "count": int(P.count), "faces": int(len(res.F)), "verified": check,
                    "step": info,
