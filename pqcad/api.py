@@ -83,10 +83,9 @@ def topology(surface, panel_size: float, levels: int, layout: str = "auto", umbi
 
 def _plain_grid_valid(s) -> bool:
     """An untrimmed face without collapsed edges: its iso-parametric grid is valid as it is."""
-    if s.trimmed:
-        return False
-    return not any(e.degenerated or float(np.linalg.norm(np.diff(e.points, axis=0), axis=1).sum()) < 1e-6 * s.size
-                   for e in s.boundary_edges)
+    from .topology import has_collapsed_edge
+
+    return not s.trimmed and not has_collapsed_edge(s)
 
 
 def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
@@ -125,6 +124,8 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
                 return done(V, F, uv, lev, "curvature-aligned", extra)
             except LayoutError as e:
                 reasons.append(f"curvature-aligned at {lev} level(s): {e}")
+                if e.final:
+                    break
     if _plain_grid_valid(s):
         V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
         if _cells_ok(V, F, topo.crude_edge_length(panel_size, levels)):

@@ -23,6 +23,13 @@ class InputError(PqcadError):
     """The input file, mesh or parameter is unusable (exit code 2)."""
 
 
+class UmbilicEverywhere(InputError):
+    """The face is umbilic everywhere (a sphere or plane patch): no lines of curvature exist.
+
+    A curvature network cannot be drawn, but the face can still be panelled (any layout
+    is as good as any other there): ``pqcad panelize`` goes on with the grid."""
+
+
 class MeshError(InputError):
     """A mesh fails validation (indices out of range, NaN, non-manifold, ...)."""
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import InputError
+from .errors import InputError, UmbilicEverywhere
 from .units import METRES_PER_UNIT
 
 FAMILIES = ("max", "min")
@@ -106,7 +106,7 @@ def check_curvature_network(surface, samples: int = 25) -> None:
     c = _sample_curvature(surface, samples)
     if float(np.max(c.k1 - c.k2)) * surface.size < 1e-6:
         kind = "planar" if float(np.max(np.abs(c.k1))) * surface.size < 1e-6 else "spherical"
-        raise InputError(f"{surface.name}: the surface is umbilic everywhere ({kind}): "
+        raise UmbilicEverywhere(f"{surface.name}: the surface is umbilic everywhere ({kind}): "
                          "lines of curvature are undefined, no curvature network exists")
 
 

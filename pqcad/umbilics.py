@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, UmbilicEverywhere
 
 __all__ = ["Umbilic", "UmbilicRegion", "UmbilicSearch", "classify", "classify_cubic", "collapsed_edges",
            "curvature_scale", "find", "find_all", "local_monge", "periodic_directions", "pole_umbilics", "refine",
@@ -568,7 +568,7 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
     frac = float((umb & inside).sum()) / n_in
     if frac > UMBILIC_EVERYWHERE_FRACTION:
         name = getattr(surface, "name", "surface")
-        raise InputError(
+        raise UmbilicEverywhere(
             f"{name}: the surface is umbilic everywhere (spherical or planar): k1 = k2 at "
             f"{100 * frac:.0f}% of the samples, so no curvature network exists")
     # --- umbilic regions (flat or spherical areas)

@@ -326,16 +326,23 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     # ---------------------------------------------------------------- step 1
     t = stage(2, "step 1: umbilics and lines of principal curvature")
     from .topology import crude_edge_length
+    from .errors import UmbilicEverywhere
+    from .lpc import Sketch
     from .umbilics import find_all
 
-    search = find_all(s)
-    umb = search.points
-    write_json(out / "umbilics.json", {"surface": str(surface_path), "unit": unit,
-                                       "umbilics": [u.to_dict() for u in umb],
-                                       "regions": [g.to_dict() for g in search.regions]})
     spacing = crude_edge_length(panel, levels)
-    sketch = api.lpc(s, spacing=spacing, umbilics=umb)
-    write_sketch_step(out / "lpc.step", sketch, protect=[surface_path])
+    try:
+        search = find_all(s)
+        umb, regions = search.points, [g.to_dict() for g in search.regions]
+        sketch = api.lpc(s, spacing=spacing, umbilics=umb)
+    except UmbilicEverywhere as e:  # a sphere or plane patch: no curvature lines, any layout will do
+        log(f"      {e}: going on with the grid")
+        umb, regions = [], [{"kind": "whole face", "area": float(s.area), "note": str(e)}]
+        sketch = Sketch(lines=[], unit=unit, surface=str(surface_path), params={"spacing": spacing})
+    write_json(out / "umbilics.json", {"surface": str(surface_path), "unit": unit,
+                                       "umbilics": [u.to_dict() for u in umb], "regions": regions})
+    if sketch.lines or umb:
+        write_sketch_step(out / "lpc.step", sketch, protect=[surface_path])
     log(f"      {len(umb)} umbilic(s) ({', '.join(u.kind for u in umb) or 'none'}), "
         f"{len(sketch.family('max'))} max + {len(sketch.family('min'))} min lines, spacing {spacing:.3g} {unit}")
     timings["lpc"] = time.perf_counter() - t

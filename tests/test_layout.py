@@ -130,3 +130,86 @@ def test_auto_layout_real_faces_valid(name, face, panel):
     m = api.topology(s, panel, 2, layout="auto")
     assert m.info["ran"] == "curvature-aligned", m.info["why"]
     assert_valid_layout(m, panel)
+
+
+# ----------------------------------------------------------------------------- issue 11: never fold
+def _faces_simple_in_plane(V, F):
+    """Every face is a simple polygon, counter-clockwise in its own best-fit plane."""
+    for f in F:
+        f = f[f >= 0]
+        P = V[f] - V[f].mean(axis=0)
+        n = np.zeros(3)
+        for i in range(len(f)):  # Newell normal
+            a, b = P[i], P[(i + 1) % len(f)]
+            n += np.cross(a, b)
+        if np.linalg.norm(n) <= 0:
+            return False
+        n /= np.linalg.norm(n)
+        e1 = P[0] - n * np.dot(P[0], n)
+        e1 /= np.linalg.norm(e1)
+        Q = np.column_stack([P @ e1, P @ np.cross(n, e1)])
+        k = len(f)
+        if any(_segments_cross(Q[i], Q[(i + 1) % k], Q[j], Q[(j + 1) % k])
+               for i in range(k) for j in range(i + 2, k) if not (i == 0 and j == k - 1)):
+            return False
+    return True
+
+
+def _sphere_octant(tmp_path):
+    from pqcad.cad import make
+    from pqcad.cad.io import write_step
+
+    path = tmp_path / "octant.step"
+    write_step(path, make.patch_face(make.sphere(20.0), 0.0, np.pi / 2, 0.0, np.pi / 2), "m")
+    return path
+
+
+def _cone_patch(tmp_path):
+    """A bicubic B-spline whose first row of poles is one point (an apex: a collapsed edge)."""
+    from pqcad.bspline import BSplineSurfaceData, clamped_uniform_knots
+    from pqcad.cad import make
+    from pqcad.cad.io import write_step
+
+    t = np.linspace(0, 0.8 * np.pi, 6)
+    C = np.column_stack([15 * np.cos(t), 15 * np.sin(t), 2 * np.sin(2 * t)])
+    A = np.array([0.0, 0.0, 10.0])
+    P = np.stack([A + (C - A) * f for f in np.linspace(0, 1, 4)], axis=1)
+    data = BSplineSurfaceData(3, 3, clamped_uniform_knots(6, 3), clamped_uniform_knots(4, 3), P)
+    path = tmp_path / "cone.step"
+    write_step(path, make.bspline_face(data), "m")
+    return path
+
+
+def _sliver_trim(tmp_path):
+    """The wave roof trimmed by an ellipse reaching 5 % into the last column of a 6 m grid."""
+    from pqcad import analytic
+    from pqcad.cad import make
+    from pqcad.cad.io import write_step
+
+    geom = make.geom_bspline(analytic.WAVE_ROOF.bspline())
+    t = np.linspace(0, 2 * np.pi, 96, endpoint=False)
+    right = 0.8 + 0.05 * 0.05  # the iso-grid's columns are 0.05 wide in u at 6 m crude edges
+    loop = np.column_stack([0.5 * (0.02 + right) + 0.5 * (right - 0.02) * np.cos(t), 0.5 + 0.46 * np.sin(t)])
+    path = tmp_path / "sliver.step"
+    write_step(path, make.trimmed_face(geom, [loop]), "m")
+    return path
+
+
+@pytest.mark.parametrize("maker,panel", [(_sphere_octant, "1m"), (_cone_patch, "1m"), (_sliver_trim, "1.5m")])
+def test_poles_and_trim_slivers_no_bow_tie(tmp_path, maker, panel):
+    path = maker(tmp_path)
+    s = pqcad.load(path)
+    for layout in ("auto", "grid"):
+        m = api.topology(s, float(panel[:-1]), 2, layout=layout)
+        assert m.info["ran"] != "iso-grid", m.info["why"]
+        assert_valid_layout(m, float(panel[:-1]))
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
+                        panel, "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode in (0, 3), r.stderr
+    rep = json.loads((out / "report.json").read_text())
+    assert rep.get("rejects", {}).get("count", 0) == 0, rep.get("rejects")
+    V, F = read_obj(out / "planar.obj" if rep["status"] == "ok" else out / "planar.NOT-REACHED.obj")
+    assert _faces_simple_in_plane(V, F)
+    items, _ = read_named_step(out / ("panels.step" if rep["status"] == "ok" else "panels.NOT-REACHED.step"))
+    assert len(items) == len(F)

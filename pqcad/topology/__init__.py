@@ -69,17 +69,28 @@ def grid_layout(surface, panel_size: float, levels: int, options=None):
     from .field import sample_grid
     from .quadmesh import RingOptions, StMap, lattice_mesh
 
+    from .field import _arclength_knots, fit_coordinate
+
     edge = crude_edge_length(panel_size, levels)
     _guard_size(surface, edge)
     g = sample_grid(surface, edge / 3.0)
     nu, nv = g.shape
+    if has_collapsed_edge(surface):
+        # arclength along the iso-lines would crowd the cells at a pole: metric coordinates
+        # along the u lines and across them instead (the lattice then closes round the pole)
+        zero, one = np.zeros(len(g.uvc)), np.ones(len(g.uvc))
+        st = StMap(g.us, g.vs, fit_coordinate(g, zero, one), fit_coordinate(g, zero + np.pi / 2, one), g.active)
+        return lattice_mesh(surface, st, edge, options or RingOptions())
     S, T = np.meshgrid(np.linspace(0.0, 1.0, nu + 1), np.linspace(0.0, 1.0, nv + 1), indexing="ij")
-    from .field import _arclength_knots
-
     Lu, Lv = _arclength_knots(surface, 0, 1)[1], _arclength_knots(surface, 1, 1)[1]
     st = StMap(g.us, g.vs, S * Lu, T * Lv, np.ones(g.shape, bool))
-    opt = options or RingOptions(box_fit=True)
-    return lattice_mesh(surface, st, edge, opt)
+    return lattice_mesh(surface, st, edge, options or RingOptions(box_fit=True))
+
+
+def has_collapsed_edge(surface) -> bool:
+    """Whether a boundary edge of the face is collapsed to a point (a pole) in 3D."""
+    return any(e.degenerated or float(np.linalg.norm(np.diff(e.points, axis=0), axis=1).sum()) < 1e-6 * surface.size
+               for e in surface.boundary_edges)
 
 
 def _guard_size(surface, edge):
@@ -113,7 +124,7 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     g = fd.sample_grid(surface, edge / 3.0)
     theta, weight, _ = fd.principal_directions(surface, g)
     if not weight.any():
-        raise LayoutError("the face has no curvature direction worth following (flat or spherical)")
+        raise LayoutError("the face has no curvature direction worth following (flat or spherical)", final=True)
     why = "no smoothing gives an injective map"
     for lf in smoothing:
         phi, mag = fd.aligned_vector_field(g, theta, weight, lf * edge)

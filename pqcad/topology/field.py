@@ -143,7 +143,13 @@ def principal_directions(surface, grid: DomainGrid, ref_quantile: float = 0.9):
     theta = np.arctan2(np.einsum("ij,ij->i", c.d1, grid.f2), np.einsum("ij,ij->i", c.d1, grid.f1))
     act = grid.inside.ravel() if grid.inside.any() else grid.active.ravel()
     ref = float(np.quantile(anis[act], ref_quantile)) if act.any() else 0.0
+    # a direction is worth following only where k1 - k2 is a fair part of the curvature
+    kappa = max(float(np.quantile(np.maximum(np.abs(c.k1), np.abs(c.k2))[act], 0.95)) if act.any() else 0.0,
+                1.0 / surface.size)
+    if ref < 1e-3 * kappa:  # flat or spherical all over: no curvature net worth having
+        ref = 0.0
     weight = np.zeros_like(anis) if ref <= 0 else np.minimum(1.0, (anis / ref) ** 2)
+    weight[anis < 1e-3 * kappa] = 0.0
     weight[~grid.active.ravel()] = 0.0
     return theta, weight, anis
 

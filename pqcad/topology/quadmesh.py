@@ -507,11 +507,12 @@ class LayoutError(InputError):
     """A lattice layout could not be made valid on this face (the caller may fall back).
 
     ``narrow`` is True when the face has no room for the lattice at this crude edge (no other
-    field will help; a finer crude edge may)."""
+    field will help; a finer crude edge may); ``final`` when no crude edge will help either."""
 
-    def __init__(self, message, narrow: bool = False):
+    def __init__(self, message, narrow: bool = False, final: bool = False):
         super().__init__(message)
-        self.narrow = narrow
+        self.narrow = narrow or final
+        self.final = final
 
 
 def cell_quality(P, normal):
@@ -643,7 +644,7 @@ def lattice_mesh(surface, stmap: StMap, L: float, opt: RingOptions | None = None
     uv = np.concatenate(uv_parts)
     V, N = surface.points(uv), surface.normals(uv)
     q0 = vid[quads[0]]
-    flip = np.dot(np.cross(V[q0[2]] - V[q0[0]], V[q0[3]] - V[q0[1]]), N[q0].sum(axis=0)) < 0
+    flip = np.dot(np.cross(V[q0[2]] - V[q0[0]], V[q0[3]] - V[q0[1]]), np.nansum(N[q0], axis=0)) < 0
 
     memo = {}
 
@@ -657,7 +658,7 @@ def lattice_mesh(surface, stmap: StMap, L: float, opt: RingOptions | None = None
         if len(ids) > opt.max_sides:
             return False, -1e9
         ids = ids[::-1] if flip else ids
-        nrm = N[ids].sum(axis=0)
+        nrm = np.nansum(N[ids], axis=0)
         ang, edge, simple = cell_quality(V[ids], nrm / np.linalg.norm(nrm))
         small = len(ids) <= opt.max_sides
         good = simple and small and ang >= opt.min_angle_deg and edge >= opt.min_edge * L
@@ -670,8 +671,8 @@ def lattice_mesh(surface, stmap: StMap, L: float, opt: RingOptions | None = None
     bad = [c for c in cells if not ok_cell(c)[0]]
     if bad:
         where = "; ".join(f"({', '.join(f'{x:.4g}' for x in V[c].mean(axis=0))}): "
-                          f"angle {cell_quality(V[c[::-1] if flip else c], _unit(N[c].sum(axis=0)))[0]:.3g} deg, "
-                          f"edge {cell_quality(V[c], _unit(N[c].sum(axis=0)))[1] / L:.2g} L" for c in bad[:3])
+                          f"angle {cell_quality(V[c[::-1] if flip else c], _unit(np.nansum(N[c], axis=0)))[0]:.3g} deg, "
+                          f"edge {cell_quality(V[c], _unit(np.nansum(N[c], axis=0)))[1] / L:.2g} L" for c in bad[:3])
         raise LayoutError(f"{len(bad)} crude cell(s) near the boundary stay slivers or fold at this crude edge "
                           f"(at {where})")
     if flip:
