@@ -101,8 +101,9 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     """The auto / grid layouts.
 
     ``auto`` tries the curvature-aligned lattice at ``levels``, then (a face too narrow for
-    the crude edge) one level finer and so on, with one subdivision level less each time
-    (``info["levels"]``); then the grid. The grid is the plain iso-parametric grid on an
+    the crude edge) one level finer and so on down to one level (the ring's triangles and
+    pentagons become quads at the first subdivision), with one subdivision level less each
+    time (``info["levels"]``); then the grid. The grid is the plain iso-parametric grid on an
     untrimmed face without collapsed edges, else the lattice with a boundary ring (at fewer
     levels where the face is too narrow), else the plain grid.
     """
@@ -116,11 +117,12 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
                     why="; ".join(reasons + [f"{ran} layout at {lev} level(s)"]))
         return Mesh(V, F, uv, info)
 
+    # a lattice's boundary ring has triangles and pentagons: quads only after one subdivision
+    lowest = min(1, levels)
     if layout == "auto":
-        for lev in range(levels, -1, -1):
+        for lev in range(levels, lowest - 1, -1):
             try:
-                smoothing = (0.15, 0.25, 0.5, 1.0) if lev == levels else (0.25, 1.0)
-                V, F, uv, extra = topo.aligned_layout(s, panel_size, lev, smoothing=smoothing)
+                V, F, uv, extra = topo.aligned_layout(s, panel_size, lev)
                 return done(V, F, uv, lev, "curvature-aligned", extra)
             except LayoutError as e:
                 reasons.append(f"curvature-aligned at {lev} level(s): {e}")
@@ -131,12 +133,48 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
         if _cells_ok(V, F, topo.crude_edge_length(panel_size, levels)):
             return done(V, F, uv, levels, "grid")
         reasons.append("the plain iso-grid has slivers")
-    for lev in range(levels, -1, -1):
+    for lev in range(levels, lowest - 1, -1):
         try:
             return done(*topo.grid_layout(s, panel_size, lev), lev, "grid")
         except LayoutError as e:
             reasons.append(f"grid at {lev} level(s): {e}")
     return done(*topo.iso_grid_layout(s, panel_size, levels), levels, "iso-grid")
+
+
+def auto_topology(surface, panel_size: float, levels: int, callback=None):
+    """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
+
+    Both crude meshes are valid by construction; each is subdivided onto the surface and the
+    one whose subdivided mesh is flatter (95th percentile of the thesis's rp, then the max)
+    is kept: following the curvature lines is the point, and where a lattice cannot follow
+    them well (lemons and stars bend it, a narrow face leaves it one level coarse) the grid
+    may be the better start. ``info["compared"]`` holds both figures.
+
+    Returns
+    -------
+    crude : Mesh, mesh : Mesh (the kept crude mesh and its subdivision)
+    """
+    from .metrics import relative_planarity
+
+    s = _surface(surface)
+    cands = [topology(s, panel_size, levels, layout="auto")]
+    if cands[0].info.get("ran") == "curvature-aligned":
+        cands.append(topology(s, panel_size, levels, layout="grid"))
+    scored = []
+    for c in cands:
+        m = subdivide(c, s, levels=int(c.info.get("levels", levels)), callback=callback)
+        rp = relative_planarity(m.V, m.F)
+        rp = rp[np.isfinite(rp)]
+        scored.append((float(np.percentile(rp, 95)) if len(rp) else 0.0, float(rp.max()) if len(rp) else 0.0, c, m))
+    best = min(scored, key=lambda r: (round(r[0], 6), r[1]))
+    crude, mesh = best[2], best[3]
+    compared = [{"ran": c.info.get("ran"), "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
+                 "p95_rp_subdivided": p95, "max_rp_subdivided": mx} for p95, mx, c, _ in scored]
+    crude.info["compared"] = compared
+    if len(scored) > 1:
+        crude.info["why"] = (crude.info.get("why", "") + f"; kept for its flatter subdivision (rp p95 "
+                             f"{100 * best[0]:.3g} % against {100 * max(r[0] for r in scored if r is not best):.3g} %)")
+    return crude, mesh
 
 
 def default_controls(surface, boundary: bool = True) -> list:

@@ -348,6 +348,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     timings["lpc"] = time.perf_counter() - t
     # ---------------------------------------------------------------- step 2
     t = stage(3, "step 2: topology mesh")
+    mesh = None  # the subdivided mesh, when step 2 already made it
     if topology_obj is not None:
         from .topology import validate_crude
 
@@ -361,6 +362,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         if len(chk["far"]):
             log(f"      warning: {len(chk['far'])} crude vertices are more than 5% of the size off the surface")
         crude = api.Mesh(V0, F0, chk["uv"], {"layout": "user"})
+    elif layout == "auto":  # curvature-aligned against the grid, judged after subdivision
+        crude, mesh = api.auto_topology(s, panel, levels)
     else:
         crude = api.topology(s, panel, levels, layout="grid" if layout == "bottom-up" else layout, umbilics=umb,
                              lines=sketch.lines if layout == "lpc" else None)
@@ -372,7 +375,10 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     # ---------------------------------------------------------------- step 3
     levels = int((crude.info or {}).get("levels", levels))  # a narrow face: topology one level finer
     t = stage(4, f"step 3: Catmull-Clark subdivision, {levels} levels, onto the surface")
-    mesh = api.subdivide(crude, s, levels=levels, callback=lambda k, r: log(f"      level {k}: {len(r.F)} faces"))
+    if mesh is None:
+        mesh = api.subdivide(crude, s, levels=levels, callback=lambda k, r: log(f"      level {k}: {len(r.F)} faces"))
+    else:
+        log(f"      {len(mesh.F)} faces (subdivided when the layouts were compared)")
     write_obj(out / "subdivided.obj", mesh.V, mesh.F, header=["pqcad subdivided mesh"],
               protect=[surface_path], unit=unit)
     d_sub = s.closest_point(mesh.V, uv0=mesh.uv).distance
@@ -456,7 +462,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
                 "spacing": spacing, "step": sketch.params.get("step")},
         "crude": {"n_vertices": int(len(crude.V)), "n_faces": int(len(crude.F)),
                   "layout": {k: v for k, v in (crude.info or {}).items() if k in
-                             ("layout", "ran", "why", "smoothing", "alignment_deg", "grid_alignment_deg")}},
+                             ("layout", "ran", "why", "smoothing", "alignment_deg", "grid_alignment_deg",
+                              "levels", "compared")}},
         "subdivided": _summ(m_sub),
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
                       "iterations": int(res.iterations), "seconds": float(res.seconds),

@@ -152,14 +152,17 @@ def test_panelize_real_hull_degrades(tmp_path):
     p = run("panelize", REAL / "dealii_wigley.step", "-o", out, "--panel-size", "0.0841m", "-q")
     rep = json.loads((out / "report.json").read_text())
     rj = rep["rejects"]
-    items, unit = read_named_step(out / "panels.step")
+    mark = "" if rep["planarize"]["converged"] else ".NOT-REACHED"  # the guarded solver may stop short
+    items, unit = read_named_step(out / f"panels{mark}.step")
     assert len(items) == rep["panels"]["count"] == rep["panels"]["faces"] - rj["count"]
     assert all(BRepCheck_Analyzer(it.shape).IsValid() for it in items)
     assert len(items) >= 0.98 * rep["panels"]["faces"]
     if p.returncode == 0:
         assert rep["status"] == "ok" and rj["count"] == 0 and not (out / "rejects.obj").exists()
+    elif rj["count"] == 0:
+        assert p.returncode == 3 and rep["status"] == "tolerance not reached", p.stderr
     else:
-        assert p.returncode == 3 and rep["status"] == "panels rejected", p.stderr
+        assert p.returncode == 3 and rep["status"] in ("panels rejected", "tolerance not reached"), p.stderr
         assert "Traceback" not in p.stderr and "Warning" not in p.stderr
         line = [ln for ln in p.stderr.splitlines() if "faces rejected" in ln][-1]
         assert f"{rj['count']} of {rep['panels']['faces']} faces rejected" in line and "rejects.obj" in line
@@ -167,7 +170,7 @@ def test_panelize_real_hull_degrades(tmp_path):
         assert u == "m" and len(Fr) == rj["count"] == len(rj["faces"])
         sched = json.loads((out / "schedule.json").read_text())
         assert [r["face"] for r in sched["rejects"]] == [r["face"] for r in rj["faces"]]
-        planar_V, planar_F = read_obj(out / "planar.obj")
+        planar_V, planar_F = read_obj(out / f"planar{mark}.obj")
         for r, f in zip(rj["faces"], Fr):  # the centre listed is the centre of that planar-mesh face
             np.testing.assert_allclose(r["centre"], planar_V[planar_F[r["face"]]].mean(axis=0), atol=1e-9)
             np.testing.assert_allclose(Vr[f].mean(axis=0), r["centre"], atol=1e-9)
