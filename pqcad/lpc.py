@@ -655,7 +655,8 @@ def fit_polyline(points, tol: float, max_points: int = 256) -> CurveFit:
     else:
         kappa = np.zeros(2)
     # cubic interpolation of a curve of radius 1/kappa at spacing h errs by ~h^4 kappa^3 / 384
-    h = 0.7 * (384.0 * tol / np.maximum(kappa, 1e-300) ** 3) ** 0.25
+    with np.errstate(divide="ignore", over="ignore"):
+        h = 0.7 * (384.0 * tol / np.maximum(kappa, 1e-100) ** 3) ** 0.25
     h = np.minimum(h, s[-1])
     dens = np.concatenate([[0.0], np.cumsum(0.5 * (1 / h[:-1] + 1 / h[1:]) * seg)])
     m = max(int(np.ceil(dens[-1])) + 1, min(4, len(P)))

@@ -379,3 +379,32 @@ def test_build_panels_reject_reasons_and_ids():
     P2 = build_panels(V, F, 0.01, tolerance=0.01, allow_nonplanar=True, rejects=True)
     assert [r["face"] for r in P2.rejects] == [0, 19] and P2.flagged.sum() == len(lifted)
     assert P2.ids == [f"P-{i + 1:04d}" for i in range(18)]
+
+
+# ----------------------------------------------------------------------------- every real file ends with panels
+REAL_FAST = ["dealii_goteborg.step", "hullmod_rhino_hull.igs", "neumannkelvin_optiwise_hull.step",
+             "occt_PRO20359-L14.igs", "occt_bug29715_slow.stp", "occt_trj7_c2-db-214.stp"]
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+@pytest.mark.parametrize("name", REAL_FAST)
+def test_real_file_ends_with_panels_near_the_surface(tmp_path, name):
+    """Largest freeform face, panel 1/30 of its size, default layout: panels written (exit 0, or
+    3 with the shortfall or the rejects listed), >= 98 % of the faces valid solids, and the
+    mesh within 5 % of the panel size of the surface. (The slower files run in
+    scripts/bench_fixtures_real.py.)"""
+    from pqcad.cad import load_surface
+
+    s = load_surface(REAL / name)
+    panel = s.size / 30.0
+    out = tmp_path / "o"
+    p = run("panelize", REAL / name, "-o", out, "--panel-size", repr(panel), "-q")
+    assert p.returncode in (0, 3), p.stderr
+    rep = json.loads((out / "report.json").read_text())
+    mark = "" if rep["planarize"]["converged"] else ".NOT-REACHED"
+    items, _ = read_named_step(out / f"panels{mark}.step")
+    assert all(BRepCheck_Analyzer(it.shape).IsValid() for it in items)
+    assert len(items) >= 0.98 * rep["panels"]["faces"]
+    assert rep["planar"]["surface_distance"]["max"] <= 0.05 * panel
+    if p.returncode == 3:
+        assert ("NOT-REACHED" in mark) or rep["rejects"]["count"] > 0

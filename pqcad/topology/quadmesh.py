@@ -142,6 +142,15 @@ class _Loop:
     def perimeter(self):
         return float(self.sigma[-1])
 
+    def xyz(self, sig):
+        """3D points at arclengths ``sig`` (wrapped), on the dense boundary polyline."""
+        sig = np.mod(np.asarray(sig, float), self.perimeter)
+        k = len(self.uv)
+        idx = np.clip(np.searchsorted(self.sigma, sig, side="right") - 1, 0, k - 1)
+        f = (sig - self.sigma[idx]) / np.maximum(self.sigma[idx + 1] - self.sigma[idx], 1e-300)
+        nxt = (idx + 1) % k
+        return self.P[idx] + f[:, None] * (self.P[nxt] - self.P[idx])
+
     def at(self, sig):
         """uv, st of points at arclengths ``sig`` (wrapped)."""
         sig = np.mod(np.asarray(sig, float), self.perimeter)
@@ -399,12 +408,15 @@ def _order_spokes(spokes, P):
     return [(k, float(p)) for (k, _), p in zip(spokes, np.roll(np.mod(u, P), r))]
 
 
-def _clusters(x, P, gap):
-    """Groups of sorted cyclic positions ``x`` whose neighbours are closer than ``gap``."""
+def _clusters(x, P, gap, X=None):
+    """Groups of sorted cyclic positions ``x`` whose neighbours are closer than ``gap``
+    (along the loop, or in 3D between the points ``X`` where the loop doubles back)."""
     n = len(x)
     if n == 1:
         return [[0]]
     steps = np.diff(np.concatenate([x, [x[0] + P]]))
+    if X is not None:
+        steps = np.minimum(steps, np.linalg.norm(np.roll(X, -1, axis=0) - X, axis=1))
     cuts = np.flatnonzero(steps >= gap)
     if len(cuts) == 0:
         return [list(range(n))]
@@ -437,7 +449,7 @@ def _boundary_vertices(spokes, loop: _Loop, L, opt: RingOptions):
     order = np.argsort(cand, kind="stable")
     cand, is_corner = cand[order], is_corner[order]
     keep = []
-    for g in _clusters(cand, P, opt.merge * L):
+    for g in _clusters(cand, P, opt.merge * L, loop.xyz(cand)):
         cs = [i for i in g if is_corner[i]]
         if cs:  # the corners of the group, but none closer than the merge distance to another
             kept = [cand[cs[0]]]
