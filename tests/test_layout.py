@@ -124,7 +124,7 @@ def test_court_roof_panelize_default_layout(tmp_path):
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
 @pytest.mark.parametrize("name,face,panel", [("bladex_blade_upper.iges", None, 4.0),
-                                             ("occt_trj7_c2-db-214.stp", None, 3.0)])
+                                             ("occt_trj7_c2-db-214.stp", None, 1.5)])
 def test_auto_layout_real_faces_valid(name, face, panel):
     s = pqcad.load(REAL / name, face)
     m = api.topology(s, panel, 2, layout="auto")
