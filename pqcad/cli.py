@@ -717,16 +717,20 @@ def main(argv=None) -> int:
 
     # numpy's RuntimeWarnings (NaN at a degenerate point, handled where it matters) are not for users
     warnings.simplefilter("ignore", RuntimeWarning)
+    from .job import handle_signals
+
     try:
-        return int(args.func(args) or 0)
+        with handle_signals():  # SIGINT/SIGTERM raise, so staging folders and temporaries are removed
+            return int(args.func(args) or 0)
     except PqcadError as exc:
         if os.environ.get("PQCAD_DEBUG"):
             raise
         print(f"pqcad: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print("pqcad: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # SIGINT: 130, SIGTERM: 143 (pqcad.job.Interrupted)
+        code = getattr(exc, "exit_code", 130)
+        print("pqcad: terminated" if code == 143 else "pqcad: interrupted", file=sys.stderr)
+        return code
     except BrokenPipeError:
         return EXIT_OK
     except Exception as exc:  # a bug in pqcad: still one line, but say so

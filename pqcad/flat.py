@@ -12,13 +12,14 @@ packing (next fit, decreasing height) with a margin around and between panels. T
 * layers ``CAP_OUT`` / ``CAP_IN`` (mitred panels with thickness only): the outer and inner
   faces of the panel, same placement, so the mitre can be ground.
 
-Written atomically (temporary file, then rename), never over a protected input.
+Written atomically (:func:`pqcad.io_util.atomic_file`), never over a protected input.
+Byte-stable: the same panels give the same file (header dates fixed at 2000-01-01, fixed
+GUIDs, handles in creation order).
 """
 from __future__ import annotations
 
+import contextlib
 import math
-import os
-import tempfile
 
 import numpy as np
 
@@ -158,6 +159,19 @@ def _centroid(P):
     return np.array([((x + xn) * c).sum() / (6 * a), ((y + yn) * c).sum() / (6 * a)])
 
 
+@contextlib.contextmanager
+def _fixed_dxf_metadata():
+    """ezdxf's fixed header dates (``$TDCREATE``, ``$TDUPDATE``: 2000-01-01), GUIDs and marker."""
+    import ezdxf
+
+    before = ezdxf.options.write_fixed_meta_data_for_testing
+    ezdxf.options.write_fixed_meta_data_for_testing = True
+    try:
+        yield
+    finally:
+        ezdxf.options.write_fixed_meta_data_for_testing = before
+
+
 def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, protect=(),
               label_height=None) -> dict:
     """Write the flat patterns of all panels, nested on sheets, to a DXF file.
@@ -190,7 +204,8 @@ def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, p
         raise InputError(f"length unit {u} has no DXF $INSUNITS code", path)
     placements, W, H, gm, nsheets = nest(panels, u, sheet, margin)
 
-    doc = ezdxf.new("R2010")
+    with _fixed_dxf_metadata():  # ezdxf stamps the creation time into the file otherwise
+        doc = ezdxf.new("R2010")
     doc.header["$INSUNITS"] = DXF_INSUNITS[u]
     doc.header["$MEASUREMENT"] = 0 if u in _IMPERIAL else 1
     doc.header["$LUNITS"] = 2
@@ -225,19 +240,10 @@ def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, p
         msp.add_text(name, dxfattribs={"layer": "LABELS", "height": float(hgt)}).set_placement(
             (float(c[0]), float(c[1])), align=TextEntityAlignment.MIDDLE_CENTER)
 
-    fd, tmp = tempfile.mkstemp(prefix="." + target.name + ".", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    try:
+    from .io_util import atomic_file
+
+    with atomic_file(target, protect, suffix=".dxf") as tmp, _fixed_dxf_metadata():
         doc.saveas(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise InputError(f"cannot write file: {exc.strerror or exc}", path) from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     area = float(panels.area.sum())
     return {
         "path": str(target), "unit": u, "sheets": nsheets, "sheet_size": [W, H], "margin": gm,

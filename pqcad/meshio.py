@@ -4,8 +4,9 @@ Meshes are ``(V, F)`` pairs in the :mod:`pqcad.mesh` convention (float64 ``(n, 3
 vertices, int64 ``(m, k)`` faces padded with -1). Coordinates are written with Python's
 shortest round-trip ``repr`` so a write/read cycle reproduces every float bit.
 
-Writers are atomic: they write a temporary file in the destination folder and
-``os.replace`` it over the target, so a crash never leaves a half-written mesh. Passing
+Writers are atomic (:func:`pqcad.io_util.atomic_file`: a temporary file in the
+destination folder, fsynced and renamed over the target), so a crash never leaves a
+half-written mesh. Passing
 ``protect=[input_path, ...]`` makes them refuse to overwrite those files.
 
 Every problem (missing file, parse error, bad index, NaN, invalid mesh, refused
@@ -17,7 +18,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 
 import numpy as np
 
@@ -191,57 +191,13 @@ def _unit_comment(raw, lineno, path):
 # ----------------------------------------------------------------------------------------
 # writing
 # ----------------------------------------------------------------------------------------
-def _check_protect(path, protect):
-    """Refuse to write over a protected (input) file."""
-    if not protect:
-        return
-    target = os.path.realpath(os.path.abspath(path))
-    for q in protect:
-        if q is None:
-            continue
-        q = os.fspath(q)
-        same = False
-        if os.path.exists(path) and os.path.exists(q):
-            try:
-                same = os.path.samefile(path, q)
-            except OSError:
-                same = False
-        same = same or target == os.path.realpath(os.path.abspath(q))
-        if same:
-            raise MeshError(f"refusing to overwrite the input file {q}", path)
-
-
 def _atomic_write(path, chunks, protect=None):
-    """Write text chunks to ``path`` through a temporary file and ``os.replace``."""
-    p = os.fspath(path)
-    _check_protect(p, protect)
-    folder = os.path.dirname(os.path.abspath(p))
-    if not os.path.isdir(folder):
-        raise MeshError(f"output folder {folder} does not exist", p)
-    if os.path.isdir(p):
-        raise MeshError("output path is a folder", p)
-    fd, tmp = None, None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(p) + ".", suffix=".tmp",
-                                   dir=folder)
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fd = None
-            for chunk in chunks:
-                fh.write(chunk)
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give normal file mode
-        os.replace(tmp, p)
-        tmp = None
-    except OSError as exc:
-        raise MeshError(f"cannot write file: {exc.strerror or exc}", p) from None
-    finally:
-        if fd is not None:
-            os.close(fd)
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
+    """Write text chunks to ``path`` with the one writer (:func:`pqcad.io_util.open_atomic`)."""
+    from .io_util import open_atomic
+
+    with open_atomic(path, protect or (), error=MeshError) as fh:
+        for chunk in chunks:
+            fh.write(chunk)
 
 
 def _check_arrays(V, F, path):

@@ -44,12 +44,12 @@ padding; ``sizes`` gives each panel's corner count.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -766,51 +766,25 @@ def planarity_rgb(panels: Panels) -> np.ndarray:
 # output checks shared by the writers
 # ----------------------------------------------------------------------------------------
 def check_outputs(paths, protect=()) -> list:
-    """Refuse outputs over protected (input) files, in missing folders, on folders, or
-    twice the same path. Returns the paths as :class:`Path`. Nothing is written."""
+    """Refuse outputs over protected (input) files, in missing folders, over anything that
+    is not a regular file (:func:`pqcad.io_util.check_target`), or twice the same path.
+    Returns the paths as :class:`Path`. Nothing is written."""
+    from .io_util import check_target
+
     out = [Path(p) for p in paths]
     real = [os.path.realpath(os.path.abspath(p)) for p in out]
     if len(set(real)) != len(real):
         raise InputError("the same output path is given twice", out[0])
-    for p, r in zip(out, real):
-        for q in protect or ():
-            if q is None:
-                continue
-            same = r == os.path.realpath(os.path.abspath(q))
-            if not same and p.exists() and os.path.exists(q):
-                try:
-                    same = os.path.samefile(p, q)
-                except OSError:
-                    same = False
-            if same:
-                raise InputError(f"refusing to overwrite the input file {q}", p)
-        if not p.parent.exists():
-            raise InputError("output folder does not exist", p.parent)
-        if p.is_dir():
-            raise InputError("output path is a folder", p)
-    return out
+    return [check_target(p, protect) for p in out]
 
 
-def _atomic_many(items):
-    """Write several ``(path, text)`` pairs: all temp files first, then all renames."""
-    tmps = []
-    try:
+def _atomic_many(items, protect=()):
+    """Write several ``(path, text)`` pairs: all temporaries first, then all renames."""
+    from .io_util import open_atomic
+
+    with contextlib.ExitStack() as stack:
         for path, text in items:
-            fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-            tmps.append(tmp)
-            with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-                fh.write(text)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-        for (path, _), tmp in zip(items, tmps):
-            os.replace(tmp, path)
-    except OSError as exc:
-        raise InputError(f"cannot write file: {exc.strerror or exc}", items[0][0]) from None
-    finally:
-        for tmp in tmps:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+            stack.enter_context(open_atomic(path, protect)).write(text)
 
 
 # ----------------------------------------------------------------------------------------
@@ -967,7 +941,7 @@ def write_schedule(csv_path, json_path, panels: Panels, unit: str, density: floa
     if json_path is not None:
         items.append((next(it), json.dumps(data, indent=1, allow_nan=False, default=_json_default) + "\n"))
     if items:
-        _atomic_many(items)
+        _atomic_many(items, protect)
     return data
 
 

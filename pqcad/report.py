@@ -5,8 +5,6 @@ Rhino plugin: maximum-curvature lines red, minimum-curvature lines blue.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -25,21 +23,18 @@ def _figure(ncols=2, size=(13, 6)):
     return plt, plt.figure(figsize=size)
 
 
-def save_png(fig, path) -> Path:
-    """Save a figure atomically (temporary file beside the target, then rename)."""
+def save_png(fig, path, protect=()) -> Path:
+    """Save a figure atomically (:func:`pqcad.io_util.atomic_file`), without a date in it."""
     import matplotlib.pyplot as plt
 
+    from .io_util import atomic_file
+
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".png", dir=path.parent or ".")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        with atomic_file(path, protect, suffix=".png") as tmp:
+            fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

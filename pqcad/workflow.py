@@ -233,6 +233,33 @@ def _summ(report: dict) -> dict:
     return out
 
 
+def collect_timings(report: dict) -> dict:
+    """Move every time measured in ``report`` into ``report["timings_s"]`` (in place).
+
+    Keys named ``seconds`` or ending in ``_s`` (``read_s``, ``times_s``, ...) anywhere in
+    the report go to ``timings_s`` under their dotted path (``"planarize.seconds"``), so
+    that the rest of report.json is the same for the same input and parameters.
+    """
+    timings = report.setdefault("timings_s", {})
+
+    def walk(d, prefix):
+        for k in list(d):
+            v = d[k]
+            if k == "seconds" or k.endswith("_s"):
+                del d[k]
+                if isinstance(v, dict):
+                    timings.update({f"{prefix}{k}.{kk}": vv for kk, vv in v.items()})
+                else:
+                    timings[prefix + k] = v
+            elif isinstance(v, dict):
+                walk(v, f"{prefix}{k}.")
+
+    for k, v in report.items():
+        if k != "timings_s" and isinstance(v, dict):
+            walk(v, k + ".")
+    return timings
+
+
 def _versions() -> dict:
     import numpy
     import scipy
@@ -243,6 +270,44 @@ def _versions() -> dict:
             "scipy": scipy.__version__, "OCP": OCP_VERSION, "machine": platform.machine()}
 
 
+def check_panelize_params(panel_size, tolerance, thickness, levels, max_iter, gap, face=None,
+                          layout="auto", method="fast", side="out", edges="square") -> None:
+    """Every parameter of :func:`panelize` checked before any work (InputError, exit 2).
+
+    Lengths are read for their syntax, unit and sign (in metres: the sign and the
+    validity do not depend on the unit); they are converted to the surface's unit once it
+    is read. Refused: a panel size or tolerance that is not positive, a negative thickness
+    or gap, a negative number of levels or face index, an iteration limit below 1, a value
+    that is not finite, an unknown unit or choice.
+    """
+    import math
+
+    from .units import parse_length, parse_tolerance
+
+    def length(text, what, positive):
+        v = parse_length(text, "m", what)
+        if not math.isfinite(v):
+            raise InputError(f"{what} must be a finite length, got {text!r}")
+        if (v <= 0) if positive else (v < 0):
+            raise InputError(f"{what} must be {'positive' if positive else 'zero or more'}, got {text!r}")
+
+    length(panel_size, "--panel-size", True)
+    length(thickness, "--thickness", False)
+    length(gap if gap else 0, "--gap", False)
+    kind, tol = parse_tolerance(tolerance, "m", "--tolerance")
+    if not (math.isfinite(tol) and tol > 0):
+        raise InputError(f"--tolerance must be positive, got {tolerance!r}")
+    for what, v, low in (("--levels", levels, 0), ("--max-iter", max_iter, 1), ("--face", face, 0)):
+        if v is None and what != "--levels":
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+            raise InputError(f"{what} must be a whole number of at least {low}, got {v!r}")
+    for what, v, ok in (("layout", layout, ("auto", "grid", "lpc", "bottom-up")), ("method", method, ("fast", "dr")),
+                        ("side", side, ("out", "in", "mid")), ("edges", edges, ("square", "mitre"))):
+        if v not in ok:
+            raise InputError(f"--{what} must be one of {', '.join(ok)}, got {v!r}")
+
+
 def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1%", thickness="24mm",
              layout="auto", levels=2, method="fast", face=None, topology_obj=None, side="out",
              edges="square", gap="0", max_iter=None, log=print, force=False) -> dict:
@@ -251,7 +316,9 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     Parameters
     ----------
     surface_path : STEP/IGES file (default: the bundled wave roof)
-    outdir : output folder (created; must not be a file)
+    outdir : output folder, written as a whole (:class:`pqcad.job.Job`): it holds the
+        previous run until this one ends, then this one; must not be a file, a device or
+        a folder of other files
     panel_size, thickness, gap : lengths (numbers in the model unit, or "1.5m", "24mm")
     tolerance : planarity target, "1%" (rp) or a length (ap)
     layout : "auto" (curvature-aligned, else the grid), "grid", "lpc" or "bottom-up";
@@ -266,10 +333,26 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     Raises
     ------
     InputError
-        Bad file or parameters (a thickness above the panel size, a tolerance above 20 %,
-        a panel larger than the surface), or a job out of proportion without ``force``;
-        nothing is written then.
+        Bad file or parameters (checked before any work: :func:`check_panelize_params`; a
+        thickness above the panel size, a tolerance above 20 %, a panel larger than the
+        surface), an output folder pqcad must not replace, another run on the same
+        folder, or a job out of proportion without ``force``; nothing is written then.
     """
+    from .job import Job
+
+    check_panelize_params(panel_size, tolerance, thickness, levels, max_iter, gap, face, layout, method, side, edges)
+    surface_path = Path(surface_path) if surface_path else DEFAULT_SURFACE
+    for f in (surface_path, topology_obj):
+        if f is not None and not Path(f).is_file():
+            raise InputError("file not found" if not Path(f).exists() else "not a file", f)
+    with Job(outdir, inputs=[surface_path, topology_obj]) as job:
+        return _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, levels, method, face,
+                            topology_obj, side, edges, gap, max_iter, log, force)
+
+
+def _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, levels, method, face,
+                 topology_obj, side, edges, gap, max_iter, log, force) -> dict:
+    """The body of :func:`panelize`, writing into ``job.path`` (the staging folder)."""
     from . import api, metrics, report as rep
     from .cad import load_surface
     from .cad.curves import write_sketch_step
@@ -277,10 +360,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     from .meshio import read_obj, write_obj
     from .units import parse_length, parse_tolerance
 
-    surface_path = Path(surface_path) if surface_path else DEFAULT_SURFACE
-    out = Path(outdir)
-    if out.exists() and not out.is_dir():
-        raise InputError("the output folder is a file", out)
+    out = job.path
     t_all = time.perf_counter()
     timings = {}
     steps_total = 6
@@ -296,12 +376,6 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     t_mm = parse_length(thickness, unit, "--thickness")
     gap_v = parse_length(gap, unit, "--gap") if gap else 0.0
     kind, tol = parse_tolerance(tolerance, unit, "--tolerance")
-    if not tol > 0:
-        raise InputError(f"--tolerance must be positive, got {tolerance!r}")
-    if not panel > 0:
-        raise InputError(f"--panel-size must be positive, got {panel_size!r}")
-    if t_mm < 0:
-        raise InputError(f"--thickness must not be negative, got {thickness!r}")
     user_crude = read_obj(topology_obj, with_unit=True) if topology_obj is not None else None
     est = estimate_job(s, panel, levels, None if user_crude is None else user_crude[1])
     log(f"      estimate: {describe_estimate(est, unit)}")
@@ -311,7 +385,6 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     warnings = check_proportions(s, panel, t_mm, kind, tol)
     for w in warnings:
         log(f"      warning: {w}")
-    out.mkdir(parents=True, exist_ok=True)
     params = {"surface": str(surface_path), "face": face, "unit": unit, "panel_size": panel,
               "tolerance": {"kind": kind, "value": tol}, "thickness": t_mm, "layout": layout if topology_obj is None
               else f"user mesh {topology_obj}", "levels": levels, "method": method, "side": side, "edges": edges,
@@ -405,8 +478,6 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         side=side, edges=edges, gap=gap_v, tolerance=(kind, tol) if reached else None,
         allow_nonplanar=not reached, schedule=out / "schedule.csv", schedule_json=out / "schedule.json",
         dxf=out / "flat.dxf", rejects_obj=out / "rejects.obj")
-    if not P.rejects and (out / "rejects.obj").exists():
-        (out / "rejects.obj").unlink()  # stale, from an earlier run into the same folder
     if P.rejects:
         from .panels import reject_summary
 
@@ -433,6 +504,12 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     }
     timings["pictures"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_all
+    if not reached:
+        from .io_util import write_text
+
+        write_text(out / "NOT-REACHED.txt", f"The planarity target {tolerance} was not reached ({res.reason}); "
+                   f"max rp {m_pl['metrics']['relative_planarity']['max']:.4g}. The files marked NOT-REACHED "
+                   "hold the best result; panels beyond the tolerance are flagged in the schedule.\n")
     status = "ok" if reached and check.get("ok", True) else ("tolerance not reached" if not reached else "failed")
     if status == "ok" and P.rejects:
         status = "panels rejected"
@@ -448,23 +525,23 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
                       "iterations": int(res.iterations), "seconds": float(res.seconds)},
         "planar": _summ(m_pl),
-        "panels": {"file": panels_name, "count": int(P.count), "faces": int(len(res.F)), "verified": check,
-                   "step": info,
+        "panels": {"file": panels_name, "count": int(P.count), "faces": int(len(res.F)), "verified": {**check, "path": panels_name},
+                   "step": {**info, "path": panels_name},
                    "times_s": ptimes, "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
         "rejects": rejects_section(P, len(res.F)),
         "warnings": warnings + list(P.warnings),
-        "outputs": sorted(p.name for p in out.iterdir() if not p.name.startswith(".")),
+        "outputs": sorted({p.name for p in out.iterdir()} | {"report.html", "report.json"}),
     }
     if topdown is not None:
         report["bottom_up"] = {"rounds": bu_hist, "final_max_rp": float(rp_pl.max()),
                                "final_max_surface_distance": float(d_pl.max()), "top_down": topdown}
-    write_json(out / "report.json", report)
+    collect_timings(report)
     sections = [
         ("Summary", f"status: {status}; {P.count} panels of about {panel:g} {unit}"
                     + (f" ({len(P.rejects)} faces rejected: {report['rejects']['summary']}, see rejects.obj)"
                        if P.rejects else "") + f", {method} planarisation "
-                    f"{'reached' if reached else 'did NOT reach'} {tolerance} in {res.iterations} iterations; "
-                    f"total {timings['total']:.1f} s", [], {k: round(v, 3) for k, v in timings.items()}),
+                    f"{'reached' if reached else 'did NOT reach'} {tolerance} in {res.iterations} iterations "
+                    "(times: report.json, timings_s)", [], None),
         ("Step 1: lines of principal curvature and topology", f"{len(umb)} umbilic(s)", ["lpc.png"], None),
         ("Planarity before and after", "thesis relative planarity rp per panel",
          ["planarity_before.png", "planarity_after.png", "planarity_hist.png"],
@@ -480,11 +557,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         ("Outputs", ", ".join(report["outputs"]), [], None),
     ]
     rep.write_html(out / "report.html", f"pqcad panelize: {surface_path.name}", sections)
-    if not reached:
-        from .io_util import write_text
-
-        write_text(out / "NOT-REACHED.txt", f"The planarity target {tolerance} was not reached ({res.reason}); "
-                   f"max rp {m_pl['metrics']['relative_planarity']['max']:.4g}. The files marked NOT-REACHED "
-                   "hold the best result; panels beyond the tolerance are flagged in the schedule.\n")
-    log(f"done in {timings['total']:.1f} s: {out}/report.html")
+    report["manifest"] = job.manifest()  # every output but report.json: name, size, SHA-256
+    write_json(out / "report.json", report)
+    log(f"done in {timings['total']:.1f} s: {job.final}/report.html")
     return report

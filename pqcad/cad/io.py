@@ -8,8 +8,6 @@ set both the session unit and the file unit to the model unit, so metres in give
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +29,7 @@ from OCP.TopTools import TopTools_IndexedMapOfShape
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Shape
 
 from ..errors import InputError
+from ..io_util import atomic_file
 from ..units import IGES_UNIT_FLAG, METRES_PER_UNIT, OCCT_UNIT_CODE, canonical_unit
 from ._ocp import static
 
@@ -279,21 +278,6 @@ def make_compound(shapes) -> TopoDS_Compound:
     return comp
 
 
-def _atomic_target(path: Path, protect=()) -> Path:
-    path = Path(path)
-    for p in protect:
-        if p is not None and Path(p).exists() and path.exists() and os.path.samefile(p, path):
-            raise InputError("refusing to overwrite an input file", path)
-    if not path.parent.exists():
-        raise InputError("output folder does not exist", path.parent)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs get ordinary permissions
-    return Path(tmp)
-
-
 def _occt_code(unit: str, path) -> str:
     code = OCCT_UNIT_CODE.get(canonical_unit(unit))
     if code is None:
@@ -303,33 +287,32 @@ def _occt_code(unit: str, path) -> str:
 
 
 def write_step(path, shape, unit: str = "mm", protect=()) -> None:
-    """Write a shape to STEP (AP214) in ``unit``, atomically (temp file, then rename)."""
+    """Write a shape to STEP (AP214) in ``unit``, atomically (:func:`pqcad.io_util.atomic_file`)."""
     path = Path(path)
     code = _occt_code(unit, path)
-    tmp = _atomic_target(path, protect)
-    try:
-        writer = STEPControl_Writer()  # construct first: it resets the statics
-        Interface_Static.SetCVal_s("xstep.cascade.unit", code)
-        Interface_Static.SetCVal_s("write.step.unit", code)
-        Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
-        writer.Transfer(shape, STEPControl_AsIs)
-        status = writer.Write(str(tmp))
-        if status != IFSelect_ReturnStatus.IFSelect_RetDone:
-            raise InputError("the STEP writer failed", path)
-        os.replace(tmp, path)
-    finally:
-        Interface_Static.SetCVal_s("xstep.cascade.unit", "MM")
-        Interface_Static.SetCVal_s("write.step.unit", "MM")
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_file(path, protect, suffix=path.suffix or ".tmp") as tmp:
+        try:
+            writer = STEPControl_Writer()  # construct first: it resets the statics
+            Interface_Static.SetCVal_s("xstep.cascade.unit", code)
+            Interface_Static.SetCVal_s("write.step.unit", code)
+            Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
+            writer.Transfer(shape, STEPControl_AsIs)
+            status = writer.Write(str(tmp))
+            if status != IFSelect_ReturnStatus.IFSelect_RetDone:
+                raise InputError("the STEP writer failed", path)
+            from .xcaf import fixed_timestamp
+
+            tmp.write_bytes(fixed_timestamp(tmp.read_bytes().decode("latin-1")).encode("latin-1"))
+        finally:
+            Interface_Static.SetCVal_s("xstep.cascade.unit", "MM")
+            Interface_Static.SetCVal_s("write.step.unit", "MM")
 
 
 def write_iges(path, shape, unit: str = "mm", protect=()) -> None:
     """Write a shape to IGES (faces as B-spline surfaces + trims) in ``unit``, atomically."""
     path = Path(path)
     code = _occt_code(unit, path)
-    tmp = _atomic_target(path, protect)
-    try:
+    with atomic_file(path, protect, suffix=path.suffix or ".tmp") as tmp:
         writer = IGESControl_Writer(code, 0)
         # the writer scales from the model's cascade unit (mm per model unit), 1 by default
         gs = writer.Model().GlobalSection()
@@ -339,7 +322,3 @@ def write_iges(path, shape, unit: str = "mm", protect=()) -> None:
         writer.ComputeModel()
         if not writer.Write(str(tmp)):
             raise InputError("the IGES writer failed", path)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()

@@ -6,7 +6,7 @@ survive the round trip; the length unit is the model unit.
 """
 from __future__ import annotations
 
-import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,9 +24,10 @@ from OCP.XCAFApp import XCAFApp_Application
 from OCP.XCAFDoc import XCAFDoc_ColorType, XCAFDoc_DocumentTool
 
 from ..errors import InputError
+from ..io_util import atomic_file
 from ..units import METRES_PER_UNIT, canonical_unit
 from ._ocp import static
-from .io import _atomic_target, _check_readable, _occt_code, _step_unit
+from .io import _check_readable, _occt_code, _step_unit
 
 _COLOR_TYPES = (XCAFDoc_ColorType.XCAFDoc_ColorGen, XCAFDoc_ColorType.XCAFDoc_ColorSurf,
                 XCAFDoc_ColorType.XCAFDoc_ColorCurv)
@@ -79,27 +80,100 @@ def write_named_step(path, items, unit: str, protect=()) -> None:
         if it.layer:
             lt.SetLayer(lab, TCollection_ExtendedString(it.layer))
     static(XCAFDoc_DocumentTool, "SetLengthUnit")(doc, METRES_PER_UNIT[canonical_unit(unit)])
-    tmp = _atomic_target(path, protect)
-    try:
-        writer = STEPCAFControl_Writer()  # construct first: it resets the unit statics
-        Interface_Static.SetCVal_s("xstep.cascade.unit", code)
-        Interface_Static.SetCVal_s("write.step.unit", code)
-        Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
-        Interface_Static.SetIVal_s("write.surfacecurve.mode", 0)  # no pcurves: half the size
-        writer.SetNameMode(True)
-        writer.SetColorMode(True)
-        writer.SetLayerMode(True)
-        if not writer.Transfer(doc, STEPControl_AsIs):
-            raise InputError("the STEP writer could not transfer the shapes", path)
-        if writer.Write(str(tmp)) != IFSelect_ReturnStatus.IFSelect_RetDone:
-            raise InputError("the STEP writer failed", path)
-        os.replace(tmp, path)
-    finally:
-        Interface_Static.SetCVal_s("xstep.cascade.unit", "MM")
-        Interface_Static.SetCVal_s("write.step.unit", "MM")
-        Interface_Static.SetIVal_s("write.surfacecurve.mode", 1)
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_file(path, protect, suffix=path.suffix or ".tmp") as tmp:
+        try:
+            writer = STEPCAFControl_Writer()  # construct first: it resets the unit statics
+            Interface_Static.SetCVal_s("xstep.cascade.unit", code)
+            Interface_Static.SetCVal_s("write.step.unit", code)
+            Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
+            Interface_Static.SetIVal_s("write.surfacecurve.mode", 0)  # no pcurves: half the size
+            writer.SetNameMode(True)
+            writer.SetColorMode(True)
+            writer.SetLayerMode(True)
+            if not writer.Transfer(doc, STEPControl_AsIs):
+                raise InputError("the STEP writer could not transfer the shapes", path)
+            if writer.Write(str(tmp)) != IFSelect_ReturnStatus.IFSelect_RetDone:
+                raise InputError("the STEP writer failed", path)
+        finally:
+            Interface_Static.SetCVal_s("xstep.cascade.unit", "MM")
+            Interface_Static.SetCVal_s("write.step.unit", "MM")
+            Interface_Static.SetIVal_s("write.surfacecurve.mode", 1)
+        text = tmp.read_bytes().decode("latin-1")
+        tmp.write_bytes(fixed_timestamp(canonical_style_order(text)).encode("latin-1"))
+
+
+FIXED_TIMESTAMP = "2000-01-01T00:00:00"
+_FILE_NAME_DATE = re.compile(r"(FILE_NAME\('(?:[^']|'')*',')\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(')")
+
+
+def fixed_timestamp(text: str) -> str:
+    """The STEP text with the writer's date in ``FILE_NAME`` set to :data:`FIXED_TIMESTAMP`.
+
+    The same shapes then give the same bytes (the date is only informative; the file's
+    modification time says when it was written).
+    """
+    return _FILE_NAME_DATE.sub(lambda m: m.group(1) + FIXED_TIMESTAMP + m.group(2), text, count=1)
+
+
+_REF = re.compile(r"#(\d+)")
+_ENTITY_START = re.compile(r"(?m)^(?=#\d+ = )")
+_STYLE_ROOT = "MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION("
+
+
+def canonical_style_order(text: str) -> str:
+    """The STEP text with its presentation (colour) section in a fixed order.
+
+    OpenCascade writes the colour styles (one ``MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_
+    REPRESENTATION`` block per coloured shape, at the end of the DATA section) in the order
+    of a map keyed by memory addresses, so two runs number them differently. Here the
+    blocks are sorted by their content (the shapes they colour keep their numbers) and the
+    section is renumbered over the same entity numbers, depth first; shared entities (a
+    colour used by several blocks) stay shared. A file without that section, or where
+    anything outside it refers into it, is returned unchanged.
+    """
+    head, sep, rest = text.partition("DATA;\n")
+    body, endsec, tail = rest.rpartition("ENDSEC;")
+    if not sep or not endsec:
+        return text
+    chunks = [c for c in _ENTITY_START.split(body) if c.strip()]
+    ents = []  # (id, content without "#id = " and without the final ";")
+    for c in chunks:
+        name, _, content = c.partition(" = ")
+        if not name.startswith("#") or not content.rstrip().endswith(";"):
+            return text
+        ents.append((int(name[1:]), content.rstrip()[:-1]))
+    start = next((k for k, (_, c) in enumerate(ents) if c.startswith(_STYLE_ROOT)), None)
+    if start is None:
+        return text
+    section = {i: re.sub(r"\n\s*", "", c) for i, c in ents[start:]}
+    if any(int(r) in section for _, c in ents[:start] for r in _REF.findall(c)):
+        return text
+    memo = {}
+
+    def key(i, depth=0):  # the content with references into the section expanded
+        if i not in memo:
+            memo[i] = _REF.sub(lambda m: "{" + key(int(m.group(1)), depth + 1) + "}" if int(m.group(1)) in section
+                               else m.group(0), section[i]) if depth < 50 else section[i]
+        return memo[i]
+
+    roots = sorted(section, key=lambda i: (not section[i].startswith(_STYLE_ROOT), key(i)))
+    new_ids, order = iter(sorted(section)), []
+    renum = {}
+
+    def visit(i):
+        if i in renum:
+            return
+        renum[i] = next(new_ids)
+        order.append(i)
+        for r in _REF.findall(section[i]):
+            if int(r) in section:
+                visit(int(r))
+
+    for i in roots:
+        visit(i)
+    lines = [f"#{renum[i]} = " + _REF.sub(lambda m: f"#{renum.get(int(m.group(1)), int(m.group(1)))}",
+                                         section[i]) + ";\n" for i in order]
+    return head + sep + "".join(chunks[:start]) + "".join(lines) + endsec + tail
 
 
 def read_named_step(path) -> tuple[list, str]:

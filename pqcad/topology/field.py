@@ -261,8 +261,10 @@ def smooth_vector_field(grid: DomainGrid, theta, weight, length: float):
     H = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * m, 2 * m))
     M = sp.diags(np.repeat(A, 2)).tocsc()
     scale = float(H.diagonal().mean() / max(np.repeat(A, 2).mean(), 1e-300))
-    _, vec = eigsh(H, k=1, M=M, sigma=-1e-3 * scale, which="LM")
-    z = vec[:, 0].reshape(m, 2)
+    # a fixed start vector (ARPACK's default is random) and sign: the same field every run
+    _, vec = eigsh(H, k=1, M=M, sigma=-1e-3 * scale, which="LM", v0=np.ones(2 * m))
+    z = vec[:, 0] * (1.0 if vec[np.argmax(np.abs(vec[:, 0])), 0] >= 0 else -1.0)
+    z = z.reshape(m, 2)
     phi = np.zeros(nc)
     mag = np.zeros(nc)
     phi[act] = np.arctan2(z[:, 1], z[:, 0])
