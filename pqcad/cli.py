@@ -174,19 +174,15 @@ def _read_seed_file(path):
 
 
 def _outputs(args, *names):
-    """Check output paths before any work: folder exists, no output overwrites an input."""
-    from pathlib import Path
+    """Check output paths before any work (:func:`pqcad.io_util.check_target`): folder exists,
+    target absent or a regular file, no output over an input."""
+    from .io_util import check_target
 
-    inputs = [Path(p).resolve() for p in (getattr(args, "surface", None), getattr(args, "seeds", None)) if p]
+    inputs = [getattr(args, k, None) for k in ("surface", "seeds", "mesh", "controls", "reference")]
     for name in names:
         out = getattr(args, name, None)
-        if not out:
-            continue
-        out = Path(out)
-        if not out.resolve().parent.exists():
-            raise PqcadError("output folder does not exist", out.parent)
-        if out.resolve() in inputs:
-            raise PqcadError("refusing to overwrite an input file", out)
+        if out:
+            check_target(out, [p for p in inputs if p])
 
 
 def cmd_lpc(args) -> int:
@@ -300,15 +296,9 @@ def _mesh_and_surface(args, *outputs, near=None):
     the surface unit. With ``near``, a mesh farther from the surface than ``near`` times its
     mean edge is refused.
     """
-    from pathlib import Path
-
     from .meshio import read_obj
 
     _outputs(args, *outputs)
-    for name in outputs:
-        out = getattr(args, name, None)
-        if out and Path(out).resolve() == Path(args.mesh).resolve():
-            raise PqcadError("refusing to overwrite an input file", out)
     V, F, obj_unit = read_obj(args.mesh, with_unit=True)
     given = getattr(args, "unit", None)
     if given and obj_unit:

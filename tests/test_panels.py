@@ -391,7 +391,7 @@ def test_output_over_input_refused(tmp_path):
     meshio.write_obj(mesh, V, F)
     before = mesh.read_bytes()
     p = build_panels(V, F, T)
-    with pytest.raises(InputError, match="refusing to overwrite an input file"):
+    with pytest.raises(InputError, match="refusing to overwrite the input file"):
         write_panels_step(mesh, p, "m", protect=[mesh])
     with pytest.raises(InputError, match="refusing to overwrite the input file"):
         write_schedule(tmp_path / "ok.csv", mesh, p, "m", protect=[mesh])

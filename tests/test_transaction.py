@@ -1,0 +1,269 @@
+"""``pqcad panelize`` writes its folder as one transaction; every file through one writer.
+
+Real runs of a small job (the wave roof, 6 m panels: about 80 panels, a few seconds):
+interrupted by SIGINT, SIGTERM and SIGKILL at each of the six stages, the folder still holds
+exactly the previous run (every manifest hash matching); a NOT-REACHED run replaces it as a
+whole; a second run on the same folder is refused; bad parameters and bad output paths exit
+2 before any work and create nothing; two runs give the same bytes.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from pqcad import cli
+from pqcad.errors import InputError
+from pqcad.io_util import atomic_file, check_target, write_text
+
+ROOT = Path(__file__).resolve().parents[1]
+JOB = [str(ROOT / "fixtures" / "wave_roof.step"), "--panel-size", "6m"]
+
+
+def cmd(out, *extra):
+    return [sys.executable, "-m", "pqcad.cli", "panelize", *JOB, "-o", str(out), *map(str, extra)]
+
+
+def env():
+    return {k: v for k, v in os.environ.items() if k != "PQCAD_DEBUG"}
+
+
+def run(out, *extra, timeout=300):
+    return subprocess.run(cmd(out, *extra), capture_output=True, text=True, timeout=timeout, env=env())
+
+
+def main(capfd, *args):
+    os.environ.pop("PQCAD_DEBUG", None)
+    try:
+        code = cli.main([str(a) for a in args])
+    except SystemExit as exc:  # argparse: a value that is not a number
+        code = exc.code
+    o, e = capfd.readouterr()
+    return SimpleNamespace(returncode=code, stdout=o, stderr=e)
+
+
+def sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def files(out: Path) -> dict:
+    return {p.name: sha(p) for p in sorted(out.iterdir())}
+
+
+def check_whole_run(out: Path) -> dict:
+    """The folder holds exactly the files of its report's manifest (plus report.json), hashes matching."""
+    rep = json.loads((out / "report.json").read_text())
+    man = {m["name"]: m for m in rep["manifest"]}
+    assert "report.json" not in man
+    assert set(os.listdir(out)) == set(man) | {"report.json"}
+    for name, m in man.items():
+        assert (out / name).stat().st_size == m["size"], name
+        assert sha(out / name) == m["sha256"], name
+    return rep
+
+
+def leftovers(parent: Path, keep=("out",)) -> list:
+    return sorted(n for n in os.listdir(parent) if n not in keep)
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory):
+    """One good run of the small job: (folder, {name: sha256})."""
+    out = tmp_path_factory.mktemp("good") / "run"
+    p = run(out, "-q")
+    assert p.returncode == 0, p.stderr
+    rep = check_whole_run(out)
+    assert rep["status"] == "ok" and (out / "panels.step").exists()
+    return out, files(out)
+
+
+def copy_of(good, tmp_path) -> Path:
+    out = tmp_path / "out"
+    shutil.copytree(good[0], out)
+    return out
+
+
+def start_and_signal(out, stage: int, sig):
+    """Start the job, send ``sig`` when the line ``[stage/6]`` appears; return (returncode, stderr)."""
+    proc = subprocess.Popen(cmd(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
+    seen = []
+    try:
+        for line in proc.stderr:
+            seen.append(line)
+            if line.startswith(f"[{stage}/6]"):
+                proc.send_signal(sig)
+                break
+        _, rest = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, "".join(seen) + rest
+
+
+@pytest.mark.parametrize("stage", range(1, 7))
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["INT", "TERM", "KILL"])
+def test_interrupted_run_leaves_the_old_run(good, tmp_path, sig, stage):
+    out = copy_of(good, tmp_path)
+    code, err = start_and_signal(out, stage, sig)
+    if sig == signal.SIGKILL:
+        assert code == -signal.SIGKILL
+    else:
+        assert code == 128 + sig, err
+        assert err.strip().splitlines()[-1] in ("pqcad: interrupted", "pqcad: terminated")
+        assert "Traceback" not in err
+    assert files(out) == good[1]  # exactly the old run, byte for byte
+    check_whole_run(out)
+    if sig != signal.SIGKILL:
+        assert leftovers(tmp_path) == []  # no staging folder, no lock, no temporary
+        return
+    # a killed run cannot clean up: the next run does, before its first step
+    left = leftovers(tmp_path)
+    assert all(n.startswith("out.staging-") or n == "out.lock" for n in left), left
+    code, err = start_and_signal(out, 1, signal.SIGINT)
+    assert code == 130, err
+    assert leftovers(tmp_path) == [] and files(out) == good[1]
+
+
+def test_not_reached_replaces_the_whole_run(good, tmp_path):
+    out = copy_of(good, tmp_path)
+    p = run(out, "--tolerance", "0.0001%", "--max-iter", "1", "-q")
+    assert p.returncode == 3, p.stderr
+    rep = check_whole_run(out)  # only the new run's files remain
+    assert rep["status"] == "tolerance not reached"
+    names = set(os.listdir(out))
+    assert {"panels.NOT-REACHED.step", "planar.NOT-REACHED.obj", "NOT-REACHED.txt"} <= names
+    assert not names & {"panels.step", "planar.obj"}  # the good run's files are gone
+    assert leftovers(tmp_path) == []
+    # and a good run over it removes every NOT-REACHED file
+    p = run(out, "-q")
+    assert p.returncode == 0, p.stderr
+    check_whole_run(out)
+    assert not [n for n in os.listdir(out) if "NOT-REACHED" in n]
+    now = files(out)
+    assert set(now) == set(good[1]) and [n for n in now if now[n] != good[1][n]] == ["report.json"]
+
+
+def test_second_run_on_the_same_folder_is_refused(good, tmp_path):
+    out = copy_of(good, tmp_path)
+    first = subprocess.Popen(cmd(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
+    try:
+        for line in first.stderr:
+            if line.startswith("[1/6]"):  # the first run holds the lock
+                break
+        second = run(out, "-q")
+        assert second.returncode == 2, second.stderr
+        assert "another pqcad run" in second.stderr and f"pid {first.pid}" in second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=120)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    assert first.returncode == 130
+    assert files(out) == good[1] and leftovers(tmp_path) == []
+
+
+BAD = [
+    ("--panel-size", v) for v in ("-6m", "0", "0m", "abc", "6furlongs", "nan", "1e999m")
+] + [
+    ("--tolerance", v) for v in ("-1%", "0%", "0", "-2mm", "abc%", "abc", "2parsecs")
+] + [
+    ("--thickness", v) for v in ("-24mm", "abc", "24zz", "inf")
+] + [
+    ("--gap", v) for v in ("-10mm", "abc", "3zz")
+] + [
+    ("--levels", v) for v in ("-1", "abc", "1.5")
+] + [
+    ("--max-iter", v) for v in ("-5", "0", "abc")
+] + [
+    ("--face", v) for v in ("-1", "abc")
+]
+
+
+@pytest.mark.parametrize("option,value", BAD, ids=[f"{o}={v}" for o, v in BAD])
+def test_bad_parameter_exits_2_before_any_work(capfd, tmp_path, option, value):
+    t = time.perf_counter()
+    p = main(capfd, "panelize", *JOB, "-o", tmp_path / "out", f"{option}={value}")
+    assert p.returncode == 2, p.stderr
+    assert time.perf_counter() - t < 5.0
+    assert "[1/6]" not in p.stderr  # refused in the parameter check, before step 1
+    assert p.stderr.strip().splitlines()[-1].startswith("pqcad: ") and "Traceback" not in p.stderr
+    assert option in p.stderr or "argument" in p.stderr
+    assert os.listdir(tmp_path) == []  # nothing created
+
+
+def test_bad_output_paths_exit_2_and_touch_nothing(capfd, tmp_path):
+    # a device node
+    p = main(capfd, "panelize", *JOB, "-o", "/dev/null")
+    assert p.returncode == 2 and "device" in p.stderr, p.stderr
+    assert Path("/dev/null").is_char_device() and not os.path.exists("/dev/null.lock")
+    # a path whose parent is a file
+    f = tmp_path / "afile"
+    f.write_text("mine")
+    p = main(capfd, "panelize", *JOB, "-o", f / "out")
+    assert p.returncode == 2 and "is a file" in p.stderr and "internal" not in p.stderr, p.stderr
+    assert f.read_text() == "mine" and os.listdir(tmp_path) == ["afile"]
+    # a folder of someone else's files is not replaced
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.docx").write_text("years of work")
+    p = main(capfd, "panelize", *JOB, "-o", mine)
+    assert p.returncode == 2 and "not a pqcad run" in p.stderr, p.stderr
+    assert os.listdir(mine) == ["thesis.docx"] and sorted(os.listdir(tmp_path)) == ["afile", "mine"]
+    # the single-file writers too: an OBJ at a device, below a file
+    for target, words in (("/dev/null", "device"), (f / "x.obj", "is a file")):
+        p = main(capfd, "topology", JOB[0], "--panel-size", "6m", "-o", target)
+        assert p.returncode == 2 and words in p.stderr and "internal" not in p.stderr, p.stderr
+    assert Path("/dev/null").is_char_device()
+
+
+def test_one_writer_rules(tmp_path):
+    src = tmp_path / "in.obj"
+    src.write_text("v 0 0 0\n")
+    hard = tmp_path / "hard.obj"
+    os.link(src, hard)
+    link = tmp_path / "link.obj"
+    link.symlink_to(src)
+    for target in (src, hard, tmp_path / "." / "in.obj"):  # by path and by inode
+        with pytest.raises(InputError, match="input file"):
+            write_text(target, "x", protect=[src])
+    with pytest.raises(InputError, match="symbolic link"):
+        write_text(link, "x")
+    with pytest.raises(InputError, match="folder"):
+        write_text(tmp_path, "x")
+    with pytest.raises(InputError, match="device"):
+        check_target("/dev/null")
+    with pytest.raises(InputError, match="in.obj is a file"):
+        write_text(src / "x.txt", "x")
+    with pytest.raises(KeyboardInterrupt):  # an interrupted write leaves the old file, no temporary
+        with atomic_file(tmp_path / "out.txt") as tmp:
+            tmp.write_text("half")
+            raise KeyboardInterrupt
+    write_text(tmp_path / "out.txt", "whole")
+    assert (tmp_path / "out.txt").read_text() == "whole" and src.read_text() == "v 0 0 0\n"
+    assert sorted(os.listdir(tmp_path)) == ["hard.obj", "in.obj", "link.obj", "out.txt"]
+
+
+def test_two_runs_give_the_same_bytes(good, tmp_path):
+    out = tmp_path / "again"
+    p = run(out, "-q")
+    assert p.returncode == 0, p.stderr
+    a, b = files(good[0]), files(out)
+    assert set(a) == set(b)
+    differ = [n for n in a if a[n] != b[n]]
+    assert differ == ["report.json"], differ  # OBJ, CSV, DXF, STEP, PNG, HTML: byte-identical
+    ra, rb = (json.loads((d / "report.json").read_text()) for d in (good[0], out))
+    ta, tb = ra.pop("timings_s"), rb.pop("timings_s")
+    assert ra == rb and set(ta) == set(tb) and ta["total"] > 0
+    assert not any(str(out) in json.dumps(r) or "staging" in json.dumps(r) for r in (ra, rb))
