@@ -165,9 +165,9 @@ class Job:
     """
 
     def __init__(self, outdir, inputs=()):
-        self.final = check_outdir(outdir, inputs)
+        self.final = Path(os.path.abspath(check_outdir(outdir, inputs)))  # "." and "out/" too
         self.name = self.final.name
-        self.parent = Path(os.path.abspath(self.final)).parent
+        self.parent = self.final.parent
         self.pid = os.getpid()
         self.path = self.parent / f"{self.name}{STAGING}{self.pid}"
         self.lock_path = self.parent / f"{self.name}{LOCK}"
