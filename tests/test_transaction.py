@@ -267,3 +267,35 @@ def test_two_runs_give_the_same_bytes(good, tmp_path):
     ta, tb = ra.pop("timings_s"), rb.pop("timings_s")
     assert ra == rb and set(ta) == set(tb) and ta["total"] > 0
     assert not any(str(out) in json.dumps(r) or "staging" in json.dumps(r) for r in (ra, rb))
+
+
+def test_failed_or_interrupted_first_run_creates_nothing(capfd, tmp_path):
+    out = tmp_path / "new" / "deeper" / "out"
+    # refused after the surface is read (a panel larger than the surface): exit 2
+    p = main(capfd, "panelize", *JOB[:1], "--panel-size", "500m", "-o", out)
+    assert p.returncode == 2 and "larger than the surface" in p.stderr, p.stderr
+    assert os.listdir(tmp_path) == []
+    # interrupted in step 1: no OUTDIR, no parent made for it, no staging, no lock
+    code, err = start_and_signal(out, 2, signal.SIGTERM)
+    assert code == 143, err
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_swap_cut_between_its_renames_is_put_back(tmp_path):
+    from pqcad.job import Job
+
+    old = tmp_path / "out.old-999999"  # a run killed after OUTDIR -> OUTDIR.old-<pid>
+    old.mkdir()
+    (old / "a.txt").write_text("old run")
+    (old / "report.json").write_text(json.dumps({"versions": {"pqcad": "x"}, "outputs": ["a.txt"]}))
+    (tmp_path / "out.staging-999999").mkdir()
+    with pytest.raises(RuntimeError):
+        with Job(tmp_path / "out"):
+            assert (tmp_path / "out" / "a.txt").read_text() == "old run"  # put back on start-up
+            raise RuntimeError("the run fails")
+    assert sorted(os.listdir(tmp_path)) == ["out"] and (tmp_path / "out" / "a.txt").read_text() == "old run"
+    with Job(tmp_path / "out") as job:
+        write_text(job.path / "b.txt", "new run")
+        man = job.manifest()
+    assert man == [{"name": "b.txt", "size": 7, "sha256": hashlib.sha256(b"new run").hexdigest()}]
+    assert sorted(os.listdir(tmp_path)) == ["out"] and os.listdir(tmp_path / "out") == ["b.txt"]
