@@ -14,7 +14,7 @@ packing (next fit, decreasing height) with a margin around and between panels. T
 
 Written atomically (:func:`pqcad.io_util.atomic_file`), never over a protected input.
 Byte-stable: the same panels give the same file (header dates fixed at 2000-01-01, fixed
-GUIDs, handles in creation order).
+GUIDs and CLASS order, handles in creation order).
 """
 from __future__ import annotations
 
@@ -242,6 +242,10 @@ def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, p
 
     from .io_util import atomic_file
 
+    # ezdxf adds a CLASS per entity type in use in the order of a set (it changes with
+    # PYTHONHASHSEED): register them in sorted order first
+    for dxftype in sorted(doc.entitydb.dxf_types_in_use()):
+        doc.classes.add_class(dxftype)
     with atomic_file(target, protect, suffix=".dxf") as tmp, _fixed_dxf_metadata():
         doc.saveas(tmp)
     area = float(panels.area.sum())

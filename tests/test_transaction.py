@@ -33,12 +33,15 @@ def cmd(out, *extra):
     return [sys.executable, "-m", "pqcad.cli", "panelize", *JOB, "-o", str(out), *map(str, extra)]
 
 
-def env():
-    return {k: v for k, v in os.environ.items() if k != "PQCAD_DEBUG"}
+def env(hash_seed=None):
+    e = {k: v for k, v in os.environ.items() if k != "PQCAD_DEBUG"}
+    if hash_seed is not None:  # set orders change with it: outputs must not
+        e["PYTHONHASHSEED"] = str(hash_seed)
+    return e
 
 
-def run(out, *extra, timeout=300):
-    return subprocess.run(cmd(out, *extra), capture_output=True, text=True, timeout=timeout, env=env())
+def run(out, *extra, timeout=300, hash_seed=None):
+    return subprocess.run(cmd(out, *extra), capture_output=True, text=True, timeout=timeout, env=env(hash_seed))
 
 
 def main(capfd, *args):
@@ -79,7 +82,7 @@ def leftovers(parent: Path, keep=("out",)) -> list:
 def good(tmp_path_factory):
     """One good run of the small job: (folder, {name: sha256})."""
     out = tmp_path_factory.mktemp("good") / "run"
-    p = run(out, "-q")
+    p = run(out, "-q", hash_seed=1)
     assert p.returncode == 0, p.stderr
     rep = check_whole_run(out)
     assert rep["status"] == "ok" and (out / "panels.step").exists()
@@ -255,9 +258,33 @@ def test_one_writer_rules(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["hard.obj", "in.obj", "link.obj", "out.txt"]
 
 
+DXF_SCRIPT = """
+import sys
+import numpy as np
+from pqcad.flat import write_dxf
+from pqcad.panels import build_panels
+V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], float)
+write_dxf(sys.argv[1], build_panels(V, np.array([[0, 1, 2, 3], [1, 4, 5, 2]]), 0.02), "m")
+"""
+
+
+def test_dxf_is_byte_stable(tmp_path):
+    # seeds 1 and 4 put ezdxf's CLASS entries in different orders (a set of type names)
+    for seed in (1, 4):
+        subprocess.run([sys.executable, "-c", DXF_SCRIPT, str(tmp_path / f"{seed}.dxf")], check=True,
+                       env=env(seed), timeout=120)
+    a, b = (tmp_path / "1.dxf").read_bytes(), (tmp_path / "4.dxf").read_bytes()
+    assert a == b
+    lines = a.decode().splitlines()
+    for var in ("$TDCREATE", "$TDUPDATE"):  # the fixed date, 2000-01-01 (Julian day 2451545)
+        assert lines[lines.index(var) + 2] == "2451545.0"
+    doc = __import__("ezdxf").readfile(tmp_path / "1.dxf")
+    assert len(doc.modelspace().query("LWPOLYLINE[layer=='PANELS']")) == 2
+
+
 def test_two_runs_give_the_same_bytes(good, tmp_path):
     out = tmp_path / "again"
-    p = run(out, "-q")
+    p = run(out, "-q", hash_seed=4)
     assert p.returncode == 0, p.stderr
     a, b = files(good[0]), files(out)
     assert set(a) == set(b)
