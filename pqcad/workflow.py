@@ -270,15 +270,20 @@ def _versions() -> dict:
             "scipy": scipy.__version__, "OCP": OCP_VERSION, "machine": platform.machine()}
 
 
-def check_panelize_params(panel_size, tolerance, thickness, levels, max_iter, gap, face=None,
-                          layout="auto", method="fast", side="out", edges="square") -> None:
+CHOICES = {"layout": ("auto", "grid", "lpc", "bottom-up"), "method": ("fast", "dr"), "side": ("out", "in", "mid"),
+           "edges": ("square", "mitre")}
+
+
+def check_panelize_params(panel_size, tolerance, thickness, levels=2, max_iter=None, gap="0", face=None,
+                          choices=None) -> None:
     """Every parameter of :func:`panelize` checked before any work (InputError, exit 2).
 
     Lengths are read for their syntax, unit and sign (in metres: the sign and the
     validity do not depend on the unit); they are converted to the surface's unit once it
     is read. Refused: a panel size or tolerance that is not positive, a negative thickness
     or gap, a negative number of levels or face index, an iteration limit below 1, a value
-    that is not finite, an unknown unit or choice.
+    that is not finite, an unknown unit, a ``choices`` value (``{"layout": "grid", ...}``)
+    not in :data:`CHOICES`.
     """
     import math
 
@@ -302,10 +307,9 @@ def check_panelize_params(panel_size, tolerance, thickness, levels, max_iter, ga
             continue
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
             raise InputError(f"{what} must be a whole number of at least {low}, got {v!r}")
-    for what, v, ok in (("layout", layout, ("auto", "grid", "lpc", "bottom-up")), ("method", method, ("fast", "dr")),
-                        ("side", side, ("out", "in", "mid")), ("edges", edges, ("square", "mitre"))):
-        if v not in ok:
-            raise InputError(f"--{what} must be one of {', '.join(ok)}, got {v!r}")
+    for what, v in (choices or {}).items():
+        if v not in CHOICES[what]:
+            raise InputError(f"--{what} must be one of {', '.join(CHOICES[what])}, got {v!r}")
 
 
 def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1%", thickness="24mm",
@@ -340,7 +344,8 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
     """
     from .job import Job
 
-    check_panelize_params(panel_size, tolerance, thickness, levels, max_iter, gap, face, layout, method, side, edges)
+    check_panelize_params(panel_size, tolerance, thickness, levels, max_iter, gap, face,
+                          {"layout": layout, "method": method, "side": side, "edges": edges})
     surface_path = Path(surface_path) if surface_path else DEFAULT_SURFACE
     for f in (surface_path, topology_obj):
         if f is not None and not Path(f).is_file():
@@ -525,8 +530,8 @@ def _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, le
         "planarize": {"method": method, "converged": reached, "reason": res.reason,
                       "iterations": int(res.iterations), "seconds": float(res.seconds)},
         "planar": _summ(m_pl),
-        "panels": {"file": panels_name, "count": int(P.count), "faces": int(len(res.F)), "verified": {**check, "path": panels_name},
-                   "step": {**info, "path": panels_name},
+        "panels": {"file": panels_name, "count": int(P.count), "faces": int(len(res.F)),
+                   "verified": {**check, "path": panels_name}, "step": {**info, "path": panels_name},
                    "times_s": ptimes, "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
         "rejects": rejects_section(P, len(res.F)),
         "warnings": warnings + list(P.warnings),
