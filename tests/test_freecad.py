@@ -39,7 +39,10 @@ pytestmark = pytest.mark.skipif(
     reason="FreeCAD not found (no freecadcmd on PATH): "
            "apt-get install -y --no-install-recommends freecad xvfb xauth")
 
-SMALL = {"PQCAD_PANEL_SIZE": "4m", "PQCAD_LEVELS": "1", "PQCAD_TOLERANCE": "1%", "PQCAD_THICKNESS": "24mm"}
+SMALL = {"PQCAD_PANEL_SIZE": "4m", "PQCAD_LEVELS": "1", "PQCAD_TOLERANCE": "1%", "PQCAD_THICKNESS": "24mm",
+         "PQCAD_LAYOUT": "grid"}
+OPEN_PANELS = ROOT / "scripts" / "freecad" / "PQOpenPanels.py"
+TRJ7 = ROOT.parent / "shared" / "fixtures-real" / "occt_trj7_c2-db-214.stp"
 # the wave roof in FreeCAD's mm: 120 m x 24 m, z 3.73 .. 9.86 m
 ROOF_BOX = ((0.0, -12000.0, 3731.0), (120000.0, 12000.0, 9855.0))
 
@@ -245,16 +248,22 @@ def test_headless_standalone_saves(tmp_path):
     print(f"headless standalone: {secs:.1f} s, re-open {secs2:.1f} s")
 
 
-@pytest.mark.parametrize("case", ["bad-panel-size", "no-pqcad", "bad-face"])
+@pytest.mark.parametrize("case", ["bad-panel-size", "panel-size-0", "no-pqcad", "bad-face", "no-face"])
 def test_headless_errors(tmp_path, case):
     """Failures: exit code passed on, one clear line on stderr, no traceback, nothing imported."""
     extra = dict(SMALL, PQCAD_DOC=WAVE_STEP, PQCAD_OUTDIR=tmp_path / "out", PQCAD_SAVE=tmp_path / "saved.FCStd")
     if case == "bad-panel-size":
         extra["PQCAD_PANEL_SIZE"] = "banana"
-        want = ["pqcad failed (exit code 2): pqcad:", "--panel-size", "banana"]
+        want = ["pqcad failed on wave_roof.Face1 (exit code 2): pqcad:", "--panel-size", "banana"]
+    elif case == "panel-size-0":
+        extra["PQCAD_PANEL_SIZE"] = "0"
+        want = ["panel size must be greater than 0", "'0'"]
+    elif case == "no-face":
+        extra.pop("PQCAD_DOC")  # no document, nothing selected (headless has no selection)
+        want = ["no document: open one, or set PQCAD_DOC"]
     elif case == "no-pqcad":
         extra["PQCAD_CMD"] = str(tmp_path / "no" / "pqcad")
-        want = ["pqcad command not found", str(tmp_path / "no" / "pqcad")]
+        want = ["pqcad not found", str(tmp_path / "no" / "pqcad"), "PQCAD_CMD"]
     else:
         extra["PQCAD_FACE"] = "Face7"
         want = ["PQCAD_FACE must be Face1 .. Face1", "Face7"]
@@ -267,92 +276,368 @@ def test_headless_errors(tmp_path, case):
         assert w in lines[0], (w, lines[0])
     assert "Traceback" not in out + err
     assert not (tmp_path / "saved.FCStd").exists()  # nothing to save: the macro stopped
-    assert not (tmp_path / "out" / "panels.step").exists()
+    assert not (tmp_path / "out").exists()  # a failed run leaves no folder behind
+
+
+def ramp(ratio):
+    """pqcad's planarity colour ramp (pqcad.metrics.planarity_colors), computed here: 0 green,
+    1/2 yellow, >= 1 red."""
+    t = min(max(ratio, 0.0), 1.0)
+    return (min(255, round(510 * t)) / 255, min(255, round(510 * (1 - t))) / 255, 0.0)
+
+
+def expected_colours(outdir, rel_tol=0.01):
+    """Each panel's colour from schedule.json's relative planarity and a relative tolerance."""
+    rows = json.loads((outdir / "schedule.json").read_text())["panels"]
+    return {r["id"]: (1.0, 0.0, 0.0) if r.get("flagged") else ramp(r["planarity_rel"] / rel_tol) for r in rows}
+
+
+def test_headless_lone_face_and_rejects(tmp_path):
+    """PQCAD_DOC=trj7 STEP: the lone B-spline face (not in a shell) is found and panelled; the
+    wave roof at 6 m (auto layout, one level): pqcad's rejects as red outlines in 'PQ rejects',
+    at the centres report.json lists, with the hint and the FreeCAD face named; then panel
+    size 0: exit 2 and the values of the good run stay remembered."""
+    if not TRJ7.is_file():
+        pytest.skip(f"{TRJ7} not present (../shared/fixtures-real)")
+    out1, out2 = tmp_path / "lone", tmp_path / "rej"
+    driver = write_driver(tmp_path, f"""
+        res = {{}}
+        try:
+            res["code1"] = run_macro({{"PQCAD_DOC": {str(TRJ7)!r}, "PQCAD_OUTDIR": {str(out1)!r},
+                                       "PQCAD_PANEL_SIZE": "40mm", "PQCAD_LAYOUT": "grid"}})
+            doc = FreeCAD.ActiveDocument
+            src = [o for o in doc.Objects if o.Label == "occt_trj7_c2_db_214"][0]
+            res["lone_faces"] = len(src.Shape.Faces)
+            res["group1"] = collect(doc, "PQ panels")
+            doc2 = FreeCAD.newDocument("Roof")
+            shape = Part.Shape()
+            shape.read(WAVE)
+            roof = doc2.addObject("Part::Feature", "Roof")
+            roof.Shape = shape
+            doc2.recompute()
+            base = {{"PQCAD_DOC": doc2.Name, "PQCAD_OBJECT": "Roof", "PQCAD_FACE": "Face1",
+                    "PQCAD_PANEL_SIZE": "6m", "PQCAD_LAYOUT": "auto", "PQCAD_LEVELS": "1"}}
+            res["code2"] = run_macro(dict(base, PQCAD_OUTDIR={str(out2)!r}))
+            res["group2"] = collect(doc2, "PQ panels")
+            rg = [o for o in doc2.Objects if o.Label == "PQ rejects"]
+            res["rejects"] = [{{"reasons": list(o.Reasons), "wires": [[list(v.Point) for v in w.OrderedVertexes]
+                                                                    for w in o.Shape.Wires]}}
+                              for o in (rg[0].Group if rg else [])]
+            os.environ.pop("PQCAD_LAYOUT")
+            os.environ.pop("PQCAD_LEVELS")
+            res["code3"] = run_macro(dict(base, PQCAD_PANEL_SIZE="0", PQCAD_OUTDIR={str(tmp_path / 'zero')!r}))
+            p = FreeCAD.ParamGet("User parameter:BaseApp/Preferences/Macros/PQPanelize")
+            res["remembered"] = {{k: p.GetString(k, "") for k in ("panel_size", "layout", "levels")}}
+        except Exception:
+            res["error"] = traceback.format_exc()
+        finish(res)
+        """)
+    env = fc_env(tmp_path, PQCAD_TEST_RESULT=tmp_path / "result.json", PQCAD_TOLERANCE="1%", PQCAD_THICKNESS="5mm")
+    rc, out, err, secs = run_fc([FREECADCMD, str(driver)], env, timeout=180)
+    res = read_result(tmp_path, rc, out, err)
+    assert res["lone_faces"] == 1
+    assert res["code1"] in (0, 3), tail(out) + tail(err)
+    rep1 = json.loads((out1 / "report.json").read_text())
+    assert res["group1"] is not None and len(res["group1"]["panels"]) == rep1["panels"]["count"] > 0
+    assert res["group1"]["source"] == "occt_trj7_c2_db_214.Face1"
+    rep2 = json.loads((out2 / "report.json").read_text())
+    rj = rep2["rejects"]
+    if rj["count"]:  # pqcad rejected faces: exit 3, outlines where report.json says
+        assert res["code2"] == 3 and rep2["status"] == "panels rejected"
+        assert len(res["rejects"]) == 1
+        wires, reasons = res["rejects"][0]["wires"], res["rejects"][0]["reasons"]
+        assert len(wires) == len(reasons) == rj["count"]
+        assert reasons == [f["reason"] for f in rj["faces"]]
+        unit = 1000.0 if rep2["params"]["unit"] == "m" else 1.0  # report in the file's unit, FreeCAD mm
+        for w, f in zip(wires, rj["faces"]):
+            centre = [sum(p[k] for p in w) / len(w) for k in range(3)]
+            assert all(abs(c - unit * fc) < 1e-3 * unit for c, fc in zip(centre, f["centre"])), (centre, f)
+        assert "could not make panels here: try a larger panel size or another layout" in err
+        assert "Face1 of Roof" in err and "PQ rejects" in err
+    else:
+        assert res["code2"] == 0 and res["rejects"] == []
+    assert len(res["group2"]["panels"]) == rep2["panels"]["count"]
+    assert res["code3"] == 2 and "panel size must be greater than 0" in err
+    assert res["remembered"] == {"panel_size": "6m", "layout": "auto", "levels": "1"}
+    assert not (tmp_path / "zero").exists()
+    assert "Traceback" not in out + err
+    print(f"headless lone face + rejects: {secs:.1f} s")
+
+
+def test_open_panels_helper(tmp_path):
+    """scripts/freecad/PQOpenPanels.py, the documented way to open panels.step in FreeCAD 0.20
+    (no Import.insert crash): headless into a saved document, re-opened and checked, names in
+    the STEP's order, volumes as report.json's; its convert mode: colours as pqcad's ramp of
+    the schedule's planarity."""
+    outdir = tmp_path / "pq"
+    p = subprocess.run([pqcad_cmd(), "panelize", "-o", str(outdir), "--panel-size", "6m", "--levels", "1",
+                        "--layout", "grid", "-q"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    step, saved, brep = outdir / "panels.step", tmp_path / "panels.FCStd", tmp_path / "panels.brep"
+    env = fc_env(tmp_path, PQ_PANELS_STEP=step, PQ_PANELS_SAVE=saved)
+    rc, out, err, secs = run_fc([FREECADCMD, str(OPEN_PANELS)], env)
+    assert rc == 0 and saved.is_file(), tail(out) + tail(err)
+    rc, out, err, _ = run_fc([FREECADCMD, str(OPEN_PANELS)], fc_env(tmp_path, PQ_PANELS_STEP=step,
+                                                                      PQ_PANELS_BREP=brep))
+    assert rc == 0, tail(out) + tail(err)
+    driver = write_driver(tmp_path, f"""
+        res = {{}}
+        try:
+            doc = FreeCAD.openDocument({str(saved)!r})
+            res["group"] = collect(doc, "panels.step")
+        except Exception:
+            res["error"] = traceback.format_exc()
+        finish(res)
+        """)
+    rc, out, err, _ = run_fc([FREECADCMD, str(driver)], fc_env(tmp_path, PQCAD_TEST_RESULT=tmp_path / "result.json"))
+    res = read_result(tmp_path, rc, out, err)
+    report = json.loads((outdir / "report.json").read_text())
+    names = step_names(step)
+    panels = res["group"]["panels"]
+    assert [q["label"] for q in panels] == [q["panel_name"] for q in panels] == names
+    assert len(names) == report["panels"]["count"]
+    for q, vol in zip(panels, report["panels"]["step"]["volumes"]):  # m^3 -> mm^3
+        assert q["solids"] == 1 and q["valid"] and abs(q["volume"] - vol * 1e9) < 1e-6 * vol * 1e9
+    info = json.loads(Path(str(brep) + ".json").read_text())
+    want = expected_colours(outdir)
+    assert info["names"] == names
+    for n, c in zip(info["names"], info["colours"]):
+        assert max(abs(a - b) for a, b in zip(c, want[n])) < 1.5 / 255, (n, c, want[n])
+    print(f"PQOpenPanels: {secs:.1f} s")
 
 
 # ----------------------------------------------------------------------------- GUI
-def test_gui_xvfb(tmp_path):
-    """The FreeCAD GUI under Xvfb: the macro run as a macro command (as from the Macro menu or
-    a toolbar button). With no selection: an error box and nothing added. With a preselected
-    face: its dialog shown with the environment's values and accepted by itself
-    (PQCAD_AUTO_ACCEPT=1), a progress dialog, the panels checked, one undo step, FreeCAD quit."""
+GUI_DRIVER = """
+    import time
+    import FreeCADGui
+    from PySide import QtCore, QtGui
+    seen, last, tasks = [], [], []
+    stall = {"max": 0.0, "last": None, "on": False}
+
+    def tick():  # a timer in FreeCAD's event loop: the longest gap between two ticks
+        now = time.monotonic()
+        if stall["on"] and stall["last"] is not None:
+            stall["max"] = max(stall["max"], now - stall["last"])
+        stall["last"] = now
+
+    def watch():  # modal windows and the Task panel the macro opens
+        w = QtGui.QApplication.activeModalWidget()
+        if w is not None and (not last or last[-1] is not w):
+            last.append(w)
+            seen.append({"name": w.objectName(), "title": w.windowTitle(),
+                         "text": w.labelText() if hasattr(w, "labelText") else
+                                 (w.text() if hasattr(w, "text") else "")})
+        t = FreeCADGui.getMainWindow().findChild(QtGui.QWidget, "PQPanelizeTask")
+        if t is not None and t.isVisible() and not any(x["id"] == id(t) for x in tasks):
+            fields = {e.objectName(): e.text() for e in t.findChildren(QtGui.QLineEdit) if e.objectName()}
+            fields.update({c.objectName(): c.currentText() for c in t.findChildren(QtGui.QComboBox)})
+            sel = [(s.ObjectName, list(s.SubElementNames)) for s in FreeCADGui.Selection.getSelectionEx()]
+            tasks.append({"id": id(t), "fields": fields, "selection": sel})
+
+    def run_gui_macro(env, then):
+        '''Run the macro as a macro command, wait (events flowing) for its result file.'''
+        for k in [k for k in os.environ if k.startswith("PQCAD_") and k not in KEEP]:
+            del os.environ[k]
+        os.environ.update(env)
+        rf = os.path.join(os.environ["HOME"], "macro-result.json")
+        if os.path.exists(rf):
+            os.remove(rf)
+        os.environ["PQCAD_RESULT_FILE"] = rf
+        cmd = FreeCADGui.Command.createCustomCommand(MACRO, "PQ Panelize")
+        t0 = time.monotonic()
+        stall["on"], stall["last"], stall["max"] = True, time.monotonic(), 0.0
+        FreeCADGui.runCommand(cmd)
+
+        def poll():
+            if os.path.exists(rf) and QtGui.QApplication.activeModalWidget() is None:
+                stall["on"] = False
+                with open(rf) as fh:
+                    r = json.load(fh)
+                r["seconds"] = time.monotonic() - t0
+                r["stall"] = stall["max"]
+                r["seen"] = list(seen)
+                r["tasks"] = [dict(x, id=None) for x in tasks]
+                del seen[:], tasks[:]
+                try:
+                    then(r)
+                except Exception:
+                    finish({"error": traceback.format_exc()})
+            else:
+                QtCore.QTimer.singleShot(100, poll)
+        QtCore.QTimer.singleShot(100, poll)
+
+    def roof_doc():
+        doc = FreeCAD.newDocument("Roof")
+        shape = Part.Shape()
+        shape.read(WAVE)
+        roof = doc.addObject("Part::Feature", "Roof")
+        roof.Shape = shape
+        doc.recompute()
+        FreeCADGui.SendMsgToActiveView("ViewFit")
+        return doc
+
+    def colours(doc, label):
+        g = [o for o in doc.Objects if o.Label == label][0]
+        return {o.PanelName: list(o.ViewObject.ShapeColor)[:3] for o in g.Group}
+
+    def watchdog():
+        rv = FreeCADGui.getMainWindow().findChild(QtGui.QTextEdit, "Report view")
+        finish({"error": "timed out in the GUI; windows seen: " + json.dumps(seen) + "; Report view: "
+                + (rv.toPlainText()[-3000:] if rv is not None else "")})
+
+    KEEP = ("PQCAD_TEST_RESULT", "PQCAD_CMD", "PQCAD_AUTO_ACCEPT")
+    ticker = QtCore.QTimer()
+    ticker.timeout.connect(tick)
+    ticker.start(20)
+    watcher = QtCore.QTimer()
+    watcher.timeout.connect(watch)
+    watcher.start(50)
+    QtCore.QTimer.singleShot(int(os.environ.get("PQCAD_TEST_WATCHDOG", "150")) * 1000, watchdog)
+    """
+
+
+def run_gui(tmp_path, body, timeout, **env):
     freecad, xvfb = shutil.which("freecad"), shutil.which("xvfb-run")
     assert freecad and xvfb, ("freecadcmd is installed but not the FreeCAD GUI or xvfb-run: "
                               "apt-get install -y --no-install-recommends freecad xvfb xauth")
-    outdir = tmp_path / "out"
-    driver = write_driver(tmp_path, """
-        import time
-        import FreeCADGui
-        from PySide import QtCore, QtGui
-        seen = []
-        last = []
+    driver = write_driver(tmp_path, textwrap.dedent(GUI_DRIVER) + textwrap.dedent(body))
+    env = fc_env(tmp_path, PQCAD_TEST_RESULT=tmp_path / "result.json", PQCAD_AUTO_ACCEPT="1",
+                 PQCAD_TEST_WATCHDOG=timeout - 20, **env)
+    rc, out, err, secs = run_fc([xvfb, "-a", "-s", "-screen 0 1280x1024x24", freecad, str(driver)], env,
+                                timeout=timeout)
+    return read_result(tmp_path, rc, out, err), out, err, secs
 
-        def watch():  # every modal window the macro opens: name, title, line edits, text
-            w = QtGui.QApplication.activeModalWidget()
-            if w is not None and (not last or last[-1] is not w):
-                last.append(w)
-                seen.append({"name": w.objectName(), "title": w.windowTitle(),
-                             "fields": {e.objectName(): e.text() for e in w.findChildren(QtGui.QLineEdit)
-                                        if e.objectName()},
-                             "text": w.labelText() if hasattr(w, "labelText") else
-                                     (w.text() if hasattr(w, "text") else "")})
 
-        def watchdog():
-            finish({"error": "timed out in the GUI; modal windows seen: " + json.dumps(seen)})
+def test_gui_small_cases(tmp_path):
+    """The GUI under Xvfb, one session: no selection (an error box, nothing added); pqcad
+    missing (a clear message, nothing added); panel size 0 (refused, not remembered); a
+    selected face: the Task panel shows the values and keeps the face selected, the panels
+    come in named and coloured as the schedule says, one undo step; a lone-face STEP."""
+    out1 = tmp_path / "out1"
+    res, out, err, secs = run_gui(tmp_path, f"""
+        res = {{}}
 
-        def go():
-            res = {}
-            try:
-                doc = FreeCAD.newDocument("Roof")
-                shape = Part.Shape()
-                shape.read(WAVE)
-                roof = doc.addObject("Part::Feature", "Roof")
-                roof.Shape = shape
-                doc.recompute()
-                FreeCADGui.SendMsgToActiveView("ViewFit")
-                cmd = FreeCADGui.Command.createCustomCommand(MACRO, "PQ Panelize")
-                FreeCADGui.Selection.clearSelection()
-                FreeCADGui.runCommand(cmd)  # nothing selected: an error box, nothing added
-                res["no_selection"] = {"seen": list(seen), "labels": [o.Label for o in doc.Objects]}
-                del seen[:]
-                FreeCADGui.Selection.addSelection(doc.Name, "Roof", "Face1")
-                t = time.monotonic()
-                FreeCADGui.runCommand(cmd)
-                res["seconds"] = time.monotonic() - t
-                res["seen"] = seen
-                res["group"] = collect(doc, "PQ panels")
-                rv = FreeCADGui.getMainWindow().findChild(QtGui.QTextEdit, "Report view")
-                res["report_view"] = rv.toPlainText() if rv is not None else None
-                doc.undo()  # the panels are one undo step
-                res["after_undo"] = [o.Label for o in doc.Objects]
-            except Exception:
-                res["error"] = traceback.format_exc()
+        def step1():
+            doc = roof_doc()
+            res["doc"] = doc.Name
+            FreeCADGui.Selection.clearSelection()
+            run_gui_macro({{}}, step2)
+
+        def step2(r):
+            res["no_selection"] = r
+            doc = FreeCAD.getDocument(res["doc"])
+            res["labels_nosel"] = [o.Label for o in doc.Objects]
+            FreeCADGui.Selection.addSelection(doc.Name, "Roof", "Face1")
+            run_gui_macro({{"PQCAD_CMD": {str(tmp_path / 'no' / 'pqcad')!r}}}, step3)
+
+        def step3(r):
+            res["no_pqcad"] = r
+            os.environ["PQCAD_CMD"] = {pqcad_cmd()!r}
+            run_gui_macro({{"PQCAD_PANEL_SIZE": "0"}}, step4)
+
+        def step4(r):
+            res["zero"] = r
+            p = FreeCAD.ParamGet("User parameter:BaseApp/Preferences/Macros/PQPanelize")
+            res["remembered_zero"] = p.GetString("panel_size", "")
+            doc = FreeCAD.getDocument(res["doc"])
+            res["undo_before"] = doc.UndoCount
+            env = {{"PQCAD_PANEL_SIZE": "6m", "PQCAD_LEVELS": "1", "PQCAD_LAYOUT": "grid",
+                    "PQCAD_OUTDIR": {str(out1)!r}, "PQCAD_HIDE_SOURCE": "1"}}
+            run_gui_macro(env, step5)
+
+        def step5(r):
+            res["run"] = r
+            doc = FreeCAD.getDocument(res["doc"])
+            res["group"] = collect(doc, "PQ panels")
+            res["colours"] = colours(doc, "PQ panels")
+            res["roof_visible"] = doc.getObject("Roof").ViewObject.Visibility
+            res["undo_after"] = doc.UndoCount
+            p = FreeCAD.ParamGet("User parameter:BaseApp/Preferences/Macros/PQPanelize")
+            res["remembered"] = p.GetString("panel_size", "")
+            doc.undo()
+            res["after_undo"] = [o.Label for o in doc.Objects]
+            FreeCADGui.Selection.clearSelection()
+            run_gui_macro({{"PQCAD_DOC": {str(TRJ7)!r}, "PQCAD_PANEL_SIZE": "40mm", "PQCAD_LAYOUT": "grid",
+                            "PQCAD_THICKNESS": "5mm", "PQCAD_OUTDIR": {str(tmp_path / 'lone')!r}}}, step6)
+
+        def step6(r):
+            res["lone"] = r
+            res["lone_group"] = collect(FreeCAD.ActiveDocument, "PQ panels")
             finish(res)
 
-        timer = QtCore.QTimer()
-        timer.timeout.connect(watch)
-        timer.start(50)
-        QtCore.QTimer.singleShot(100000, watchdog)
-        QtCore.QTimer.singleShot(0, go)
-        """)
-    env = fc_env(tmp_path, PQCAD_TEST_RESULT=tmp_path / "result.json", PQCAD_AUTO_ACCEPT="1",
-                 PQCAD_OUTDIR=outdir, **SMALL)
-    rc, out, err, secs = run_fc([xvfb, "-a", "-s", "-screen 0 1280x1024x24", freecad, str(driver)], env,
-                                timeout=150)
-    res = read_result(tmp_path, rc, out, err)
+        QtCore.QTimer.singleShot(0, step1)
+        """, timeout=150)
     nosel = res["no_selection"]
-    assert [s["name"] for s in nosel["seen"]] == ["PQPanelizeMessage"], nosel
-    assert "select a face first" in nosel["seen"][0]["text"] and nosel["labels"] == ["Roof"]
-    names = [s["name"] for s in res["seen"]]
-    assert names[0] == "PQPanelizeDialog", res["seen"]
-    dialog = res["seen"][0]
-    assert dialog["fields"]["panel_size"] == "4m" and dialog["fields"]["tolerance"] == "1%"
-    assert dialog["fields"]["thickness"] == "24mm" and dialog["fields"]["outdir"] == str(outdir)
-    assert dialog["fields"]["command"] == pqcad_cmd()
-    assert "PQPanelizeProgress" in names and names[-1] == "PQPanelizeMessage", names
-    check_group(res["group"], outdir)
-    assert res["group"]["source"] == "Roof.Face1"
-    assert f"report: {outdir / 'report.html'}" in (res["report_view"] or "")
-    assert "[6/6] panels" in res["report_view"]  # pqcad's progress went to the Report view
-    assert res["after_undo"] == ["Roof"]
-    print(f"GUI: {secs:.1f} s in all, macro {res['seconds']:.1f} s")
+    assert nosel["code"] == 2 and "select a face first" in nosel["message"], nosel
+    assert [s["name"] for s in nosel["seen"]] == ["PQPanelizeMessage"] and res["labels_nosel"] == ["Roof"]
+    nop = res["no_pqcad"]
+    assert nop["code"] == 2 and "pqcad not found" in nop["message"] and "PQCAD_CMD" in nop["message"], nop
+    zero = res["zero"]
+    assert zero["code"] == 2 and "panel size must be greater than 0" in zero["message"], zero
+    assert res["remembered_zero"] != "0"
+    run = res["run"]
+    assert run["code"] == 0, run
+    task = run["tasks"][0]
+    assert task["fields"]["panel_size"] == "6m" and task["fields"]["layout"] == "grid"
+    assert task["fields"]["outdir"] == str(out1) and task["fields"]["command"] == pqcad_cmd()
+    assert task["selection"] == [["Roof", ["Face1"]]]  # the face stays selected under the Task panel
+    assert "PQPanelizeProgress" in [s["name"] for s in run["seen"]]
+    assert res["remembered"] == "6m"
+    g = res["group"]
+    report = json.loads((out1 / "report.json").read_text())
+    assert len(g["panels"]) == report["panels"]["count"] and g["status"] == "ok"
+    assert [q["label"] for q in g["panels"]] == step_names(out1 / "panels.step")
+    want = expected_colours(out1)
+    assert set(res["colours"]) == set(want)
+    for n, c in res["colours"].items():
+        assert max(abs(a - b) for a, b in zip(c, want[n])) < 1.5 / 255, (n, c, want[n])
+    assert res["roof_visible"] is False
+    assert res["undo_after"] == res["undo_before"] + 1 and res["after_undo"] == ["Roof"]
+    assert res["lone"]["code"] in (0, 3) and res["lone_group"]["panels"], res["lone"]
+    print(f"GUI small cases: {secs:.1f} s")
+
+
+def test_gui_default_roof_fast(tmp_path):
+    """The default roof at the default 1.5 m (about 1,280 panels) in the GUI: the macro's own
+    time (total minus pqcad) <= 30 s, FreeCAD's event loop never blocked more than 1 s,
+    every panel a named solid coloured by its planarity (view objects), one undo step."""
+    outdir = tmp_path / "out"
+    res, out, err, secs = run_gui(tmp_path, f"""
+        res = {{}}
+
+        def step1():
+            doc = roof_doc()
+            res["doc"] = doc.Name
+            res["undo_before"] = doc.UndoCount
+            FreeCADGui.Selection.addSelection(doc.Name, "Roof", "Face1")
+            run_gui_macro({{"PQCAD_OUTDIR": {str(outdir)!r}}}, step2)
+
+        def step2(r):
+            res["run"] = r
+            doc = FreeCAD.getDocument(res["doc"])
+            g = [o for o in doc.Objects if o.Label == "PQ panels"][0]
+            res["names"] = [o.Label for o in g.Group]
+            res["solids"] = sum(len(o.Shape.Solids) == 1 for o in g.Group)
+            res["colours"] = colours(doc, "PQ panels")
+            res["undo_after"] = doc.UndoCount
+            doc.undo()
+            res["after_undo"] = [o.Label for o in doc.Objects]
+            finish(res)
+
+        QtCore.QTimer.singleShot(0, step1)
+        """, timeout=420)
+    run = res["run"]
+    t = run["times_s"]
+    print(f"GUI 1.5 m roof: macro total {t['total']:.1f} s, pqcad {t['pqcad']:.1f} s, reading panels "
+          f"{t['read']:.1f} s, adding them {t['objects']:.1f} s, longest event-loop stall {run['stall']:.2f} s")
+    assert run["code"] == 0, run
+    assert t["total"] - t["pqcad"] <= 30.0, t
+    assert run["stall"] <= 1.0, run["stall"]
+    report = json.loads((outdir / "report.json").read_text())
+    n = report["panels"]["count"]
+    assert n == 1280 and res["solids"] == n
+    assert res["names"] == step_names(outdir / "panels.step") == [f"P-{i:04d}" for i in range(1, n + 1)]
+    want = expected_colours(outdir)
+    for name, c in res["colours"].items():
+        assert max(abs(a - b) for a, b in zip(c, want[name])) < 1.5 / 255, (name, c, want[name])
+    assert res["undo_after"] == res["undo_before"] + 1 and res["after_undo"] == ["Roof"]
