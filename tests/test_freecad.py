@@ -610,7 +610,7 @@ def test_gui_default_roof_fast(tmp_path):
             res["doc"] = doc.Name
             res["undo_before"] = doc.UndoCount
             FreeCADGui.Selection.addSelection(doc.Name, "Roof", "Face1")
-            run_gui_macro({{"PQCAD_OUTDIR": {str(outdir)!r}}}, step2)
+            run_gui_macro({{"PQCAD_OUTDIR": {str(outdir)!r}, "PQCAD_LAYOUT": "grid"}}, step2)
 
         def step2(r):
             res["run"] = r
