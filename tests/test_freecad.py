@@ -304,7 +304,7 @@ def test_headless_lone_face_and_rejects(tmp_path):
         res = {{}}
         try:
             res["code1"] = run_macro({{"PQCAD_DOC": {str(TRJ7)!r}, "PQCAD_OUTDIR": {str(out1)!r},
-                                       "PQCAD_PANEL_SIZE": "40mm", "PQCAD_LAYOUT": "grid"}})
+                                       "PQCAD_PANEL_SIZE": "20mm", "PQCAD_LAYOUT": "grid"}})
             doc = FreeCAD.ActiveDocument
             src = [o for o in doc.Objects if o.Label == "occt_trj7_c2_db_214"][0]
             res["lone_faces"] = len(src.Shape.Faces)
@@ -557,7 +557,7 @@ def test_gui_small_cases(tmp_path):
             doc.undo()
             res["after_undo"] = [o.Label for o in doc.Objects]
             FreeCADGui.Selection.clearSelection()
-            run_gui_macro({{"PQCAD_DOC": {str(TRJ7)!r}, "PQCAD_PANEL_SIZE": "40mm", "PQCAD_LAYOUT": "grid",
+            run_gui_macro({{"PQCAD_DOC": {str(TRJ7)!r}, "PQCAD_PANEL_SIZE": "20mm", "PQCAD_LAYOUT": "grid",
                             "PQCAD_THICKNESS": "5mm", "PQCAD_OUTDIR": {str(tmp_path / 'lone')!r}}}, step6)
 
         def step6(r):
