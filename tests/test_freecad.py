@@ -10,8 +10,13 @@ with 4 m panels and one subdivision level.
 What is checked inside FreeCAD: the "PQ panels" group, one Part::Feature per panel labelled
 by the STEP name (P-0001 ...), as many as report.json counts, every face a Part.Plane, valid
 solids on the roof (in mm: FreeCAD's unit); on a clash with an earlier run the labels get a
-" (2)" suffix; exit code 3 (tolerance not reached) still imports the NOT-REACHED panels; a
-pqcad failure is reported in one line with its exit code and FreeCAD keeps going.
+" (2)" suffix; exit code 3 (tolerance not reached) still imports the NOT-REACHED panels;
+pqcad's rejects as red outlines at the centres report.json gives; a lone face of a STEP
+(CAx-IF trj7); errors (no face, pqcad missing, panel size 0: not remembered) in one line.
+In the GUI (Xvfb): the Task panel, colours of the view objects against pqcad's ramp of the
+schedule's planarity (computed here), one undo step, and on the 1,280 panels of the roof at
+1.5 m: the macro's own time <= 30 s and no event-loop stall over 1 s. PQOpenPanels.py, the
+way to open panels.step in FreeCAD 0.20, is checked on its own.
 
 The tests skip, saying why, only where FreeCAD is not installed (``freecadcmd`` not on PATH):
 ``apt-get install -y --no-install-recommends freecad xvfb xauth``.
@@ -641,3 +646,19 @@ def test_gui_default_roof_fast(tmp_path):
     for name, c in res["colours"].items():
         assert max(abs(a - b) for a, b in zip(c, want[name])) < 1.5 / 255, (name, c, want[name])
     assert res["undo_after"] == res["undo_before"] + 1 and res["after_undo"] == ["Roof"]
+
+
+def test_macro_header():
+    """FreeCAD's macro conventions (Addon Manager): the fields, __Files__ = the helpers only."""
+    import ast
+    tree = ast.parse(MACRO.read_text(encoding="utf-8"))
+    head = {t.id: ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+            for t in n.targets if isinstance(t, ast.Name) and t.id.startswith("__")}
+    for key in ("__Name__", "__Comment__", "__Author__", "__Version__", "__Date__", "__License__", "__Web__",
+                "__Wiki__", "__Icon__", "__Help__", "__Status__", "__Requires__", "__Communication__", "__Files__"):
+        assert key in head, key
+    assert "__Title__" not in head and head["__Name__"] == "PQ Panelize"
+    assert re.fullmatch(r"\d{4}-\d{2}-\d{2}", head["__Date__"]) and head["__License__"] == "MIT"
+    files = [f.strip() for f in head["__Files__"].split(",")]
+    assert MACRO.name not in files and files == ["PQOpenPanels.py"]
+    assert all((MACRO.parent / f).is_file() for f in files)
