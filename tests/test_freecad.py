@@ -28,6 +28,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -432,6 +433,9 @@ GUI_DRIVER = """
             seen.append({"name": w.objectName(), "title": w.windowTitle(),
                          "text": w.labelText() if hasattr(w, "labelText") else
                                  (w.text() if hasattr(w, "text") else "")})
+        if CANCEL and w is not None and w.objectName() == "PQPanelizeProgress" and "pqcad" in w.labelText():
+            CANCEL.pop()
+            w.cancel()  # the user presses Cancel while pqcad runs
         t = FreeCADGui.getMainWindow().findChild(QtGui.QWidget, "PQPanelizeTask")
         if t is not None and t.isVisible() and not any(x["id"] == id(t) for x in tasks):
             fields = {e.objectName(): e.text() for e in t.findChildren(QtGui.QLineEdit) if e.objectName()}
@@ -491,6 +495,7 @@ GUI_DRIVER = """
                 + (rv.toPlainText()[-3000:] if rv is not None else "")})
 
     KEEP = ("PQCAD_TEST_RESULT", "PQCAD_CMD", "PQCAD_AUTO_ACCEPT")
+    CANCEL = []
     ticker = QtCore.QTimer()
     ticker.timeout.connect(tick)
     ticker.start(20)
@@ -515,7 +520,8 @@ def run_gui(tmp_path, body, timeout, **env):
 
 def test_gui_small_cases(tmp_path):
     """The GUI under Xvfb, one session: no selection (an error box, nothing added); pqcad
-    missing (a clear message, nothing added); panel size 0 (refused, not remembered); a
+    missing (a clear message, nothing added); panel size 0 (refused, not remembered); Cancel
+    while pqcad runs (nothing added, no temp folder left); a
     selected face: the Task panel shows the values and keeps the face selected, the panels
     come in named and coloured as the schedule says, one undo step; a lone-face STEP."""
     out1 = tmp_path / "out1"
@@ -544,7 +550,13 @@ def test_gui_small_cases(tmp_path):
             res["zero"] = r
             p = FreeCAD.ParamGet("User parameter:BaseApp/Preferences/Macros/PQPanelize")
             res["remembered_zero"] = p.GetString("panel_size", "")
+            CANCEL.append(1)
+            run_gui_macro({{"PQCAD_PANEL_SIZE": "6m", "PQCAD_LEVELS": "1"}}, step4b)
+
+        def step4b(r):
+            res["cancel"] = r
             doc = FreeCAD.getDocument(res["doc"])
+            res["labels_cancel"] = [o.Label for o in doc.Objects]
             res["undo_before"] = doc.UndoCount
             env = {{"PQCAD_PANEL_SIZE": "6m", "PQCAD_LEVELS": "1", "PQCAD_LAYOUT": "grid",
                     "PQCAD_OUTDIR": {str(out1)!r}, "PQCAD_HIDE_SOURCE": "1"}}
@@ -580,6 +592,10 @@ def test_gui_small_cases(tmp_path):
     zero = res["zero"]
     assert zero["code"] == 2 and "panel size must be greater than 0" in zero["message"], zero
     assert res["remembered_zero"] != "0"
+    cancel = res["cancel"]
+    assert cancel["code"] == 1 and cancel["message"] == "pqcad cancelled" and res["labels_cancel"] == ["Roof"]
+    assert not [p for p in Path(tempfile.gettempdir()).glob("pqcad-Roof-Face1-*")
+                if p.stat().st_mtime > time.time() - 120]  # the cancelled run left no temp folder
     run = res["run"]
     assert run["code"] == 0, run
     task = run["tasks"][0]
