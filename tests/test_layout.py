@@ -213,3 +213,24 @@ def test_poles_and_trim_slivers_no_bow_tie(tmp_path, maker, panel):
     assert _faces_simple_in_plane(V, F)
     items, _ = read_named_step(out / ("panels.step" if rep["status"] == "ok" else "panels.NOT-REACHED.step"))
     assert len(items) == len(F)
+
+
+def test_auto_layout_is_unit_free(tmp_path):
+    """The same roof in millimetres gets the same layout, scaled (no length hides in a constant)."""
+    from dataclasses import replace
+
+    from pqcad.cad import make
+    from pqcad.cad.io import write_step
+    from pqcad.cad.surface import _bspline_data
+
+    s_m = pqcad.load(FIX / "wave_roof.step")
+    data = _bspline_data(s_m.geom)
+    write_step(tmp_path / "roof_mm.step", make.bspline_face(replace(data, poles=data.poles * 1000.0)), "mm")
+    s_mm = pqcad.load(tmp_path / "roof_mm.step")
+    a = api.topology(s_m, 1.5, 2, layout="auto")
+    b = api.topology(s_mm, 1500.0, 2, layout="auto")
+    assert a.info["ran"] == b.info["ran"] == "curvature-aligned"
+    assert len(a.F) == len(b.F) and len(a.V) == len(b.V)
+    from scipy.spatial import cKDTree
+
+    assert cKDTree(a.V * 1000.0).query(b.V)[0].max() <= 1e-6 * 1000.0 * s_m.size
