@@ -138,6 +138,17 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
             return done(*topo.grid_layout(s, panel_size, lev), lev, "grid")
         except LayoutError as e:
             reasons.append(f"grid at {lev} level(s): {e}")
+    if s.trimmed or topo.has_collapsed_edge(s):
+        # still simple polygons (no bow-tie after subdivision), some thin or many-sided ring cells
+        from .topology.quadmesh import RingOptions
+
+        relaxed = RingOptions(min_angle_deg=5.0, min_edge=0.05, max_sides=16,
+                              box_fit=not topo.has_collapsed_edge(s))
+        for lev in range(levels, lowest - 1, -1):
+            try:
+                return done(*topo.grid_layout(s, panel_size, lev, relaxed), lev, "grid (relaxed ring)")
+            except LayoutError as e:
+                reasons.append(f"relaxed grid at {lev} level(s): {e}")
     return done(*topo.iso_grid_layout(s, panel_size, levels), levels, "iso-grid")
 
 
