@@ -156,8 +156,8 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
     """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
 
     Both crude meshes are valid by construction; each is subdivided onto the surface and the
-    one whose subdivided mesh is flatter (95th percentile of the thesis's rp, then the max)
-    is kept: following the curvature lines is the point, and where a lattice cannot follow
+    one whose subdivided mesh is flatter (no quad with rp above 1/3, then the 95th
+    percentile of the thesis's rp, then the max) is kept: following the curvature lines is the point, and where a lattice cannot follow
     them well (lemons and stars bend it, a narrow face leaves it one level coarse) the grid
     may be the better start. ``info["compared"]`` holds both figures.
 
@@ -177,7 +177,8 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
         rp = relative_planarity(m.V, m.F)
         rp = rp[np.isfinite(rp)]
         scored.append((float(np.percentile(rp, 95)) if len(rp) else 0.0, float(rp.max()) if len(rp) else 0.0, c, m))
-    best = min(scored, key=lambda r: (round(r[0], 6), r[1]))
+    # a quad bent by a third of its diagonal is broken (folded at subdivision): never prefer it
+    best = min(scored, key=lambda r: (r[1] > 1 / 3, round(r[0], 6), r[1]))
     crude, mesh = best[2], best[3]
     compared = [{"ran": c.info.get("ran"), "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
                  "p95_rp_subdivided": p95, "max_rp_subdivided": mx} for p95, mx, c, _ in scored]
