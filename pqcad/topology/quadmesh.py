@@ -142,24 +142,22 @@ class _Loop:
     def perimeter(self):
         return float(self.sigma[-1])
 
-    def xyz(self, sig):
-        """3D points at arclengths ``sig`` (wrapped), on the dense boundary polyline."""
+    def _interp(self, sig, *arrays):
+        """Each of ``arrays`` (per dense point) interpolated at arclengths ``sig`` (wrapped)."""
         sig = np.mod(np.asarray(sig, float), self.perimeter)
         k = len(self.uv)
         idx = np.clip(np.searchsorted(self.sigma, sig, side="right") - 1, 0, k - 1)
-        f = (sig - self.sigma[idx]) / np.maximum(self.sigma[idx + 1] - self.sigma[idx], 1e-300)
+        f = ((sig - self.sigma[idx]) / np.maximum(self.sigma[idx + 1] - self.sigma[idx], 1e-300))[:, None]
         nxt = (idx + 1) % k
-        return self.P[idx] + f[:, None] * (self.P[nxt] - self.P[idx])
+        return [X[idx] + f * (X[nxt] - X[idx]) for X in arrays]
+
+    def xyz(self, sig):
+        """3D points at arclengths ``sig`` (wrapped), on the dense boundary polyline."""
+        return self._interp(sig, self.P)[0]
 
     def at(self, sig):
         """uv, st of points at arclengths ``sig`` (wrapped)."""
-        sig = np.mod(np.asarray(sig, float), self.perimeter)
-        k = len(self.uv)
-        idx = np.clip(np.searchsorted(self.sigma, sig, side="right") - 1, 0, k - 1)
-        f = (sig - self.sigma[idx]) / np.maximum(self.sigma[idx + 1] - self.sigma[idx], 1e-300)
-        nxt = (idx + 1) % k
-        uv = self.uv[idx] + f[:, None] * (self.uv[nxt] - self.uv[idx])
-        st = self.st[idx] + f[:, None] * (self.st[nxt] - self.st[idx])
+        uv, st = self._interp(sig, self.uv, self.st)
         return uv, st
 
 
