@@ -25,7 +25,7 @@ nearly degenerate input quad is held where it is, not forced open.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -33,6 +33,33 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["FoldGuard", "Guard", "Rows", "corner_sines", "quad_normals", "tangent_normals", "edge_ratio_floor"]
+
+
+@dataclass(kw_only=True)
+class FoldSummary:
+    """The no-fold summary every solver's result carries (:meth:`Guard.summary`)."""
+
+    #: smallest final / start edge length
+    min_edge_ratio: float = math.nan
+    #: smallest signed corner sine of the quads (< 0: a folded or non-convex quad)
+    min_corner_sine: float = math.nan
+    #: smallest final / start signed corner-triangle area
+    min_signed_area_ratio: float = math.nan
+
+
+@dataclass(kw_only=True)
+class TargetOutcome(FoldSummary):
+    """Which targets a planarisation met, with its no-fold summary."""
+
+    #: largest distance to the surface allowed (model units; inf: no deviation target)
+    max_deviation: float = math.inf
+    planarity_reached: bool = False
+    deviation_reached: bool = True
+
+
+def carried(result, kind=TargetOutcome) -> dict:
+    """The fields of ``kind`` (:class:`FoldSummary` or :class:`TargetOutcome`) read from ``result``."""
+    return {f.name: getattr(result, f.name) for f in fields(kind)}
 
 
 @dataclass

@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
+from .nofold import FoldSummary, TargetOutcome, carried
 
 METHODS = ("fast", "dr", "shapeup")
 
 
 @dataclass
-class PlanarizeResult:
+class PlanarizeResult(TargetOutcome):
     """The planarised mesh and how the solver got there."""
 
     V: np.ndarray
@@ -38,15 +39,6 @@ class PlanarizeResult:
     max_surface_distance: float = math.nan
     skipped_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     log_rows: list = field(default_factory=list)
-    #: largest distance to the surface allowed (model units; inf: no deviation target)
-    max_deviation: float = math.inf
-    planarity_reached: bool = False
-    deviation_reached: bool = True
-    #: smallest final / start edge length, smallest signed corner sine (< 0: a folded quad),
-    #: smallest final / start signed corner-triangle area (:mod:`pqcad.nofold`)
-    min_edge_ratio: float = math.nan
-    min_corner_sine: float = math.nan
-    min_signed_area_ratio: float = math.nan
 
 
 def _measure(V, F, kind):
@@ -150,10 +142,7 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         hist["min_corner_sine"] = [h.min_corner_sine for h in res.history]
         out = PlanarizeResult(res.V, F, method, kind, tolerance, res.converged, res.reason, res.iterations,
                               res.seconds, hist, res.max_planarity, res.max_surface_distance, res.skipped_faces,
-                              max_deviation=res.max_deviation, planarity_reached=res.planarity_reached,
-                              deviation_reached=res.deviation_reached, min_edge_ratio=res.min_edge_ratio,
-                              min_corner_sine=res.min_corner_sine,
-                              min_signed_area_ratio=res.min_signed_area_ratio)
+                              **carried(res))
         rows = [{"iteration": h.iteration, "max_planarity": h.planarity, "max_surface_distance": h.surface_distance,
                  "min_edge_ratio": h.min_edge_ratio, "min_corner_sine": h.min_corner_sine} for h in res.history]
         out.log_rows = rows
@@ -180,8 +169,8 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
                               res.seconds, hist, _measure(res.V, res.F, kind), math.nan,
                               getattr(res, "ignored_faces", np.zeros(0, np.int64)), list(res.log_rows))
         out.planarity_reached = bool(res.converged)
-        for k in ("min_edge_ratio", "min_corner_sine", "min_signed_area_ratio"):
-            setattr(out, k, float(getattr(res, k, math.nan)))
+        for k, v in carried(res, FoldSummary).items():
+            setattr(out, k, float(v))
     if surface is not None:
         out.max_surface_distance = float(surface.closest_point(out.V).distance.max())
         if method != "fast" and max_deviation is not None:

@@ -100,7 +100,7 @@ from .errors import InputError
 from .io_util import write_text
 from .mesh import _corner_table, _faces, edge_faces, edges, face_sizes, validate
 from .metrics import _angle, _vertex_classes
-from .nofold import FoldGuard, Guard
+from .nofold import FoldGuard, FoldSummary, Guard
 
 __all__ = [
     "LOG_COLUMNS",
@@ -121,7 +121,7 @@ _BLOWUP = 1e6  # |coordinate| > 1e6 x the start extent: diverged
 
 
 @dataclass
-class DRResult:
+class DRResult(FoldSummary):
     """Result of :func:`relax` (and :func:`pqcad.shapeup.shapeup`).
 
     Attributes
@@ -164,9 +164,6 @@ class DRResult:
     max_rp: float = math.nan
     max_ap: float = math.nan
     time_step: float = math.nan
-    min_edge_ratio: float = math.nan
-    min_corner_sine: float = math.nan
-    min_signed_area_ratio: float = math.nan
 
 
 # ----------------------------------------------------------------------------------------

@@ -108,7 +108,7 @@ import scipy.sparse.linalg as spl
 from . import mesh as _mesh
 from .errors import InputError
 from .metrics import absolute_planarity, diagonal_planarity, relative_planarity
-from .nofold import FoldGuard, Guard, corner_sines
+from .nofold import FoldGuard, Guard, TargetOutcome, corner_sines
 
 __all__ = ["planarize", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry", "planarity_values",
            "KINDS", "DEFAULT_DEVIATION"]
@@ -165,7 +165,7 @@ class FastOptions:
 
 
 @dataclass
-class FastResult:
+class FastResult(TargetOutcome):
     """Outcome of :func:`planarize`.
 
     ``V`` are the new vertex positions (model units): the final iterate when the target
@@ -201,12 +201,6 @@ class FastResult:
     notes: list = field(default_factory=list)
     surface_state: object = None
     stop: str = ""
-    max_deviation: float = math.inf
-    planarity_reached: bool = False
-    deviation_reached: bool = True
-    min_edge_ratio: float = math.nan
-    min_corner_sine: float = math.nan
-    min_signed_area_ratio: float = math.nan
 
     def __repr__(self) -> str:  # short: the arrays are large
         return (f"FastResult({self.reason!r}, converged={self.converged}, iterations={self.iterations}, "

@@ -149,6 +149,26 @@ def read_result(tmp_path, rc, out, err):
     return res
 
 
+def reopen_group(tmp_path, saved, label):
+    """Open a saved FreeCAD document in a second freecadcmd and collect the group ``label``.
+
+    Returns
+    -------
+    the collected group, and the seconds the second freecadcmd took
+    """
+    driver = write_driver(tmp_path, f"""
+        res = {{}}
+        try:
+            doc = FreeCAD.openDocument({str(saved)!r})
+            res["group"] = collect(doc, {label!r})
+        except Exception:
+            res["error"] = traceback.format_exc()
+        finish(res)
+        """)
+    rc, out, err, secs = run_fc([FREECADCMD, str(driver)], fc_env(tmp_path, PQCAD_TEST_RESULT=tmp_path / "result.json"))
+    return read_result(tmp_path, rc, out, err)["group"], secs
+
+
 def check_group(group, outdir, label="PQ panels", suffix="", status="ok"):
     """The group in FreeCAD against report.json and the STEP file pqcad wrote."""
     report = json.loads((outdir / "report.json").read_text())
@@ -238,19 +258,8 @@ def test_headless_standalone_saves(tmp_path):
     assert rc == 0, f"rc {rc}\n{tail(out)}\n{tail(err)}"
     assert f"report: {outdir / 'report.html'}" in out and saved.is_file()
     assert "Traceback" not in out + err
-    driver = write_driver(tmp_path, f"""
-        res = {{}}
-        try:
-            doc = FreeCAD.openDocument({str(saved)!r})
-            res["group"] = collect(doc, "PQ panels")
-        except Exception:
-            res["error"] = traceback.format_exc()
-        finish(res)
-        """)
-    rc2, out2, err2, secs2 = run_fc([FREECADCMD, str(driver)],
-                                    fc_env(tmp_path, PQCAD_TEST_RESULT=tmp_path / "result.json"))
-    res = read_result(tmp_path, rc2, out2, err2)
-    check_group(res["group"], outdir)
+    group, secs2 = reopen_group(tmp_path, saved, "PQ panels")
+    check_group(group, outdir)
     print(f"headless standalone: {secs:.1f} s, re-open {secs2:.1f} s")
 
 
@@ -386,20 +395,10 @@ def test_open_panels_helper(tmp_path):
     rc, out, err, _ = run_fc([FREECADCMD, str(OPEN_PANELS)], fc_env(tmp_path, PQ_PANELS_STEP=step,
                                                                       PQ_PANELS_BREP=brep))
     assert rc == 0, tail(out) + tail(err)
-    driver = write_driver(tmp_path, f"""
-        res = {{}}
-        try:
-            doc = FreeCAD.openDocument({str(saved)!r})
-            res["group"] = collect(doc, "panels.step")
-        except Exception:
-            res["error"] = traceback.format_exc()
-        finish(res)
-        """)
-    rc, out, err, _ = run_fc([FREECADCMD, str(driver)], fc_env(tmp_path, PQCAD_TEST_RESULT=tmp_path / "result.json"))
-    res = read_result(tmp_path, rc, out, err)
+    group, _ = reopen_group(tmp_path, saved, "panels.step")
     report = json.loads((outdir / "report.json").read_text())
     names = step_names(step)
-    panels = res["group"]["panels"]
+    panels = group["panels"]
     assert [q["label"] for q in panels] == [q["panel_name"] for q in panels] == names
     assert len(names) == report["panels"]["count"]
     for q, vol in zip(panels, report["panels"]["step"]["volumes"]):  # m^3 -> mm^3
