@@ -225,7 +225,8 @@ def core_cells(surface, stmap, loops, L, opt: RingOptions):
     ns, nt = X.shape[:2]
     flat = X.reshape(-1, 2)
     dense = np.concatenate([_densify(lp.st, 0.05 * L) for lp in loops])
-    dist = cKDTree(dense).query(flat)[0]
+    tree = cKDTree(dense)
+    dist = tree.query(flat)[0]
     ok_node = _point_in_loops(loops, flat) & (dist >= opt.margin * L)
     uvn = np.full((len(flat), 2), np.nan)
     uvn[ok_node] = stmap.to_uv(flat[ok_node])
@@ -234,8 +235,8 @@ def core_cells(surface, stmap, loops, L, opt: RingOptions):
     core = okn[:-1, :-1] & okn[1:, :-1] & okn[1:, 1:] & okn[:-1, 1:]
     # edge midpoints too: a boundary bulging between two nodes
     mids = 0.5 * (X[:-1, :] + X[1:, :]).reshape(-1, 2), 0.5 * (X[:, :-1] + X[:, 1:]).reshape(-1, 2)
-    mu = (cKDTree(dense).query(mids[0])[0] >= opt.margin * L).reshape(ns - 1, nt)
-    mv = (cKDTree(dense).query(mids[1])[0] >= opt.margin * L).reshape(ns, nt - 1)
+    mu = (tree.query(mids[0])[0] >= opt.margin * L).reshape(ns - 1, nt)
+    mv = (tree.query(mids[1])[0] >= opt.margin * L).reshape(ns, nt - 1)
     core &= mu[:, :-1] & mu[:, 1:] & mv[:-1, :] & mv[1:, :]
     i, j = np.nonzero(core)
     if len(i):
