@@ -1,6 +1,6 @@
 """pqcad: planar quad panels from freeform surfaces.
 
-The numeric core (:mod:`pqcad.mesh`, :mod:`pqcad.metrics`, :mod:`pqcad.bspline`,
+The numeric core (:mod:`pqcad.mesh`, :mod:`pqcad.mesh.metrics`, :mod:`pqcad.geometry.bspline`,
 :mod:`pqcad.units`) is plain numpy. Everything that touches OpenCascade lives in
 :mod:`pqcad.cad` and is imported lazily (``import OCP`` costs 1-2 s).
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from .errors import InputError, MeshError, NotReachedError, PqcadError  # noqa: F401
+from pqcad.errors import InputError, MeshError, NotReachedError, PqcadError  # noqa: F401
 
 
 def load(path, face=None):
@@ -16,11 +16,11 @@ def load(path, face=None):
 
     See :func:`pqcad.cad.load_surface`.
     """
-    from .cad import load_surface
+    from pqcad.cad import load_surface
 
     return load_surface(path, face=face)
 
 
 # The steps as functions live in pqcad.api (pqcad.api.lpc, .topology, .subdivide, ...):
-# names here must not shadow the submodules pqcad.lpc, pqcad.topology, pqcad.subdivide.
+# names here must not shadow the subpackages pqcad.sketch, pqcad.topology, pqcad.planarize, ...
 

@@ -11,8 +11,8 @@ import json
 import os
 import sys
 
-from . import __version__
-from .errors import PqcadError
+from pqcad import __version__
+from pqcad.errors import PqcadError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_REACHED = 0, 1, 2, 3
 
@@ -32,7 +32,7 @@ def _fmt(x, digits=4):
 
 # ----------------------------------------------------------------------------- info
 def cmd_info(args) -> int:
-    from .cad import list_faces
+    from pqcad.cad import list_faces
 
     info = list_faces(args.file)
     if args.face is not None:
@@ -40,7 +40,7 @@ def cmd_info(args) -> int:
             raise PqcadError(f"face {args.face} does not exist (faces 0..{info['n_faces'] - 1})", args.file)
         info["faces"] = [info["faces"][args.face]]
     if args.curvature:
-        from .cad import load_surface
+        from pqcad.cad import load_surface
 
         for f in info["faces"]:
             if f["type"] != "plane" and "error" not in f:
@@ -106,13 +106,13 @@ def curvature_stats(surface, grid: int = 25) -> dict:
 def cmd_check(args) -> int:
     import numpy as np
 
-    from . import metrics
-    from .meshio import read_obj
+    from pqcad.mesh import metrics
+    from pqcad.mesh.io import read_obj
 
     V, F, obj_unit = read_obj(args.mesh, with_unit=True)
     surface_distance = None
     if args.surface:
-        from .cad import load_surface
+        from pqcad.cad import load_surface
 
         surf = load_surface(args.surface, args.face)
         V = _convert_obj(args, V, obj_unit, surf.unit)
@@ -176,7 +176,7 @@ def _read_seed_file(path):
 def _outputs(args, *names):
     """Check output paths before any work (:func:`pqcad.io_util.check_target`): folder exists,
     target absent or a regular file, no output over an input."""
-    from .io_util import check_target
+    from pqcad.io_util import check_target
 
     inputs = [getattr(args, k, None) for k in ("surface", "seeds", "mesh", "controls", "reference")]
     for name in names:
@@ -188,9 +188,9 @@ def _outputs(args, *names):
 def cmd_lpc(args) -> int:
     import time
 
-    from . import lpc
-    from .cad import load_surface
-    from .units import parse_length
+    from pqcad.sketch import lpc
+    from pqcad.cad import load_surface
+    from pqcad.units import parse_length
 
     _outputs(args, "output", "png", "json")
     t0 = time.perf_counter()
@@ -202,7 +202,7 @@ def cmd_lpc(args) -> int:
     seeds = _read_seed_file(args.seeds) if args.seeds else None
     umb = None
     if not args.no_umbilics:
-        from .umbilics import find
+        from pqcad.sketch.umbilics import find
 
         t = time.perf_counter()
         umb = find(surf)
@@ -219,17 +219,17 @@ def cmd_lpc(args) -> int:
                f"limit {sk.params['steps']}) in {time.perf_counter() - t:.2f} s")
     written = []
     if args.output:
-        from .cad.curves import write_sketch_step
+        from pqcad.cad.curves import write_sketch_step
 
         write_sketch_step(args.output, sk, protect=[args.surface])
         written.append(args.output)
     if args.json:
-        from .io_util import write_json
+        from pqcad.io_util import write_json
 
         write_json(args.json, sk.to_dict())
         written.append(args.json)
     if args.png:
-        from .report import plot_sketch
+        from pqcad.report import plot_sketch
 
         plot_sketch(sk, surf, args.png)
         written.append(args.png)
@@ -246,8 +246,8 @@ def cmd_lpc(args) -> int:
 
 
 def cmd_umbilics(args) -> int:
-    from .cad import load_surface
-    from .umbilics import find_all
+    from pqcad.cad import load_surface
+    from pqcad.sketch.umbilics import find_all
 
     surf = load_surface(args.surface, args.face)
     search = find_all(surf)
@@ -271,8 +271,8 @@ def cmd_umbilics(args) -> int:
 def _load_controls_file(path, unit):
     from pathlib import Path
 
-    from .cad.controls import control_resolver
-    from .controls import load_controls
+    from pqcad.subdivision.surface_controls import control_resolver
+    from pqcad.subdivision.controls import load_controls
 
     p = Path(path)
     if not p.exists():
@@ -296,20 +296,20 @@ def _mesh_and_surface(args, *outputs, near=None):
     the surface unit. With ``near``, a mesh farther from the surface than ``near`` times its
     mean edge is refused.
     """
-    from .meshio import read_obj
+    from pqcad.mesh.io import read_obj
 
     _outputs(args, *outputs)
     V, F, obj_unit = read_obj(args.mesh, with_unit=True)
     given = getattr(args, "unit", None)
     if given and obj_unit:
-        from .units import canonical_unit
+        from pqcad.units import canonical_unit
 
         if canonical_unit(given) != obj_unit:
             raise PqcadError(f"the OBJ declares unit {obj_unit} ('# unit: {obj_unit}'), --unit says {given}",
                              args.mesh)
     surf, unit = None, given or obj_unit or "m"
     if args.surface:
-        from .cad import load_surface
+        from pqcad.cad import load_surface
 
         surf = load_surface(args.surface, args.face)
         V = _convert_obj(args, V, obj_unit, surf.unit)
@@ -323,7 +323,7 @@ def _convert_obj(args, V, obj_unit, unit):
     """Coordinates of an OBJ in the surface unit (converted, and said so, when the OBJ declares another)."""
     if not obj_unit or obj_unit == unit:
         return V
-    from .units import scale
+    from pqcad.units import scale
 
     f = scale(obj_unit, unit)
     _log(args, f"{args.mesh}: unit {obj_unit}, converted to the surface unit {unit} (x {f:g})")
@@ -337,7 +337,7 @@ def _check_near(args, V, F, surf, fraction):
     """Refuse a mesh that does not lie on the surface: max distance > ``fraction`` of the mean edge."""
     import numpy as np
 
-    from .mesh import edges
+    from pqcad.mesh import edges
 
     E = edges(F)
     mean_edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
@@ -350,8 +350,8 @@ def _check_near(args, V, F, surf, fraction):
 
 def _guard_subdivide(args, F):
     """Refuse a subdivision whose face count (k quads per k-gon, then x4 a level) is out of proportion."""
-    from .mesh import face_sizes
-    from .workflow import BYTES_PER_FACE, MAX_PANELS, describe_estimate
+    from pqcad.mesh import face_sizes
+    from pqcad.workflow import BYTES_PER_FACE, MAX_PANELS, describe_estimate
 
     if args.levels < 0:
         raise PqcadError(f"--levels must not be negative, got {args.levels}")
@@ -367,10 +367,10 @@ def _guard_subdivide(args, F):
 def cmd_topology(args) -> int:
     import time
 
-    from . import api
-    from .cad import load_surface
-    from .meshio import write_obj
-    from .units import parse_length
+    from pqcad import api
+    from pqcad.cad import load_surface
+    from pqcad.mesh.io import write_obj
+    from pqcad.units import parse_length
 
     _outputs(args, "output", "png")
     t0 = time.perf_counter()
@@ -382,12 +382,12 @@ def cmd_topology(args) -> int:
         f"panel size {panel:g} {surf.unit}, levels {args.levels}, crude edge {crude.info['crude_edge']:g}"],
         protect=[args.surface], unit=surf.unit)
     if args.png:
-        from .lpc import Sketch
-        from .report import plot_sketch
+        from pqcad.sketch.lpc import Sketch
+        from pqcad.report import plot_sketch
 
         plot_sketch(Sketch([], [], {}, surf.unit, surf.name), surf, args.png, mesh=(crude.V, crude.F, crude.uv),
                     title=f"topology mesh ({args.layout}): {surf.name}")
-    from .mesh import face_sizes
+    from pqcad.mesh import face_sizes
 
     sizes = face_sizes(crude.F)
     print(f"{args.output}: {len(crude.V)} vertices, {len(crude.F)} faces ({int((sizes == 4).sum())} quads), "
@@ -399,8 +399,8 @@ def cmd_topology(args) -> int:
 def cmd_subdivide(args) -> int:
     import time
 
-    from . import api
-    from .meshio import write_obj
+    from pqcad import api
+    from pqcad.mesh.io import write_obj
 
     t0 = time.perf_counter()
     V, F, surf, unit = _mesh_and_surface(args, "output", "png", near=NEAR_FRACTION)
@@ -416,7 +416,7 @@ def cmd_subdivide(args) -> int:
             "seconds": round(time.perf_counter() - t0, 3)}
     if surf is not None:
         info["max_surface_distance"] = float(surf.closest_point(mesh.V, uv0=mesh.uv).distance.max())
-    from . import metrics
+    from pqcad.mesh import metrics
 
     info["max_relative_planarity"] = float(metrics.relative_planarity(mesh.V, mesh.F).max())
     if args.json:
@@ -431,7 +431,7 @@ def cmd_subdivide(args) -> int:
 
 # ----------------------------------------------------------------------------- planarize
 def _tolerance(args, unit):
-    from .units import parse_tolerance
+    from pqcad.units import parse_tolerance
 
     kind, value = parse_tolerance(args.tolerance, unit, "--tolerance")
     if args.measure:
@@ -452,9 +452,9 @@ def not_reached_name(path):
 def cmd_planarize(args) -> int:
     import time
 
-    from . import metrics
-    from .meshio import write_obj
-    from .planarize import planarize
+    from pqcad.mesh import metrics
+    from pqcad.mesh.io import write_obj
+    from pqcad.planarize import planarize
 
     t0 = time.perf_counter()
     V, F, surf, unit = _mesh_and_surface(args, "output", "log", "png", near=NEAR_FRACTION)
@@ -467,7 +467,7 @@ def cmd_planarize(args) -> int:
             _log(args, f"  iteration {it}")
         return True
 
-    from .planarize import mean_edge, parse_deviation
+    from pqcad.planarize import mean_edge, parse_deviation
 
     max_dev = parse_deviation(args.max_deviation, unit, mean_edge(V, F)) if surf is not None else None
     if args.max_deviation is not None and surf is None:
@@ -482,7 +482,7 @@ def cmd_planarize(args) -> int:
     after = metrics.mesh_report(res.V, res.F, V_ref=V if len(res.V) == len(V) else None,
                                 surface_distance=surf.closest_point(res.V).distance if surf else None)
     if args.png:
-        from .report import plot_convergence
+        from pqcad.report import plot_convergence
 
         plot_convergence(res.history, args.png, tolerance=tol, title=f"{args.method}: {args.mesh}")
     rows = {}
@@ -505,8 +505,8 @@ def cmd_planarize(args) -> int:
 def cmd_panels(args) -> int:
     import time
 
-    from .units import parse_length, parse_tolerance
-    from .workflow import run_panels
+    from pqcad.units import parse_length, parse_tolerance
+    from pqcad.workflow import run_panels
 
     t0 = time.perf_counter()
     V, F, surf, unit = _mesh_and_surface(args, "output", "schedule", "json", "dxf")
@@ -536,7 +536,7 @@ def cmd_panels(args) -> int:
 
 
 def _reject_summary(P) -> str:
-    from .panels import reject_summary
+    from pqcad.fabricate.panels import reject_summary
 
     return reject_summary(P.rejects)
 
@@ -545,7 +545,7 @@ def _reject_summary(P) -> str:
 def cmd_panelize(args) -> int:
     from pathlib import Path
 
-    from .workflow import panelize
+    from pqcad.workflow import panelize
 
     if args.surface and not Path(args.surface).exists():
         raise PqcadError("file not found", args.surface)
@@ -716,7 +716,7 @@ def main(argv=None) -> int:
 
     # numpy's RuntimeWarnings (NaN at a degenerate point, handled where it matters) are not for users
     warnings.simplefilter("ignore", RuntimeWarning)
-    from .job import handle_signals
+    from pqcad.job import handle_signals
 
     try:
         with handle_signals():  # SIGINT/SIGTERM raise, so staging folders and temporaries are removed

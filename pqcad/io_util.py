@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from pqcad.errors import InputError
 
 
 def _default(o):

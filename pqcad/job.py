@@ -33,7 +33,7 @@ import signal
 import stat
 from pathlib import Path
 
-from .errors import InputError
+from pqcad.errors import InputError
 
 STAGING, OLD, LOCK = ".staging-", ".old-", ".lock"
 ALWAYS_ALLOWED = ("report.json", "report.html", "NOT-REACHED.txt")  # pqcad files an older report may not list

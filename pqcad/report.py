@@ -27,7 +27,7 @@ def save_png(fig, path, protect=()) -> Path:
     """Save a figure atomically (:func:`pqcad.io_util.atomic_file`), without a date in it."""
     import matplotlib.pyplot as plt
 
-    from .io_util import atomic_file
+    from pqcad.io_util import atomic_file
 
     path = Path(path)
     try:
@@ -51,7 +51,7 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None) -> Path:
 
     Parameters
     ----------
-    sketch : pqcad.lpc.Sketch
+    sketch : pqcad.sketch.lpc.Sketch
     surface : Surface (for the trim loops and boundary)
     path : output PNG
     mesh : (V, F) or (V, F, uv), optional, a topology mesh drawn on top (dark grey edges;
@@ -71,7 +71,7 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None) -> Path:
         x, y = _view_axes(ln.points)
         ax_3d.plot(x, y, color=col, lw=0.7)
     if mesh is not None:
-        from .mesh import edges
+        from pqcad.mesh import edges
 
         V, F = mesh[0], mesh[1]
         uvm = mesh[2] if len(mesh) > 2 else None
@@ -107,7 +107,7 @@ def plot_face_values(V, F, values, path, title="", label="", vmax=None, cmap="Rd
     """A colour map of one value per face on the mesh, in the axonometric view."""
     from matplotlib.collections import PolyCollection
 
-    from .mesh import face_lists
+    from pqcad.mesh import face_lists
 
     plt, fig = _figure(size=(11, 6))
     ax = fig.add_subplot(1, 1, 1)
@@ -179,7 +179,7 @@ def write_html(path, title: str, sections: list) -> Path:
     """A self-contained HTML report: sections of (heading, text, [png file names], table dict)."""
     import html
 
-    from .io_util import write_text
+    from pqcad.io_util import write_text
 
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
              "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}img{max-width:100%}"

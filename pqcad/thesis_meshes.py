@@ -8,7 +8,7 @@ leaks: patterns come from ``np.random.default_rng(<fixed seed>)``).
 
 Which relative planarity do the thesis's start values use?
 -----------------------------------------------------------
-:func:`pqcad.metrics.relative_planarity` divides the distance ``ap_i`` of corner ``i``
+:func:`pqcad.mesh.metrics.relative_planarity` divides the distance ``ap_i`` of corner ``i``
 to the plane of the other three by the diagonal *through* corner ``i``; that ratio
 never exceeds 1, yet the thesis prints start values rp = 1.09 (2 x 2, fig. 5.7),
 2.19 (5 x 5, fig. 5.12), 0.68 (twisted cube, fig. 5.9) and 0.27 (ellipsoid drape,
@@ -41,13 +41,13 @@ midpoint). This is :func:`thesis_relative_planarity`. It is used here *only to c
 the deformation amplitudes* so that the start values equal the thesis's printed ones.
 Near planarity it is about twice pqcad's rp (the diagonals of a near-square quad are
 equal); convergence targets (rp 1e-4 / 1e-3 / 1 %) are checked with pqcad's
-:func:`pqcad.metrics.relative_planarity` (so on the thesis's scale they are about 2x
+:func:`pqcad.mesh.metrics.relative_planarity` (so on the thesis's scale they are about 2x
 looser, e.g. pqcad 1e-4 is thesis 2e-4). The reading is a reconstruction, not a
 statement of the thesis.
 
 Applied consistently, the reading also converts the thesis's *targets*: thesis rp 0.0001
 (2 x 2, cube) is pqcad 5e-5 and thesis rp 0.01 (ellipsoid) is pqcad 0.005. With those
-targets :func:`pqcad.planarize_dr.relax` (default settings: auto step, damping 1 = none,
+targets :func:`pqcad.planarize.dr.relax` (default settings: auto step, damping 1 = none,
 node mass 1) needs
 
 ============  ==================  =====================  ========================
@@ -71,7 +71,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import _quad_corner_distances
+from pqcad.mesh.metrics import _quad_corner_distances
 
 __all__ = [
     "THESIS_ITERATIONS",
@@ -372,8 +372,8 @@ def ellipsoid_drape(nu=22, nv=28, edge=1000.0, semi_axes=(9000.0, 12000.0, 4000.
     thesis-reading start rp is ``rp0`` (0.27: see the printed value of ``V[:, 2].max()``). The three edges
     other than ``free_edge`` ("y_max": the last row) are fixed; note the thesis lets those
     vertices slide along the edge lines -- with pqcad's DR that is a polyline control
-    (see :mod:`pqcad.controls`), here they are simply fixed (``fixed`` mask); sliding
-    snapped :class:`pqcad.controls.PolylineControl` edges gave the same DR count.
+    (see :mod:`pqcad.subdivision.controls`), here they are simply fixed (``fixed`` mask); sliding
+    snapped :class:`pqcad.subdivision.controls.PolylineControl` edges gave the same DR count.
 
     The DR count depends strongly on the body's size relative to the mesh (to pqcad rp
     1 %, all calibrated to thesis rp_0 = 0.27: footprint 8 x 10 m 84 cycles, 12 x 16 m 265,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import re
 
-from .errors import InputError
+from pqcad.errors import InputError
 
 #: metres per unit, keyed by pqcad's canonical short names
 METRES_PER_UNIT = {

@@ -14,90 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .errors import InputError, InternalError
+from pqcad import __version__
+from pqcad.errors import InputError, InternalError
+
+from pqcad.fabricate import run_panels, write_rejects_obj  # noqa: F401
 
 DEFAULT_SURFACE = Path(__file__).resolve().parents[1] / "fixtures" / "wave_roof.step"
-
-
-def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface_path=None, side="out",
-               edges="square", gap=0.0, tolerance=None, allow_nonplanar=False, density=2500.0,
-               schedule=None, schedule_json=None, dxf=None, sheet=None, ids=None, include_surface=False,
-               rejects_obj=None):
-    """Build, write and verify the panels of a planar mesh (``pqcad panels`` and ``panelize``).
-
-    Faces that cannot become panels (degenerate, self-intersecting, beyond the tolerance
-    without ``allow_nonplanar``, ...) are left out: ``panels.rejects`` lists them (mesh
-    face index, centre, reason) and, when there are any, they are written to
-    ``rejects_obj`` (default: ``<stem>.rejects.obj`` beside ``out_step``).
-
-    Returns
-    -------
-    panels, step info, verification report, timings (dict of seconds)
-    """
-    from .cad.panels import verify_step, write_panels_step
-    from .panels import build_panels, write_schedule
-    from .units import METRES_PER_UNIT
-
-    times = {}
-    t = time.perf_counter()
-    kw = {}
-    if surface is not None:
-        kw["normals"] = lambda X: surface.normals(surface.closest_point(X).uv)
-        kw["surface_distance"] = lambda X: surface.closest_point(X).distance
-    P = build_panels(V, F, thickness, side=side, edges=edges, gap=gap, tolerance=tolerance,
-                     allow_nonplanar=allow_nonplanar, ids=ids, rejects=True, **kw)
-    times["build"] = time.perf_counter() - t
-    if rejects_obj is None:
-        rejects_obj = Path(out_step).with_name(Path(out_step).stem + ".rejects.obj")
-    P.rejects_file = None
-    if P.rejects:
-        write_rejects_obj(rejects_obj, V, F, P.rejects, unit, protect=[mesh_path, surface_path])
-        P.rejects_file = str(rejects_obj)
-    protect = [p for p in (mesh_path, surface_path) if p]
-    t = time.perf_counter()
-    face = surface.face if (surface is not None and include_surface) else None
-    info = write_panels_step(out_step, P, unit, surface_face=face, protect=protect)
-    times["write"] = time.perf_counter() - t
-    t = time.perf_counter()
-    try:
-        check = verify_step(out_step, P, unit=unit)
-    except InputError as exc:  # the file pqcad just wrote does not read back right: pqcad's fault
-        raise InternalError(f"internal error: {exc}") from None
-    times["verify"] = time.perf_counter() - t
-    if schedule or schedule_json:
-        write_schedule(schedule, schedule_json, P, unit, density=density, protect=protect)
-    if dxf:
-        from .flat import write_dxf
-
-        if sheet is None:  # a standard 3.21 x 6 m glass sheet, larger when a panel needs it
-            m = METRES_PER_UNIT[unit]
-            O2 = P.coords2d("outline")
-            big = max(float(np.nanmax(np.ptp(O2[i, :int(P.sizes[i])], axis=0))) for i in range(P.count))
-            side = 1.05 * big + 0.05 / m
-            sheet = (max(3.21 / m, side) * m, max(6.0 / m, side) * m)  # nest() takes metres
-        write_dxf(dxf, P, unit, sheet=sheet, protect=protect)
-    return P, info, check, times
-
-
-def write_rejects_obj(path, V, F, rejects, unit, protect=()):
-    """The faces that could not become panels, as an OBJ (own vertices, unit header).
-
-    The header lists ``face <mesh index>: <reason>`` in the order of the ``f`` lines.
-    """
-    from .mesh import face_sizes
-    from .meshio import write_obj
-
-    idx = np.array([r["face"] for r in rejects], dtype=np.int64)
-    Fr = F[idx]
-    Fr = Fr[:, : int(face_sizes(Fr).max())]
-    used = np.unique(Fr[Fr >= 0])
-    remap = np.full(len(V), -1, dtype=np.int64)
-    remap[used] = np.arange(used.size)
-    Fn = np.where(Fr >= 0, remap[np.maximum(Fr, 0)], -1)
-    head = [f"pqcad rejects: {len(rejects)} face(s) that could not become panels (mesh face index: reason)"]
-    head += [f"face {r['face']}: {r['reason']}" for r in rejects]
-    write_obj(path, V[used], Fn, header=head, unit=unit, protect=[p for p in protect if p])
 
 
 def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attraction=0.5, method="fast",
@@ -114,11 +36,11 @@ def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attract
     -------
     V (n, 3), F (m, 4), list of per-round dicts (max rp, max distance to the surface)
     """
-    from .mesh import corner_vertices
-    from .metrics import relative_planarity
-    from .planarize import planarize
-    from .subdivide import smooth
-    from .topology import translational_net
+    from pqcad.mesh import corner_vertices
+    from pqcad.mesh.metrics import relative_planarity
+    from pqcad.planarize import planarize
+    from pqcad.subdivision.catmull_clark import smooth
+    from pqcad.topology import translational_net
 
     X, F, uv = translational_net(surface, panel_size)
     corners = corner_vertices(X, F)
@@ -155,12 +77,12 @@ def estimate_job(surface, panel, levels, crude_F=None) -> dict:
     -------
     dict: panels, crude_faces, faces, memory_bytes, area
     """
-    from .topology import _iso_length, crude_edge_length
+    from pqcad.topology import _iso_length, crude_edge_length
 
     area = float(surface.area)
     panels = area / (panel * panel)
     if crude_F is not None:
-        from .mesh import face_sizes
+        from pqcad.mesh import face_sizes
 
         crude = float(len(crude_F))
         first = float(face_sizes(crude_F).sum())
@@ -214,7 +136,7 @@ def check_proportions(surface, panel, thickness, kind, tol) -> list:
 
 def rejects_section(P, n_faces) -> dict:
     """The rejects section of report.json: count, file, counts per reason and every face."""
-    from .panels import reject_summary
+    from pqcad.fabricate.panels import reject_summary
 
     by = {}
     for r in P.rejects:
@@ -264,7 +186,7 @@ def _versions() -> dict:
     import numpy
     import scipy
 
-    from .cad import OCP_VERSION
+    from pqcad.cad import OCP_VERSION
 
     return {"pqcad": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
             "scipy": scipy.__version__, "OCP": OCP_VERSION, "machine": platform.machine()}
@@ -287,7 +209,7 @@ def check_panelize_params(panel_size, tolerance, thickness, levels=2, max_iter=N
     """
     import math
 
-    from .units import parse_length, parse_tolerance
+    from pqcad.units import parse_length, parse_tolerance
 
     def length(text, what, positive):
         v = parse_length(text, "m", what)
@@ -345,7 +267,7 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
         surface), an output folder pqcad must not replace, another run on the same
         folder, or a job out of proportion without ``force``; nothing is written then.
     """
-    from .job import Job
+    from pqcad.job import Job
 
     check_panelize_params(panel_size, tolerance, thickness, levels, max_iter, gap, face,
                           {"layout": layout, "method": method, "side": side, "edges": edges})
@@ -361,12 +283,13 @@ def panelize(surface_path=None, outdir="pqcad-out", panel_size=1.5, tolerance="1
 def _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, levels, method, face,
                  topology_obj, side, edges, gap, max_iter, log, force, max_deviation) -> dict:
     """The body of :func:`panelize`, writing into ``job.path`` (the staging folder)."""
-    from . import api, metrics, report as rep
-    from .cad import load_surface
-    from .cad.curves import write_sketch_step
-    from .io_util import write_json
-    from .meshio import read_obj, write_obj
-    from .units import parse_length, parse_tolerance
+    from pqcad import api, report as rep
+    from pqcad.mesh import metrics
+    from pqcad.cad import load_surface
+    from pqcad.cad.curves import write_sketch_step
+    from pqcad.io_util import write_json
+    from pqcad.mesh.io import read_obj, write_obj
+    from pqcad.units import parse_length, parse_tolerance
 
     out = job.path
     t_all = time.perf_counter()
@@ -393,7 +316,7 @@ def _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, le
     warnings = check_proportions(s, panel, t_mm, kind, tol)
     for w in warnings:
         log(f"      warning: {w}")
-    from .planarize import parse_deviation
+    from pqcad.planarize import parse_deviation
 
     max_dev = parse_deviation(max_deviation, unit, panel)  # None: the solver's default
     params = {"surface": str(surface_path), "face": face, "unit": unit, "panel_size": panel,
@@ -403,10 +326,10 @@ def _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, le
     timings["surface"] = time.perf_counter() - t
     # ---------------------------------------------------------------- step 1
     t = stage(2, "step 1: umbilics and lines of principal curvature")
-    from .topology import crude_edge_length
-    from .errors import UmbilicEverywhere
-    from .lpc import Sketch
-    from .umbilics import find_all
+    from pqcad.topology import crude_edge_length
+    from pqcad.errors import UmbilicEverywhere
+    from pqcad.sketch.lpc import Sketch
+    from pqcad.sketch.umbilics import find_all
 
     spacing = crude_edge_length(panel, levels)
     try:
@@ -428,11 +351,11 @@ def _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, le
     t = stage(3, "step 2: topology mesh")
     mesh = None  # the subdivided mesh, when step 2 already made it
     if topology_obj is not None:
-        from .topology import validate_crude
+        from pqcad.topology import validate_crude
 
         V0, F0, obj_unit = user_crude
         if obj_unit and obj_unit != unit:
-            from .units import scale
+            from pqcad.units import scale
 
             V0 = V0 * scale(obj_unit, unit)
             log(f"      {topology_obj}: unit {obj_unit}, converted to the surface unit {unit}")
@@ -503,7 +426,7 @@ def _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, le
         allow_nonplanar=not reached, schedule=out / "schedule.csv", schedule_json=out / "schedule.json",
         dxf=out / "flat.dxf", rejects_obj=out / "rejects.obj")
     if P.rejects:
-        from .panels import reject_summary
+        from pqcad.fabricate.panels import reject_summary
 
         log(f"      {len(P.rejects)} of {len(res.F)} faces rejected ({reject_summary(P.rejects)}): rejects.obj")
     timings["panels"] = time.perf_counter() - t
@@ -529,7 +452,7 @@ def _panelize_in(job, surface_path, panel_size, tolerance, thickness, layout, le
     timings["pictures"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_all
     if not reached:
-        from .io_util import write_text
+        from pqcad.io_util import write_text
 
         write_text(out / "NOT-REACHED.txt", f"The planarity target {tolerance} was not reached ({res.reason}); "
                    f"max rp {m_pl['metrics']['relative_planarity']['max']:.4g}. The files marked NOT-REACHED "

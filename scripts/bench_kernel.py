@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pqcad import analytic
-from pqcad.analytic import interpolated_patch
+from pqcad.geometry import analytic
+from pqcad.geometry.analytic import interpolated_patch
 from pqcad.cad import Surface, load_surface
 from pqcad.cad.make import bspline_face
 

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pqcad import lpc
+from pqcad.sketch import lpc
 from pqcad.cad import load_surface
-from pqcad.umbilics import find, find_all
+from pqcad.sketch.umbilics import find, find_all
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "fixtures-real"

@@ -22,7 +22,8 @@ REAL = ROOT.parent / "shared" / "fixtures-real"
 if not REAL.exists():
     REAL = Path("/work/shared/fixtures-real")
 
-from pqcad import api, mesh as _mesh, metrics  # noqa: E402
+from pqcad import api, mesh as _mesh
+from pqcad.mesh import metrics  # noqa: E402
 from pqcad.cad import load_surface  # noqa: E402
 from pqcad.planarize import planarize  # noqa: E402
 

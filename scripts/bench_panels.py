@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_kernel import machine  # noqa: E402  (one machine description for every benchmark)
 
-from pqcad.panels import build_panels, write_schedule  # noqa: E402
+from pqcad.fabricate.panels import build_panels, write_schedule  # noqa: E402
 
 
 def mesh(n, h=1.5, noise=0.0005, seed=1):
@@ -48,11 +48,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     t = time.perf_counter()
-    from pqcad.cad.panels import (  # import OCP outside the timings
-        verify_step,
-        write_panels_step,
-    )
-    from pqcad.flat import write_dxf
+    from pqcad.cad.panels import verify_step, write_panels_step
+    from pqcad.fabricate.flat import write_dxf
     t_import = time.perf_counter() - t
 
     V, F, rc = mesh(args.n)

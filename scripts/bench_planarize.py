@@ -22,7 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_kernel import machine  # noqa: E402
 
-from pqcad import api, metrics, thesis_meshes as tm  # noqa: E402
+from pqcad import api, thesis_meshes as tm
+from pqcad.mesh import metrics  # noqa: E402
 from pqcad.cad import load_surface  # noqa: E402
 from pqcad.planarize import planarize  # noqa: E402
 

@@ -11,9 +11,10 @@ import sys
 from pathlib import Path
 
 import pqcad
-from pqcad import api, metrics
+from pqcad import api
+from pqcad.mesh import metrics
 from pqcad.cad.curves import write_sketch_step
-from pqcad.meshio import write_obj
+from pqcad.mesh.io import write_obj
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Write pqcad's bundled fixture surfaces (STEP and IGES) into fixtures/.
 
-Every surface is defined analytically in :mod:`pqcad.analytic` (closed-form curvature for
+Every surface is defined analytically in :mod:`pqcad.geometry.analytic` (closed-form curvature for
 the tests). Run from the project root:  python scripts/make_fixtures.py [OUTDIR]
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pqcad import analytic
+from pqcad.geometry import analytic
 from pqcad.cad import make
 from pqcad.cad.io import write_iges, write_step
 from pqcad.cad.surface import _bspline_data

@@ -13,7 +13,8 @@ import time
 from pathlib import Path
 
 import pqcad
-from pqcad import api, metrics
+from pqcad import api
+from pqcad.mesh import metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 

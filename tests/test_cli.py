@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pqcad import cli, meshio
+from pqcad import cli
+from pqcad.mesh import io as meshio
 from pqcad import mesh as mesh_mod
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,10 +1,10 @@
-"""Tests of pqcad.controls: eq. 4.31 snap/attract, projections, priority, spec loading."""
+"""Tests of pqcad.subdivision.controls: eq. 4.31 snap/attract, projections, priority, spec loading."""
 import math
 
 import numpy as np
 import pytest
 
-from pqcad import controls as ct
+from pqcad.subdivision import controls as ct
 from pqcad.errors import InputError
 
 
@@ -185,7 +185,7 @@ def test_duck_typed_control_and_state_round_trip():
 
     # through subdivide: the state is carried to the new vertices by averaging
     from pqcad.mesh import pad_faces
-    from pqcad.subdivide import subdivide
+    from pqcad.subdivision.catmull_clark import subdivide
 
     c2 = _Stateful()
     subdivide(V, pad_faces([[0, 1, 3, 2]]), 2, controls=[c2])

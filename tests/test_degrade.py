@@ -24,7 +24,7 @@ from OCP.TopAbs import TopAbs_SOLID
 
 from pqcad import api, cli
 from pqcad.cad.xcaf import read_named_step
-from pqcad.meshio import read_obj, write_obj
+from pqcad.mesh.io import read_obj, write_obj
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures"
@@ -285,7 +285,7 @@ def test_truncated_file_refused(tmp_path, capfd, ext):
 # ----------------------------------------------------------------------------- degenerate faces
 def degenerate_step(path):
     """A STEP with a wavy face, a face collapsed to a line (all poles of a row coincide) and a wavy one."""
-    from pqcad.bspline import BSplineSurfaceData
+    from pqcad.geometry.bspline import BSplineSurfaceData
     from pqcad.cad.io import make_compound, write_step
     from pqcad.cad.make import bspline_face
 
@@ -311,7 +311,7 @@ def test_info_and_step1_survive_degenerate_faces(tmp_path, capfd, monkeypatch):
     p = main(capfd, "lpc", "deg.step", "--seed-grid", "3", "-q")  # step 1 on the default face 0
     assert p.returncode == 0, p.stderr
     from pqcad.cad import load_surface
-    from pqcad.umbilics import find
+    from pqcad.sketch.umbilics import find
 
     s = load_surface(tmp_path / "deg.step")
     assert s.name.endswith("face 0")
@@ -361,7 +361,7 @@ def test_no_numpy_warning_on_a_hull_with_collapsed_edges():
 
 def test_build_panels_reject_reasons_and_ids():
     """Each reason on its own face; user ids follow their faces, default ids renumber."""
-    from pqcad.panels import FaceRejects, build_panels
+    from pqcad.fabricate.panels import FaceRejects, build_panels
 
     V, F, _ = bad_mesh()
     V = V.copy()

@@ -295,7 +295,7 @@ def test_headless_errors(tmp_path, case):
 
 
 def ramp(ratio):
-    """pqcad's planarity colour ramp (pqcad.metrics.planarity_colors), computed here: 0 green,
+    """pqcad's planarity colour ramp (pqcad.mesh.metrics.planarity_colors), computed here: 0 green,
     1/2 yellow, >= 1 red."""
     t = min(max(ratio, 0.0), 1.0)
     return (min(255, round(510 * t)) / 255, min(255, round(510 * (1 - t))) / 255, 0.0)

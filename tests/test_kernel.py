@@ -10,7 +10,7 @@ from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
 from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 from OCP.gp import gp_Pnt, gp_Vec
 
-from pqcad import analytic
+from pqcad.geometry import analytic
 from pqcad.cad import Surface, list_faces, load_surface, read_cad, write_iges, write_step
 from pqcad.cad import make
 from pqcad.cad.io import surface_type

@@ -17,8 +17,8 @@ import pytest
 import pqcad
 from pqcad import api
 from pqcad.cad.xcaf import read_named_step
-from pqcad.meshio import read_obj
-from pqcad.metrics import relative_planarity
+from pqcad.mesh.io import read_obj
+from pqcad.mesh.metrics import relative_planarity
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures"
@@ -166,7 +166,7 @@ def _sphere_octant(tmp_path):
 
 def _cone_patch(tmp_path):
     """A bicubic B-spline whose first row of poles is one point (an apex: a collapsed edge)."""
-    from pqcad.bspline import BSplineSurfaceData, clamped_uniform_knots
+    from pqcad.geometry.bspline import BSplineSurfaceData, clamped_uniform_knots
     from pqcad.cad import make
     from pqcad.cad.io import write_step
 
@@ -182,7 +182,7 @@ def _cone_patch(tmp_path):
 
 def _sliver_trim(tmp_path):
     """The wave roof trimmed by an ellipse reaching 5 % into the last column of a 6 m grid."""
-    from pqcad import analytic
+    from pqcad.geometry import analytic
     from pqcad.cad import make
     from pqcad.cad.io import write_step
 

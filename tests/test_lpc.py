@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pqcad import lpc
+from pqcad.sketch import lpc
 from pqcad.cad import Surface, load_surface, make
 from pqcad.cad.curves import curve_deviation
 from pqcad.cad.xcaf import read_named_step
@@ -206,7 +206,7 @@ def test_bad_parameters(roof):
 
 
 def test_flat_bspline_is_umbilic_everywhere():
-    from pqcad.analytic import polynomial_patch
+    from pqcad.geometry.analytic import polynomial_patch
 
     flat = Surface(make.bspline_face(polynomial_patch(lambda x, y: 0 * x + 2.0, (0, 10), (0, 5), 2)), "m")
     with pytest.raises(InputError, match="umbilic everywhere"):
@@ -259,7 +259,7 @@ def test_cli_lpc(tmp_path):
 
 
 def test_cli_umbilics(capsys):
-    from pqcad.analytic import ellipsoid_umbilics
+    from pqcad.geometry.analytic import ellipsoid_umbilics
     from pqcad.cli import main
 
     assert main(["umbilics", str(FIX / "half_ellipsoid.step"), "--json"]) == 0

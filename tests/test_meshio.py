@@ -1,4 +1,4 @@
-"""Tests of pqcad.meshio: OBJ/PLY reading and writing."""
+"""Tests of pqcad.mesh.io: OBJ/PLY reading and writing."""
 import os
 import stat
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 
-from pqcad import mesh, meshio  # noqa: E402
+from pqcad import mesh
+from pqcad.mesh import io as meshio  # noqa: E402
 from pqcad.errors import MeshError  # noqa: E402
 
 

@@ -1,4 +1,4 @@
-"""Tests of pqcad.metrics against values derived by hand (closed forms) or computed
+"""Tests of pqcad.mesh.metrics against values derived by hand (closed forms) or computed
 independently (least squares) in the test itself."""
 import json
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 
-from pqcad import mesh, metrics  # noqa: E402
+from pqcad import mesh
+from pqcad.mesh import metrics  # noqa: E402
 from pqcad.errors import PqcadError  # noqa: E402
 
 PI = np.pi

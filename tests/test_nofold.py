@@ -1,6 +1,6 @@
 """No fold, no collapse, and the max distance to the surface as part of the target (issue 11, item 2).
 
-Folds are measured here independently of :mod:`pqcad.nofold`: the meshes are height fields
+Folds are measured here independently of :mod:`pqcad.planarize.nofold`: the meshes are height fields
 over the xy plane, so a quad is convex and unfolded iff the four corner cross products of
 its projection to xy are positive. Every test also shows that the unguarded solver does
 fold or collapse on the same input (the guard is what makes the difference).
@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pqcad import mesh, metrics
-from pqcad.analytic import _wave_f
-from pqcad.nofold import FoldGuard
-from pqcad.planarize_dr import relax
-from pqcad.planarize_fast import FastOptions, planarize
+from pqcad import mesh
+from pqcad.mesh import metrics
+from pqcad.geometry.analytic import _wave_f
+from pqcad.planarize.nofold import FoldGuard
+from pqcad.planarize.dr import relax
+from pqcad.planarize.fast import FastOptions, planarize
 
 ROOT = Path(__file__).resolve().parents[1]
 WAVE = ROOT / "fixtures" / "wave_roof.step"
@@ -214,7 +215,7 @@ def test_planarize_wrapper_reports_deviation_for_dr():
 
 
 def _obj(path, V, F):
-    from pqcad.meshio import write_obj
+    from pqcad.mesh.io import write_obj
 
     write_obj(path, V, F, header=["test mesh, unit m"])
 
@@ -237,7 +238,7 @@ def test_cli_planarize_exits_3_when_the_deviation_is_missed(tmp_path):
     p = run("--max-deviation", "0.1mm")  # 0.002 % of the 5 m panels: planarity needs more
     assert p.returncode == 3, p.stdout + p.stderr
     assert "NOT reached" in p.stdout
-    from pqcad.meshio import read_obj
+    from pqcad.mesh.io import read_obj
 
     Vn, Fn = read_obj(tmp_path / "p.NOT-REACHED.obj")
     d, rp = S.closest_point(Vn).distance.max(), metrics.relative_planarity(Vn, Fn).max()

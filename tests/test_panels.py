@@ -18,14 +18,15 @@ from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED
 from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS
 
-from pqcad import analytic, meshio
+from pqcad.geometry import analytic
+from pqcad.mesh import io as meshio
 from pqcad.cad.io import bounding_box
 from pqcad.cad.make import bspline_face
 from pqcad.cad.panels import panel_shape, verify_step, write_panels_step
 from pqcad.cad.xcaf import read_named_step
 from pqcad.errors import InputError
-from pqcad.flat import write_dxf
-from pqcad.panels import build_panels, write_schedule
+from pqcad.fabricate.flat import write_dxf
+from pqcad.fabricate.panels import build_panels, write_schedule
 
 T = 0.012  # 12 mm glass, metres
 

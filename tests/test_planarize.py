@@ -11,8 +11,8 @@ import pytest
 import pqcad.api as api
 from pqcad.cad import load_surface
 from pqcad.errors import InputError
-from pqcad.meshio import read_obj, write_obj
-from pqcad.metrics import relative_planarity
+from pqcad.mesh.io import read_obj, write_obj
+from pqcad.mesh.metrics import relative_planarity
 from pqcad.planarize import planarize
 
 ROOT = Path(__file__).resolve().parents[1]

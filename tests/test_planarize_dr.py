@@ -1,4 +1,4 @@
-"""Tests of pqcad.planarize_dr (thesis 4.5 dynamic relaxation), pqcad.shapeup and the thesis
+"""Tests of pqcad.planarize.dr (thesis 4.5 dynamic relaxation), pqcad.planarize.shapeup and the thesis
 basic-test meshes of pqcad.thesis_meshes (thesis 5.3).
 
 Targets. The thesis prints its relative planarity on a scale that is about twice pqcad's
@@ -27,20 +27,9 @@ import pytest
 
 from pqcad import thesis_meshes as tm
 from pqcad.errors import InputError
-from pqcad.metrics import (
-    absolute_planarity,
-    edge_continuity,
-    face_continuity,
-    relative_planarity,
-)
-from pqcad.planarize_dr import (
-    LOG_COLUMNS,
-    PlanarityMonitor,
-    auto_time_step,
-    relax,
-    write_log_csv,
-)
-from pqcad.shapeup import shapeup
+from pqcad.mesh.metrics import absolute_planarity, edge_continuity, face_continuity, relative_planarity
+from pqcad.planarize.dr import LOG_COLUMNS, PlanarityMonitor, auto_time_step, relax, write_log_csv
+from pqcad.planarize.shapeup import shapeup
 
 THESIS_TO_PQCAD = 0.5
 
@@ -182,7 +171,7 @@ def test_determinism_two_runs_identical():
 
 
 def test_fixed_vertices_never_move_with_loads_and_controls():
-    from pqcad.controls import PlaneControl
+    from pqcad.subdivision.controls import PlaneControl
     V, F, _ = tm.mesh_5x5()
     fx = np.zeros(len(V), bool)
     fx[[0, 5, 30, 35]] = True
@@ -204,7 +193,7 @@ def test_log_columns_and_csv(tmp_path):
     assert rows[-1]["max_ap"] == pytest.approx(absolute_planarity(res.V, F).max())
     assert rows[-1]["residual_pct"] == pytest.approx(100 * rows[-1]["max_rp"])
     assert rows[-1]["displacement"] == pytest.approx(np.linalg.norm(res.V - V, axis=1).max())
-    # continuity columns equal pqcad.metrics (degrees)
+    # continuity columns equal pqcad.mesh.metrics (degrees)
     assert rows[-1]["face_continuity"] == pytest.approx(np.degrees(face_continuity(res.V, F).max()))
     assert rows[-1]["edge_continuity"] == pytest.approx(np.degrees(edge_continuity(res.V, F).max()))
     with open(path) as fh:
@@ -246,7 +235,7 @@ def test_triangles_ignored_and_reported_merge_and_smoothing():
     res = relax(V3, F3, 1e-4, merge_tol=1e-3)
     assert len(res.V) == 9 and res.F.max() == 8 and res.converged
     # ... and during the run: a point control snaps 4 and its 10 mm twin together
-    from pqcad.controls import PointControl
+    from pqcad.subdivision.controls import PointControl
     V4 = np.vstack([V, V[4] + [0.0, 0.0, 10.0]])
     pc = PointControl([V[4]], range=2000.0, snap=True, applies_to=np.isin(np.arange(10), [4, 9]))
     res = relax(V4, F3, 1e-4, merge_tol=1.0, controls=[pc])

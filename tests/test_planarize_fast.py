@@ -1,6 +1,6 @@
-"""Tests of pqcad.planarize_fast (guided-projection planarisation on the design surface).
+"""Tests of pqcad.planarize.fast (guided-projection planarisation on the design surface).
 
-Every planarity claim is checked with pqcad.metrics (not with the solver's own numbers),
+Every planarity claim is checked with pqcad.mesh.metrics (not with the solver's own numbers),
 every surface distance with an independent closest-point query.
 
 Benchmark (not part of the suite): ``python tests/test_planarize_fast.py --bench`` times
@@ -12,9 +12,10 @@ import time
 import numpy as np
 import pytest
 
-from pqcad import mesh, metrics
+from pqcad import mesh
+from pqcad.mesh import metrics
 from pqcad.errors import InputError, MeshError
-from pqcad.planarize_fast import FastResult, HistoryEntry, planarize
+from pqcad.planarize.fast import FastResult, HistoryEntry, planarize
 
 try:  # being written alongside; the small equivalents below are used until it exists
     from pqcad import thesis_meshes as tm
@@ -137,7 +138,7 @@ def thesis_cases():
 
 def tangent_sines(V, F):
     """Signed corner sines (m, 4) of quads in the plane of the mean of their corners'
-    vertex normals (area-weighted), written independently of pqcad.nofold."""
+    vertex normals (area-weighted), written independently of pqcad.planarize.nofold."""
     P = V[F]
     A = np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
     VN = np.zeros_like(V)
@@ -186,7 +187,7 @@ def test_thesis_meshes_that_only_fold_to_the_target_are_held(name):
     # the 5x5 grid (free vertices) and the ellipsoid drape reach rp 0.1 % only by folding
     # quads: without the guard the solver does just that; with it they stay convex and the
     # result says the planarity was not reached
-    from pqcad.planarize_fast import FastOptions, FoldGuard
+    from pqcad.planarize.fast import FastOptions, FoldGuard
 
     V, F, fixed = thesis_cases()[name]()
     off = planarize(V, F, 1e-3, fixed=fixed, max_iter=100, options=FastOptions(guard=FoldGuard(enabled=False)))
@@ -233,7 +234,7 @@ def test_twisted_cube_stays_closed():
 @pytest.fixture(scope="module")
 def wave():
     cad = pytest.importorskip("pqcad.cad")
-    from pqcad.cad.controls import BoundaryControl, SurfaceControl
+    from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
 
     S = cad.load_surface(WAVE)
     if not callable(getattr(SurfaceControl, "normals", None)):  # pragma: no cover
@@ -393,7 +394,7 @@ def test_non_quads_are_skipped_and_reported():
 
 
 def test_point_control_pulls_a_vertex():
-    from pqcad.controls import PointControl
+    from pqcad.subdivision.controls import PointControl
 
     V, F = noisy_paraboloid(8, 8, noise=0.1)
     target = V[40] + np.array([0.0, 0.0, 0.05])

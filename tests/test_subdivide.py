@@ -1,12 +1,12 @@
-"""Tests of pqcad.subdivide: Catmull-Clark rules checked against hand computations."""
+"""Tests of pqcad.subdivision.catmull_clark: Catmull-Clark rules checked against hand computations."""
 import itertools
 
 import numpy as np
 import pytest
 
 from pqcad import mesh
-from pqcad import subdivide as sd
-from pqcad.controls import PlaneControl, PointControl
+from pqcad.subdivision import catmull_clark as sd
+from pqcad.subdivision.controls import PlaneControl, PointControl
 from pqcad.errors import InputError, MeshError
 from _meshes import cube, mixed  # noqa: E402,F401  (shared test meshes)
 

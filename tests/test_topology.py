@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import pqcad.api as api
-from pqcad import metrics
+from pqcad.mesh import metrics
 from pqcad.cad import load_surface
 from pqcad.mesh import boundary_vertices, corner_vertices, edges, face_sizes, validate
-from pqcad.meshio import read_obj, write_obj
+from pqcad.mesh.io import read_obj, write_obj
 from pqcad.topology import crude_edge_length
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -78,7 +78,7 @@ def test_naked_edges_loose_shrinks_fixed_keeps_the_perimeter(roof):
     # fixed: boundary vertices on the crude mesh's polygonal perimeter (before the surface pull,
     # the surface moves them only across it): check with the plain subdivision
     plain = api.subdivide(crude, None, levels=2, naked="fixed")
-    from pqcad.controls import closest_on_segments
+    from pqcad.subdivision.controls import closest_on_segments
     from pqcad.mesh import boundary_loops
 
     ring = crude.V[boundary_loops(crude.F)[0]]
@@ -104,7 +104,7 @@ def test_trimmed_face_grid_follows_the_boundary():
 @pytest.mark.parametrize("name,panel", [("wave_roof", 1.5), ("half_ellipsoid", 1.0)])
 def test_lpc_layout_follows_the_principal_directions(name, panel):
     s = load_surface(FIX / f"{name}.step")
-    from pqcad.umbilics import find
+    from pqcad.sketch.umbilics import find
 
     umb = find(s)
     crude = api.topology(s, panel_size=panel, levels=2, layout="lpc", umbilics=umb)

@@ -261,8 +261,8 @@ def test_one_writer_rules(tmp_path):
 DXF_SCRIPT = """
 import sys
 import numpy as np
-from pqcad.flat import write_dxf
-from pqcad.panels import build_panels
+from pqcad.fabricate.flat import write_dxf
+from pqcad.fabricate.panels import build_panels
 V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], float)
 write_dxf(sys.argv[1], build_panels(V, np.array([[0, 1, 2, 3], [1, 4, 5, 2]]), 0.02), "m")
 """

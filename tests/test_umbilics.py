@@ -1,4 +1,4 @@
-"""Umbilics (pqcad.umbilics) on the fixtures and on height fields built from the cubic rule:
+"""Umbilics (pqcad.sketch.umbilics) on the fixtures and on height fields built from the cubic rule:
 location against closed forms, refinement to round-off, index / lines / cubic-form type."""
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pqcad import analytic, umbilics
+from pqcad.geometry import analytic
+from pqcad.sketch import umbilics
 from pqcad.cad import Surface, load_surface, make
 from pqcad.errors import InputError
 
@@ -391,7 +392,7 @@ def _partly_flat_face():
     """Cubic x quadratic B-spline over [0, 30] x [0, 10] m, x = 10 u: the first knot span
     (x < 10) depends only on poles of height 0, so it is exactly planar (100 m^2); beyond it
     the surface rises and bends in both directions."""
-    from pqcad.bspline import BSplineSurfaceData
+    from pqcad.geometry.bspline import BSplineSurfaceData
 
     uk = np.array([0, 0, 0, 0, 1, 2, 3, 3, 3, 3], float)
     vk = np.array([0, 0, 0, 1, 1, 1], float)

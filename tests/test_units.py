@@ -15,14 +15,7 @@ from pathlib import Path
 import pytest
 
 from pqcad.errors import InputError
-from pqcad.units import (
-    METRES_PER_UNIT,
-    OCCT_UNIT_CODE,
-    canonical_unit,
-    parse_length,
-    parse_tolerance,
-    scale,
-)
+from pqcad.units import METRES_PER_UNIT, OCCT_UNIT_CODE, canonical_unit, parse_length, parse_tolerance, scale
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = ROOT / "fixtures"
@@ -119,7 +112,7 @@ def test_scale_and_tables():
 @pytest.fixture(scope="module")
 def roof_face():
     """The wave roof (120 m x 24 m in metres) as an untrimmed B-spline face."""
-    from pqcad import analytic
+    from pqcad.geometry import analytic
     from pqcad.cad import make
 
     return make.bspline_face(analytic.WAVE_ROOF.bspline())

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from pqcad.cad.xcaf import read_named_step
-from pqcad.meshio import read_obj
-from pqcad.metrics import relative_planarity
+from pqcad.mesh.io import read_obj
+from pqcad.mesh.metrics import relative_planarity
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures"

@@ -5,7 +5,7 @@ Public API: :func:`read_cad`, :func:`load_surface`, :func:`list_faces`, :class:`
 """
 from __future__ import annotations
 
-from ._ocp import OCP_VERSION  # noqa: F401  (also silences OCCT's console chatter)
-from .io import CadFile, bounding_box, face_area, make_compound, read_cad, surface_type, write_iges, write_step  # noqa: F401
-from .surface import ClosestPoint, Curvature, Surface, curvature_from_derivatives  # noqa: F401
-from .faces import face_info, list_faces, load_surface, load_surfaces  # noqa: F401
+from pqcad.cad._ocp import OCP_VERSION  # noqa: F401  (also silences OCCT's console chatter)
+from pqcad.cad.io import CadFile, bounding_box, face_area, make_compound, read_cad, surface_type, write_iges, write_step  # noqa: F401
+from pqcad.cad.surface import ClosestPoint, Curvature, Surface, curvature_from_derivatives  # noqa: F401
+from pqcad.cad.faces import as_surface, face_info, list_faces, load_surface, load_surfaces  # noqa: F401

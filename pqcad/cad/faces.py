@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import InputError
-from .io import CadFile, bounding_box, face_area, read_cad, surface_type
-from .surface import Surface
+from pqcad.errors import InputError
+from pqcad.cad.io import CadFile, bounding_box, face_area, read_cad, surface_type
+from pqcad.cad.surface import Surface
 
 FREEFORM_TYPES = {"bspline", "bezier"}
 
@@ -103,3 +103,14 @@ def load_surfaces(path, shell: int | None = None) -> list[Surface]:
     if not out:
         raise InputError("no curved face", path)
     return out
+
+
+def as_surface(surface, face=None):
+    """A :class:`Surface` from a path (one face of the file, see :func:`load_surface`), a
+    cadquery Face / Workplane, an OCP ``TopoDS_Face`` or a Surface (returned as it is)."""
+    if isinstance(surface, (str, bytes)) or hasattr(surface, "__fspath__"):
+        return load_surface(surface, face)
+    if hasattr(surface, "closest_point"):
+        return surface
+    return Surface(surface)
+

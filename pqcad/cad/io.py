@@ -28,10 +28,10 @@ from OCP.TopExp import TopExp
 from OCP.TopTools import TopTools_IndexedMapOfShape
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Shape
 
-from ..errors import InputError
-from ..io_util import atomic_file
-from ..units import IGES_UNIT_FLAG, METRES_PER_UNIT, OCCT_UNIT_CODE, canonical_unit
-from ._ocp import static
+from pqcad.errors import InputError
+from pqcad.io_util import atomic_file
+from pqcad.units import IGES_UNIT_FLAG, METRES_PER_UNIT, OCCT_UNIT_CODE, canonical_unit
+from pqcad.cad._ocp import static
 
 STEP_SUFFIXES = {".step", ".stp", ".p21"}
 IGES_SUFFIXES = {".iges", ".igs"}
@@ -300,7 +300,7 @@ def write_step(path, shape, unit: str = "mm", protect=()) -> None:
             status = writer.Write(str(tmp))
             if status != IFSelect_ReturnStatus.IFSelect_RetDone:
                 raise InputError("the STEP writer failed", path)
-            from .xcaf import fixed_timestamp
+            from pqcad.cad.xcaf import fixed_timestamp
 
             tmp.write_bytes(fixed_timestamp(tmp.read_bytes().decode("latin-1")).encode("latin-1"))
         finally:

@@ -1,6 +1,6 @@
 """Building faces in OpenCascade from plain arrays (fixtures, tests, examples).
 
-The numeric side describes a surface as :class:`pqcad.bspline.BSplineSurfaceData`; this
+The numeric side describes a surface as :class:`pqcad.geometry.bspline.BSplineSurfaceData`; this
 module turns it into an exact ``Geom_BSplineSurface`` face, optionally trimmed by closed
 loops given in the parameter domain, and makes analytic faces (sphere, cylinder, torus) and
 their exact rational B-spline conversions.
@@ -21,8 +21,8 @@ from OCP.TColgp import TColgp_Array2OfPnt, TColgp_HArray1OfPnt2d
 from OCP.TColStd import TColStd_Array1OfInteger, TColStd_Array1OfReal, TColStd_Array2OfReal
 from OCP.TopoDS import TopoDS
 
-from ..bspline import BSplineSurfaceData
-from ._ocp import static
+from pqcad.geometry.bspline import BSplineSurfaceData
+from pqcad.cad._ocp import static
 
 
 def _knots_mults(flat):

@@ -1,6 +1,6 @@
 """Panel solids in OpenCascade, named and coloured STEP output, and verification on re-read.
 
-The geometry comes from :func:`pqcad.panels.build_panels` (numpy); this module only turns
+The geometry comes from :func:`pqcad.fabricate.panels.build_panels` (numpy); this module only turns
 its corner arrays into B-rep:
 
 * square edges without a gap: the bottom cap polygon (``BRepBuilderAPI_MakePolygon``) on its
@@ -42,11 +42,11 @@ from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
 from OCP.TopTools import TopTools_IndexedMapOfShape
 
-from ..errors import InputError
-from ..panels import Panels, planarity_rgb
-from ..units import canonical_unit
-from ._ocp import static
-from .xcaf import Item, read_named_step, write_named_step
+from pqcad.errors import InputError
+from pqcad.fabricate.panels import Panels, planarity_rgb
+from pqcad.units import canonical_unit
+from pqcad.cad._ocp import static
+from pqcad.cad.xcaf import Item, read_named_step, write_named_step
 
 __all__ = ["expected_from_panels", "panel_shape", "panel_shapes", "verify_step", "write_panels_step"]
 
@@ -164,7 +164,7 @@ def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protec
     Parameters
     ----------
     path : output file (written atomically; never over a file in ``protect``)
-    panels : :class:`pqcad.panels.Panels`
+    panels : :class:`pqcad.fabricate.panels.Panels`
     unit : model unit, declared in the file (coordinates are written as they are)
     surface_face : OCP shape (or :class:`pqcad.cad.Surface`), optional
         The design surface, added as ``"design surface"`` on the layer ``"design surface"``.
@@ -220,7 +220,7 @@ def verify_step(path, expected, unit=None, raise_on_fail=True, rel_tol=1e-9, vol
     ----------
     path : the STEP file
     expected : dict from :func:`write_panels_step` / :func:`expected_from_panels`, or the
-        :class:`pqcad.panels.Panels` itself (adds the corner-position check; give ``unit``,
+        :class:`pqcad.fabricate.panels.Panels` itself (adds the corner-position check; give ``unit``,
         otherwise the file's unit is taken as the panels' unit)
     raise_on_fail : raise :class:`InputError` (one-line summary) when a check fails
 

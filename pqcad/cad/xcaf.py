@@ -23,11 +23,11 @@ from OCP.TDocStd import TDocStd_Document
 from OCP.XCAFApp import XCAFApp_Application
 from OCP.XCAFDoc import XCAFDoc_ColorType, XCAFDoc_DocumentTool
 
-from ..errors import InputError
-from ..io_util import atomic_file
-from ..units import METRES_PER_UNIT, canonical_unit
-from ._ocp import static
-from .io import _check_readable, _occt_code, _step_unit
+from pqcad.errors import InputError
+from pqcad.io_util import atomic_file
+from pqcad.units import METRES_PER_UNIT, canonical_unit
+from pqcad.cad._ocp import static
+from pqcad.cad.io import _check_readable, _occt_code, _step_unit
 
 _COLOR_TYPES = (XCAFDoc_ColorType.XCAFDoc_ColorGen, XCAFDoc_ColorType.XCAFDoc_ColorSurf,
                 XCAFDoc_ColorType.XCAFDoc_ColorCurv)

@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from ..errors import InputError
-from ..mesh import validate
+from pqcad.errors import InputError
+from pqcad.mesh import validate
 
 
 def crude_edge_length(panel_size: float, levels: int) -> float:
@@ -66,10 +66,10 @@ def grid_layout(surface, panel_size: float, levels: int, options=None):
     -------
     V : (n, 3), F : (m, k) padded with -1, uv : (n, 2)
     """
-    from .field import sample_grid
-    from .quadmesh import RingOptions, StMap, lattice_mesh
+    from pqcad.topology.field import sample_grid
+    from pqcad.topology.quadmesh import RingOptions, StMap, lattice_mesh
 
-    from .field import _arclength_knots, fit_coordinate
+    from pqcad.topology.field import _arclength_knots, fit_coordinate
 
     edge = crude_edge_length(panel_size, levels)
     _guard_size(surface, edge)
@@ -116,8 +116,8 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     anisotropy-weighted mean angle between the lattice lines and the principal directions,
     ``grid_alignment_deg``: the same for the parameter lines)
     """
-    from . import field as fd
-    from .quadmesh import LayoutError, StMap, lattice_mesh
+    from pqcad.topology import field as fd
+    from pqcad.topology.quadmesh import LayoutError, StMap, lattice_mesh
 
     edge = crude_edge_length(panel_size, levels)
     _guard_size(surface, edge)
@@ -340,7 +340,7 @@ def lpc_layout(surface, panel_size: float, levels: int, umbilics=None, step=None
     """A crude mesh whose edges follow the lines of curvature.
 
     An evenly spaced network of max and min lines (spacing = the crude edge length,
-    :func:`pqcad.lpc.network`) is intersected; the crossings are the crude vertices, the
+    :func:`pqcad.sketch.lpc.network`) is intersected; the crossings are the crude vertices, the
     pieces of lines between them the edges, and the line ends on the face boundary plus the
     boundary corners close the mesh along the boundary curve (boundary-conforming). Lines
     that end inside the face (at an umbilic, or by the spacing rule) leave larger cells:
@@ -356,7 +356,7 @@ def lpc_layout(surface, panel_size: float, levels: int, umbilics=None, step=None
     -------
     V : (n, 3), F : (m, k) padded with -1, uv : (n, 2)
     """
-    from .. import lpc as lpc_mod
+    from pqcad.sketch import lpc as lpc_mod
 
     edge = crude_edge_length(panel_size, levels)
     step = step if step is not None else min(lpc_mod.default_step(surface), edge / 8.0)
@@ -563,7 +563,7 @@ def lpc_layout(surface, panel_size: float, levels: int, umbilics=None, step=None
     used = np.unique(np.concatenate([np.asarray(f) for f in kept]))
     remap = -np.ones(len(node_uv), int)
     remap[used] = np.arange(len(used))
-    from ..mesh import pad_faces
+    from pqcad.mesh import pad_faces
 
     F = pad_faces([[int(remap[v]) for v in f] for f in kept])
     uv = node_uv[used]

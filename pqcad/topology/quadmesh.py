@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from pqcad.errors import InputError
 
 
 @dataclass
@@ -626,7 +626,7 @@ def lattice_mesh(surface, stmap: StMap, L: float, opt: RingOptions | None = None
     ------
     LayoutError when no valid mesh of this lattice exists on the face.
     """
-    from ..mesh import pad_faces
+    from pqcad.mesh import pad_faces
 
     opt = opt or RingOptions()
     loops = boundary_loops(surface, stmap)

@@ -19,7 +19,7 @@ Anything with these attributes is a control (the numeric classes below, and the
     passes *all* vertices of the mesh, in order, so a per-vertex state (e.g. the surface
     parameters of the last projection, used as a warm start) stays aligned with the
     vertex indices. A state that is a float array with one row per vertex is carried
-    through subdivision by :func:`pqcad.subdivide.subdivide` (plain averaging, like
+    through subdivision by :func:`pqcad.subdivision.catmull_clark.subdivide` (plain averaging, like
     ``attrs``); any other state is reset to ``None`` when the vertex count changes.
     Numeric controls return ``None``. A NaN distance means "no closest point": the
     vertex is not moved.
@@ -31,7 +31,7 @@ Anything with these attributes is a control (the numeric classes below, and the
     eq. 4.31; ignored (taken as 1) when ``snap`` is true.
 ``snap`` (bool, default False)
 ``applies_to`` (default ``"all"``)
-    ``"all"``, ``"boundary"`` (vertex kind 1 or 2 of :mod:`pqcad.subdivide`),
+    ``"all"``, ``"boundary"`` (vertex kind 1 or 2 of :mod:`pqcad.subdivision.catmull_clark`),
     ``"corners"`` (kind 2) or a boolean mask with one entry per vertex.
 
 Priority (:func:`apply_controls`)
@@ -49,8 +49,8 @@ import numbers
 
 import numpy as np
 
-from .errors import InputError
-from .units import parse_length
+from pqcad.errors import InputError
+from pqcad.units import parse_length
 
 __all__ = [
     "Control",

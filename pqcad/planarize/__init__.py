@@ -1,9 +1,9 @@
 """Step 4: planarity optimisation, one entry point for every method.
 
 - ``method="fast"`` (default): Gauss-Newton guided projection that keeps the mesh on the
-  exact design surface (:mod:`pqcad.planarize_fast`);
-- ``method="dr"``: the thesis's dynamic relaxation (:mod:`pqcad.planarize_dr`);
-- ``method="shapeup"``: the common local-global baseline (:mod:`pqcad.shapeup`).
+  exact design surface (:mod:`pqcad.planarize.fast`);
+- ``method="dr"``: the thesis's dynamic relaxation (:mod:`pqcad.planarize.dr`);
+- ``method="shapeup"``: the common local-global baseline (:mod:`pqcad.planarize.shapeup`).
 
 Tolerances: ``kind="relative"`` (thesis rp, ``0.01`` = 1 %), ``"absolute"`` (thesis ap in
 model units) or ``"diagonal"`` (distance between the diagonals over their mean length).
@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
-from .nofold import FoldSummary, TargetOutcome, carried
+from pqcad.errors import InputError
+from pqcad.planarize.nofold import FoldSummary, TargetOutcome, carried
 
 METHODS = ("fast", "dr", "shapeup")
 
@@ -42,7 +42,7 @@ class PlanarizeResult(TargetOutcome):
 
 
 def _measure(V, F, kind):
-    from .planarize_fast import planarity_values
+    from pqcad.planarize.fast import planarity_values
 
     vals = planarity_values(V, F, kind)
     return float(np.nanmax(vals)) if np.isfinite(vals).any() else 0.0
@@ -63,7 +63,7 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         boundary vertices on its boundary curves; every method reports the distance to it
     fixed : (n,) bool mask or indices of vertices that must not move (default: the mesh's
         corners, i.e. boundary vertices with one face)
-    controls : control objects (:mod:`pqcad.controls`), as in subdivision
+    controls : control objects (:mod:`pqcad.subdivision.controls`), as in subdivision
     max_iter : iteration / cycle limit
     log : optional path of a per-iteration CSV log (the thesis's columns for DR)
     progress : optional ``progress(iteration) -> bool | None``; returning False stops
@@ -76,7 +76,7 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
     options : passed to the method (e.g. ``fairness``, ``damping``, ``edge_stiffness``;
         ``guard=FoldGuard(...)`` for the no-fold guard of the fast solver and DR)
     """
-    from .mesh import corner_vertices
+    from pqcad.mesh import corner_vertices
 
     if method not in METHODS:
         raise InputError(f"unknown method {method!r} (one of {', '.join(METHODS)})")
@@ -103,7 +103,7 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
 
     surf_ctrl = bnd_ctrl = None
     if surface is not None:
-        from .cad.controls import BoundaryControl, SurfaceControl
+        from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
 
         surf_ctrl = SurfaceControl(surface)
         if boundary == "slide":
@@ -111,7 +111,7 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
     if max_deviation is not None and not (isinstance(max_deviation, (int, float)) and max_deviation > 0):
         raise InputError(f"max_deviation must be a positive length, got {max_deviation!r}")
     if method == "fast":
-        from .planarize_fast import FastOptions, FoldGuard, planarize as fast
+        from pqcad.planarize.fast import FastOptions, FoldGuard, planarize as fast
 
         guard = options.pop("guard", None)
         from dataclasses import replace
@@ -150,12 +150,12 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         if kind == "diagonal":
             raise InputError(f"the {method} method stops on rp or ap: use a relative (%) or absolute tolerance")
         if method == "dr":
-            from .planarize_dr import relax
+            from pqcad.planarize.dr import relax
 
             res = relax(V, F, tolerance, kind=kind, fixed=mask, controls=controls,
                         max_cycles=max_iter or 20000, progress=progress, **options)
         else:
-            from .shapeup import shapeup
+            from pqcad.planarize.shapeup import shapeup
 
             options.pop("guard", None)  # the baseline has no guard
             res = shapeup(V, F, tolerance, kind=kind, fixed=mask, max_iter=max_iter or 10000,
@@ -194,7 +194,7 @@ def _deviation_target(out, max_deviation):
 def parse_deviation(text, unit, panel):
     """A max deviation as given by a user: a length (``"2cm"``, ``0.02``) in the model
     ``unit`` or a percentage of ``panel`` (the panel size / mean edge, ``"2.5%"``)."""
-    from .units import parse_length
+    from pqcad.units import parse_length
 
     if text is None:
         return None
@@ -214,7 +214,7 @@ def parse_deviation(text, unit, panel):
 
 def mean_edge(V, F) -> float:
     """Mean edge length of a mesh (the panel size when none is given)."""
-    from .mesh import edges
+    from pqcad.mesh import edges
 
     E = edges(np.asarray(F))
     return float(np.mean(np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1))) if len(E) else 0.0
@@ -222,7 +222,7 @@ def mean_edge(V, F) -> float:
 
 def write_log(path, rows) -> None:
     """Per-iteration log rows as CSV (columns in first-seen order), atomically."""
-    from .io_util import write_text
+    from pqcad.io_util import write_text
 
     cols = []
     for r in rows:

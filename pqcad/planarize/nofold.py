@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import InputError
+from pqcad.errors import InputError
 
 __all__ = ["FoldGuard", "Guard", "Rows", "corner_sines", "quad_normals", "tangent_normals", "edge_ratio_floor"]
 

@@ -54,8 +54,8 @@ No fold, max deviation
 ----------------------
 A planar residual is as small for a collapsed or folded quad as for a good one; left
 alone the solver reached tight tolerances by shrinking an edge to 1-2 % of its length or
-folding a thin quad into a bow-tie. The guard of :mod:`pqcad.nofold` (settings
-``FastOptions.guard``, a :class:`~pqcad.nofold.FoldGuard`) adds barrier rows (residuals +
+folding a thin quad into a bow-tie. The guard of :mod:`pqcad.planarize.nofold` (settings
+``FastOptions.guard``, a :class:`~pqcad.planarize.nofold.FoldGuard`) adds barrier rows (residuals +
 Jacobian rows, like the planarity rows) for corners whose sine in the start tangent plane
 falls below ``sin(10 deg)`` (or half its start value) and for edges shorter than
 ``min_edge_ratio + 0.1 (1 - min_edge_ratio)`` of their start length; their vertex-diagonal
@@ -105,10 +105,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
-from . import mesh as _mesh
-from .errors import InputError
-from .metrics import absolute_planarity, diagonal_planarity, relative_planarity
-from .nofold import FoldGuard, Guard, TargetOutcome, corner_sines
+from pqcad import mesh as _mesh
+from pqcad.errors import InputError
+from pqcad.mesh.metrics import absolute_planarity, diagonal_planarity, relative_planarity
+from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome, corner_sines
 
 __all__ = ["planarize", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry", "planarity_values",
            "KINDS", "DEFAULT_DEVIATION"]
@@ -154,7 +154,7 @@ class FastOptions:
         is met (or stalls) with the mesh off the surface (from the start it would hold the
         mesh from the detours that lead it back).
     guard : FoldGuard
-        The no-fold guard (:mod:`pqcad.nofold`): corner sines and edge-length floor.
+        The no-fold guard (:mod:`pqcad.planarize.nofold`): corner sines and edge-length floor.
     deviation_weight : float > 0
         Initial weight of the deviation term relative to the planarity term.
     """
@@ -210,7 +210,7 @@ class FastResult(TargetOutcome):
 
 
 def planarity_values(V, Fq, kind):
-    """Per-quad planarity of ``kind`` as in :mod:`pqcad.metrics`: ``"relative"`` rp,
+    """Per-quad planarity of ``kind`` as in :mod:`pqcad.mesh.metrics`: ``"relative"`` rp,
     ``"absolute"`` ap (model units), ``"diagonal"`` the relative distance of the diagonals."""
     if kind == "relative":
         return relative_planarity(V, Fq)
@@ -372,12 +372,12 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
     tolerance : float > 0
         Target for the largest planarity value of the quads, in the measure ``kind``.
     kind : {"relative", "absolute", "diagonal"}
-        ``"relative"``: thesis rp (:func:`pqcad.metrics.relative_planarity`, 0.01 = 1 %);
+        ``"relative"``: thesis rp (:func:`pqcad.mesh.metrics.relative_planarity`, 0.01 = 1 %);
         ``"absolute"``: ap in model units; ``"diagonal"``: distance between the diagonals
-        over their mean length (:func:`pqcad.metrics.diagonal_planarity`).
+        over their mean length (:func:`pqcad.mesh.metrics.diagonal_planarity`).
     surface : object, optional
         Design surface with ``closest(P, state) -> (Q, dist, state)`` and
-        ``normals(state) -> (n, 3)`` (e.g. :class:`pqcad.cad.controls.SurfaceControl`; one
+        ``normals(state) -> (n, 3)`` (e.g. :class:`pqcad.subdivision.surface_controls.SurfaceControl`; one
         without ``normals`` but with a ``.surface`` that has ``normals(uv)`` works too, else
         the mesh's vertex normals are used). Every vertex is tied to the tangent plane at
         its foot point, refreshed each iteration and warm-started with ``state``. Without a
@@ -385,14 +385,14 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         mesh at the input positions; ``closeness=0`` removes the term.
     boundary : object, optional
         Projector onto the boundary curves (protocol of
-        :class:`pqcad.cad.controls.BoundaryControl`), called with the boundary vertices
+        :class:`pqcad.subdivision.surface_controls.BoundaryControl`), called with the boundary vertices
         only. Each boundary vertex is tied to the tangent line of the curve at its foot
         point (direction along the mesh boundary); mesh corners and vertices where the
         boundary turns by more than 30 degrees to the foot point itself.
     fixed : (n,) bool mask or index array, optional
         Vertices that do not move (hard).
     controls : sequence of controls
-        Point/curve/surface controls (:mod:`pqcad.controls` protocol): vertices within
+        Point/curve/surface controls (:mod:`pqcad.subdivision.controls` protocol): vertices within
         ``range`` that the control ``applies_to`` are pulled to their closest points as
         soft targets of weight ``control_weight * weight`` (``snap``: weight 1).
         Priority points > curves > surfaces (``dim``), the closest control within a
@@ -809,7 +809,7 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
 
 
 def _rows_matrix(rows, n):
-    """Penalty rows (list of :class:`pqcad.nofold.Rows`) as a sparse ``(k, 3n)`` Jacobian
+    """Penalty rows (list of :class:`pqcad.planarize.nofold.Rows`) as a sparse ``(k, 3n)`` Jacobian
     and the residual vector; ``(None, None)`` when there is none."""
     if not rows:
         return None, None

@@ -33,9 +33,11 @@ Validation failures raise :class:`pqcad.errors.MeshError` with one-line messages
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from .errors import MeshError
+from pqcad.errors import MeshError
 
 __all__ = [
     "face_sizes",
@@ -793,3 +795,16 @@ def merge_close_vertices(V, F, tol):
     G = G[s2 >= 3]
     k2 = int(s2[s2 >= 3].max()) if G.shape[0] else 3
     return V2, G[:, :k2].copy(), I
+
+
+@dataclass
+class Mesh:
+    """A mesh on a design surface: ``V (n, 3)``, ``F (m, k)`` padded with -1, ``uv (n, 2)`` or None.
+
+    ``info`` says how it was made (the layout, levels, ...): JSON-ready values.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    uv: np.ndarray | None = None
+    info: dict | None = None

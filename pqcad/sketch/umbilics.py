@@ -47,7 +47,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError, UmbilicEverywhere
+from pqcad.geometry.differential import shape_operator
+
+from pqcad.errors import InputError, UmbilicEverywhere
 
 __all__ = ["Umbilic", "UmbilicRegion", "UmbilicSearch", "classify", "classify_cubic", "collapsed_edges",
            "curvature_scale", "find", "find_all", "local_monge", "periodic_directions", "pole_umbilics", "refine",
@@ -218,31 +220,15 @@ class UmbilicSearch:
 def _frame(surface, uv) -> dict:
     """Point, orthonormal frame and shape operator ``[[a, b], [b, c]]`` at ``uv (N, 2)``.
 
-    The same construction as :func:`pqcad.cad.surface.shape_operator` (``e1 = S_u/|S_u|``,
-    ``e2 = n x e1``, ``S = T^-T II T^-1`` with ``T`` the upper-triangular matrix whose
-    columns are ``S_u``, ``S_v`` in the frame), repeated here so that this module needs only
-    ``surface.evaluate``. Degenerate points (``S_u = 0``) give NaN.
+    :func:`pqcad.geometry.differential.shape_operator` on ``surface.evaluate``; ``p, q, r``
+    are the entries of the upper-triangular matrix whose columns are ``S_u``, ``S_v`` in the
+    frame. Degenerate points (``S_u = 0``) give NaN.
     """
     uv = np.asarray(uv, float).reshape(-1, 2)
     d = surface.evaluate(uv, 2)
-    sign = float(getattr(surface, "sign", 1.0))
-    Su, Sv = d["Su"], d["Sv"]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n = np.cross(Su, Sv) * sign
-        n = n / np.linalg.norm(n, axis=1, keepdims=True)
-        p = np.linalg.norm(Su, axis=1)
-        e1 = Su / p[:, None]
-        e2 = np.cross(n, e1)
-        q = np.einsum("ij,ij->i", Sv, e1)
-        r = np.einsum("ij,ij->i", Sv, e2)
-        L = np.einsum("ij,ij->i", d["Suu"], n)
-        M = np.einsum("ij,ij->i", d["Suv"], n)
-        N = np.einsum("ij,ij->i", d["Svv"], n)
-        i00, i01, i11 = 1 / p, -q / (p * r), 1 / r
-        a = i00 * i00 * L
-        b = i00 * (i01 * L + i11 * M)
-        c = i01 * i01 * L + 2 * i01 * i11 * M + i11 * i11 * N
-    return {"S": d["S"], "a": a, "b": b, "c": c, "e1": e1, "e2": e2, "n": n, "p": p, "q": q, "r": r}
+    a, b, c, e1, e2, n, T = shape_operator(d, float(getattr(surface, "sign", 1.0)))
+    return {"S": d["S"], "a": a, "b": b, "c": c, "e1": e1, "e2": e2, "n": n,
+            "p": T[:, 0, 0], "q": T[:, 0, 1], "r": T[:, 1, 1]}
 
 
 def _frame_to_uv(fr: dict, w) -> np.ndarray:

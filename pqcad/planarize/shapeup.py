@@ -1,4 +1,4 @@
-"""ShapeUp-style local/global planarisation: the common baseline for :mod:`pqcad.planarize_dr`.
+"""ShapeUp-style local/global planarisation: the common baseline for :mod:`pqcad.planarize.dr`.
 
 Bouaziz, Deuss, Schwartzburg, Weise, Pauly, "Shape-Up: Shaping Discrete Geometry with
 Projections" (SGP 2012), with only the planarity constraint and unit weights:
@@ -15,7 +15,7 @@ global step
 Repeated until the largest relative planarity (``kind="relative"``) or absolute planarity
 (``kind="absolute"``) of the quads is ``<= tolerance``, the largest vertex move of an
 iteration is below ``residual`` or ``max_iter`` iterations ran. Non-quad faces are ignored
-(reported). The result is a :class:`pqcad.planarize_dr.DRResult` with the same fields and
+(reported). The result is a :class:`pqcad.planarize.dr.DRResult` with the same fields and
 log columns (``residual`` = sum of vertex moves of the iteration, like eq. 4.33).
 """
 from __future__ import annotations
@@ -25,16 +25,8 @@ import time
 
 import numpy as np
 
-from .errors import InputError
-from .planarize_dr import (
-    DRResult,
-    PlanarityMonitor,
-    _int,
-    _num,
-    _QuadEval,
-    prepare_mesh,
-    write_log_csv,
-)
+from pqcad.errors import InputError
+from pqcad.planarize.dr import DRResult, PlanarityMonitor, _int, _num, _QuadEval, prepare_mesh, write_log_csv
 
 __all__ = ["project_quads", "shapeup"]
 
@@ -79,7 +71,7 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, max_iter=10000, residu
     residual : float >= 0
         Stop when the sum of vertex moves of an iteration drops below this (0 = off).
     log : path, optional
-        Write the per-iteration CSV log (same columns as :func:`pqcad.planarize_dr.relax`).
+        Write the per-iteration CSV log (same columns as :func:`pqcad.planarize.dr.relax`).
     progress : callable(row), optional
         Called after every iteration; returning ``False`` aborts.
     continuity : bool
@@ -94,7 +86,7 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, max_iter=10000, residu
     Raises
     ------
     InputError
-        Same checks as :func:`pqcad.planarize_dr.relax`.
+        Same checks as :func:`pqcad.planarize.dr.relax`.
     """
     t0 = time.perf_counter()
     V, F, quads, ignored, fx, tol = prepare_mesh(V, F, tolerance, kind, fixed)

@@ -43,19 +43,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError, MeshError
-from .mesh import (
-    _corner_table,
-    _faces,
-    _vertices,
-    boundary_loops,
-    edge_faces,
-    edges,
-    face_normals,
-    face_sizes,
-    valence,
-    validate,
-)
+from pqcad.errors import InputError, MeshError
+from pqcad.mesh import _corner_table, _faces, _vertices, boundary_loops, edge_faces, edges, face_normals, face_sizes, valence, validate
 
 __all__ = [
     "absolute_planarity",

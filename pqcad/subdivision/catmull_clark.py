@@ -2,7 +2,7 @@
 
 Step 3 of the thesis (section 4.4): a coarse topology mesh is refined by Catmull-Clark
 subdivision [CaCa78] and constrained to the design after every iteration by control
-objects (points, curves, surfaces; :mod:`pqcad.controls`).
+objects (points, curves, surfaces; :mod:`pqcad.subdivision.controls`).
 
 Rules (thesis eqs. 4.11-4.14 and their generalisation to arbitrary topology)
 --------------------------------------------------------------------------------
@@ -67,8 +67,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import InputError
-from .mesh import _corner_table, _edge_map, _faces, _vertices, validate
+from pqcad.errors import InputError
+from pqcad.mesh import _corner_table, _edge_map, _faces, _vertices, validate
 
 __all__ = [
     "NAKED_MODES",
@@ -491,7 +491,7 @@ def subdivide(V, F, levels, smooth_steps=None, naked="fixed", controls=(), attrs
       only refines, ``levels=0, smooth_steps=2`` only smooths.
 
     After every iteration (each subdivision and each smoothing step) the control objects
-    are applied with :func:`pqcad.controls.apply_controls` ("the constraint mechanism
+    are applied with :func:`pqcad.subdivision.controls.apply_controls` ("the constraint mechanism
     will be performed after each subdivision iteration", 4.4.2). Per-vertex states that
     controls return as float arrays with one row per vertex (surface parameters) are
     carried to the new vertices like ``attrs``; other states restart as ``None``.
@@ -507,7 +507,7 @@ def subdivide(V, F, levels, smooth_steps=None, naked="fixed", controls=(), attrs
     naked : {"fixed", "loose", "tight", "crease"}
         Boundary rule (module docstring).
     controls : sequence of controls
-        Objects following the protocol of :mod:`pqcad.controls`.
+        Objects following the protocol of :mod:`pqcad.subdivision.controls`.
     attrs : (n, d) array_like, optional
         Per-vertex data carried by plain averaging (not moved by smoothing or controls).
     corners : bool mask or int indices, optional
@@ -531,7 +531,7 @@ def subdivide(V, F, levels, smooth_steps=None, naked="fixed", controls=(), attrs
         For bad ``levels``, ``smooth_steps``, ``naked``, ``attrs``, ``corners`` or
         controls.
     """
-    from .controls import apply_controls
+    from pqcad.subdivision.controls import apply_controls
 
     V, F, naked, A = _prepare(V, F, naked, attrs)
     levels = _check_count(levels, "levels")

@@ -1,4 +1,4 @@
-"""Control objects on the exact CAD geometry (the protocol of :mod:`pqcad.controls`).
+"""Control objects on the exact CAD geometry (the protocol of :mod:`pqcad.subdivision.controls`).
 
 - :class:`SurfaceControl`: vertices go to their closest point on the (trimmed) design face,
   warm-started from the parameters found the last time (kept in the control's state).
@@ -17,7 +17,7 @@ class SurfaceControl:
     def __init__(self, surface, range: float = math.inf, weight: float = 1.0, snap: bool = True,
                  applies_to="all"):
         self.surface, self.range, self.weight, self.snap, self.applies_to = surface, range, weight, snap, applies_to
-        self.dim = 2  # priority class of pqcad.controls: points 0 > curves 1 > surfaces 2
+        self.dim = 2  # priority class of pqcad.subdivision.controls: points 0 > curves 1 > surfaces 2
 
     def closest(self, P, state=None):
         P = np.asarray(P, float).reshape(-1, 3)
@@ -51,7 +51,7 @@ def edge_polylines(shape, samples_per_edge: int = 200) -> list:
     from OCP.TopTools import TopTools_IndexedMapOfShape
     from OCP.TopoDS import TopoDS
 
-    from ._ocp import static
+    from pqcad.cad._ocp import static
 
     emap = TopTools_IndexedMapOfShape()
     static(TopExp, "MapShapes")(shape, TopAbs_EDGE, emap)
@@ -65,10 +65,10 @@ def edge_polylines(shape, samples_per_edge: int = 200) -> list:
 
 def control_resolver(entry: dict):
     """Build "surface" and "curve" control entries of a controls file from CAD files."""
-    from ..controls import PolylineControl
-    from ..errors import InputError
-    from .faces import load_surface
-    from .io import read_cad
+    from pqcad.subdivision.controls import PolylineControl
+    from pqcad.errors import InputError
+    from pqcad.cad.faces import load_surface
+    from pqcad.cad.io import read_cad
 
     common = {k: entry[k] for k in ("range", "weight", "snap", "applies_to") if k in entry}
     if "file" not in entry:

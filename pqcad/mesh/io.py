@@ -21,8 +21,8 @@ import re
 
 import numpy as np
 
-from .errors import InputError, MeshError
-from .mesh import _faces, pad_faces, validate
+from pqcad.errors import InputError, MeshError
+from pqcad.mesh import _faces, pad_faces, validate
 
 __all__ = ["read_obj", "write_obj", "read_ply", "write_ply"]
 
@@ -180,7 +180,7 @@ def _unit_comment(raw, lineno, path):
     mt = _UNIT_RE.match(raw)
     if not mt:
         return None
-    from .units import canonical_unit
+    from pqcad.units import canonical_unit
 
     try:
         return canonical_unit(mt.group(1))
@@ -193,7 +193,7 @@ def _unit_comment(raw, lineno, path):
 # ----------------------------------------------------------------------------------------
 def _atomic_write(path, chunks, protect=None):
     """Write text chunks to ``path`` with the one writer (:func:`pqcad.io_util.open_atomic`)."""
-    from .io_util import open_atomic
+    from pqcad.io_util import open_atomic
 
     with open_atomic(path, protect or (), error=MeshError) as fh:
         for chunk in chunks:
@@ -257,7 +257,7 @@ def write_obj(path, V, F, header=None, protect=None, unit=None):
     p = os.fspath(path)
     V, F = _check_arrays(V, F, p)
     if unit is not None:
-        from .units import canonical_unit
+        from pqcad.units import canonical_unit
 
         try:
             unit = canonical_unit(unit)
@@ -290,7 +290,7 @@ def write_ply(path, V, F, face_colors=None, header=None, protect=None):
         per face).
     face_colors : (m, 3) array of int in 0..255, optional
         Written as ``uchar`` red, green, blue face properties
-        (see :func:`pqcad.metrics.planarity_colors`).
+        (see :func:`pqcad.mesh.metrics.planarity_colors`).
     header : str, optional
         ``comment`` lines in the PLY header.
     protect : sequence of paths, optional

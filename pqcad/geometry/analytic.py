@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from .bspline import BSplineSurfaceData, clamped_uniform_knots, collocation_matrix, greville
+from pqcad.geometry.bspline import BSplineSurfaceData, clamped_uniform_knots, collocation_matrix, greville
 
 
 @dataclass(frozen=True)

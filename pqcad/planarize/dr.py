@@ -18,13 +18,13 @@ The algorithm (thesis 4.5.3-4.5.4), per cycle ``i``, vectorised over all vertice
    ``F2 = M/dt + C/2``; eq. 4.29: ``acc = vel[i] - vel[i-1]``.
 4. position, eq. 4.30: ``p[i] = p[i-1] + vel[i] dt``.
 5. boundary conditions: control objects (eq. 4.31 snap / attract, via
-   :func:`pqcad.controls.apply_controls`), then the "Max Displace" limit (distance of a
+   :func:`pqcad.subdivision.controls.apply_controls`), then the "Max Displace" limit (distance of a
    non-constrained vertex from its start position), then the fixed vertices (reset
    exactly to their start positions, their velocity zeroed).
 6. nodal residual ``r = p[i] - p[i-1]`` (eq. 4.32), global residual ``R = sum |r|``
    (eq. 4.33).
 
-Not in the thesis: the no-fold guard (:mod:`pqcad.nofold`, ``guard=FoldGuard()``, on by
+Not in the thesis: the no-fold guard (:mod:`pqcad.planarize.nofold`, ``guard=FoldGuard()``, on by
 default): after step 5 the vertices of every quad that the cycle would fold (a corner sine
 in the start tangent plane below its floor) or collapse (an edge below 0.3 of its start
 length) are held at their previous positions and restart at rest.
@@ -67,7 +67,7 @@ Parameter readings (appendix 7.3)
     "Max Displace": 0 or None = unlimited.
 ``smoothing_every``
     "Smoothing Frq": every N cycles one Catmull-Clark smoothing step
-    (:func:`pqcad.subdivide.smooth`, naked edges fixed); 0 = never.
+    (:func:`pqcad.subdivision.catmull_clark.smooth`, naked edges fixed); 0 = never.
 ``merge_tol``
     "Auto-Merge": vertices closer than this are merged (:func:`pqcad.mesh.merge_close_vertices`)
     before the first cycle and whenever two come closer during the run; the faces and the
@@ -96,11 +96,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
-from .io_util import write_text
-from .mesh import _corner_table, _faces, edge_faces, edges, face_sizes, validate
-from .metrics import _angle, _vertex_classes
-from .nofold import FoldGuard, FoldSummary, Guard
+from pqcad.errors import InputError
+from pqcad.io_util import write_text
+from pqcad.mesh import _corner_table, _faces, edge_faces, edges, face_sizes, validate
+from pqcad.mesh.metrics import _angle, _vertex_classes
+from pqcad.planarize.nofold import FoldGuard, FoldSummary, Guard
 
 __all__ = [
     "LOG_COLUMNS",
@@ -122,7 +122,7 @@ _BLOWUP = 1e6  # |coordinate| > 1e6 x the start extent: diverged
 
 @dataclass
 class DRResult(FoldSummary):
-    """Result of :func:`relax` (and :func:`pqcad.shapeup.shapeup`).
+    """Result of :func:`relax` (and :func:`pqcad.planarize.shapeup.shapeup`).
 
     Attributes
     ----------
@@ -149,7 +149,7 @@ class DRResult(FoldSummary):
     time_step : float
         Time step used (auto step or the given one).
     min_edge_ratio, min_corner_sine, min_signed_area_ratio : float
-        No-fold summary of the final mesh (:meth:`pqcad.nofold.Guard.summary`).
+        No-fold summary of the final mesh (:meth:`pqcad.planarize.nofold.Guard.summary`).
     """
 
     V: np.ndarray
@@ -206,7 +206,7 @@ def _fixed_mask(fixed, n):
 
 
 def prepare_mesh(V, F, tolerance, kind, fixed):
-    """Shared input checks of :func:`relax` and :func:`pqcad.shapeup.shapeup`.
+    """Shared input checks of :func:`relax` and :func:`pqcad.planarize.shapeup.shapeup`.
 
     Returns ``V`` (float64 copy), ``F`` (int64), the quad indices, the ignored face
     indices, the fixed mask and ``kind``.
@@ -276,7 +276,7 @@ class _QuadEval:
 
 
 def quad_planarity(V, Fq):
-    """``(rp, ap)`` per quad, the same values as :mod:`pqcad.metrics` (quads only)."""
+    """``(rp, ap)`` per quad, the same values as :mod:`pqcad.mesh.metrics` (quads only)."""
     V = np.asarray(V, dtype=np.float64)
     rp, ap, _ = _QuadEval(Fq, len(V))(V, forces=False)
     return rp, ap
@@ -379,8 +379,8 @@ def _perimeter_edges(F):
 class PlanarityMonitor:
     """Per-cycle log values (:data:`LOG_COLUMNS`) with the topology computed once.
 
-    ``face_continuity`` / ``edge_continuity`` agree with :func:`pqcad.metrics.face_continuity`
-    and :func:`pqcad.metrics.edge_continuity` (maxima, in degrees).
+    ``face_continuity`` / ``edge_continuity`` agree with :func:`pqcad.mesh.metrics.face_continuity`
+    and :func:`pqcad.mesh.metrics.edge_continuity` (maxima, in degrees).
     """
 
     def __init__(self, V0, F, quads, continuity=True):
@@ -482,7 +482,7 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
     fixed : (n,) bool mask or int indices, optional
         Vertices that never move (kept bit-exact).
     controls : sequence of control objects
-        :mod:`pqcad.controls` protocol, applied every cycle (eq. 4.31).
+        :mod:`pqcad.subdivision.controls` protocol, applied every cycle (eq. 4.31).
     max_cycles : int >= 0
         "Cycles" limit.
     residual : float >= 0
@@ -517,8 +517,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         Compute the face/edge continuity log columns (the slowest part of the log).
     control_kind : (n,) int array, optional
         Vertex kinds for controls with ``applies_to="boundary"/"corners"``; computed with
-        :func:`pqcad.subdivide.vertex_kind` when needed and not given.
-    guard : :class:`pqcad.nofold.FoldGuard`, optional
+        :func:`pqcad.subdivision.catmull_clark.vertex_kind` when needed and not given.
+    guard : :class:`pqcad.planarize.nofold.FoldGuard`, optional
         No-fold guard (default on: corners convex, no edge below 0.3 of its start length):
         after each cycle the vertices of a quad that would fold or collapse are *held* at
         their previous positions and restart at rest. The log rows get ``min_edge_ratio``,
@@ -583,7 +583,7 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
     if controls and kind_arr is None and any(
             isinstance(getattr(c, "applies_to", "all"), str)
             and getattr(c, "applies_to", "all") != "all" for c in controls):
-        from .subdivide import vertex_kind
+        from pqcad.subdivision.catmull_clark import vertex_kind
         kind_arr = vertex_kind(V, F)
     states = [None] * len(controls)
 
@@ -597,7 +597,7 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
     smooth_fn = None
     if smoothing_every:
         try:
-            from .subdivide import smooth as smooth_fn
+            from pqcad.subdivision.catmull_clark import smooth as smooth_fn
         except ImportError:  # pragma: no cover
             smooth_fn = None
     ev = _QuadEval(Fq, len(V))
@@ -637,7 +637,7 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         Vn = V + vel * dt                                          # eq. 4.30
         moved = np.zeros(len(V), dtype=bool)
         if controls:
-            from .controls import apply_controls
+            from pqcad.subdivision.controls import apply_controls
             Vn, states, moved = apply_controls(Vn, controls, kind=kind_arr, states=states)
         if smooth_fn is not None and it % smoothing_every == 0:
             Vn = smooth_fn(Vn, F, naked="fixed")
@@ -682,7 +682,7 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
                     controls = [_remap_control(c, I_new, len(V)) for c in controls]
                     states = [None] * len(controls)
                     if kind_arr is not None:
-                        from .subdivide import vertex_kind
+                        from pqcad.subdivision.catmull_clark import vertex_kind
                         kind_arr = vertex_kind(V, F)
         rp_, ap_, f_cur = ev(V)
         row = mon.row(V, it, R, dt, rp_, ap_)
@@ -742,7 +742,7 @@ def _remap_control(c, I, n_new):
 
 
 def _merge(V, F, fx, tol, with_rep=False):
-    from .mesh import merge_close_vertices
+    from pqcad.mesh import merge_close_vertices
     V2, F2, I = merge_close_vertices(V, F, tol)
     fx2 = np.zeros(len(V2), dtype=bool)
     np.logical_or.at(fx2, I, fx)

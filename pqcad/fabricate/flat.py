@@ -1,6 +1,6 @@
 """Flat patterns: every panel laid flat, true shape and true scale, nested on sheets, in DXF.
 
-Each panel's outline (:attr:`pqcad.panels.Panels.outline`, the section in its reference
+Each panel's outline (:attr:`pqcad.fabricate.panels.Panels.outline`, the section in its reference
 plane) is taken in the panel's own plane frame (seen from outside), turned to its
 smallest bounding rectangle (lying landscape), and placed on sheets by simple shelf
 packing (next fit, decreasing height) with a margin around and between panels. The DXF
@@ -23,9 +23,9 @@ import math
 
 import numpy as np
 
-from .errors import InputError
-from .panels import Panels, check_outputs
-from .units import METRES_PER_UNIT, canonical_unit, parse_length
+from pqcad.errors import InputError
+from pqcad.fabricate.panels import Panels, check_outputs
+from pqcad.units import METRES_PER_UNIT, canonical_unit, parse_length
 
 __all__ = ["DXF_INSUNITS", "nest", "write_dxf"]
 
@@ -179,7 +179,7 @@ def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, p
     Parameters
     ----------
     path : output ``.dxf`` (atomic; never over a file in ``protect``)
-    panels : :class:`pqcad.panels.Panels`
+    panels : :class:`pqcad.fabricate.panels.Panels`
     unit : model unit (coordinates are written in it; ``$INSUNITS`` declares it)
     sheet : (width, height) of a sheet, in metres (numbers) or with units (``"3210mm"``);
         default 3.21 x 6.0 m
@@ -240,7 +240,7 @@ def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, p
         msp.add_text(name, dxfattribs={"layer": "LABELS", "height": float(hgt)}).set_placement(
             (float(c[0]), float(c[1])), align=TextEntityAlignment.MIDDLE_CENTER)
 
-    from .io_util import atomic_file
+    from pqcad.io_util import atomic_file
 
     # ezdxf adds a CLASS per entity type in use in the order of a set (it changes with
     # PYTHONHASHSEED): register them in sorted order first

@@ -1,6 +1,6 @@
 """Fabrication panels from a planar quad mesh: exact planar polygons, thickness, mitres,
 node torsion and the panel schedule (numpy only; the solids and STEP live in
-:mod:`pqcad.cad.panels`, the flat patterns in :mod:`pqcad.flat`).
+:mod:`pqcad.cad.panels`, the flat patterns in :mod:`pqcad.fabricate.flat`).
 
 Geometry
 --------
@@ -55,10 +55,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .mesh import _faces, _vertices, face_sizes, half_edges, validate
-from .metrics import absolute_planarity, planarity_colors, relative_planarity
-from .units import METRES_PER_UNIT, canonical_unit
+from pqcad.errors import InputError
+from pqcad.mesh import _faces, _vertices, face_sizes, half_edges, validate
+from pqcad.mesh.metrics import absolute_planarity, planarity_colors, relative_planarity
+from pqcad.units import METRES_PER_UNIT, canonical_unit
 
 __all__ = [
     "FaceRejects",
@@ -319,7 +319,7 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
         Joint gap ``>= 0``: each panel's side plane at an interior edge moves back ``gap/2``.
     tolerance : float, ("absolute"|"relative", value), "1%" or None
         Largest allowed flattening move (model units), or relative planarity ``rp``
-        (:func:`pqcad.metrics.relative_planarity`) for the relative form. ``None``: only
+        (:func:`pqcad.mesh.metrics.relative_planarity`) for the relative form. ``None``: only
         faces planar to ``1e-9`` of the mesh size are accepted.
     allow_nonplanar : bool
         Flatten faces beyond the tolerance anyway and flag them (instead of refusing).
@@ -769,7 +769,7 @@ def check_outputs(paths, protect=()) -> list:
     """Refuse outputs over protected (input) files, in missing folders, over anything that
     is not a regular file (:func:`pqcad.io_util.check_target`), or twice the same path.
     Returns the paths as :class:`Path`. Nothing is written."""
-    from .io_util import check_target
+    from pqcad.io_util import check_target
 
     out = [Path(p) for p in paths]
     real = [os.path.realpath(os.path.abspath(p)) for p in out]
@@ -780,7 +780,7 @@ def check_outputs(paths, protect=()) -> list:
 
 def _atomic_many(items, protect=()):
     """Write several ``(path, text)`` pairs: all temporaries first, then all renames."""
-    from .io_util import open_atomic
+    from pqcad.io_util import open_atomic
 
     with contextlib.ExitStack() as stack:
         for path, text in items:

@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import InputError, UmbilicEverywhere
-from .units import METRES_PER_UNIT
+from pqcad.errors import InputError, UmbilicEverywhere
+from pqcad.units import METRES_PER_UNIT
 
 FAMILIES = ("max", "min")
 STOP_REASONS = ("boundary", "umbilic", "closed", "steps", "spacing", "seed")
@@ -61,7 +61,7 @@ class Sketch:
     """Lines of both families, the umbilics and the parameters that made them."""
 
     lines: list
-    umbilics: list = field(default_factory=list)  # pqcad.umbilics.Umbilic
+    umbilics: list = field(default_factory=list)  # pqcad.sketch.umbilics.Umbilic
     params: dict = field(default_factory=dict)
     unit: str = "m"
     surface: str = ""
@@ -534,7 +534,7 @@ def sketch(surface, seeds=None, seed_grid_n: int = 5, step: float | None = None,
     grow_h : float, "Grow (h)" reference sampling distance (default ``10 * step``)
     grow_alpha : float, "Grow (alfa)" curvature sensitivity
     spacing : float, optional: the evenly spaced network instead of seeds (beyond the thesis)
-    umbilics : "auto" (find them with :func:`pqcad.umbilics.find`), a list, or None
+    umbilics : "auto" (find them with :func:`pqcad.sketch.umbilics.find`), a list, or None
     families : which families to trace from seeds
 
     Returns
@@ -552,7 +552,7 @@ def sketch(surface, seeds=None, seed_grid_n: int = 5, step: float | None = None,
         raise InputError(f"grow direction must be 'max' or 'min', got {grow_dir!r}")
     fams = [FAMILIES.index(f) if isinstance(f, str) else int(f) for f in families]
     if isinstance(umbilics, str) and umbilics == "auto":
-        from .umbilics import find
+        from pqcad.sketch.umbilics import find
 
         umbilics = find(surface)
     umbilics = list(umbilics or [])

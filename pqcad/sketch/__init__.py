@@ -1,0 +1,1 @@
+"""Step 1: lines of principal curvature (LPC) sketch and umbilics on the exact surface."""

@@ -1,0 +1,159 @@
+"""Step 2 front: the crude mesh for a panel size, by layout (``auto``, ``grid``, ``lpc``).
+
+:func:`crude_mesh` builds one layout; :func:`auto_topology` (``--layout auto``) builds the
+curvature-aligned lattice and the grid, subdivides both onto the surface and keeps the flatter.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pqcad.errors import InputError
+from pqcad.mesh import Mesh
+
+
+def _surface(surface):
+    from pqcad.cad import as_surface
+
+    return as_surface(surface)
+
+
+def crude_mesh(surface, panel_size: float, levels: int, layout: str = "auto", umbilics="auto",
+             lines=None) -> Mesh:
+    """Step 2: an automatic crude mesh for ``panel_size`` after ``levels`` subdivisions.
+
+    Parameters
+    ----------
+    layout : "auto" (curvature-aligned lattice, :func:`pqcad.topology.aligned_layout`,
+        falling back to the grid where it cannot be made valid, saying why in ``info``),
+        "grid" (iso-parametric, :func:`pqcad.topology.grid_layout`) or "lpc" (crossings of
+        traced curvature lines, :func:`pqcad.topology.lpc_layout`)
+    umbilics : "auto", a list of :class:`pqcad.sketch.umbilics.Umbilic`, or None (lpc layout)
+    lines : optional evenly spaced curvature lines (spacing = the crude edge) to reuse
+    """
+    from pqcad import topology as topo
+    from pqcad.topology.quadmesh import LayoutError
+
+    s = _surface(surface)
+    info = {"layout": layout, "panel_size": panel_size, "levels": levels,
+            "crude_edge": topo.crude_edge_length(panel_size, levels)}
+    if layout in ("auto", "grid"):
+        return _lattice_topology(s, panel_size, levels, layout, info)
+    if layout == "lpc":
+        if isinstance(umbilics, str) and umbilics == "auto":
+            from pqcad.sketch.umbilics import find
+
+            umbilics = find(s)
+        V, F, uv = topo.lpc_layout(s, panel_size, levels, umbilics=umbilics, lines=lines)
+        info.update(ran="lpc", why="traced-network layout asked for")
+    else:
+        raise InputError(f"unknown layout {layout!r} (auto, grid or lpc)")
+    return Mesh(V, F, uv, info)
+
+
+def _plain_grid_valid(s) -> bool:
+    """An untrimmed face without collapsed edges: its iso-parametric grid is valid as it is."""
+    from pqcad.topology import has_collapsed_edge
+
+    return not s.trimmed and not has_collapsed_edge(s)
+
+
+def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
+    """Every quad of ``F (m, 4)``: corner angles >= ``min_angle_deg``, edges >= ``min_edge * L``."""
+    P = V[F]
+    e = np.roll(P, -1, axis=1) - P
+    ln = np.linalg.norm(e, axis=2)
+    cosang = np.einsum("mki,mki->mk", -np.roll(e, 1, axis=1), e) / np.maximum(np.roll(ln, 1, axis=1) * ln, 1e-300)
+    return bool(np.degrees(np.arccos(np.clip(cosang, -1, 1))).min() >= min_angle_deg and ln.min() >= min_edge * L)
+
+
+def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
+    """The auto / grid layouts.
+
+    ``auto`` tries the curvature-aligned lattice at ``levels``, then (a face too narrow for
+    the crude edge) one level finer and so on down to one level (the ring's triangles and
+    pentagons become quads at the first subdivision), with one subdivision level less each
+    time (``info["levels"]``); then the grid. The grid is the plain iso-parametric grid on an
+    untrimmed face without collapsed edges, else the lattice with a boundary ring (at fewer
+    levels where the face is too narrow), else the plain grid.
+    """
+    from pqcad import topology as topo
+    from pqcad.topology.quadmesh import LayoutError
+
+    reasons = []
+
+    def done(V, F, uv, lev, ran, extra=None):
+        info.update(extra or {}, levels=lev, crude_edge=topo.crude_edge_length(panel_size, lev), ran=ran,
+                    why="; ".join(reasons + [f"{ran} layout at {lev} level(s)"]))
+        return Mesh(V, F, uv, info)
+
+    # a lattice's boundary ring has triangles and pentagons: quads only after one subdivision
+    lowest = min(1, levels)
+    if layout == "auto":
+        for lev in range(levels, lowest - 1, -1):
+            try:
+                V, F, uv, extra = topo.aligned_layout(s, panel_size, lev)
+                return done(V, F, uv, lev, "curvature-aligned", extra)
+            except LayoutError as e:
+                reasons.append(f"curvature-aligned at {lev} level(s): {e}")
+                if e.final:
+                    break
+    if _plain_grid_valid(s):
+        V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
+        if _cells_ok(V, F, topo.crude_edge_length(panel_size, levels)):
+            return done(V, F, uv, levels, "grid")
+        reasons.append("the plain iso-grid has slivers")
+    for lev in range(levels, lowest - 1, -1):
+        try:
+            return done(*topo.grid_layout(s, panel_size, lev), lev, "grid")
+        except LayoutError as e:
+            reasons.append(f"grid at {lev} level(s): {e}")
+    if s.trimmed or topo.has_collapsed_edge(s):
+        # still simple polygons (no bow-tie after subdivision), some thin or many-sided ring cells
+        from pqcad.topology.quadmesh import RingOptions
+
+        relaxed = RingOptions(min_angle_deg=5.0, min_edge=0.05, max_sides=16,
+                              box_fit=not topo.has_collapsed_edge(s))
+        for lev in range(levels, lowest - 1, -1):
+            try:
+                return done(*topo.grid_layout(s, panel_size, lev, relaxed), lev, "grid (relaxed ring)")
+            except LayoutError as e:
+                reasons.append(f"relaxed grid at {lev} level(s): {e}")
+    return done(*topo.iso_grid_layout(s, panel_size, levels), levels, "iso-grid")
+
+
+def auto_topology(surface, panel_size: float, levels: int, callback=None):
+    """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
+
+    Both crude meshes are valid by construction; each is subdivided onto the surface and the
+    one whose subdivided mesh is flatter (no quad with rp above 1/3, then the 95th
+    percentile of the thesis's rp, then the max) is kept: following the curvature lines is the point, and where a lattice cannot follow
+    them well (lemons and stars bend it, a narrow face leaves it one level coarse) the grid
+    may be the better start. ``info["compared"]`` holds both figures.
+
+    Returns
+    -------
+    crude : Mesh, mesh : Mesh (the kept crude mesh and its subdivision)
+    """
+    from pqcad.mesh.metrics import relative_planarity
+    from pqcad.subdivision import onto_surface
+
+    s = _surface(surface)
+    cands = [crude_mesh(s, panel_size, levels, layout="auto")]
+    if cands[0].info.get("ran") == "curvature-aligned":
+        cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
+    scored = []
+    for c in cands:
+        m = onto_surface(c, s, levels=int(c.info.get("levels", levels)), callback=callback)
+        rp = relative_planarity(m.V, m.F)
+        rp = rp[np.isfinite(rp)]
+        scored.append((float(np.percentile(rp, 95)) if len(rp) else 0.0, float(rp.max()) if len(rp) else 0.0, c, m))
+    # a quad bent by a third of its diagonal is broken (folded at subdivision): never prefer it
+    best = min(scored, key=lambda r: (r[1] > 1 / 3, round(r[0], 6), r[1]))
+    crude, mesh = best[2], best[3]
+    compared = [{"ran": c.info.get("ran"), "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
+                 "p95_rp_subdivided": p95, "max_rp_subdivided": mx} for p95, mx, c, _ in scored]
+    crude.info["compared"] = compared
+    if len(scored) > 1:
+        crude.info["why"] = (crude.info.get("why", "") + f"; kept for its flatter subdivision (rp p95 "
+                             f"{100 * best[0]:.3g} % against {100 * max(r[0] for r in scored if r is not best):.3g} %)")
+    return crude, mesh
