@@ -6,7 +6,9 @@ may carry their own unit and are converted to the model unit with :func:`parse_l
 """
 from __future__ import annotations
 
+import math
 import re
+from dataclasses import dataclass
 
 from pqcad.errors import InputError
 
@@ -123,3 +125,96 @@ def parse_tolerance(text, unit: str, what: str = "tolerance") -> tuple[str, floa
         except ValueError:
             raise InputError(f"{what}: cannot read {text!r} as a percentage") from None
     return "absolute", parse_length(s, unit, what)
+
+
+@dataclass(frozen=True)
+class Length:
+    """A length as a user typed it, read once: ``value`` in ``unit`` (None: the model unit).
+
+    ``Length.parse("24mm")`` is ``Length(24.0, "mm", "24mm")``; :meth:`to` gives it in the
+    model unit once the surface (and so its unit) is known.
+    """
+
+    value: float
+    unit: str | None
+    text: str
+
+    @classmethod
+    def parse(cls, text, what: str = "length", positive: bool = False) -> "Length":
+        """Read ``text`` (``"24mm"``, ``1.5``); refuse a value that is not finite, an unknown
+        unit, a negative value and, when ``positive``, zero."""
+        if isinstance(text, bool):
+            raise InputError(f"{what}: cannot read {text!r} as a length")
+        if isinstance(text, (int, float)):
+            value, unit = float(text), None
+        else:
+            m = _LENGTH_RE.match(str(text))
+            if not m:
+                raise InputError(f"{what}: cannot read {text!r} as a length (examples: 24mm, 1.5m, 0.3)")
+            value, unit = float(m.group(1)), (m.group(2) or None)
+            if unit is not None:
+                try:
+                    unit = canonical_unit(unit)
+                except InputError:
+                    raise InputError(f"{what}: unknown unit {m.group(2)!r} in {text!r}") from None
+        if not math.isfinite(value):
+            raise InputError(f"{what} must be a finite length, got {text!r}")
+        if value < 0 or (positive and value == 0):
+            need = "positive" if positive else "zero or more"
+            raise InputError(f"{what} must be {need}, got {text!r}")
+        return cls(value, unit, str(text))
+
+    def to(self, unit: str) -> float:
+        """The length in ``unit`` (a bare number is taken in ``unit`` already)."""
+        return self.value if self.unit is None else self.value * scale(self.unit, unit)
+
+
+@dataclass(frozen=True)
+class Share:
+    """A length or a percentage of a reference length (``"2.5%"`` of the panel size, ``"2cm"``)."""
+
+    length: Length | None
+    percent: float | None
+    text: str
+
+    @classmethod
+    def parse(cls, text, what: str) -> "Share":
+        """Read ``text``: a positive percentage or a positive length."""
+        t = str(text).strip()
+        if t.endswith("%"):
+            try:
+                pct = float(t[:-1])
+            except ValueError:
+                raise InputError(f"{what}: cannot read {text!r} as a percentage") from None
+            if not (math.isfinite(pct) and pct > 0):
+                raise InputError(f"{what} must be positive, got {text!r}")
+            return cls(None, pct, t)
+        return cls(Length.parse(text, what, positive=True), None, t)
+
+    def to(self, unit: str, reference: float) -> float:
+        """The value in ``unit``; a percentage is taken of ``reference`` (in ``unit``)."""
+        return self.percent / 100.0 * float(reference) if self.length is None else self.length.to(unit)
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """A planarity target: relative (thesis rp, ``"1%"``) or absolute (thesis ap, a length)."""
+
+    kind: str  # "relative", "absolute" or "diagonal"
+    share: Share
+
+    @classmethod
+    def parse(cls, text, what: str = "--tolerance", measure: str | None = None) -> "Tolerance":
+        """Read ``"1%"`` or ``"2mm"``; ``measure`` ("rp", "ap", "diagonal") overrides the kind."""
+        share = Share.parse(text, what)
+        kind = "relative" if share.length is None else "absolute"
+        if measure:
+            kind = {"rp": "relative", "ap": "absolute", "diagonal": "diagonal"}[measure]
+        return cls(kind, share)
+
+    def value(self, unit: str) -> float:
+        """The target in the measure :attr:`kind` (a fraction, or a length in ``unit``)."""
+        if self.share.length is None:
+            return self.share.percent / 100.0
+        v = self.share.length
+        return v.to(unit) if self.kind == "absolute" else v.value

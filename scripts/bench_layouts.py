@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_kernel import machine  # noqa: E402
 
 from pqcad.errors import PqcadError  # noqa: E402
-from pqcad.workflow import panelize  # noqa: E402
+from pqcad.pipeline import panelize_files  # noqa: E402
 
 FIX = ROOT / "fixtures"
 REAL = ROOT.parent / "shared" / "fixtures-real"
@@ -51,8 +51,8 @@ def run(path, face, panel, layout, tolerance):
     out = Path(tempfile.mkdtemp(prefix="pqcad-lay-"))
     t = time.perf_counter()
     try:
-        rep = panelize(path, out, panel_size=panel, tolerance=tolerance, layout=layout, face=face,
-                       log=lambda *a: None)
+        rep = panelize_files(path, out, panel_size=panel, tolerance=tolerance, layout=layout, face=face,
+                             log=lambda *a: None).report
         status = rep["status"]
     except PqcadError as e:
         rep, status = None, f"{type(e).__name__}: {str(e)[:60]}"

@@ -20,11 +20,10 @@ import pytest
 from pqcad import cli
 from pqcad.mesh import io as meshio
 from pqcad import mesh as mesh_mod
+from conftest import ROOT, FIX, REAL  # noqa: E402  (shared test paths)
+FIXTURES = FIX
 
-ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = ROOT / "fixtures"
 WAVE_STEP = FIXTURES / "wave_roof.step"
-REAL = ROOT / ".." / "shared" / "fixtures-real"
 needs_real = pytest.mark.skipif(
     not REAL.is_dir(), reason=f"real-file fixtures folder {REAL.resolve()} is absent")
 

@@ -25,11 +25,9 @@ from OCP.TopAbs import TopAbs_SOLID
 from pqcad import api, cli
 from pqcad.cad.xcaf import read_named_step
 from pqcad.mesh.io import read_obj, write_obj
+from conftest import ROOT, FIX, REAL  # noqa: E402  (shared test paths)
 
-ROOT = Path(__file__).resolve().parents[1]
-FIX = ROOT / "fixtures"
 WAVE = FIX / "wave_roof.step"
-REAL = ROOT / ".." / "shared" / "fixtures-real"
 
 
 def run(*args, cwd=ROOT, timeout=300):
@@ -199,7 +197,7 @@ def test_job_estimate_against_the_surface_area():
     """1 mm panels on the wave roof: area / panel^2 panels (area from OpenCascade, checked here
     against a fine triangulation of sampled surface points)."""
     from pqcad.cad import load_surface
-    from pqcad.workflow import check_proportions, estimate_job
+    from pqcad.pipeline.guards import check_proportions, estimate_job
 
     s = load_surface(WAVE)
     u0, u1, v0, v1 = s.bounds
@@ -353,7 +351,9 @@ def test_no_numpy_warning_on_a_hull_with_collapsed_edges():
     s = load_surface(REAL / "hullmod_rhino_hull.igs")
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
-        c = cli.curvature_stats(s)
+        from pqcad.sketch.curvature import curvature_stats
+
+        c = curvature_stats(s)
     assert c["samples"] == 625 and np.isfinite(c["max_abs_k"])
     p = run("info", REAL / "hullmod_rhino_hull.igs", "--curvature", timeout=120)
     assert p.returncode == 0 and p.stderr == "", p.stderr

@@ -34,8 +34,8 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import ROOT  # noqa: E402  (shared test paths)
 
-ROOT = Path(__file__).resolve().parents[1]
 MACRO = ROOT / "scripts" / "freecad" / "PQPanelize.FCMacro"
 WAVE_STEP = ROOT / "fixtures" / "wave_roof.step"
 FREECADCMD = shutil.which("freecadcmd")

@@ -14,10 +14,8 @@ from pqcad.geometry import analytic
 from pqcad.cad import Surface, list_faces, load_surface, read_cad, write_iges, write_step
 from pqcad.cad import make
 from pqcad.cad.io import surface_type
+from conftest import ROOT, FIX, REAL  # noqa: E402  (shared test paths)
 
-ROOT = Path(__file__).resolve().parents[1]
-FIX = ROOT / "fixtures"
-REAL = ROOT / ".." / "shared" / "fixtures-real"
 FIXTURES = ["elliptic_paraboloid", "hyperbolic_paraboloid", "monkey_saddle", "wave_roof",
             "trimmed_freeform", "half_ellipsoid", "torus_patch"]
 REAL_FILES = sorted(p for p in REAL.glob("*") if p.suffix.lower() in {".step", ".stp", ".iges", ".igs"}) \

@@ -15,9 +15,8 @@ from pqcad.cad import Surface, load_surface, make
 from pqcad.cad.curves import curve_deviation
 from pqcad.cad.xcaf import read_named_step
 from pqcad.errors import InputError
+from conftest import ROOT, FIX  # noqa: E402  (shared test paths)
 
-ROOT = Path(__file__).resolve().parents[1]
-FIX = ROOT / "fixtures"
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import pytest
 
 from pqcad import mesh  # noqa: E402
 from pqcad.errors import MeshError  # noqa: E402
-from _meshes import cube, mixed  # noqa: E402,F401  (shared test meshes)
+from conftest import cube, mixed  # noqa: E402,F401  (shared test meshes)
 
 
 def grid(nx, ny, h=1.0):

@@ -8,7 +8,7 @@ from pqcad import mesh
 from pqcad.subdivision import catmull_clark as sd
 from pqcad.subdivision.controls import PlaneControl, PointControl
 from pqcad.errors import InputError, MeshError
-from _meshes import cube, mixed  # noqa: E402,F401  (shared test meshes)
+from conftest import cube, mixed  # noqa: E402,F401  (shared test meshes)
 
 
 # ----------------------------------------------------------------------------- fixtures

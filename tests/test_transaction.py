@@ -24,8 +24,8 @@ import pytest
 from pqcad import cli
 from pqcad.errors import InputError
 from pqcad.io_util import atomic_file, check_target, write_text
+from conftest import ROOT  # noqa: E402  (shared test paths)
 
-ROOT = Path(__file__).resolve().parents[1]
 JOB = [str(ROOT / "fixtures" / "wave_roof.step"), "--panel-size", "6m"]
 
 

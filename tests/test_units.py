@@ -16,9 +16,9 @@ import pytest
 
 from pqcad.errors import InputError
 from pqcad.units import METRES_PER_UNIT, OCCT_UNIT_CODE, canonical_unit, parse_length, parse_tolerance, scale
+from conftest import ROOT, FIX  # noqa: E402  (shared test paths)
+FIXTURES = FIX
 
-ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = ROOT / "fixtures"
 
 
 # ----------------------------------------------------------------------------- lengths

@@ -12,10 +12,8 @@ import pytest
 from pqcad.cad.xcaf import read_named_step
 from pqcad.mesh.io import read_obj
 from pqcad.mesh.metrics import relative_planarity
+from conftest import ROOT, FIX, REAL  # noqa: E402  (shared test paths)
 
-ROOT = Path(__file__).resolve().parents[1]
-FIX = ROOT / "fixtures"
-REAL = ROOT / ".." / "shared" / "fixtures-real"
 OUTPUTS = ["lpc.step", "umbilics.json", "crude.obj", "subdivided.obj", "planar.obj", "panels.step",
            "schedule.csv", "flat.dxf", "report.json", "report.html", "lpc.png", "planarity_before.png",
            "planarity_after.png", "convergence.png", "planarity_hist.png"]

@@ -168,9 +168,76 @@ def _rk4(surface, x, fam, ref, h):
     return x + h / 6.0 * (k1u + 2 * k2u + 2 * k3u + k4u)
 
 
-def trace(surface, seeds_uv, families, signs, step: float, steps: int, umbilics_uv=None,
-          umbilic_radius: float | None = None, stop_tree=None, stop_distance: float | None = None,
-          max_turn_deg: float = 4.0, progress=None):
+def _leave_face(surface, out, a, b, state, nodes, count) -> None:
+    """Branches ``out`` whose step from ``a`` to ``b`` (uv) leaves the face: their last node
+    goes onto the curve at the boundary crossing (in place in ``nodes``, ``count``).
+
+    The crossing is found on the uv chord (cheap bisection), then the node is put on the
+    curve with a partial Runge-Kutta step of that length, shortened a little at a time
+    while it lands outside.
+    """
+    h, fam, ref, lo, hi = state
+    ho, fo, ro = h[out], fam[out], ref[out]
+    tlo, thi = np.zeros(out.size), np.ones(out.size)
+    for _ in range(30):
+        tm = 0.5 * (tlo + thi)
+        pm = a + tm[:, None] * (b - a)
+        ins = np.all((pm >= lo) & (pm <= hi), axis=1)
+        ins[ins] = surface.contains(pm[ins])
+        tlo = np.where(ins, tm, tlo)
+        thi = np.where(ins, thi, tm)
+    last = a.copy()
+    tc = tlo.copy()
+    pending = np.ones(out.size, bool)
+    tlo = np.zeros(out.size)
+    for shrink in (0.0, 1e-4, 1e-3, 1e-2, 0.05, 0.2, 0.5):
+        k = np.flatnonzero(pending)
+        if k.size == 0:
+            break
+        t = tc[k] * (1.0 - shrink)
+        cand = _rk4(surface, a[k], fo[k], ro[k], (t * ho[k])[:, None])
+        ok = np.all((cand >= lo) & (cand <= hi), axis=1)
+        ok[ok] = surface.contains(cand[ok])
+        last[k[ok]] = cand[ok]
+        tlo[k[ok]] = t[ok]
+        pending[k[ok]] = False
+    moved = tlo * ho > 1e-9 * surface.size
+    nodes[out[moved], count[out[moved]]] = last[moved]
+    count[out[moved]] += 1
+
+
+def _near_lines(P, fam, ended, trees, distance) -> np.ndarray:
+    """``(n,)`` bool: points ``P (n, 3)`` not yet ``ended`` closer than ``distance`` to a line
+    of their own family (``trees[f]``: KD-tree of the family's points, or None)."""
+    near = np.zeros(len(P), bool)
+    for f in (0, 1):
+        sel = (fam == f) & ~ended
+        if trees[f] is None or not sel.any():
+            continue
+        dist, _ = trees[f].query(P[sel])
+        near[np.flatnonzero(sel)[dist < distance]] = True
+    return near
+
+
+@dataclass(frozen=True)
+class TraceStops:
+    """Where a traced branch stops besides the boundary and its step limit.
+
+    umbilics_uv : (u, 2) array, optional, known umbilics: a branch stops within
+        ``umbilic_radius`` (3D, default ``step``) of one
+    stop_tree : scipy cKDTree or list of them (one per family), optional, of 3D points of
+        existing lines; a branch stops when it comes closer than ``stop_distance``
+    max_turn_deg : float, largest direction change within one step before it is halved
+    """
+
+    umbilics_uv: object = None
+    umbilic_radius: float | None = None
+    stop_tree: object = None
+    stop_distance: float | None = None
+    max_turn_deg: float = 4.0
+
+
+def trace(surface, seeds_uv, families, signs, step: float, steps: int, progress=None, **stops):
     """Trace many curvature-line branches at once.
 
     Parameters
@@ -181,17 +248,17 @@ def trace(surface, seeds_uv, families, signs, step: float, steps: int, umbilics_
     signs : (n,) +1 or -1, which way to go along the line field from the seed
     step : float, 3D step length (model units)
     steps : int, step limit per branch
-    umbilics_uv : (u, 2) array, optional, known umbilics: a branch stops within
-        ``umbilic_radius`` (3D, default ``step``) of one
-    stop_tree : scipy cKDTree or list of them (one per family), optional, of 3D points of
-        existing lines; a branch stops when it comes closer than ``stop_distance``
-    max_turn_deg : float, largest direction change within one step before it is halved
+    progress : optional ``progress(iteration, n_active)``
+    stops : the fields of :class:`TraceStops` (umbilics, other lines, turn limit)
 
     Returns
     -------
     list of dict
         One per branch: ``uv (k, 2)`` nodes from the seed, ``stop`` reason.
     """
+    st = TraceStops(**stops)
+    umbilics_uv, umbilic_radius, stop_tree = st.umbilics_uv, st.umbilic_radius, st.stop_tree
+    stop_distance, max_turn_deg = st.stop_distance, st.max_turn_deg
     seeds_uv = np.asarray(seeds_uv, float).reshape(-1, 2)
     n = len(seeds_uv)
     _check_positive(step, "step")
@@ -247,37 +314,7 @@ def trace(surface, seeds_uv, families, signs, step: float, steps: int, umbilics_
         # leaving the face: the last node goes to the boundary crossing (bisection on the step)
         out = good[~inside]
         if out.size:
-            # leaving the face: find the crossing on the uv chord (cheap bisection), then put
-            # the node on the curve with a partial Runge-Kutta step of that length, shortened
-            # a little at a time while it lands outside
-            a, b = xold[~inside], xg[~inside]
-            ho, fo, ro = h[out], fam[out], ref[out]
-            tlo, thi = np.zeros(out.size), np.ones(out.size)
-            for _ in range(30):
-                tm = 0.5 * (tlo + thi)
-                pm = a + tm[:, None] * (b - a)
-                ins = np.all((pm >= lo) & (pm <= hi), axis=1)
-                ins[ins] = surface.contains(pm[ins])
-                tlo = np.where(ins, tm, tlo)
-                thi = np.where(ins, thi, tm)
-            last = a.copy()
-            tc = tlo.copy()
-            pending = np.ones(out.size, bool)
-            tlo = np.zeros(out.size)
-            for shrink in (0.0, 1e-4, 1e-3, 1e-2, 0.05, 0.2, 0.5):
-                k = np.flatnonzero(pending)
-                if k.size == 0:
-                    break
-                t = tc[k] * (1.0 - shrink)
-                cand = _rk4(surface, a[k], fo[k], ro[k], (t * ho[k])[:, None])
-                ok = np.all((cand >= lo) & (cand <= hi), axis=1)
-                ok[ok] = surface.contains(cand[ok])
-                last[k[ok]] = cand[ok]
-                tlo[k[ok]] = t[ok]
-                pending[k[ok]] = False
-            moved = tlo * ho > 1e-9 * surface.size
-            nodes[out[moved], count[out[moved]]] = last[moved]
-            count[out[moved]] += 1
+            _leave_face(surface, out, xold[~inside], xg[~inside], (h, fam, ref, lo, hi), nodes, count)
             stop[out] = "boundary"
             active[out] = False
         gin = good[inside]
@@ -306,16 +343,9 @@ def trace(surface, seeds_uv, families, signs, step: float, steps: int, umbilics_
             reason[back & ~ended] = "closed"
             ended |= back
         if stop_distance is not None:
-            for f in (0, 1):
-                tree = trees[f]
-                sel = (fam[gin] == f) & ~ended
-                if tree is None or not sel.any():
-                    continue
-                dist, _ = tree.query(P[sel])
-                near = np.zeros(gin.size, bool)
-                near[np.flatnonzero(sel)[dist < stop_distance]] = True
-                reason[near] = "spacing"
-                ended |= near
+            near = _near_lines(P, fam[gin], ended, trees, stop_distance)
+            reason[near] = "spacing"
+            ended |= near
         full = (count[gin] >= steps + 1) & ~ended
         reason[full] = "steps"
         ended |= full
@@ -516,16 +546,11 @@ def network(surface, spacing: float, step: float, steps: int, seeds_uv=None, umb
 
 
 # ----------------------------------------------------------------------------- the sketch
-def sketch(surface, seeds=None, seed_grid_n: int = 5, step: float | None = None, steps: int | None = None,
-           grow: int = 0, grow_dir: str = "max", grow_h: float | None = None, grow_alpha: float = 0.0,
-           spacing: float | None = None, umbilics="auto", families=FAMILIES, progress=None) -> Sketch:
-    """The LPC sketch of a surface (thesis step 1, appendix 7.3 "Lines of Principal Curvature").
+@dataclass(frozen=True)
+class SketchOptions:
+    """The settings of the thesis's LPC sketch (appendix 7.3, "Lines of Principal Curvature").
 
-    Parameters
-    ----------
-    surface : Surface
-    seeds : (n, 3) points on the surface, or None for a seed grid ("Set Seeds")
-    seed_grid_n : int, "Seed Grid": seeds on an n x n uv grid (when ``seeds`` is None)
+    seed_grid_n : int, "Seed Grid": seeds on an n x n uv grid (when no seeds are given)
     step : float, "Stepsize" in model units (default: :func:`default_step`)
     steps : int, "Steplimit" (default: enough to cross the surface twice)
     grow : int, "Seed Grow": lines of the other family placed along the ``grow_dir`` line
@@ -534,13 +559,39 @@ def sketch(surface, seeds=None, seed_grid_n: int = 5, step: float | None = None,
     grow_h : float, "Grow (h)" reference sampling distance (default ``10 * step``)
     grow_alpha : float, "Grow (alfa)" curvature sensitivity
     spacing : float, optional: the evenly spaced network instead of seeds (beyond the thesis)
-    umbilics : "auto" (find them with :func:`pqcad.sketch.umbilics.find`), a list, or None
     families : which families to trace from seeds
+    """
+
+    seed_grid_n: int = 5
+    step: float | None = None
+    steps: int | None = None
+    grow: int = 0
+    grow_dir: str = "max"
+    grow_h: float | None = None
+    grow_alpha: float = 0.0
+    spacing: float | None = None
+    families: tuple = FAMILIES
+
+
+def sketch(surface, seeds=None, umbilics="auto", options: SketchOptions | None = None, progress=None,
+           **settings) -> Sketch:
+    """The LPC sketch of a surface (thesis step 1, appendix 7.3 "Lines of Principal Curvature").
+
+    Parameters
+    ----------
+    surface : Surface
+    seeds : (n, 3) points on the surface, or None for a seed grid ("Set Seeds")
+    umbilics : "auto" (find them with :func:`pqcad.sketch.umbilics.find`), a list, or None
+    options : :class:`SketchOptions`; or its fields as keywords (``step=0.2, grow=3``)
+    progress : optional ``progress(family, round, accepted)`` of the spaced network
 
     Returns
     -------
     Sketch
     """
+    o = options if options is not None else SketchOptions(**settings)
+    seed_grid_n, step, steps, grow, grow_dir = o.seed_grid_n, o.step, o.steps, o.grow, o.grow_dir
+    grow_h, grow_alpha, spacing, families = o.grow_h, o.grow_alpha, o.spacing, o.families
     check_curvature_network(surface)
     if step is None:
         step = default_step(surface)

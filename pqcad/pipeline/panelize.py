@@ -1,0 +1,305 @@
+"""``pqcad panelize``: the whole job, STEP/IGES in, verified STEP panels out, as one set.
+
+Steps (each timed with its peak memory, logged and measured): read the surface and check
+the job's size; umbilics and the LPC sketch (step 1); the topology mesh (step 2, automatic
+or the user's OBJ); constrained Catmull-Clark onto the surface (step 3); planarisation with
+the surface control (step 4); panels with thickness, schedule and flat patterns, verified
+on re-read; pictures and the report. Everything is written into a staging folder that
+replaces the output folder at the end (:class:`pqcad.job.Job`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pqcad.pipeline.record import StepClock
+
+N_STAGES = 6
+
+
+@dataclass
+class PanelizeResult:
+    """What a panelize run gives back (the full record is ``report``, also in report.json)."""
+
+    status: str  # "ok", "tolerance not reached", "panels rejected", "failed"
+    outdir: Path
+    unit: str
+    panels: int
+    faces: int
+    rejects: int
+    reject_summary: str
+    rejects_file: str | None
+    max_rp: float
+    max_distance: float
+    seconds: float
+    steps_table: str
+    warnings: list = field(default_factory=list)
+    report: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+@dataclass
+class _Run:
+    """The state of one run, filled step by step."""
+
+    p: object  # PanelizeParams
+    out: Path  # the staging folder
+    clock: StepClock
+    log: object
+    s: object = None  # the Surface
+    unit: str = "m"
+    panel: float = 0.0
+    thickness: float = 0.0
+    gap: float = 0.0
+    kind: str = "relative"
+    tol: float = 0.0
+    max_dev: float | None = None
+    levels: int = 2
+    warnings: list = field(default_factory=list)
+    user_crude: tuple | None = None
+    data: dict = field(default_factory=dict)  # the steps' results by name
+
+
+def panelize(p, log=None) -> PanelizeResult:
+    """Run the four steps and the fabrication output for :class:`PanelizeParams` ``p``.
+
+    The output folder holds the previous run until this one ends, then this one (also after
+    a missed target); a second run on the same folder is refused (exit 2).
+
+    Raises
+    ------
+    InputError
+        A job out of proportion without ``force``, parameters out of proportion with the
+        surface (a panel larger than it, a tolerance above 20 %), an output folder pqcad
+        must not replace or that another run holds; nothing is written then.
+    """
+    import pqcad.cad  # noqa: F401  (the kernel, before the first step: an interrupt must not land in its import)
+    from pqcad.job import Job
+
+    log = log or (lambda m: None)
+    with Job(p.outdir, inputs=[p.surface.path, p.topology]) as job:
+        run = _Run(p, job.path, StepClock(log), log)
+        with run.clock.step("surface", f"surface {p.surface.path}", f"1/{N_STAGES}"):
+            _load(run)
+        with run.clock.step("lpc", "step 1: umbilics and lines of principal curvature", f"2/{N_STAGES}"):
+            _sketch(run)
+        with run.clock.step("topology", "step 2: topology mesh", f"3/{N_STAGES}"):
+            _topology(run)
+        run.levels = int((run.data["crude"].info or {}).get("levels", run.levels))  # a narrow face: finer
+        with run.clock.step("subdivide", f"step 3: Catmull-Clark subdivision, {run.levels} levels, onto the surface",
+                            f"4/{N_STAGES}"):
+            _subdivide(run)
+        with run.clock.step("planarize", f"step 4: planarisation ({p.method}) to {p.tolerance.share.text}",
+                            f"5/{N_STAGES}"):
+            _planarize(run)
+        with run.clock.step("panels", f"panels: thickness {run.thickness:g} {run.unit}, {p.panel.edges} edges",
+                            f"6/{N_STAGES}"):
+            _panels(run)
+        with run.clock.step("pictures"):
+            _pictures(run)
+        from pqcad.pipeline.panelize_report import write_report
+
+        report = write_report(run, job)
+        log(f"done in {run.clock.total:.1f} s: {job.final}/report.html")
+        log(run.clock.table())
+    return _result(run, report, job.final)
+
+
+def _load(run) -> None:
+    """Read the surface, convert the lengths to its unit, refuse a job out of proportion."""
+    from pqcad.mesh.io import read_obj
+    from pqcad.pipeline.guards import check_job_size, check_proportions, describe_estimate, estimate_job
+
+    p = run.p
+    run.s = s = p.surface.load()
+    run.unit = u = s.unit
+    run.panel, run.thickness, run.gap = p.panel_size.to(u), p.panel.thickness.to(u), p.panel.gap.to(u)
+    run.kind, run.tol = p.tolerance.kind, p.tolerance.value(u)
+    run.levels = p.levels
+    run.user_crude = read_obj(p.topology, with_unit=True) if p.topology is not None else None
+    est = estimate_job(s, run.panel, p.levels, None if run.user_crude is None else run.user_crude[1])
+    run.log(f"      estimate: {describe_estimate(est, u)}")
+    check_job_size(est, u, p.force, p.surface.path)
+    run.warnings = check_proportions(s, run.panel, run.thickness, run.kind, run.tol)
+    for w in run.warnings:
+        run.log(f"      warning: {w}")
+    run.max_dev = p.max_deviation.to(u, run.panel) if p.max_deviation else None  # None: the solver's default
+
+
+def _sketch(run) -> None:
+    """Step 1: umbilics (points and regions) and the evenly spaced LPC network; umbilics.json, lpc.step."""
+    from pqcad.cad.curves import write_sketch_step
+    from pqcad.errors import UmbilicEverywhere
+    from pqcad.io_util import write_json
+    from pqcad.sketch.lpc import Sketch, sketch
+    from pqcad.sketch.umbilics import find_all
+    from pqcad.topology import crude_edge_length
+
+    s, path = run.s, run.p.surface.path
+    spacing = crude_edge_length(run.panel, run.levels)
+    try:
+        search = find_all(s)
+        umb, regions = search.points, [g.to_dict() for g in search.regions]
+        sk = sketch(s, spacing=spacing, umbilics=umb)
+    except UmbilicEverywhere as e:  # a sphere or plane patch: no curvature lines, any layout will do
+        run.log(f"      {e}: going on with the grid")
+        umb, regions = [], [{"kind": "whole face", "area": float(s.area), "note": str(e)}]
+        sk = Sketch(lines=[], unit=run.unit, surface=str(path), params={"spacing": spacing})
+    write_json(run.out / "umbilics.json", {"surface": str(path), "unit": run.unit,
+                                           "umbilics": [x.to_dict() for x in umb], "regions": regions})
+    if sk.lines or umb:
+        write_sketch_step(run.out / "lpc.step", sk, protect=[path])
+    run.log(f"      {len(umb)} umbilic(s) ({', '.join(x.kind for x in umb) or 'none'}), "
+            f"{len(sk.family('max'))} max + {len(sk.family('min'))} min lines, spacing {spacing:.3g} {run.unit}")
+    run.data.update(umbilics=umb, sketch=sk, spacing=spacing)
+
+
+def _topology(run) -> None:
+    """Step 2: the user's crude mesh, or the layout asked for (auto: aligned against the grid)."""
+    from pqcad.mesh.io import write_obj
+    from pqcad.topology.auto import auto_topology, crude_mesh
+
+    p, s = run.p, run.s
+    mesh = None  # the subdivided mesh, when step 2 already made it
+    if run.user_crude is not None:
+        crude = _user_crude(run)
+    elif p.layout == "auto":  # curvature-aligned against the grid, judged after subdivision
+        crude, mesh = auto_topology(s, run.panel, run.levels)
+    else:
+        crude = crude_mesh(s, run.panel, run.levels, layout="grid" if p.layout == "bottom-up" else p.layout,
+                           umbilics=run.data["umbilics"], lines=run.data["sketch"].lines if p.layout == "lpc" else None)
+    write_obj(run.out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {p.surface.path}"],
+              protect=[p.surface.path, p.topology], unit=run.unit)
+    info = crude.info or {}
+    run.log(f"      {len(crude.F)} crude faces, layout {info.get('ran', p.layout)}: {info.get('why', '')}")
+    run.data.update(crude=crude, mesh=mesh)
+
+
+def _user_crude(run):
+    """The user's topology mesh (``--topology``), in the surface unit, checked against the surface."""
+    from pqcad.mesh import Mesh
+    from pqcad.topology import validate_crude
+    from pqcad.units import scale
+
+    V0, F0, obj_unit = run.user_crude
+    if obj_unit and obj_unit != run.unit:
+        V0 = V0 * scale(obj_unit, run.unit)
+        run.log(f"      {run.p.topology}: unit {obj_unit}, converted to the surface unit {run.unit}")
+    chk = validate_crude(V0, F0, run.s, path=run.p.topology)
+    if len(chk["far"]):
+        run.log(f"      warning: {len(chk['far'])} crude vertices are more than 5% of the size off the surface")
+    return Mesh(V0, F0, chk["uv"], {"layout": "user"})
+
+
+def _subdivide(run) -> None:
+    """Step 3: constrained Catmull-Clark onto the surface (reused when auto already made it)."""
+    from pqcad.mesh import metrics
+    from pqcad.mesh.io import write_obj
+    from pqcad.subdivision import onto_surface
+
+    mesh = run.data["mesh"]
+    if mesh is None:
+        mesh = onto_surface(run.data["crude"], run.s, levels=run.levels,
+                            callback=lambda k, r: run.log(f"      level {k}: {len(r.F)} faces"))
+    else:
+        run.log(f"      {len(mesh.F)} faces (subdivided when the layouts were compared)")
+    write_obj(run.out / "subdivided.obj", mesh.V, mesh.F, header=["pqcad subdivided mesh"],
+              protect=[run.p.surface.path], unit=run.unit)
+    d_sub = run.s.closest_point(mesh.V, uv0=mesh.uv).distance
+    run.data.update(mesh=mesh, d_sub=d_sub, m_sub=metrics.mesh_report(mesh.V, mesh.F, surface_distance=d_sub))
+
+
+def _planarize(run) -> None:
+    """Step 4: planarity to the target, on the surface; the bottom-up method on request."""
+    from pqcad.mesh import Mesh, metrics
+    from pqcad.mesh.io import write_obj
+    from pqcad.planarize import planarize
+
+    p, s, mesh = run.p, run.s, run.data["mesh"]
+    if p.layout == "bottom-up":
+        run.data["topdown"] = _top_down(run, mesh)
+        from pqcad.pipeline.bottom_up import bottom_up
+
+        Vb, Fb, run.data["bu_hist"] = bottom_up(s, run.panel, run.tol, kind=run.kind, method=p.method, log=run.log)
+        mesh = run.data["mesh"] = Mesh(Vb, Fb, None, {"layout": "bottom-up"})
+    res = planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=p.method, surface=s, max_iter=p.max_iter,
+                    progress=lambda it, *a: (it % 10 == 0 and run.log(f"      iteration {it}")) or True,
+                    log=run.out / "convergence.csv", max_deviation=run.max_dev)
+    reached = bool(res.converged)
+    write_obj(run.out / ("planar.obj" if reached else "planar.NOT-REACHED.obj"), res.V, res.F, header=[
+        f"pqcad planar mesh ({p.method}), {run.kind} tolerance {run.tol:g}: " + ("reached" if reached else "NOT reached")],
+        protect=[p.surface.path], unit=run.unit)
+    d_pl = s.closest_point(res.V).distance  # cold: a warm start from step 3 can stop at a farther foot
+    m_pl = metrics.mesh_report(res.V, res.F, V_ref=mesh.V if len(res.V) == len(mesh.V) else None, surface_distance=d_pl)
+    run.log(f"      {'reached' if reached else 'NOT reached'} ({res.reason}) after {res.iterations} iterations, "
+            f"max rp {100 * m_pl['metrics']['relative_planarity']['max']:.3g}%, max distance to surface "
+            f"{d_pl.max():.3g} {run.unit}")
+    run.data.update(res=res, reached=reached, d_pl=d_pl, m_pl=m_pl)
+
+
+def _top_down(run, mesh) -> dict:
+    """The top-down result of the same density, for the bottom-up comparison in the report."""
+    from pqcad.mesh import metrics
+    from pqcad.planarize import planarize
+
+    td = planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=run.p.method, surface=run.s,
+                   max_iter=run.p.max_iter)
+    return {"converged": bool(td.converged), "iterations": int(td.iterations),
+            "max_rp": float(metrics.relative_planarity(td.V, td.F).max()),
+            "max_surface_distance": float(run.s.closest_point(td.V).distance.max()), "seconds": float(td.seconds)}
+
+
+def _panels(run) -> None:
+    """Panels with thickness, schedule and flat patterns, verified on re-read; rejects listed."""
+    from pqcad.fabricate import run_panels
+
+    p, res, reached = run.p, run.data["res"], run.data["reached"]
+    name = "panels.step" if reached else "panels.NOT-REACHED.step"
+    P, info, check, ptimes = run_panels(
+        None, res.V, res.F, run.out / name, run.thickness, run.unit, surface=run.s,
+        surface_path=str(p.surface.path), side=p.panel.side, edges=p.panel.edges, gap=run.gap,
+        tolerance=(run.kind, run.tol) if reached else None, allow_nonplanar=not reached,
+        schedule=run.out / "schedule.csv", schedule_json=run.out / "schedule.json", dxf=run.out / "flat.dxf",
+        rejects_obj=run.out / "rejects.obj")
+    if P.rejects:
+        from pqcad.fabricate.panels import reject_summary
+
+        run.log(f"      {len(P.rejects)} of {len(res.F)} faces rejected ({reject_summary(P.rejects)}): rejects.obj")
+    run.data.update(P=P, step_info=info, check=check, ptimes=ptimes, panels_name=name)
+
+
+def _pictures(run) -> None:
+    """The pictures of the report: sketch and layout, planarity before/after, convergence, histogram."""
+    from pqcad import report as rep
+    from pqcad.mesh import metrics
+
+    d, out, s = run.data, run.out, run.s
+    mesh, res, crude = d["mesh"], d["res"], d["crude"]
+    rp_sub = metrics.relative_planarity(mesh.V, mesh.F)
+    rp_pl = metrics.relative_planarity(res.V, res.F)
+    vmax = max(float(rp_sub.max()), run.tol if run.kind == "relative" else 0.0)
+    rep.plot_sketch(d["sketch"], s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
+                    title=f"LPC sketch and topology mesh: {s.name}")
+    rep.plot_face_values(mesh.V, mesh.F, rp_sub, out / "planarity_before.png",
+                         title="relative planarity after subdivision", label="rp", vmax=vmax)
+    rep.plot_face_values(res.V, res.F, rp_pl, out / "planarity_after.png",
+                         title=f"relative planarity after {run.p.method}", label="rp", vmax=vmax)
+    rep.plot_convergence(res.history, out / "convergence.png", tolerance=run.tol,
+                         title=f"{run.p.method}: max planarity per iteration")
+    rep.plot_histogram(rp_pl, out / "planarity_hist.png", tolerance=run.tol if run.kind == "relative" else None)
+    d["rp_pl"] = rp_pl
+
+
+def _result(run, report, outdir) -> PanelizeResult:
+    d, rj = run.data, report["rejects"]
+    return PanelizeResult(
+        status=report["status"], outdir=Path(outdir), unit=run.unit, panels=int(d["P"].count),
+        faces=int(len(d["res"].F)), rejects=int(rj["count"]), reject_summary=rj["summary"],
+        rejects_file=rj["file"], max_rp=float(np.max(d["rp_pl"])) if len(d["rp_pl"]) else 0.0,
+        max_distance=float(d["d_pl"].max()), seconds=float(run.clock.total), steps_table=run.clock.table(),
+        warnings=list(report.get("warnings", [])), report=report)

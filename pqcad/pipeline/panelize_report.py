@@ -1,0 +1,111 @@
+"""report.json and report.html of a panelize run (the last thing written into the staging folder).
+
+report.json is the same for the same input and parameters, byte for byte, except its
+``timings_s`` field, which holds every time and the per-step peak memory.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pqcad.pipeline.record import collect_timings, rejects_section, summary, versions
+
+LAYOUT_KEYS = ("layout", "ran", "why", "smoothing", "alignment_deg", "grid_alignment_deg", "levels", "compared")
+
+
+def _status(run) -> str:
+    d = run.data
+    if not d["reached"]:
+        return "tolerance not reached"
+    if not d["check"].get("ok", True):
+        return "failed"
+    return "panels rejected" if d["P"].rejects else "ok"
+
+
+def _params(run) -> dict:
+    p = run.p
+    return {"surface": str(p.surface.path), "face": p.surface.face, "unit": run.unit, "panel_size": run.panel,
+            "tolerance": {"kind": run.kind, "value": run.tol}, "thickness": run.thickness,
+            "layout": p.layout if p.topology is None else f"user mesh {p.topology}", "levels": p.levels,
+            "method": p.method, "side": p.panel.side, "edges": p.panel.edges, "gap": run.gap, "max_iter": p.max_iter}
+
+
+def _planarize_section(res) -> dict:
+    return {"method": res.method, "converged": bool(res.converged), "reason": res.reason,
+            "iterations": int(res.iterations), "seconds": float(res.seconds),
+            "max_deviation": float(res.max_deviation) if np.isfinite(res.max_deviation) else None,
+            "planarity_reached": bool(res.planarity_reached), "deviation_reached": bool(res.deviation_reached),
+            "min_edge_ratio": float(res.min_edge_ratio), "min_corner_sine": float(res.min_corner_sine)}
+
+
+def build_report(run, outputs) -> dict:
+    """The report of a run (before the manifest), every time moved into ``timings_s``."""
+    d = run.data
+    P, res, crude, sk = d["P"], d["res"], d["crude"], d["sketch"]
+    name = d["panels_name"]
+    report = {
+        "status": _status(run), "params": _params(run), "versions": versions(),
+        "timings_s": {**{s.name: s.seconds for s in run.clock.steps}, "total": run.clock.total,
+                      "peak_mb": {s.name: round(s.peak_bytes / 1e6, 1) for s in run.clock.steps}},
+        "umbilics": [u.to_dict() for u in d["umbilics"]],
+        "lpc": {"max_lines": len(sk.family("max")), "min_lines": len(sk.family("min")),
+                "spacing": d["spacing"], "step": sk.params.get("step")},
+        "crude": {"n_vertices": int(len(crude.V)), "n_faces": int(len(crude.F)),
+                  "layout": {k: v for k, v in (crude.info or {}).items() if k in LAYOUT_KEYS}},
+        "subdivided": summary(d["m_sub"]),
+        "planarize": _planarize_section(res),
+        "planar": summary(d["m_pl"]),
+        "panels": {"file": name, "count": int(P.count), "faces": int(len(res.F)),
+                   "verified": {**d["check"], "path": name}, "step": {**d["step_info"], "path": name},
+                   "times_s": d["ptimes"], "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
+        "rejects": rejects_section(P, len(res.F)),
+        "warnings": run.warnings + list(P.warnings),
+        "outputs": sorted(set(outputs) | {"report.html", "report.json"}),
+    }
+    if "topdown" in d:
+        report["bottom_up"] = {"rounds": d["bu_hist"], "final_max_rp": float(d["rp_pl"].max()),
+                               "final_max_surface_distance": float(d["d_pl"].max()), "top_down": d["topdown"]}
+    collect_timings(report)
+    return report
+
+
+def _sections(run, report) -> list:
+    d, p = run.data, run.p
+    P, res = d["P"], d["res"]
+    td = d.get("topdown")
+    m_sub, m_pl = d["m_sub"]["metrics"], d["m_pl"]["metrics"]
+    rp_pl, d_pl = d["rp_pl"], d["d_pl"]
+    return [
+        ("Summary", f"status: {report['status']}; {P.count} panels of about {run.panel:g} {run.unit}"
+                    + (f" ({len(P.rejects)} faces rejected: {report['rejects']['summary']}, see rejects.obj)"
+                       if P.rejects else "") + f", {p.method} planarisation "
+                    f"{'reached' if d['reached'] else 'did NOT reach'} {p.tolerance.share.text} in {res.iterations} "
+                    "iterations (times: report.json, timings_s)", [], None),
+        ("Step 1: lines of principal curvature and topology", f"{len(d['umbilics'])} umbilic(s)", ["lpc.png"], None),
+        ("Planarity before and after", "thesis relative planarity rp per panel",
+         ["planarity_before.png", "planarity_after.png", "planarity_hist.png"],
+         {"max rp": {"subdivided": m_sub["relative_planarity"]["max"], "planar": m_pl["relative_planarity"]["max"]},
+          "max distance to surface": {"subdivided": float(d["d_sub"].max()), "planar": float(d_pl.max())}}),
+        ("Convergence", res.reason, ["convergence.png"], None),
+        ("Bottom-up against top-down", "thesis 5.8: a planar mesh moulded onto the surface" if td else
+         "top-down only (run with --layout bottom-up to compare)", [],
+         {"bottom-up": {"max rp": float(rp_pl.max()), "max distance": float(d_pl.max())},
+          "top-down": {"max rp": td["max_rp"], "max distance": td["max_surface_distance"]}} if td else None),
+        ("Outputs", ", ".join(report["outputs"]), [], None),
+    ]
+
+
+def write_report(run, job) -> dict:
+    """Write NOT-REACHED.txt (when so), report.html and report.json (with the manifest) into the job."""
+    from pqcad import report as rep
+    from pqcad.io_util import write_json, write_text
+
+    out, d = run.out, run.data
+    if not d["reached"]:
+        write_text(out / "NOT-REACHED.txt", f"The planarity target {run.p.tolerance.share.text} was not reached "
+                   f"({d['res'].reason}); max rp {d['m_pl']['metrics']['relative_planarity']['max']:.4g}. The files "
+                   "marked NOT-REACHED hold the best result; panels beyond the tolerance are flagged in the schedule.\n")
+    report = build_report(run, [q.name for q in out.iterdir()])
+    rep.write_html(out / "report.html", f"pqcad panelize: {run.p.surface.path.name}", _sections(run, report))
+    report["manifest"] = job.manifest()  # every output but report.json: name, size, SHA-256
+    write_json(out / "report.json", report)
+    return report

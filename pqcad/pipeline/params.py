@@ -1,0 +1,332 @@
+"""The parameters of every subcommand: typed, frozen, read and checked once before any work.
+
+Each ``*Params.parse(raw)`` takes the values as a user gives them (a mapping: the
+command-line arguments, or keywords from Python; lengths as ``"24mm"`` or numbers in the
+model unit) and either returns a frozen object or raises :class:`pqcad.errors.InputError`
+(exit 2) naming the parameter or file. Checked there, before any step runs: syntax, units,
+ranges and choices of every value; input files exist and are readable regular files;
+every output can be written (its folder exists, it is absent or a regular file, it is not
+an input). Lengths stay :class:`pqcad.units.Length` until the surface's unit is known.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from pqcad.errors import InputError
+from pqcad.units import Length, Share, Tolerance
+
+DEFAULT_SURFACE = Path(__file__).resolve().parents[2] / "fixtures" / "wave_roof.step"
+
+CHOICES = {"layout": ("auto", "grid", "lpc", "bottom-up"), "method": ("fast", "dr", "shapeup"),
+           "side": ("out", "in", "mid"), "edges": ("square", "mitre"), "naked": ("loose", "tight", "fixed", "crease"),
+           "grow_dir": ("max", "min"), "measure": ("rp", "ap", "diagonal")}
+
+
+# ----------------------------------------------------------------------------- readers
+def input_file(path, what: str = "file") -> Path | None:
+    """An input that must exist and be a readable regular file (None stays None)."""
+    if path is None or path == "":
+        return None
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{what} not found" if what != "file" else "file not found", p)
+    if not p.is_file():
+        raise InputError(f"not a file ({what})" if what != "file" else "not a file", p)
+    if not os.access(p, os.R_OK):
+        raise InputError("cannot read the file (permission denied)", p)
+    return p
+
+
+def output_file(path, inputs=()) -> Path | None:
+    """An output file that may be written (:func:`pqcad.io_util.check_target`); None stays None."""
+    from pqcad.io_util import check_target
+
+    return None if not path else check_target(path, [q for q in inputs if q])
+
+
+def whole(value, what: str, low: int = 0, none_ok: bool = True) -> int | None:
+    """A whole number of at least ``low`` (``--levels``, ``--max-iter``, ``--face``)."""
+    if value is None and none_ok:
+        return None
+    if isinstance(value, str) and value.strip().lstrip("+-").isdigit():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) and not hasattr(value, "__index__") or value < low:
+        raise InputError(f"{what} must be a whole number of at least {low}, got {value!r}")
+    return int(value)
+
+
+def number(value, what: str, low: float | None = None) -> float:
+    """A finite number, at least ``low`` when given (``--density``, ``--grow-alpha``)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: cannot read {value!r} as a number") from None
+    if v != v or v in (float("inf"), float("-inf")) or (low is not None and v < low):
+        raise InputError(f"{what} must be a finite number" + (f" of at least {low:g}" if low is not None else "")
+                         + f", got {value!r}")
+    return v
+
+
+def choice(value, what: str) -> str:
+    """One of :data:`CHOICES` ``[what]``."""
+    if value not in CHOICES[what]:
+        raise InputError(f"--{what.replace('_', '-')} must be one of {', '.join(CHOICES[what])}, got {value!r}")
+    return value
+
+
+def length(value, what: str, positive: bool = False) -> Length | None:
+    """:meth:`pqcad.units.Length.parse`, None and "" stay None."""
+    return None if value is None or value == "" else Length.parse(value, what, positive=positive)
+
+
+@dataclass(frozen=True)
+class SurfaceRef:
+    """One face of a STEP/IGES file (``face`` None: the largest freeform face)."""
+
+    path: Path
+    face: int | None = None
+
+    @classmethod
+    def parse(cls, raw, key: str = "surface", default: Path | None = None) -> "SurfaceRef | None":
+        path = raw.get(key) or default
+        if path is None:
+            return None
+        return cls(input_file(path), whole(raw.get("face"), "--face"))
+
+    def load(self):
+        from pqcad.cad import load_surface
+
+        return load_surface(self.path, self.face)
+
+
+def _get(raw, key, default=None):
+    v = raw.get(key, default)
+    return default if v is None else v
+
+
+# ----------------------------------------------------------------------------- per subcommand
+@dataclass(frozen=True)
+class InfoParams:
+    file: Path
+    face: int | None = None
+    curvature: bool = False
+
+    @classmethod
+    def parse(cls, raw) -> "InfoParams":
+        return cls(input_file(raw.get("file")), whole(raw.get("face"), "--face"), bool(raw.get("curvature")))
+
+
+@dataclass(frozen=True)
+class CheckParams:
+    mesh: Path
+    surface: SurfaceRef | None = None
+    reference: Path | None = None
+
+    @classmethod
+    def parse(cls, raw) -> "CheckParams":
+        return cls(input_file(raw.get("mesh")), SurfaceRef.parse(raw), input_file(raw.get("reference")))
+
+
+@dataclass(frozen=True)
+class LpcParams:
+    surface: SurfaceRef
+    seeds: Path | None = None
+    seed_grid: int = 5
+    step: Length | None = None
+    steps: int | None = None
+    grow: int = 0
+    grow_dir: str = "max"
+    grow_h: Length | None = None
+    grow_alpha: float = 0.0
+    spacing: Length | None = None
+    umbilics: bool = True
+    output: Path | None = None
+    png: Path | None = None
+    json: Path | None = None
+
+    @classmethod
+    def parse(cls, raw) -> "LpcParams":
+        s = SurfaceRef.parse(raw)
+        seeds = input_file(raw.get("seeds"), "seed file")
+        ins = (s.path, seeds)
+        return cls(s, seeds, whole(_get(raw, "seed_grid", 5), "--seed-grid", 2, False),
+                   length(raw.get("step"), "--step", True), whole(raw.get("steps"), "--steps", 1),
+                   whole(_get(raw, "grow", 0), "--grow", 0, False), choice(_get(raw, "grow_dir", "max"), "grow_dir"),
+                   length(raw.get("grow_h"), "--grow-h", True), number(_get(raw, "grow_alpha", 0.0), "--grow-alpha", 0),
+                   length(raw.get("spacing"), "--spacing", True), not raw.get("no_umbilics"),
+                   output_file(raw.get("output"), ins), output_file(raw.get("png"), ins),
+                   output_file(raw.get("json"), ins))
+
+
+@dataclass(frozen=True)
+class UmbilicsParams:
+    surface: SurfaceRef
+
+    @classmethod
+    def parse(cls, raw) -> "UmbilicsParams":
+        return cls(SurfaceRef.parse(raw))
+
+
+@dataclass(frozen=True)
+class TopologyParams:
+    surface: SurfaceRef
+    panel_size: Length
+    output: Path
+    levels: int = 2
+    layout: str = "auto"
+    png: Path | None = None
+
+    @classmethod
+    def parse(cls, raw) -> "TopologyParams":
+        s = SurfaceRef.parse(raw)
+        if _get(raw, "layout", "auto") == "bottom-up":
+            raise InputError("--layout bottom-up is a panelize method, not a topology layout")
+        return cls(s, length(raw.get("panel_size"), "--panel-size", True), output_file(raw.get("output"), [s.path]),
+                   whole(_get(raw, "levels", 2), "--levels", 0, False), choice(_get(raw, "layout", "auto"), "layout"),
+                   output_file(raw.get("png"), [s.path]))
+
+
+@dataclass(frozen=True)
+class MeshInput:
+    """An OBJ mesh, optionally on a design surface, with the unit the user declares for it."""
+
+    mesh: Path
+    surface: SurfaceRef | None = None
+    unit: str | None = None
+    controls: Path | None = None
+
+    @classmethod
+    def parse(cls, raw) -> "MeshInput":
+        from pqcad.units import canonical_unit
+
+        unit = raw.get("unit")
+        return cls(input_file(raw.get("mesh")), SurfaceRef.parse(raw), canonical_unit(unit) if unit else None,
+                   input_file(raw.get("controls"), "controls file"))
+
+    @property
+    def inputs(self) -> list:
+        return [self.mesh, self.surface.path if self.surface else None, self.controls]
+
+
+@dataclass(frozen=True)
+class SubdivideParams:
+    source: MeshInput
+    output: Path
+    levels: int = 2
+    smooth: int | None = None
+    naked: str = "fixed"
+    force: bool = False
+
+    @classmethod
+    def parse(cls, raw) -> "SubdivideParams":
+        src = MeshInput.parse(raw)
+        return cls(src, output_file(raw.get("output"), src.inputs), whole(_get(raw, "levels", 2), "--levels", 0, False),
+                   whole(raw.get("smooth"), "--smooth", 0), choice(_get(raw, "naked", "fixed"), "naked"),
+                   bool(raw.get("force")))
+
+
+@dataclass(frozen=True)
+class PlanarizeParams:
+    source: MeshInput
+    tolerance: Tolerance
+    output: Path
+    method: str = "fast"
+    max_deviation: Share | None = None
+    max_iter: int | None = None
+    log: Path | None = None
+    png: Path | None = None
+
+    @classmethod
+    def parse(cls, raw) -> "PlanarizeParams":
+        src = MeshInput.parse(raw)
+        measure = raw.get("measure")
+        tol = Tolerance.parse(raw.get("tolerance"), "--tolerance", choice(measure, "measure") if measure else None)
+        dev = Share.parse(raw["max_deviation"], "--max-deviation") if raw.get("max_deviation") is not None else None
+        if dev is not None and src.surface is None:
+            raise InputError("--max-deviation needs --surface (the distance is to the design surface)")
+        out = [output_file(raw.get(k), src.inputs) for k in ("output", "log", "png")]
+        return cls(src, tol, out[0], choice(_get(raw, "method", "fast"), "method"), dev,
+                   whole(raw.get("max_iter"), "--max-iter", 1), out[1], out[2])
+
+
+@dataclass(frozen=True)
+class PanelOptions:
+    """What the panels are made of and how they are cut (shared by ``panels`` and ``panelize``)."""
+
+    thickness: Length
+    side: str = "out"
+    edges: str = "square"
+    gap: Length = Length(0.0, None, "0")
+    density: float = 2500.0
+    sheet: tuple | None = None  # (Length, Length) of the flat-pattern sheet
+    include_surface: bool = False
+
+    @classmethod
+    def parse(cls, raw, default_thickness=None) -> "PanelOptions":
+        sheet = raw.get("sheet")
+        if sheet:
+            parts = str(sheet).lower().split("x")
+            if len(parts) != 2:
+                raise InputError(f"--sheet: give width x height, e.g. 3.21mx6m, got {sheet!r}")
+            sheet = tuple(Length.parse(x, "--sheet", positive=True) for x in parts)
+        return cls(Length.parse(_get(raw, "thickness", default_thickness), "--thickness"),
+                   choice(_get(raw, "side", "out"), "side"), choice(_get(raw, "edges", "square"), "edges"),
+                   Length.parse(_get(raw, "gap", 0) or 0, "--gap"), number(_get(raw, "density", 2500.0), "--density", 0),
+                   sheet or None, bool(raw.get("include_surface")))
+
+
+@dataclass(frozen=True)
+class PanelsParams:
+    source: MeshInput
+    panel: PanelOptions
+    output: Path
+    tolerance: Tolerance | None = None
+    allow_nonplanar: bool = False
+    schedule: Path | None = None
+    json: Path | None = None
+    dxf: Path | None = None
+
+    @classmethod
+    def parse(cls, raw) -> "PanelsParams":
+        src = MeshInput.parse(raw)
+        tol = Tolerance.parse(raw["tolerance"]) if raw.get("tolerance") else None
+        out = [output_file(raw.get(k), src.inputs) for k in ("output", "schedule", "json", "dxf")]
+        return cls(src, PanelOptions.parse(raw), out[0], tol, bool(raw.get("allow_nonplanar")), *out[1:])
+
+
+@dataclass(frozen=True)
+class PanelizeParams:
+    """``pqcad panelize``: the whole job into one output folder."""
+
+    surface: SurfaceRef
+    outdir: Path
+    panel_size: Length
+    tolerance: Tolerance
+    panel: PanelOptions
+    layout: str = "auto"
+    topology: Path | None = None
+    levels: int = 2
+    method: str = "fast"
+    max_iter: int | None = None
+    max_deviation: Share | None = None
+    force: bool = False
+
+    @classmethod
+    def parse(cls, raw) -> "PanelizeParams":
+        from pqcad.job import check_outdir
+
+        s = SurfaceRef.parse(raw, default=DEFAULT_SURFACE)
+        topo = input_file(raw.get("topology"), "topology mesh")
+        dev = raw.get("max_deviation")
+        p = cls(s, Path(_get(raw, "outdir", "pqcad-out")), Length.parse(_get(raw, "panel_size", "1.5m"), "--panel-size",
+                                                                        positive=True),
+                Tolerance.parse(_get(raw, "tolerance", "1%")), PanelOptions.parse(raw, "24mm"),
+                choice(_get(raw, "layout", "auto"), "layout"), topo, whole(_get(raw, "levels", 2), "--levels", 0, False),
+                choice(_get(raw, "method", "fast"), "method"), whole(raw.get("max_iter"), "--max-iter", 1),
+                Share.parse(dev, "--max-deviation") if dev is not None else None, bool(raw.get("force")))
+        if p.method == "shapeup":
+            raise InputError("--method must be one of fast, dr, got 'shapeup'")
+        check_outdir(p.outdir, inputs=[s.path, topo])
+        return p

@@ -1,0 +1,322 @@
+"""One function per single-step subcommand: checked parameters in, files and a typed result out.
+
+Every function takes the frozen parameters of :mod:`pqcad.pipeline.params` (already
+checked) and an optional ``log(message)`` for progress lines; it returns a result object
+and prints nothing.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pqcad.errors import InputError
+from pqcad.mesh import Mesh
+from pqcad.pipeline.inputs import NEAR_FRACTION, read_controls, read_mesh, read_seed_file
+
+
+def _quiet(_msg) -> None:
+    return None
+
+
+# ----------------------------------------------------------------------------- info, check
+@dataclass
+class InfoResult:
+    """The faces of a file: ``faces`` rows as :func:`pqcad.cad.list_faces` gives them."""
+
+    path: str
+    format: str
+    unit: str
+    n_faces: int
+    n_shells: int
+    bbox: list | None
+    faces: list
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def info(p, log=_quiet) -> InfoResult:
+    """``pqcad info``: the faces of a STEP/IGES file, with curvature statistics on request."""
+    from pqcad.cad import list_faces, load_surface
+    from pqcad.sketch.curvature import curvature_stats
+
+    d = list_faces(p.file)
+    if p.face is not None:
+        if not p.face < d["n_faces"]:
+            raise InputError(f"face {p.face} does not exist (faces 0..{d['n_faces'] - 1})", p.file)
+        d["faces"] = [d["faces"][p.face]]
+    if p.curvature:
+        for f in d["faces"]:
+            if f["type"] != "plane" and "error" not in f:
+                f["curvature"] = curvature_stats(load_surface(p.file, f["index"]))
+    return InfoResult(d["path"], d["format"], d["unit"], d["n_faces"], d["n_shells"], d["bbox"], d["faces"])
+
+
+@dataclass
+class CheckResult:
+    """The thesis's quality measures of a mesh (:func:`pqcad.mesh.metrics.mesh_report`)."""
+
+    path: str
+    report: dict  # n_vertices, n_faces, face_sizes, metrics: {name: summary}
+
+
+def check(p, log=_quiet) -> CheckResult:
+    """``pqcad check``: metrics of a mesh, with the distance to a surface and displacement."""
+    from pqcad.mesh import metrics
+    from pqcad.mesh.io import read_obj
+    from pqcad.pipeline.params import MeshInput
+
+    m = read_mesh(MeshInput(p.mesh, p.surface))
+    if m.note:
+        log(m.note)
+    V_ref = None
+    if p.reference:
+        V_ref, _ = read_obj(p.reference)
+        if V_ref.shape != m.V.shape:
+            raise InputError(f"reference mesh has {len(V_ref)} vertices, the mesh {len(m.V)}", p.reference)
+    dist = m.surface.closest_point(m.V).distance if m.surface is not None else None
+    report = metrics.mesh_report(m.V, m.F, V_ref=V_ref, surface_distance=dist)
+    report["path"] = str(p.mesh)
+    if p.surface:
+        report["surface"] = str(p.surface.path)
+    return CheckResult(str(p.mesh), report)
+
+
+# ----------------------------------------------------------------------------- lpc, umbilics
+@dataclass
+class LpcResult:
+    sketch: object  # pqcad.sketch.lpc.Sketch
+    umbilics: list
+    written: list = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def stops(self) -> dict:
+        """How the traced lines ended: ``{reason: count}``."""
+        out = {}
+        for ln in self.sketch.lines:
+            for r in ln.stops:
+                out[r] = out.get(r, 0) + 1
+        return dict(sorted(out.items()))
+
+
+def lpc(p, log=_quiet) -> LpcResult:
+    """``pqcad lpc``: umbilics and the sketch of lines of principal curvature (step 1)."""
+    from pqcad.sketch import lpc as lpc_mod
+
+    t0 = time.perf_counter()
+    surf = p.surface.load()
+    u = surf.unit
+    seeds = read_seed_file(p.seeds) if p.seeds else None
+    umb = None
+    if p.umbilics:
+        from pqcad.sketch.umbilics import find
+
+        t = time.perf_counter()
+        umb = find(surf)
+        log(f"umbilics: {len(umb)} ({', '.join(x.kind for x in umb) or 'none'}) in {time.perf_counter() - t:.2f} s")
+    t = time.perf_counter()
+    opts = lpc_mod.SketchOptions(
+        seed_grid_n=p.seed_grid, step=p.step.to(u) if p.step else None, steps=p.steps, grow=p.grow,
+        grow_dir=p.grow_dir, grow_h=p.grow_h.to(u) if p.grow_h else None, grow_alpha=p.grow_alpha,
+        spacing=p.spacing.to(u) if p.spacing else None)
+    prog = (lambda fam, r, n: log(f"  {fam} lines: round {r}, {n} accepted")) if p.spacing else None
+    sk = lpc_mod.sketch(surf, seeds=seeds, umbilics=umb, options=opts, progress=prog)
+    n = sk.to_dict()["n_lines"]
+    log(f"lines: {n['max']} max, {n['min']} min (step {sk.params['step']:.4g} {u}, "
+        f"limit {sk.params['steps']}) in {time.perf_counter() - t:.2f} s")
+    return LpcResult(sk, sk.umbilics, _write_sketch(p, sk, surf), time.perf_counter() - t0)
+
+
+def _write_sketch(p, sk, surf) -> list:
+    written = []
+    if p.output:
+        from pqcad.cad.curves import write_sketch_step
+
+        written.append(write_sketch_step(p.output, sk, protect=[p.surface.path]) and p.output)
+    if p.json:
+        from pqcad.io_util import write_json
+
+        written.append(write_json(p.json, sk.to_dict()) and p.json)
+    if p.png:
+        from pqcad.report import plot_sketch
+
+        written.append(plot_sketch(sk, surf, p.png) and p.png)
+    return written
+
+
+@dataclass
+class UmbilicsResult:
+    surface: str
+    unit: str
+    search: object  # pqcad.sketch.umbilics.UmbilicSearch: points and regions
+
+    def to_dict(self) -> dict:
+        return {"surface": self.surface, "unit": self.unit, "umbilics": [x.to_dict() for x in self.search.points],
+                "regions": [g.to_dict() for g in self.search.regions]}
+
+
+def umbilics(p, log=_quiet) -> UmbilicsResult:
+    """``pqcad umbilics``: isolated umbilics (classified) and umbilic regions of a face."""
+    from pqcad.sketch.umbilics import find_all
+
+    surf = p.surface.load()
+    return UmbilicsResult(str(p.surface.path), surf.unit, find_all(surf))
+
+
+# ----------------------------------------------------------------------------- topology, subdivide
+@dataclass
+class TopologyResult:
+    crude: Mesh
+    panel_size: float
+    unit: str
+    seconds: float
+
+
+def topology(p, log=_quiet) -> TopologyResult:
+    """``pqcad topology``: the crude mesh for a panel size (step 2)."""
+    from pqcad.mesh.io import write_obj
+    from pqcad.topology.auto import crude_mesh
+
+    t0 = time.perf_counter()
+    surf = p.surface.load()
+    panel = p.panel_size.to(surf.unit)
+    crude = crude_mesh(surf, panel, p.levels, layout=p.layout)
+    write_obj(p.output, crude.V, crude.F, header=[
+        f"pqcad topology mesh ({p.layout} layout) of {p.surface.path}, unit {surf.unit}",
+        f"panel size {panel:g} {surf.unit}, levels {p.levels}, crude edge {crude.info['crude_edge']:g}"],
+        protect=[p.surface.path], unit=surf.unit)
+    if p.png:
+        from pqcad.report import plot_sketch
+        from pqcad.sketch.lpc import Sketch
+
+        plot_sketch(Sketch([], [], {}, surf.unit, surf.name), surf, p.png, mesh=(crude.V, crude.F, crude.uv),
+                    title=f"topology mesh ({p.layout}): {surf.name}")
+    return TopologyResult(crude, panel, surf.unit, time.perf_counter() - t0)
+
+
+@dataclass
+class SubdivideResult:
+    mesh: Mesh
+    output: Path
+    unit: str
+    max_surface_distance: float | None
+    max_relative_planarity: float
+    seconds: float
+
+    def to_dict(self) -> dict:
+        d = {"mesh": str(self.output), "n_vertices": int(len(self.mesh.V)), "n_faces": int(len(self.mesh.F)),
+             "seconds": round(self.seconds, 3), "max_relative_planarity": self.max_relative_planarity}
+        if self.max_surface_distance is not None:
+            d["max_surface_distance"] = self.max_surface_distance
+        return d
+
+
+def subdivide(p, log=_quiet) -> SubdivideResult:
+    """``pqcad subdivide``: constrained Catmull-Clark onto the surface (step 3)."""
+    from pqcad.mesh import metrics
+    from pqcad.mesh.io import write_obj
+    from pqcad.pipeline.guards import check_subdivision_size
+    from pqcad.subdivision import onto_surface
+
+    t0 = time.perf_counter()
+    m = read_mesh(p.source, near=NEAR_FRACTION)
+    if m.note:
+        log(m.note)
+    check_subdivision_size(m.F, p.levels, p.force, p.source.mesh)
+    controls = read_controls(p.source.controls, m.unit)
+    mesh = onto_surface((m.V, m.F), m.surface, levels=p.levels, smooth=p.smooth, naked=p.naked, controls=controls,
+                        callback=lambda step, res: log(f"  level {step}: {len(res.F)} faces"))
+    src = p.source
+    write_obj(p.output, mesh.V, mesh.F, header=[
+        f"pqcad subdivision of {src.mesh}: levels {p.levels}, smooth {p.smooth}, naked {p.naked}"
+        + (f", on {src.surface.path}" if src.surface else "")], protect=src.inputs, unit=m.unit)
+    dist = float(m.surface.closest_point(mesh.V, uv0=mesh.uv).distance.max()) if m.surface is not None else None
+    return SubdivideResult(mesh, p.output, m.unit, dist, float(metrics.relative_planarity(mesh.V, mesh.F).max()),
+                           time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------- planarize
+def not_reached_name(path) -> Path:
+    """``planar.obj`` -> ``planar.NOT-REACHED.obj``: where a result that missed its target goes."""
+    p = Path(path)
+    return p.with_name(p.stem + ".NOT-REACHED" + p.suffix)
+
+
+@dataclass
+class PlanarizeOutcome:
+    result: object  # pqcad.planarize.PlanarizeResult
+    output: Path
+    kind: str
+    tolerance: float
+    before: dict  # mesh_report of the input
+    after: dict  # mesh_report of the result
+    seconds: float
+
+    @property
+    def converged(self) -> bool:
+        return bool(self.result.converged)
+
+
+def planarize(p, log=_quiet) -> PlanarizeOutcome:
+    """``pqcad planarize``: make the quads planar (step 4), keeping to the surface when given."""
+    from pqcad.mesh import metrics
+    from pqcad.mesh.io import write_obj
+    from pqcad.planarize import mean_edge, planarize as solve
+
+    t0 = time.perf_counter()
+    m = read_mesh(p.source, near=NEAR_FRACTION)
+    if m.note:
+        log(m.note)
+    tol = p.tolerance.value(m.unit)
+    controls = read_controls(p.source.controls, m.unit)
+    cp0 = m.foot  # the closest points of the input, from the check that it lies on the surface
+    before = metrics.mesh_report(m.V, m.F, surface_distance=cp0.distance if cp0 is not None else None)
+    dev = p.max_deviation.to(m.unit, mean_edge(m.V, m.F)) if p.max_deviation else None
+    every = max(1, (p.max_iter or 100) // 20)
+    res = solve(m.V, m.F, tol, kind=p.tolerance.kind, method=p.method, surface=m.surface, controls=controls,
+                max_iter=p.max_iter, log=p.log, max_deviation=dev,
+                progress=lambda it, *a: (it % every == 0 and log(f"  iteration {it}")) or True)
+    out = p.output if res.converged else not_reached_name(p.output)
+    write_obj(out, res.V, res.F, header=[
+        f"pqcad planarize ({p.method}) of {p.source.mesh}: {p.tolerance.kind} tolerance {tol:g}, "
+        + ("reached" if res.converged else f"NOT reached ({res.reason})")], protect=p.source.inputs, unit=m.unit)
+    d1 = m.surface.closest_point(res.V).distance if m.surface is not None else None
+    after = metrics.mesh_report(res.V, res.F, V_ref=m.V if len(res.V) == len(m.V) else None, surface_distance=d1)
+    if p.png:
+        from pqcad.report import plot_convergence
+
+        plot_convergence(res.history, p.png, tolerance=tol, title=f"{p.method}: {p.source.mesh}")
+    return PlanarizeOutcome(res, out, p.tolerance.kind, tol, before, after, time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------- panels
+@dataclass
+class PanelsResult:
+    panels: object  # pqcad.fabricate.panels.Panels
+    written: list
+    thickness: float
+    unit: str
+    n_faces: int
+    seconds: float
+
+
+def panels(p, log=_quiet) -> PanelsResult:
+    """``pqcad panels``: panel solids (verified STEP), schedule and flat patterns of a planar mesh."""
+    from pqcad.fabricate import run_panels
+
+    t0 = time.perf_counter()
+    m = read_mesh(p.source)
+    if m.note:
+        log(m.note)
+    u, o = m.unit, p.panel
+    tol = (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None
+    sheet = tuple(x.to("m") for x in o.sheet) if o.sheet else None  # the nesting takes metres
+    P, _info, _check, _t = run_panels(
+        p.source.mesh, m.V, m.F, p.output, o.thickness.to(u), u, surface=m.surface,
+        surface_path=p.source.surface.path if p.source.surface else None, side=o.side, edges=o.edges,
+        gap=o.gap.to(u), tolerance=tol, allow_nonplanar=p.allow_nonplanar, density=o.density,
+        schedule=p.schedule, schedule_json=p.json, dxf=p.dxf, sheet=sheet, include_surface=o.include_surface)
+    written = [x for x in (p.output, p.schedule, p.json, p.dxf, P.rejects_file) if x]
+    return PanelsResult(P, written, o.thickness.to(u), u, int(len(m.F)), time.perf_counter() - t0)
