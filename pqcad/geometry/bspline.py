@@ -137,6 +137,70 @@ def basis_derivatives(knots, degree, span, t, nd):
     return ders
 
 
+def span_polynomials(knots, degree) -> tuple:
+    """Every non-zero basis function of every knot span as a polynomial, for fast evaluation.
+
+    On span ``i`` (``knots[i] <= t < knots[i+1]``, length ``h``) basis function ``i - p + j``
+    is ``sum_m C[i, j, m] x^m`` with ``x = (t - c) / h`` in [-1/2, 1/2], ``c`` the span's
+    middle: the exact Taylor expansion there (the derivatives of :func:`basis_derivatives`),
+    scaled by ``h^m`` (about the middle, not an end: smaller round-off).
+
+    Returns
+    -------
+    C : (len(knots) - 1, degree + 1, degree + 1) array (zero on empty spans)
+    centre : (len(knots) - 1,) array, the spans' middles
+    inv_h : (len(knots) - 1,) array, 1 / span length (0 on empty spans)
+    """
+    knots = np.asarray(knots, float)
+    p = int(degree)
+    h = np.diff(knots)
+    spans = np.flatnonzero(h > 0)
+    spans = spans[(spans >= p) & (spans <= len(knots) - p - 2)]
+    C = np.zeros((len(h), p + 1, p + 1))
+    if spans.size:
+        mid = 0.5 * (knots[spans] + knots[spans + 1])
+        D = basis_derivatives(knots, p, spans, mid, p)  # (s, p+1 derivatives, p+1 functions)
+        fact = np.cumprod(np.r_[1.0, np.arange(1, p + 1)])
+        scale = h[spans][:, None] ** np.arange(p + 1)[None, :] / fact[None, :]  # (s, m)
+        C[spans] = np.transpose(D, (0, 2, 1)) * scale[:, None, :]
+    inv_h = np.divide(1.0, h, out=np.zeros_like(h), where=h > 0)
+    return C, 0.5 * (knots[:-1] + knots[1:]), inv_h
+
+
+def _span_polynomials(data: BSplineSurfaceData, axis: int) -> tuple:
+    """:func:`span_polynomials` of the u (0) or v (1) knots of ``data``, cached on it."""
+    key = "_poly_u" if axis == 0 else "_poly_v"
+    cached = data.__dict__.get(key)
+    if cached is None:
+        cached = span_polynomials(data.uknots if axis == 0 else data.vknots, data.udeg if axis == 0 else data.vdeg)
+        object.__setattr__(data, key, cached)
+    return cached
+
+
+def basis_from_polynomials(poly, degree, span, t, nd):
+    """The same as :func:`basis_derivatives`, from the span polynomials ``poly``
+    (:func:`span_polynomials`): a few array operations instead of de Boor's loops.
+
+    Returns
+    -------
+    ders : (N, nd + 1, degree + 1) array
+    """
+    C, centre, inv_h = poly
+    p = int(degree)
+    ih = inv_h[span]
+    x = (np.asarray(t, float) - centre[span]) * ih
+    m = np.arange(p + 1)
+    ders = np.zeros((len(x), nd + 1, p + 1))
+    Cs = C[span]  # (N, p+1 functions, p+1 powers)
+    coef = np.ones(p + 1)
+    for k in range(min(nd, p) + 1):
+        e = np.maximum(m - k, 0)
+        X = np.where(m >= k, coef * x[:, None] ** e, 0.0)  # d^k/dx^k of x^m
+        ders[:, k, :] = np.einsum("nm,njm->nj", X, Cs) * (ih ** k)[:, None]
+        coef = coef * np.maximum(m - k, 0)
+    return ders
+
+
 def evaluate(data: BSplineSurfaceData, u, v, nd: int = 0):
     """Points and partial derivatives of a B-spline surface at arrays of parameters.
 
@@ -160,13 +224,22 @@ def evaluate(data: BSplineSurfaceData, u, v, nd: int = 0):
     p, q = data.udeg, data.vdeg
     su = find_span(data.uknots, p, u)
     sv = find_span(data.vknots, q, v)
-    Nu = basis_derivatives(data.uknots, p, su, u, nd)  # (N, nd+1, p+1)
-    Nv = basis_derivatives(data.vknots, q, sv, v, nd)
+    Nu = basis_from_polynomials(_span_polynomials(data, 0), p, su, u, nd)  # (N, nd+1, p+1)
+    Nv = basis_from_polynomials(_span_polynomials(data, 1), q, sv, v, nd)
     iu = su[:, None] - p + np.arange(p + 1)[None, :]  # (N, p+1)
     iv = sv[:, None] - q + np.arange(q + 1)[None, :]
     Pw = data.homogeneous
     nv = Pw.shape[1]
     C = Pw.reshape(-1, Pw.shape[2])[iu[:, :, None] * nv + iv[:, None, :]]  # (N, p+1, q+1, d)
+    # local coordinates: the first pole of each point's patch as origin (the basis derivatives
+    # sum to zero, so derivatives are unchanged and lose no digits to the model's offset)
+    rational = data.weights is not None
+    if rational:
+        ref = C[:, 0, 0, :3] / C[:, 0, 0, 3:4]
+        C = np.concatenate([C[..., :3] - ref[:, None, None, :] * C[..., 3:4], C[..., 3:4]], axis=-1)
+    else:
+        ref = C[:, 0, 0, :].copy()
+        C = C - ref[:, None, None, :]
 
     orders = [(0, 0)]
     if nd >= 1:
@@ -180,15 +253,17 @@ def evaluate(data: BSplineSurfaceData, u, v, nd: int = 0):
             rows[l] = np.einsum("nj,nijd->nid", Nv[:, l, :], C)
         A[(k, l)] = np.einsum("ni,nid->nd", Nu[:, k, :], rows[l])
     names = {(0, 0): "S", (1, 0): "Su", (0, 1): "Sv", (2, 0): "Suu", (1, 1): "Suv", (0, 2): "Svv"}
-    if data.weights is None:
-        return {names[kl]: val for kl, val in A.items()}
+    if not rational:
+        out = {names[kl]: val for kl, val in A.items()}
+        out["S"] = out["S"] + ref
+        return out
     # rational: quotient rule on homogeneous derivatives (Piegl-Tiller A4.4)
     w = {kl: val[:, 3:4] for kl, val in A.items()}
     a = {kl: val[:, :3] for kl, val in A.items()}
     out = {}
     w0 = w[(0, 0)]
-    S = a[(0, 0)] / w0
-    out["S"] = S
+    S = a[(0, 0)] / w0  # local: S - ref
+    out["S"] = S + ref
     if nd >= 1:
         Su = (a[(1, 0)] - w[(1, 0)] * S) / w0
         Sv = (a[(0, 1)] - w[(0, 1)] * S) / w0

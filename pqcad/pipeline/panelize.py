@@ -136,7 +136,7 @@ def _sketch(run) -> None:
     from pqcad.cad.curves import write_sketch_step
     from pqcad.errors import UmbilicEverywhere
     from pqcad.io_util import write_json
-    from pqcad.sketch.lpc import Sketch, sketch
+    from pqcad.sketch.lpc import Sketch, network_step, sketch
     from pqcad.sketch.umbilics import find_all
     from pqcad.topology import crude_edge_length
 
@@ -145,7 +145,7 @@ def _sketch(run) -> None:
     try:
         search = find_all(s)
         umb, regions = search.points, [g.to_dict() for g in search.regions]
-        sk = sketch(s, spacing=spacing, umbilics=umb)
+        sk = sketch(s, spacing=spacing, umbilics=umb, step=network_step(s, spacing))
     except UmbilicEverywhere as e:  # a sphere or plane patch: no curvature lines, any layout will do
         run.log(f"      {e}: going on with the grid")
         umb, regions = [], [{"kind": "whole face", "area": float(s.area), "note": str(e)}]

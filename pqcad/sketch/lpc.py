@@ -100,6 +100,19 @@ def default_step(surface, samples: int = 25) -> float:
     return float(f"{step:.2g}")
 
 
+def network_step(surface, spacing: float, samples: int = 25) -> float:
+    """The step of a network traced ``spacing`` apart: as fine as :func:`default_step` needs
+    for the surface's curvature (a tenth of the radius), but no finer than an eighth of the
+    spacing when the surface allows it (the network only has to be as dense as the layout).
+    The tracer still halves its step where a line turns faster."""
+    c = _sample_curvature(surface, samples)
+    k = np.maximum(np.abs(c.k1), np.abs(c.k2))
+    k = k[np.isfinite(k)]
+    k95 = float(np.percentile(k, 95)) if k.size else 0.0
+    coarse = spacing / 8.0 if k95 <= 0 else min(spacing / 8.0, 0.1 / k95)
+    return float(f"{max(default_step(surface, samples), coarse):.2g}")
+
+
 def check_curvature_network(surface, samples: int = 25) -> None:
     """Refuse a surface that is umbilic everywhere (planar or spherical): its lines of
     curvature are undefined."""
@@ -434,19 +447,25 @@ def grow_seeds(surface, line: Line, count: int, h: float, alpha: float = 0.0) ->
 
 
 # ----------------------------------------------------------------------------- network
-def _offset_seeds(surface, line: Line, spacing: float, other: int) -> np.ndarray:
-    """Candidate seeds at distance ``spacing`` on both sides of a line, measured along the
-    other family's lines (short RK traces), at nodes spaced ``spacing`` along the line."""
-    seg = np.linalg.norm(np.diff(line.points, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0:
+def _offset_seeds(surface, lines: list, spacing: float, other: int) -> np.ndarray:
+    """Candidate seeds ``(k, 2)`` at distance ``spacing`` on both sides of each of ``lines``,
+    measured along the other family's lines (short RK traces, all in one batch), at nodes
+    spaced ``spacing`` along each line."""
+    bases = []
+    for line in lines:
+        seg = np.linalg.norm(np.diff(line.points, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        if s[-1] <= 0:
+            continue
+        marks = np.arange(0.5 * spacing, s[-1], spacing)
+        if marks.size == 0:
+            marks = np.array([0.5 * s[-1]])
+        j = np.clip(np.searchsorted(s, marks) - 1, 0, len(s) - 2)
+        t = (marks - s[j]) / np.maximum(seg[j], 1e-300)
+        bases.append(line.uv[j] + t[:, None] * (line.uv[j + 1] - line.uv[j]))
+    if not bases:
         return np.zeros((0, 2))
-    marks = np.arange(0.5 * spacing, s[-1], spacing)
-    if marks.size == 0:
-        marks = np.array([0.5 * s[-1]])
-    j = np.clip(np.searchsorted(s, marks) - 1, 0, len(s) - 2)
-    t = (marks - s[j]) / np.maximum(seg[j], 1e-300)
-    base = line.uv[j] + t[:, None] * (line.uv[j + 1] - line.uv[j])
+    base = np.concatenate(bases)
     m = len(base)
     starts = np.concatenate([base, base])
     signs = np.concatenate([np.ones(m), -np.ones(m)])
@@ -529,16 +548,16 @@ def network(surface, spacing: float, step: float, steps: int, seeds_uv=None, umb
                 continue
             batch = trace_lines(surface, queue[chosen], f, step, steps, umbilics_uv=umbilics_uv,
                                 stop_tree=[tree, tree], stop_distance=sep if tree is not None else None)
-            new_seeds = []
+            new_lines = []
             for ln in batch:
                 ln = _truncate(ln, tree, sep)
                 if ln is None or ln.length < spacing:
                     continue
                 accepted.append(ln)
+                new_lines.append(ln)
                 pts.append(ln.points)
                 tree = cKDTree(np.concatenate(pts))
-                new_seeds.append(_offset_seeds(surface, ln, spacing, 1 - f))
-            queue = np.concatenate(new_seeds) if new_seeds else np.zeros((0, 2))
+            queue = _offset_seeds(surface, new_lines, spacing, 1 - f)
             if progress is not None:
                 progress(FAMILIES[f], rounds, len(accepted))
         out.extend(accepted)

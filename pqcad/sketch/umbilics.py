@@ -858,7 +858,7 @@ def periodic_directions(surface, n: int = 17) -> tuple:
 
     Closed in u if ``S(u0, v) = S(u1, v)`` (within ``1e-9 size``) with the same unit normal
     (within 1e-6) at ``n`` values of ``v`` (points where the normal is undefined, e.g. poles,
-    are not compared), and likewise in v.
+    where ``|S_u x S_v|`` is below 1e-8 of its largest value, are not compared), and likewise in v.
     """
     u0, u1, v0, v1 = surface.bounds
     tol = 1e-9 * float(surface.size)
@@ -869,13 +869,11 @@ def periodic_directions(surface, n: int = 17) -> tuple:
         b = np.column_stack([np.full(n, u1), t]) if k == 0 else np.column_stack([t, np.full(n, v1)])
         da, db = surface.evaluate(a, 1), surface.evaluate(b, 1)
         same = np.linalg.norm(da["S"] - db["S"], axis=1).max() <= tol
-        with np.errstate(invalid="ignore", divide="ignore"):
-            na = np.cross(da["Su"], da["Sv"])
-            nb = np.cross(db["Su"], db["Sv"])
-            na /= np.linalg.norm(na, axis=1, keepdims=True)
-            nb /= np.linalg.norm(nb, axis=1, keepdims=True)
-            dn = np.linalg.norm(na - nb, axis=1)
-        dn = dn[np.isfinite(dn)]
+        na, nb = np.cross(da["Su"], da["Sv"]), np.cross(db["Su"], db["Sv"])
+        la, lb = np.linalg.norm(na, axis=1), np.linalg.norm(nb, axis=1)
+        big = max(float(la.max()), float(lb.max()))
+        ok = (la > 1e-8 * big) & (lb > 1e-8 * big)  # a pole's normal is round-off: not compared
+        dn = np.linalg.norm(na[ok] / la[ok, None] - nb[ok] / lb[ok, None], axis=1)
         out.append(bool(same and dn.size and dn.max() <= 1e-6))
     return tuple(out)
 
