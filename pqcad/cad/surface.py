@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from pqcad.geometry import bspline
 from pqcad.geometry.differential import (  # noqa: F401  (re-exported: the numeric core of Surface)
-    Curvature, curvature_from_derivatives, frame_to_uv, project_newton, shape_operator)
+    Curvature, cross, curvature_from_derivatives, frame_to_uv, project_newton, shape_operator)
 from pqcad.errors import InputError
 from pqcad.cad._ocp import static
 from pqcad.cad.io import bounding_box, face_area, surface_type
@@ -179,7 +179,7 @@ class Surface:
     def normals(self, uv) -> np.ndarray:
         """Unit face normals ``(N, 3)`` (face orientation respected)."""
         d = self.evaluate(uv, 1)
-        n = np.cross(d["Su"], d["Sv"]) * self.sign
+        n = cross(d["Su"], d["Sv"]) * self.sign
         with np.errstate(divide="ignore", invalid="ignore"):  # NaN at a collapsed edge (pole)
             return n / np.linalg.norm(n, axis=1, keepdims=True)
 
@@ -208,7 +208,7 @@ class Surface:
         t = 0.5 * np.arctan2(2 * b, a - cc)
         ct, st = np.cos(t), np.sin(t)
         d1 = ct[:, None] * f1 + st[:, None] * f2
-        d2 = np.cross(n, d1)
+        d2 = cross(n, d1)
         c = Curvature(H + disc, H - disc, d1, d2, n, a * cc - b * b, H)
         e1 = frame_to_uv(T, np.column_stack([ct, st]))
         e2 = frame_to_uv(T, np.column_stack([-st, ct]))

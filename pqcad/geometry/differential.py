@@ -17,6 +17,13 @@ import numpy as np
 from pqcad.geometry import bspline
 
 
+def cross(a, b) -> np.ndarray:
+    """Row-wise cross product of ``(N, 3)`` arrays (``np.cross`` without its axis handling,
+    which costs more than the product on the small batches of a curvature-line tracer)."""
+    return np.column_stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]])
+
+
 @dataclass
 class Curvature:
     """Curvature at N parameters. Angles/directions are unit 3D vectors."""
@@ -50,7 +57,7 @@ def curvature_from_derivatives(d: dict, sign: float = 1.0) -> Curvature:
     k1, k2 = H + disc, H - disc
     t = 0.5 * np.arctan2(2 * b, a - c)
     d1 = np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2
-    d2 = np.cross(n, d1)
+    d2 = cross(n, d1)
     return Curvature(k1, k2, d1, d2, n, a * c - b * b, H)
 
 
@@ -72,11 +79,11 @@ def shape_operator(d: dict, sign: float = 1.0):
 
 def _shape_operator(d: dict, sign: float = 1.0):
     Su, Sv = d["Su"], d["Sv"]
-    n = np.cross(Su, Sv) * sign
+    n = cross(Su, Sv) * sign
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     lu = np.linalg.norm(Su, axis=1)
     e1 = Su / lu[:, None]
-    e2 = np.cross(n, e1)
+    e2 = cross(n, e1)
     T = np.zeros((len(Su), 2, 2))
     T[:, 0, 0] = lu
     T[:, 0, 1] = np.einsum("ij,ij->i", Sv, e1)

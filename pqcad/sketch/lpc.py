@@ -192,7 +192,7 @@ def _leave_face(surface, out, a, b, state, nodes, count) -> None:
     h, fam, ref, lo, hi = state
     ho, fo, ro = h[out], fam[out], ref[out]
     tlo, thi = np.zeros(out.size), np.ones(out.size)
-    for _ in range(30):
+    for _ in range(20):  # the crossing to 1e-6 of a step
         tm = 0.5 * (tlo + thi)
         pm = a + tm[:, None] * (b - a)
         ins = np.all((pm >= lo) & (pm <= hi), axis=1)
