@@ -316,17 +316,76 @@ class Surface:
 
         return [MplPath(loop) for loop in self.uv_loops]
 
+    def _contains_exact(self, uv) -> np.ndarray:
+        """Even-odd test of ``uv (N, 2)`` over all trim loops (no box test)."""
+        parity = np.zeros(len(uv), bool)
+        for path in self._loop_paths:
+            parity ^= path.contains_points(uv)
+        return parity
+
+    @cached_property
+    def _trim_raster(self):
+        """A 256 x 256 raster of the parameter box for :meth:`contains`: 1 inside, 0 outside,
+        -1 where a trim loop passes through the cell or a neighbour (those get the exact test).
+
+        A cell no loop crosses is wholly inside or outside, so its centre answers for it."""
+        n = 256
+        u0, u1, v0, v1 = self.bounds
+        du, dv = (u1 - u0) / n, (v1 - v0) / n
+        cu, cv = u0 + (np.arange(n) + 0.5) * du, v0 + (np.arange(n) + 0.5) * dv
+        R = self._scanline_fill(cu, cv).astype(np.int8)
+        near = np.zeros((n, n), bool)
+        for loop in self.uv_loops:
+            a, b = np.asarray(loop, float), np.roll(np.asarray(loop, float), -1, axis=0)
+            k = np.maximum(1, np.ceil(np.linalg.norm((b - a) / [du, dv], axis=1) * 4).astype(int))
+            s = np.repeat(np.arange(len(a)), k)
+            f = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(k, k)
+            P = a[s] + f[:, None] * (b[s] - a[s])
+            i = np.clip(((P[:, 0] - u0) / du).astype(int), 0, n - 1)
+            j = np.clip(((P[:, 1] - v0) / dv).astype(int), 0, n - 1)
+            near[i, j] = True
+        grown = near.copy()  # one cell around every crossed cell
+        grown[1:] |= near[:-1]
+        grown[:-1] |= near[1:]
+        grown[:, 1:] |= grown[:, :-1].copy()
+        grown[:, :-1] |= grown[:, 1:].copy()
+        R[grown] = -1
+        return R, (u0, v0, du, dv, n)
+
+    def _scanline_fill(self, cu, cv) -> np.ndarray:
+        """Even-odd inside test of the grid ``cu x cv`` by scanlines: ``(len(cu), len(cv))`` bool."""
+        segs = [(np.asarray(lp, float), np.roll(np.asarray(lp, float), -1, axis=0)) for lp in self.uv_loops]
+        A = np.concatenate([a for a, _ in segs])
+        B = np.concatenate([b for _, b in segs])
+        out = np.zeros((len(cu), len(cv)), bool)
+        for j, v in enumerate(cv):
+            hit = (A[:, 1] <= v) != (B[:, 1] <= v)
+            if not hit.any():
+                continue
+            a, b = A[hit], B[hit]
+            us = np.sort(a[:, 0] + (v - a[:, 1]) / (b[:, 1] - a[:, 1]) * (b[:, 0] - a[:, 0]))
+            out[:, j] = np.searchsorted(us, cu) % 2 == 1
+        return out
+
     def contains(self, uv) -> np.ndarray:
-        """Whether each parameter pair lies inside the trimmed face (even-odd over all loops)."""
+        """Whether each parameter pair lies inside the trimmed face (even-odd over all loops).
+
+        Answered from :attr:`_trim_raster` where no loop is near, exactly elsewhere."""
         uv = np.asarray(uv, float).reshape(-1, 2)
         u0, u1, v0, v1 = self.bounds
         inbox = (uv[:, 0] >= u0) & (uv[:, 0] <= u1) & (uv[:, 1] >= v0) & (uv[:, 1] <= v1)
         if not self.trimmed:
             return inbox
-        parity = np.zeros(len(uv), bool)
-        for path in self._loop_paths:
-            parity ^= path.contains_points(uv)
-        return parity & inbox
+        R, (a, b, du, dv, n) = self._trim_raster
+        with np.errstate(invalid="ignore"):
+            i = np.clip(np.nan_to_num((uv[:, 0] - a) / du, nan=0.0).astype(np.int64), 0, n - 1)
+            j = np.clip(np.nan_to_num((uv[:, 1] - b) / dv, nan=0.0).astype(np.int64), 0, n - 1)
+        r = R[i, j]
+        out = r == 1
+        amb = np.flatnonzero((r == -1) & inbox)
+        if amb.size:
+            out[amb] = self._contains_exact(uv[amb])
+        return out & inbox
 
     # ------------------------------------------------------------------ corners
     def corners(self, min_angle_deg: float = 20.0) -> dict:
