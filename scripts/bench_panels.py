@@ -1,16 +1,21 @@
 #!/usr/bin/env python
-"""Panel fabrication throughput: 2,500 panels with thickness built, written to STEP and
-verified on re-read (plus the schedule and the DXF flat patterns).
+"""Panel fabrication throughput: panels with thickness built, written to STEP and verified
+on re-read, at about 1,000, 2,500 and 11,000 panels, each size in its own process (so the
+peak memory is that size's own).
 
-The mesh is a 50 x 50 grid of 1.5 m panels on the translational paraboloid
-z = x^2/150 + y^2/100 (an exact PQ mesh; a 75 m x 75 m roof), every vertex moved by up to 0.5 mm, flattened with
-a 2 mm tolerance; 12 mm glass. Run from the project root:
-    python scripts/bench_panels.py [--n 50] [--edges square,mitre] [--keep DIR]
-Goal (panels issue): build + write + verify < 30 s, STEP file < 30 MB for 2,500 panels.
+The mesh is an n x n grid of 1.5 m panels on the translational paraboloid
+z = x^2/150 + y^2/100 (an exact PQ mesh), every vertex moved by up to 0.5 mm, flattened
+with a 2 mm tolerance; 12 mm glass. Run from the project root:
+    python scripts/bench_panels.py [--n 32,50,105] [--edges square,mitre] [--keep DIR]
+Targets (issue 15): panels.step <= 4 KB per square-edged panel; 11,000 panels <= 45 MB,
+peak memory <= 2 GB.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -21,10 +26,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_kernel import machine  # noqa: E402  (one machine description for every benchmark)
-
-from pqcad.fabricate.panels import build_panels, write_schedule  # noqa: E402
 
 
 def mesh(n, h=1.5, noise=0.0005, seed=1):
@@ -40,59 +41,76 @@ def mesh(n, h=1.5, noise=0.0005, seed=1):
     return V, F, rc
 
 
+def _rss_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def one(n, style, out):
+    """Build, write and verify one grid in this process; returns a dict of figures."""
+    from pqcad.cad.panels import verify_step, write_panels_step
+    from pqcad.fabricate.panels import build_panels
+
+    rss0 = _rss_mb()
+    V, F, rc = mesh(n)
+    gap = 0.004 if style == "mitre" else 0.0
+    t0 = time.perf_counter()
+    p = build_panels(V, F, 0.012, edges=style, gap=gap, tolerance=0.002, ids=rc)
+    t1 = time.perf_counter()
+    path = Path(out) / f"panels_{n}_{style}.step"
+    info = write_panels_step(path, p, "m")
+    t2 = time.perf_counter()
+    rep = verify_step(path, p, unit="m")
+    t3 = time.perf_counter()
+    return {"edges": style, "panels": p.count, "bytes": info["bytes"],
+            "build": (t1 - t0) + info["build_s"], "write": info["write_s"], "verify": t3 - t2,
+            "read": rep.get("read_s", float("nan")), "peak_mb": _rss_mb(), "import_mb": rss0,
+            "plane_dev": rep["max_face_plane_deviation"], "vol_err": rep["max_volume_rel_error"]}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--n", type=int, default=50, help="grid size n x n panels (default 50: 2,500)")
+    ap.add_argument("--n", default="32,50,105", help="grid sizes n (n x n panels), comma separated")
     ap.add_argument("--edges", default="square,mitre", help="edge styles to run (comma separated)")
     ap.add_argument("--keep", help="write the outputs to this folder instead of a temporary one")
+    ap.add_argument("--one", help=argparse.SUPPRESS)  # "n,style,folder": child process
     args = ap.parse_args(argv)
+    if args.one:
+        n, style, out = args.one.split(",", 2)
+        import pqcad.cad  # noqa: F401  (the OCP import, counted in import_mb)
+        print(json.dumps(one(int(n), style, out)))
+        return
 
-    t = time.perf_counter()
-    from pqcad.cad.panels import verify_step, write_panels_step
-    from pqcad.fabricate.flat import write_dxf
-    t_import = time.perf_counter() - t
+    from bench_kernel import machine  # one machine description for every benchmark
 
-    V, F, rc = mesh(args.n)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.keep or tmp)
         out.mkdir(parents=True, exist_ok=True)
         for style in args.edges.split(","):
-            gap = 0.004 if style == "mitre" else 0.0
-            t0 = time.perf_counter()
-            p = build_panels(V, F, 0.012, edges=style, gap=gap, tolerance=0.002, ids=rc)
-            t1 = time.perf_counter()
-            path = out / f"panels_{style}.step"
-            info = write_panels_step(path, p, "m")
-            t2 = time.perf_counter()
-            rep = verify_step(path, p, unit="m")
-            t3 = time.perf_counter()
-            write_schedule(out / f"panels_{style}.csv", out / f"panels_{style}.json", p, "m")
-            t4 = time.perf_counter()
-            dxf = write_dxf(out / f"panels_{style}.dxf", p, "m")
-            t5 = time.perf_counter()
-            build = (t1 - t0) + info["build_s"]
-            write = info["write_s"]
-            verify = t3 - t2
-            total = build + write + verify
-            rows.append((style, p.count, t1 - t0, build, write, verify, rep["read_s"], total,
-                         1e3 * total / p.count, info["bytes"] / 1e6, t4 - t3, t5 - t4, dxf["sheets"],
-                         rep["max_face_plane_deviation"], rep["max_volume_rel_error"],
-                         p.torsion_summary()["max_angle_deg"]))
+            for n in (int(x) for x in args.n.split(",")):
+                res = subprocess.run([sys.executable, __file__, "--one", f"{n},{style},{out}"],
+                                     capture_output=True, text=True, check=False)
+                if res.returncode:
+                    print(f"n={n} {style}: failed: {res.stderr.strip().splitlines()[-1:]}")
+                    continue
+                rows.append(json.loads(res.stdout.strip().splitlines()[-1]))
 
     print(f"machine: {machine()}")
-    print(f"OCP import {t_import:.2f} s (not counted); mesh {args.n} x {args.n} panels, 12 mm, "
-          f"tolerance 2 mm, mitre gap 4 mm")
-    head = ("edges", "panels", "numpy s", "build s", "write s", "verify s", "(read s)", "total s",
-            "ms/panel", "file MB", "sched s", "dxf s", "sheets")
+    print("grid of 1.5 m panels, 12 mm, tolerance 2 mm, mitre gap 4 mm; peak = ru_maxrss of the "
+          "process (after OCP import: import MB)")
+    head = ("edges", "panels", "file MB", "KB/panel", "build s", "write s", "verify s", "(read s)",
+            "total s", "peak MB", "import MB")
     print("".join(h.rjust(10) for h in head))
     for r in rows:
-        print(f"{r[0]:>10}{r[1]:>10d}{r[2]:>10.3f}{r[3]:>10.2f}{r[4]:>10.2f}{r[5]:>10.2f}{r[6]:>10.2f}"
-              f"{r[7]:>10.2f}{r[8]:>10.2f}{r[9]:>10.1f}{r[10]:>10.2f}{r[11]:>10.2f}{r[12]:>10d}")
+        tot = r["build"] + r["write"] + r["verify"]
+        print(f"{r['edges']:>10}{r['panels']:>10d}{r['bytes'] / 1e6:>10.1f}{r['bytes'] / 1e3 / r['panels']:>10.2f}"
+              f"{r['build']:>10.2f}{r['write']:>10.2f}{r['verify']:>10.2f}{r['read']:>10.2f}{tot:>10.2f}"
+              f"{r['peak_mb']:>10.0f}{r['import_mb']:>10.0f}")
     for r in rows:
-        print(f"{r[0]}: re-read face planarity {r[13]:.2g}, volume rel. error {r[14]:.2g}, "
-              f"node torsion up to {r[15]:.3g} deg; goal build+write+verify < 30 s: "
-              f"{'met' if r[7] < 30 else 'MISSED'}, file < 30 MB: {'met' if r[9] < 30 else 'MISSED'}")
+        kb = r["bytes"] / 1e3 / r["panels"]
+        goal = (f"; <= 4 KB/panel: {'met' if kb <= 4 else 'MISSED'}" if r["edges"] == "square" else "")
+        print(f"{r['edges']} {r['panels']}: re-read face planarity {r['plane_dev']:.2g}, volume rel. error "
+              f"{r['vol_err']:.2g}{goal}")
 
 
 if __name__ == "__main__":

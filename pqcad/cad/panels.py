@@ -20,6 +20,7 @@ positions, raising :class:`~pqcad.errors.InputError` with a one-line summary on 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,10 @@ from OCP.BRepPrimAPI import BRepPrimAPI_MakePrism
 from OCP.Geom import Geom_Plane
 from OCP.gp import gp_Dir, gp_Pln, gp_Pnt, gp_Vec
 from OCP.GProp import GProp_GProps
+from OCP.IFSelect import IFSelect_ReturnStatus
+from OCP.Interface import Interface_Static
+from OCP.ShapeAnalysis import ShapeAnalysis_ShapeTolerance
+from OCP.STEPControl import STEPControl_Reader
 from OCP.TopAbs import TopAbs_FACE, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
@@ -44,8 +49,11 @@ from OCP.TopTools import TopTools_IndexedMapOfShape
 
 from pqcad.errors import InputError
 from pqcad.fabricate.panels import Panels, planarity_rgb
+from pqcad.fabricate.step_text import SI_UNITS, faceted_step_text, is_faceted_panels, parse_panels
+from pqcad.io_util import open_atomic
 from pqcad.units import canonical_unit
 from pqcad.cad._ocp import static
+from pqcad.cad.io import _check_complete, _check_readable, _occt_code, _step_unit
 from pqcad.cad.xcaf import Item, read_named_step, write_named_step
 
 __all__ = ["expected_from_panels", "panel_shape", "panel_shapes", "verify_step", "write_panels_step"]
@@ -161,6 +169,11 @@ def expected_from_panels(panels: Panels, unit: str) -> dict:
 def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protect=()) -> dict:
     """Write one named, planarity-coloured solid (or face, for ``t = 0``) per panel to STEP.
 
+    Solids in an SI unit without a design surface are written as compact faceted B-rep
+    (:func:`pqcad.fabricate.step_text.faceted_step_text`, ~3.5 KB a quad panel); faces,
+    other units or a design surface go through OpenCascade's XCAF writer
+    (:func:`pqcad.cad.xcaf.write_named_step`, ~10 KB a panel).
+
     Parameters
     ----------
     path : output file (written atomically; never over a file in ``protect``)
@@ -174,7 +187,7 @@ def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protec
     -------
     dict
         :func:`expected_from_panels` plus ``path``, ``bytes``, ``build_s``, ``write_s``,
-        ``design_surface``: pass it to :func:`verify_step`.
+        ``design_surface``, ``format`` (``"faceted"`` or ``"xcaf"``): pass it to :func:`verify_step`.
     """
     path = Path(path)
     try:
@@ -186,16 +199,24 @@ def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protec
     surface = _as_shape(surface_face)
     t0 = time.perf_counter()
     colors = planarity_rgb(panels)
-    items = [Item(panel_shape(panels, i), panels.ids[i], tuple(colors[i]), PANEL_LAYER)
-             for i in range(panels.count)]
-    if surface is not None:
-        items.append(Item(surface, SURFACE_NAME, (0.6, 0.6, 0.65), SURFACE_LAYER))
-    t1 = time.perf_counter()
-    write_named_step(path, items, u, protect=protect)
+    if panels.solid and surface is None and u in SI_UNITS:
+        fmt = "faceted"
+        text = faceted_step_text(panels, u, colors, PANEL_LAYER)
+        t1 = time.perf_counter()
+        with open_atomic(path, protect, encoding="latin-1") as fh:
+            fh.write(text)
+    else:
+        fmt = "xcaf"
+        items = [Item(panel_shape(panels, i), panels.ids[i], tuple(colors[i]), PANEL_LAYER)
+                 for i in range(panels.count)]
+        if surface is not None:
+            items.append(Item(surface, SURFACE_NAME, (0.6, 0.6, 0.65), SURFACE_LAYER))
+        t1 = time.perf_counter()
+        write_named_step(path, items, u, protect=protect)
     t2 = time.perf_counter()
     out = expected_from_panels(panels, u)
     out.update({"path": str(path), "bytes": path.stat().st_size, "build_s": t1 - t0,
-                "write_s": t2 - t1, "design_surface": surface is not None})
+                "write_s": t2 - t1, "design_surface": surface is not None, "format": fmt})
     return out
 
 
@@ -213,7 +234,266 @@ def _short(names, limit=6):
     return ", ".join(names[:limit]) + more
 
 
-def verify_step(path, expected, unit=None, raise_on_fail=True, rel_tol=1e-9, vol_tol=1e-6) -> dict:
+@dataclass
+class _Read:
+    """What the re-read says about one panel (from OpenCascade or from the streamed parse)."""
+
+    name: str
+    layer: str | None
+    structure_ok: bool      # one solid with s + 2 faces (one face for t = 0)
+    valid: bool             # BRepCheck (OCCT) / closed, consistently oriented polyhedron (parse)
+    plane_dev: float        # worst distance of a face's vertices to its plane and best-fit plane
+    volume: float | None
+    points: np.ndarray      # (p, 3) vertices
+
+
+def _plane_deviation(groups) -> float:
+    """Worst distance of face vertices to their stated plane and to their best-fit plane.
+
+    ``groups``: list of ``(P (f, c, 3), planes (f, 6))`` batches of faces with ``c`` vertices.
+    """
+    worst = 0.0
+    for P, planes in groups:
+        n = planes[:, 3:] / np.linalg.norm(planes[:, 3:], axis=1, keepdims=True)
+        d = np.abs(np.einsum("fci,fi->fc", P - planes[:, None, :3], n)).max()
+        if P.shape[1] >= 4:
+            Q = P - P.mean(axis=1, keepdims=True)
+            _, _, vt = np.linalg.svd(Q, full_matrices=False)
+            d = max(d, np.abs(np.einsum("fci,fi->fc", Q, vt[:, -1, :])).max())
+        worst = max(worst, float(d))
+    return worst
+
+
+def _shape_read(shape, name, layer, s, solid_kind, max_tol=np.inf) -> _Read:
+    """:class:`_Read` of an OpenCascade shape: counts, BRepCheck and tolerances (at most
+    ``max_tol``), planes, volume, vertices."""
+    solids = _subshapes(shape, TopAbs_SOLID)
+    faces = _subshapes(shape, TopAbs_FACE)
+    if solid_kind:
+        ok = len(solids) == 1 and (s is None or len(faces) == s + 2)
+    else:
+        ok = not solids and len(faces) == 1
+    vmap = TopTools_IndexedMapOfShape()
+    static(TopExp, "MapShapes")(shape, TopAbs_VERTEX, vmap)
+    X = np.empty((vmap.Size(), 3))
+    for q in range(vmap.Size()):
+        p = static(BRep_Tool, "Pnt")(static(TopoDS, "Vertex")(vmap.FindKey(q + 1)))
+        X[q] = p.X(), p.Y(), p.Z()
+    dev = 0.0
+    for f in faces:
+        face = static(TopoDS, "Face")(f)
+        surf = static(BRep_Tool, "Surface")(face)
+        if not isinstance(surf, Geom_Plane):
+            dev = np.inf
+            continue
+        pl = surf.Pln()
+        loc, d = pl.Location(), pl.Axis().Direction()
+        ex = TopExp_Explorer(face, TopAbs_VERTEX)
+        idx = set()
+        while ex.More():
+            idx.add(vmap.FindIndex(ex.Current()) - 1)
+            ex.Next()
+        P = X[sorted(idx)][None]
+        dev = max(dev, _plane_deviation([(P, np.array([[loc.X(), loc.Y(), loc.Z(), d.X(), d.Y(), d.Z()]]))]))
+    vol = None
+    if solid_kind:
+        props = GProp_GProps()
+        static(BRepGProp, "VolumeProperties")(shape, props)
+        vol = float(props.Mass())
+    valid = BRepCheck_Analyzer(shape).IsValid() and ShapeAnalysis_ShapeTolerance().Tolerance(shape, 1) <= max_tol
+    return _Read(name, layer, ok, valid, dev, vol, X)
+
+
+def _parsed_read(pp, s) -> _Read:
+    """:class:`_Read` of a streamed-parsed faceted panel (numpy checks only)."""
+    loops = pp.loops
+    directed = [(f[j], f[(j + 1) % len(f)]) for f in loops for j in range(len(f))]
+    closed = len(set(directed)) == len(directed) and {(b, a) for a, b in directed} == set(directed)
+    ok = s is None or len(loops) == s + 2
+    X = pp.points
+    groups = {}
+    for q, f in enumerate(loops):
+        groups.setdefault(len(f), []).append(q)
+    dev = _plane_deviation([(X[[loops[q] for q in qs]], pp.planes[qs]) for qs in groups.values()])
+    tri = np.array([(q, f[0], f[j], f[j + 1]) for q, f in enumerate(loops) for j in range(1, len(f) - 1)])
+    A = X[tri[:, 1]] - X.mean(axis=0)
+    C = np.cross(X[tri[:, 2]] - X[tri[:, 1]], X[tri[:, 3]] - X[tri[:, 1]])  # 2 x fan triangle areas
+    vol = float(np.einsum("ti,ti->", A, C)) / 6.0  # divergence theorem over the (outward) loops
+    area = np.zeros((len(loops), 3))
+    np.add.at(area, tri[:, 0], C)
+    normals_out = bool(np.all(np.einsum("fi,fi->f", area, pp.planes[:, 3:]) > 0))
+    return _Read(pp.name, pp.layer, ok and pp.styled, closed and normals_out and vol > 0, dev, vol, X)
+
+
+def _expected(expected, unit):
+    panels = expected if isinstance(expected, Panels) else None
+    if panels is not None:
+        exp = expected_from_panels(panels, unit or "m")
+        exp["unit"] = canonical_unit(unit) if unit else None  # None: the file's unit
+        return panels, exp
+    exp = dict(expected)
+    if unit is not None:
+        exp["unit"] = canonical_unit(unit)
+    return None, exp
+
+
+class _Judge:
+    """Collects the per-panel findings of a re-read against the expectation."""
+
+    def __init__(self, exp, panels, tol, vol_tol):
+        self.exp, self.panels, self.tol, self.vol_tol = exp, panels, tol, vol_tol
+        self.by_name = {nm: i for i, nm in enumerate(exp.get("names") or [])}
+        self.bad = {k: [] for k in ("count", "invalid", "plane", "volume", "corner")}
+        self.worst = {"plane": 0.0, "volume": 0.0, "corner": 0.0}
+
+    def index(self, j, name):
+        n = int(self.exp["count"])
+        return self.by_name.get(name, j if j < n else None)
+
+    def add(self, j, r: _Read) -> None:
+        label = r.name or f"#{j + 1}"
+        i = self.index(j, r.name)
+        if not r.structure_ok:
+            self.bad["count"].append(label)
+        if not r.valid:
+            self.bad["invalid"].append(label)
+        self.worst["plane"] = max(self.worst["plane"], r.plane_dev)
+        if not r.plane_dev <= self.tol:
+            self.bad["plane"].append(label)
+        volumes = self.exp.get("volumes")
+        if r.volume is not None and volumes is not None and i is not None:
+            ref = float(volumes[i])
+            err = abs(r.volume - ref) / abs(ref) if ref else abs(r.volume)
+            self.worst["volume"] = max(self.worst["volume"], err)
+            if not err <= self.vol_tol:
+                self.bad["volume"].append(label)
+        if self.panels is not None and i is not None:
+            P, s = self.panels, int(self.panels.sizes[i])
+            want = np.concatenate([P.bottom[i, :s], P.top[i, :s]]) if P.solid else P.outline[i, :s]
+            X = r.points
+            dmin = float(np.sqrt(((want[:, None] - X[None]) ** 2).sum(-1)).min(axis=1).max()) if len(X) else np.inf
+            self.worst["corner"] = max(self.worst["corner"], dmin)
+            if not dmin <= self.tol:
+                self.bad["corner"].append(label)
+
+    def failures(self, prefix="") -> list:
+        b, w, tol = self.bad, self.worst, self.tol
+        solid = self.exp.get("kind", "solid") == "solid"
+        out = []
+        if b["count"]:
+            what = "one solid with s+2 faces" if solid else "one face"
+            out.append(f"{len(b['count'])} panels are not {what} ({_short(b['count'])})")
+        if b["invalid"]:
+            out.append(f"{len(b['invalid'])} panels invalid by BRepCheck, tolerance or orientation "
+                       f"({_short(b['invalid'])})")
+        if b["plane"]:
+            out.append(f"{len(b['plane'])} panels with a face not planar within {tol:.3g} "
+                       f"(worst {w['plane']:.3g}; {_short(b['plane'])})")
+        if b["volume"]:
+            out.append(f"{len(b['volume'])} panel volumes off by more than {self.vol_tol:g} relative "
+                       f"(worst {w['volume']:.3g}; {_short(b['volume'])})")
+        if b["corner"]:
+            out.append(f"{len(b['corner'])} panels with corners moved more than {tol:.3g} "
+                       f"(worst {w['corner']:.3g}; {_short(b['corner'])})")
+        return [prefix + f for f in out]
+
+
+def _name_failures(names, exp) -> list:
+    out = []
+    n_exp = int(exp["count"])
+    if len(names) != n_exp:
+        out.append(f"{len(names)} panels in the file, {n_exp} expected")
+    exp_names = list(exp.get("names") or [])
+    if exp_names and names != exp_names:
+        missing = [nm for nm in exp_names if nm not in set(names)]
+        extra = [nm for nm in names if nm not in set(exp_names)]
+        if missing or extra:
+            out.append(f"names differ ({len(missing)} missing: {_short(missing)}; "
+                       f"{len(extra)} unexpected: {_short(extra)})")
+        else:
+            out.append("names in a different order")
+    unnamed = [i for i, nm in enumerate(names) if not nm]
+    if unnamed:
+        out.append(f"{len(unnamed)} panels without a name")
+    return out
+
+
+def _open_reader(path):
+    """OpenCascade parses the whole file (syntax and entities); returns the reader and unit."""
+    _check_readable(path)
+    _check_complete(path, "step")
+    reader = STEPControl_Reader()
+    if reader.ReadFile(str(path)) != IFSelect_ReturnStatus.IFSelect_RetDone:
+        raise InputError("not a readable STEP file", path)
+    return reader, _step_unit(reader, path)
+
+
+def _occt_sample(reader, unit, path, count, sample):
+    """Transfer ``sample`` evenly spread roots of a parsed file through OpenCascade, one at a time."""
+    n = reader.NbRootsForTransfer()
+    picks = sorted(set(np.linspace(0, n - 1, min(n, sample)).round().astype(int).tolist())) if n else []
+    out = []
+    Interface_Static.SetCVal_s("xstep.cascade.unit", _occt_code(unit, path))
+    try:
+        for k in picks:
+            reader.ClearShapes()
+            if not reader.TransferRoot(k + 1):
+                out.append((k, None))
+                continue
+            out.append((k, reader.OneShape()))
+    finally:
+        Interface_Static.SetCVal_s("xstep.cascade.unit", "MM")
+    return n, out
+
+
+def _verify_faceted(path, exp, judge, sample):
+    """Streamed re-read of a faceted panel file: every panel parsed, ``sample`` through OCCT."""
+    reader, file_unit = _open_reader(path)
+    parsed = parse_panels(path.read_text(encoding="latin-1"))
+    sizes = exp.get("sizes")
+    for j, pp in enumerate(parsed):
+        i = judge.index(j, pp.name)
+        judge.add(j, _parsed_read(pp, int(sizes[i]) if (sizes is not None and i is not None) else None))
+    failures = _name_failures([pp.name for pp in parsed], exp)
+    off_layer = [pp.name for pp in parsed if pp.layer != PANEL_LAYER]
+    if off_layer:
+        failures.append(f"{len(off_layer)} panels not on the layer {PANEL_LAYER!r} ({_short(off_layer)})")
+    failures += judge.failures()
+    n_roots, shapes = _occt_sample(reader, file_unit, path, len(parsed), sample)
+    if n_roots != len(parsed):
+        failures.append(f"OpenCascade finds {n_roots} shapes, the parse {len(parsed)} panels")
+    occt = _Judge(exp, judge.panels, judge.tol, judge.vol_tol)
+    for k, shape in shapes:
+        name = parsed[k].name if k < len(parsed) else ""
+        if shape is None:
+            occt.bad["count"].append(name or f"#{k + 1}")
+            continue
+        i = occt.index(k, name)
+        s = int(sizes[i]) if (sizes and i is not None) else None
+        occt.add(k, _shape_read(shape, name, PANEL_LAYER, s, True, 1e-6 * float(exp.get("size") or 1.0)))
+    failures += occt.failures("OpenCascade re-read: ")
+    for key in judge.worst:
+        judge.worst[key] = max(judge.worst[key], occt.worst[key])
+    return file_unit, len(parsed), [], len(judge.bad["invalid"]) + len(occt.bad["invalid"]), len(shapes), failures
+
+
+def _verify_xcaf(path, exp, judge):
+    """Full re-read through XCAF (names, colours, layers) and OpenCascade checks of every shape."""
+    items, file_unit = read_named_step(path)
+    surf = [it for it in items if it.layer == SURFACE_LAYER or it.name == SURFACE_NAME]
+    pitems = [it for it in items if not (it.layer == SURFACE_LAYER or it.name == SURFACE_NAME)]
+    solid_kind = exp.get("kind", "solid") == "solid"
+    sizes = exp.get("sizes")
+    for j, it in enumerate(pitems):
+        i = judge.index(j, it.name)
+        s = int(sizes[i]) if (sizes is not None and i is not None) else None
+        judge.add(j, _shape_read(it.shape, it.name, it.layer, s, solid_kind))
+    failures = _name_failures([it.name for it in pitems], exp) + judge.failures()
+    return file_unit, len(pitems), surf, len(judge.bad["invalid"]), len(pitems), failures
+
+
+def verify_step(path, expected, unit=None, raise_on_fail=True, rel_tol=1e-9, vol_tol=1e-6,
+                sample=256) -> dict:
     """Read a panel STEP back and check it against what was written.
 
     Parameters
@@ -223,161 +503,48 @@ def verify_step(path, expected, unit=None, raise_on_fail=True, rel_tol=1e-9, vol
         :class:`pqcad.fabricate.panels.Panels` itself (adds the corner-position check; give ``unit``,
         otherwise the file's unit is taken as the panels' unit)
     raise_on_fail : raise :class:`InputError` (one-line summary) when a check fails
+    sample : faceted files: how many panels (evenly spread) OpenCascade transfers one by one
 
-    Checks: declared unit; panel count (items outside the design-surface layer); names
-    (same, same order); one solid per item (one face for ``t = 0``) with ``s + 2`` faces;
-    ``BRepCheck_Analyzer`` validity; every face a plane, its vertices within
-    ``rel_tol x size`` of one plane; volume within ``vol_tol`` relative of the expected one
-    (``area x t`` for square edges); with :class:`Panels`, every corner within
-    ``rel_tol x size`` of a vertex of the solid.
+    Checks: declared unit; panel count; names (same, same order); per panel one solid with
+    ``s + 2`` faces (one face for ``t = 0``), validity, every face planar (its vertices within
+    ``rel_tol x size`` of its plane and of their best-fit plane), volume within ``vol_tol``
+    relative, with :class:`Panels` every corner within ``rel_tol x size`` of a vertex.
+    Faceted files (:mod:`pqcad.fabricate.step_text`): OpenCascade parses the whole file, every
+    panel is checked from a streamed parse (closed, outward, consistently oriented
+    polyhedron; layer and colour present) and ``sample`` panels are transferred through
+    OpenCascade (BRepCheck, planes, volume, corners). Other files: an XCAF re-read with
+    OpenCascade checks of every panel.
 
     Returns
     -------
     dict : ``ok``, counts, worst deviations, ``failures`` (list of str), timings.
     """
     path = Path(path)
-    panels = expected if isinstance(expected, Panels) else None
     t0 = time.perf_counter()
-    items, file_unit = read_named_step(path)
-    t1 = time.perf_counter()
-    if panels is not None:
-        exp = expected_from_panels(panels, unit or file_unit)
+    with open(path, "rb") as fh:
+        faceted = is_faceted_panels(fh.read(512).decode("latin-1"))
+    panels, exp = _expected(expected, unit)
+    tol = rel_tol * float(exp.get("size") or 1.0)
+    judge = _Judge(exp, panels, tol, vol_tol)
+    if faceted:
+        file_unit, count, surf, invalid, occt_n, failures = _verify_faceted(path, exp, judge, sample)
     else:
-        exp = dict(expected)
-        if unit is not None:
-            exp["unit"] = canonical_unit(unit)
-    size = float(exp.get("size") or 1.0)
-    tol = rel_tol * size
-    failures = []
-    if exp.get("unit") and canonical_unit(exp["unit"]) != file_unit:
-        failures.append(f"unit {file_unit} in the file, {exp['unit']} expected")
-    surf = [it for it in items if it.layer == SURFACE_LAYER or it.name == SURFACE_NAME]
-    pitems = [it for it in items if not (it.layer == SURFACE_LAYER or it.name == SURFACE_NAME)]
+        file_unit, count, surf, invalid, occt_n, failures = _verify_xcaf(path, exp, judge)
+    if exp.get("unit") is None:
+        exp["unit"] = file_unit
+    if canonical_unit(exp["unit"]) != file_unit:
+        failures.insert(0, f"unit {file_unit} in the file, {exp['unit']} expected")
     if exp.get("design_surface") and not surf:
         failures.append("design surface missing")
-    n_exp = int(exp["count"])
-    if len(pitems) != n_exp:
-        failures.append(f"{len(pitems)} panels in the file, {n_exp} expected")
-    names = [it.name for it in pitems]
-    exp_names = list(exp.get("names") or [])
-    if exp_names and names != exp_names:
-        missing = [nm for nm in exp_names if nm not in set(names)]
-        extra = [nm for nm in names if nm not in set(exp_names)]
-        if missing or extra:
-            failures.append(f"names differ ({len(missing)} missing: {_short(missing)}; "
-                            f"{len(extra)} unexpected: {_short(extra)})")
-        else:
-            failures.append("names in a different order")
-    unnamed = [i for i, nm in enumerate(names) if not nm]
-    if unnamed:
-        failures.append(f"{len(unnamed)} panels without a name")
-    by_name = {nm: i for i, nm in enumerate(exp_names)}
-    solid_kind = exp.get("kind", "solid") == "solid"
-    sizes = exp.get("sizes")
-    volumes = exp.get("volumes")
-    bad_count, invalid, badvol, badpos = [], [], [], []
-    worst_vol, worst_pos = 0.0, 0.0
-    face_owner, face_pts, face_planes, not_plane = [], [], [], set()
-    for j, it in enumerate(pitems):
-        label = it.name or f"#{j + 1}"
-        i = by_name.get(it.name, j if j < n_exp else None)
-        shape = it.shape
-        solids = _subshapes(shape, TopAbs_SOLID)
-        faces = _subshapes(shape, TopAbs_FACE)
-        s = int(sizes[i]) if (sizes is not None and i is not None) else None
-        if solid_kind:
-            if len(solids) != 1 or (s is not None and len(faces) != s + 2):
-                bad_count.append(label)
-        elif solids or len(faces) != 1:
-            bad_count.append(label)
-        if not BRepCheck_Analyzer(shape).IsValid():
-            invalid.append(label)
-        vmap = TopTools_IndexedMapOfShape()
-        static(TopExp, "MapShapes")(shape, TopAbs_VERTEX, vmap)
-        X = np.empty((vmap.Size(), 3))
-        for q in range(vmap.Size()):
-            p = static(BRep_Tool, "Pnt")(static(TopoDS, "Vertex")(vmap.FindKey(q + 1)))
-            X[q] = p.X(), p.Y(), p.Z()
-        for f in faces:
-            face = static(TopoDS, "Face")(f)
-            surf = static(BRep_Tool, "Surface")(face)
-            if not isinstance(surf, Geom_Plane):
-                not_plane.add(j)
-                continue
-            pl = surf.Pln()
-            loc, d = pl.Location(), pl.Axis().Direction()
-            ex = TopExp_Explorer(face, TopAbs_VERTEX)
-            idx = set()
-            while ex.More():
-                idx.add(vmap.FindIndex(ex.Current()) - 1)
-                ex.Next()
-            face_owner.append(j)
-            face_pts.append(X[sorted(idx)])
-            face_planes.append((loc.X(), loc.Y(), loc.Z(), d.X(), d.Y(), d.Z()))
-        if solid_kind and volumes is not None and i is not None:
-            props = GProp_GProps()
-            static(BRepGProp, "VolumeProperties")(shape, props)
-            vol = float(props.Mass())
-            ref = float(volumes[i])
-            err = abs(vol - ref) / abs(ref) if ref else abs(vol)
-            worst_vol = max(worst_vol, err)
-            if not err <= vol_tol:
-                badvol.append(label)
-        if panels is not None and i is not None:
-            s = int(panels.sizes[i])
-            want = (np.concatenate([panels.bottom[i, :s], panels.top[i, :s]]) if panels.solid
-                    else panels.outline[i, :s])
-            dmin = (np.sqrt(((want[:, None, :] - X[None, :, :]) ** 2).sum(-1)).min(axis=1).max()
-                    if len(X) else np.inf)
-            worst_pos = max(worst_pos, float(dmin))
-            if not dmin <= tol:
-                badpos.append(label)
-    # planarity of every face: distance of its vertices to its own plane and to their
-    # least-squares plane (batched by vertex count)
-    dev = np.zeros(len(pitems))
-    for j in not_plane:
-        dev[j] = np.inf
-    if face_pts:
-        owner = np.asarray(face_owner)
-        planes = np.asarray(face_planes)
-        counts = np.array([len(P) for P in face_pts])
-        for c in np.unique(counts):
-            sel = np.flatnonzero(counts == c)
-            P = np.stack([face_pts[q] for q in sel])
-            d_own = np.abs(np.einsum("fci,fi->fc", P - planes[sel, None, :3], planes[sel, 3:])).max(axis=1)
-            if c >= 4:
-                Q = P - P.mean(axis=1, keepdims=True)
-                _, _, vt = np.linalg.svd(Q, full_matrices=False)
-                d_fit = np.abs(np.einsum("fci,fi->fc", Q, vt[:, -1, :])).max(axis=1)
-            else:
-                d_fit = np.zeros(len(sel))
-            np.maximum.at(dev, owner[sel], np.maximum(d_own, d_fit))
-    worst_plane = float(dev.max()) if len(dev) else 0.0
-    nonplanar = [pitems[j].name or f"#{j + 1}" for j in np.flatnonzero(~(dev <= tol))]
-    if bad_count:
-        what = "one solid with s+2 faces" if solid_kind else "one face"
-        failures.append(f"{len(bad_count)} panels are not {what} ({_short(bad_count)})")
-    if invalid:
-        failures.append(f"{len(invalid)} panels invalid by BRepCheck ({_short(invalid)})")
-    if nonplanar:
-        failures.append(f"{len(nonplanar)} panels with a face not planar within {tol:.3g} "
-                        f"(worst {worst_plane:.3g}; {_short(nonplanar)})")
-    if badvol:
-        failures.append(f"{len(badvol)} panel volumes off by more than {vol_tol:g} relative "
-                        f"(worst {worst_vol:.3g}; {_short(badvol)})")
-    if badpos:
-        failures.append(f"{len(badpos)} panels with corners moved more than {tol:.3g} "
-                        f"(worst {worst_pos:.3g}; {_short(badpos)})")
-    t2 = time.perf_counter()
+    t1 = time.perf_counter()
     report = {
-        "path": str(path), "ok": not failures, "unit": file_unit, "count": len(pitems),
-        "expected": n_exp, "kind": "solid" if solid_kind else "face",
-        "design_surface": bool(surf), "invalid": len(invalid),
-        "max_face_plane_deviation": worst_plane, "max_volume_rel_error": worst_vol,
-        "max_corner_deviation": worst_pos if panels is not None else None,
-        "tolerance": tol, "failures": failures, "read_s": t1 - t0, "check_s": t2 - t1,
+        "path": str(path), "ok": not failures, "unit": file_unit, "count": count,
+        "expected": int(exp["count"]), "kind": exp.get("kind", "solid"), "format": "faceted" if faceted else "xcaf",
+        "design_surface": bool(surf), "invalid": invalid, "occt_checked": occt_n,
+        "max_face_plane_deviation": judge.worst["plane"], "max_volume_rel_error": judge.worst["volume"],
+        "max_corner_deviation": judge.worst["corner"] if panels is not None else None,
+        "tolerance": tol, "failures": failures, "read_s": t1 - t0, "check_s": 0.0,
     }
     if failures and raise_on_fail:
         raise InputError("STEP verification failed: " + "; ".join(failures), path)
     return report
-
