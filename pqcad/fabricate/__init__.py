@@ -1,77 +1,133 @@
 """Fabrication output: panel solids with thickness (STEP), schedules, flat cutting patterns.
 
 - :mod:`pqcad.fabricate.panels`: panels from a planar mesh (offset, edges, gaps), schedule;
+  :class:`~pqcad.fabricate.panels.PanelOptions` holds the settings of a job;
+- :mod:`pqcad.fabricate.step_text`: the compact faceted STEP text of panel solids;
 - :mod:`pqcad.fabricate.flat`: flat cutting patterns nested on sheets (DXF);
-- :func:`run_panels`: build, write and verify the panels of a planar mesh, with rejects;
+- :func:`run_panels`: build, write and verify the panels of a planar mesh, with rejects,
+  into the files of a :class:`PanelOutputs`;
 - :func:`write_panels`: the same from Python, thickness and tolerance as a user types them.
 """
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
 from pqcad.errors import InputError, InternalError
+from pqcad.fabricate.panels import PanelOptions
+
+__all__ = ["PanelOptions", "PanelOutputs", "run_panels", "write_panels", "write_rejects_obj"]
 
 
-def run_panels(mesh_path, V, F, out_step, thickness, unit, surface=None, surface_path=None, side="out",
-               edges="square", gap=0.0, tolerance=None, allow_nonplanar=False, density=2500.0,
-               schedule=None, schedule_json=None, dxf=None, sheet=None, ids=None, include_surface=False,
-               rejects_obj=None):
+@dataclass(frozen=True)
+class PanelOutputs:
+    """The files of a panels job (``None``: not written). ``rejects_obj`` defaults to
+    ``<stem>.rejects.obj`` beside ``step``, written only when faces are rejected."""
+
+    step: Path
+    schedule: Path | None = None
+    schedule_json: Path | None = None
+    dxf: Path | None = None
+    rejects_obj: Path | None = None
+
+
+_OUTPUT_KEYS = {f.name for f in fields(PanelOutputs)} - {"step"}
+_OPTION_KEYS = {f.name for f in fields(PanelOptions)}
+
+
+def _split_legacy(outputs, options, legacy):
+    """The old keyword form of :func:`run_panels` (``side=``, ``schedule=``, ...) as the two objects."""
+    bad = set(legacy) - _OUTPUT_KEYS - _OPTION_KEYS - {"ids"}
+    if bad:
+        raise TypeError(f"run_panels() got unexpected keyword(s) {', '.join(sorted(bad))}")
+    if not isinstance(outputs, PanelOutputs):
+        outputs = PanelOutputs(step=Path(outputs), **{k: legacy[k] for k in _OUTPUT_KEYS & set(legacy)})
+    opts = {k: legacy[k] for k in _OPTION_KEYS & set(legacy)}
+    options = PanelOptions(**opts) if options is None else (
+        PanelOptions(**{**options.__dict__, **opts}) if opts else options)
+    return outputs, options
+
+
+def _default_sheet(P, unit):
+    """A standard 3.21 x 6 m glass sheet (metres, what ``nest()`` takes), larger when a panel needs it."""
+    from pqcad.units import METRES_PER_UNIT
+
+    m = METRES_PER_UNIT[unit]
+    O2 = P.coords2d("outline")
+    big = max(float(np.nanmax(np.ptp(O2[i, :int(P.sizes[i])], axis=0))) for i in range(P.count))
+    side = 1.05 * big + 0.05 / m
+    return (max(3.21 / m, side) * m, max(6.0 / m, side) * m)
+
+
+def _write_and_verify(P, outputs, unit, face, protect, times):
+    from pqcad.cad.panels import verify_step, write_panels_step
+
+    t = time.perf_counter()
+    info = write_panels_step(outputs.step, P, unit, surface_face=face, protect=protect)
+    times["write"] = time.perf_counter() - t
+    t = time.perf_counter()
+    try:
+        check = verify_step(outputs.step, P, unit=unit)
+    except InputError as exc:  # the file pqcad just wrote does not read back right: pqcad's fault
+        raise InternalError(f"internal error: {exc}") from None
+    times["verify"] = time.perf_counter() - t
+    return info, check
+
+
+def run_panels(mesh_path, V, F, outputs, thickness, unit, options=None, surface=None, surface_path=None,
+               **legacy):
     """Build, write and verify the panels of a planar mesh (``pqcad panels`` and ``panelize``).
 
-    Faces that cannot become panels (degenerate, self-intersecting, beyond the tolerance
-    without ``allow_nonplanar``, ...) are left out: ``panels.rejects`` lists them (mesh
-    face index, centre, reason) and, when there are any, they are written to
-    ``rejects_obj`` (default: ``<stem>.rejects.obj`` beside ``out_step``).
+    Parameters
+    ----------
+    mesh_path, surface_path : input files the outputs must never replace (or None)
+    V, F : the planar mesh, (n, 3) float and (m, k) int padded with -1
+    outputs : :class:`PanelOutputs`, or the STEP path (then ``schedule=``, ``schedule_json=``,
+        ``dxf=``, ``rejects_obj=`` keywords, the old form)
+    thickness : float, model unit; unit : the model unit
+    options : :class:`~pqcad.fabricate.panels.PanelOptions` (the old keywords ``side=``,
+        ``edges=``, ``gap=``, ``tolerance=``, ``allow_nonplanar=``, ``density=``, ``sheet=``,
+        ``include_surface=`` override its fields); ``ids=`` names the panels
+    surface : :class:`pqcad.cad.Surface`, optional: outside side, surface distances
+
+    Faces that cannot become panels are left out: ``panels.rejects`` lists them (mesh face
+    index, centre, reason) and, when there are any, they are written to ``outputs.rejects_obj``.
 
     Returns
     -------
     panels, step info, verification report, timings (dict of seconds)
     """
-    from pqcad.cad.panels import verify_step, write_panels_step
     from pqcad.fabricate.panels import build_panels, write_schedule
-    from pqcad.units import METRES_PER_UNIT
 
+    ids = legacy.pop("ids", None)
+    outputs, opt = _split_legacy(outputs, options, legacy)
     times = {}
     t = time.perf_counter()
     kw = {}
     if surface is not None:
         kw["normals"] = lambda X: surface.normals(surface.closest_point(X).uv)
         kw["surface_distance"] = lambda X: surface.closest_point(X).distance
-    P = build_panels(V, F, thickness, side=side, edges=edges, gap=gap, tolerance=tolerance,
-                     allow_nonplanar=allow_nonplanar, ids=ids, rejects=True, **kw)
+    P = build_panels(V, F, thickness, opt, ids=ids, rejects=True, **kw)
     times["build"] = time.perf_counter() - t
-    if rejects_obj is None:
-        rejects_obj = Path(out_step).with_name(Path(out_step).stem + ".rejects.obj")
+    step = Path(outputs.step)
+    rejects_obj = outputs.rejects_obj or step.with_name(step.stem + ".rejects.obj")
     P.rejects_file = None
     if P.rejects:
         write_rejects_obj(rejects_obj, V, F, P.rejects, unit, protect=[mesh_path, surface_path])
         P.rejects_file = str(rejects_obj)
     protect = [p for p in (mesh_path, surface_path) if p]
-    t = time.perf_counter()
-    face = surface.face if (surface is not None and include_surface) else None
-    info = write_panels_step(out_step, P, unit, surface_face=face, protect=protect)
-    times["write"] = time.perf_counter() - t
-    t = time.perf_counter()
-    try:
-        check = verify_step(out_step, P, unit=unit)
-    except InputError as exc:  # the file pqcad just wrote does not read back right: pqcad's fault
-        raise InternalError(f"internal error: {exc}") from None
-    times["verify"] = time.perf_counter() - t
-    if schedule or schedule_json:
-        write_schedule(schedule, schedule_json, P, unit, density=density, protect=protect)
-    if dxf:
+    face = surface.face if (surface is not None and opt.include_surface) else None
+    info, check = _write_and_verify(P, outputs, unit, face, protect, times)
+    if outputs.schedule or outputs.schedule_json:
+        write_schedule(outputs.schedule, outputs.schedule_json, P, unit, density=opt.density, protect=protect)
+    if outputs.dxf:
         from pqcad.fabricate.flat import write_dxf
 
-        if sheet is None:  # a standard 3.21 x 6 m glass sheet, larger when a panel needs it
-            m = METRES_PER_UNIT[unit]
-            O2 = P.coords2d("outline")
-            big = max(float(np.nanmax(np.ptp(O2[i, :int(P.sizes[i])], axis=0))) for i in range(P.count))
-            side = 1.05 * big + 0.05 / m
-            sheet = (max(3.21 / m, side) * m, max(6.0 / m, side) * m)  # nest() takes metres
-        write_dxf(dxf, P, unit, sheet=sheet, protect=protect)
+        sheet = opt.sheet if opt.sheet is not None else _default_sheet(P, unit)
+        write_dxf(outputs.dxf, P, unit, sheet=sheet, protect=protect)
     return P, info, check, times
 
 
@@ -102,14 +158,14 @@ def write_panels(mesh, path, thickness, surface=None, unit=None, schedule=None, 
     (default: the target of a :func:`planarize` result passed as ``mesh``, else exactly
     planar faces only). Faces that cannot become panels are left out and listed in
     ``panels.rejects`` (mesh face index, centre, reason), written to
-    ``<stem>.rejects.obj`` beside ``path`` (``panels.rejects_file``). Returns
+    ``<stem>.rejects.obj`` beside ``path`` (``panels.rejects_file``). Other keywords:
+    the fields of :class:`PanelOptions` and :class:`PanelOutputs`, ``ids``. Returns
     ``(panels, step_info, check)``.
     """
+    from pqcad.cad import as_surface
     from pqcad.units import parse_length
 
     V, F = (mesh.V, mesh.F) if hasattr(mesh, "F") else mesh
-    from pqcad.cad import as_surface
-
     s = as_surface(surface) if surface is not None else None
     unit = unit or (s.unit if s is not None else "m")
     t = parse_length(thickness, unit, "thickness")

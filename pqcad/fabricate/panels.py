@@ -62,6 +62,7 @@ from pqcad.units import METRES_PER_UNIT, canonical_unit
 
 __all__ = [
     "FaceRejects",
+    "PanelOptions",
     "Panels",
     "build_panels",
     "check_outputs",
@@ -297,9 +298,30 @@ def _poly_area(X, n):
 # ----------------------------------------------------------------------------------------
 # build
 # ----------------------------------------------------------------------------------------
-def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance=None,
-                 allow_nonplanar=False, normals=None, surface_distance=None, ids=None,
-                 solid=None, rejects=False) -> Panels:
+@dataclass(frozen=True)
+class PanelOptions:
+    """Settings of a panels job (lengths in the model unit).
+
+    ``side``, ``edges``, ``gap``, ``tolerance``, ``allow_nonplanar``, ``solid``: see
+    :func:`build_panels`. ``density`` (kg/m^3) for the schedule's masses, ``sheet``
+    ((w, h) metres, default a 3.21 x 6 m glass sheet) for the DXF nesting,
+    ``include_surface``: the design surface in the STEP (used by
+    :func:`pqcad.fabricate.run_panels`).
+    """
+
+    side: str = "out"
+    edges: str = "square"
+    gap: float = 0.0
+    tolerance: object = None
+    allow_nonplanar: bool = False
+    solid: bool | None = None
+    density: float = 2500.0
+    sheet: tuple | None = None
+    include_surface: bool = False
+
+
+def build_panels(V, F, thickness, options: PanelOptions | None = None, normals=None, surface_distance=None,
+                 ids=None, rejects=False, **legacy) -> Panels:
     """Planar panels with thickness from a mesh.
 
     Parameters
@@ -310,19 +332,17 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
         Faces padded with -1 (quads, or any polygons), oriented (see :mod:`pqcad.mesh`).
     thickness : float
         Panel thickness ``t >= 0`` in the model unit; ``0`` gives zero-thickness faces.
-    side : {"out", "in", "mid"}
-        Where the thickness goes relative to the flattened face plane.
-    edges : {"square", "mitre"}
-        Side faces square to the panel, or mitred on the bisector plane of the two
-        neighbouring panels (boundary edges are always square). ``"miter"`` is accepted.
-    gap : float
-        Joint gap ``>= 0``: each panel's side plane at an interior edge moves back ``gap/2``.
-    tolerance : float, ("absolute"|"relative", value), "1%" or None
-        Largest allowed flattening move (model units), or relative planarity ``rp``
-        (:func:`pqcad.mesh.metrics.relative_planarity`) for the relative form. ``None``: only
-        faces planar to ``1e-9`` of the mesh size are accepted.
-    allow_nonplanar : bool
-        Flatten faces beyond the tolerance anyway and flag them (instead of refusing).
+    options : :class:`PanelOptions`, optional
+        ``side`` {"out", "in", "mid"}: where the thickness goes relative to the flattened
+        face plane. ``edges`` {"square", "mitre"}: side faces square to the panel, or
+        mitred on the bisector plane of the two neighbouring panels (boundary edges are
+        always square; ``"miter"`` is accepted). ``gap >= 0``: each panel's side plane at an
+        interior edge moves back ``gap/2``. ``tolerance``: float, ("absolute"|"relative",
+        value), "1%" or None: largest allowed flattening move (model units), or relative
+        planarity ``rp`` (:func:`pqcad.mesh.metrics.relative_planarity`); ``None``: only
+        faces planar to ``1e-9`` of the mesh size. ``allow_nonplanar``: flatten faces beyond
+        the tolerance anyway and flag them. ``solid``: ``True`` demands solids (t > 0);
+        default solids when ``t > 0``. The same fields may be given as keywords (the old form).
     normals : callable, optional
         ``normals(P) -> (p, 3)`` design-surface normals at points ``(p, 3)``; decides
         which side is outside (one sign for the whole mesh).
@@ -332,8 +352,6 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
         the schedule reports the largest magnitude per panel.
     ids : sequence of str, (m, 2) int array of (row, column), or (rows, cols), optional
         Panel names; default ``P-0001``... (row/column ids give ``R03-C07``).
-    solid : bool, optional
-        ``True`` demands solids (thickness > 0); default: solids when ``t > 0``.
     rejects : bool
         Leave out the faces that cannot become panels (degenerate, self-intersecting,
         beyond the tolerance without ``allow_nonplanar``, folded onto a neighbour, straight
@@ -353,18 +371,23 @@ def build_panels(V, F, thickness, side="out", edges="square", gap=0.0, tolerance
         (listed), straight corners or inverted edges in a mitre; with ``rejects``: no
         face left.
     """
+    bad = set(legacy) - {f for f in PanelOptions.__dataclass_fields__}
+    if bad:
+        raise TypeError(f"build_panels() got unexpected keyword(s) {', '.join(sorted(bad))}")
+    opt = options or PanelOptions()
+    if legacy:
+        opt = PanelOptions(**{**opt.__dict__, **legacy})
     V, F = _vertices(V), _faces(F)
     validate(V, F)
-    kw = dict(side=side, edges=edges, gap=gap, tolerance=tolerance, allow_nonplanar=allow_nonplanar,
-              normals=normals, solid=solid)
+    ctx = _Context(thickness, opt, normals)
     if not rejects:
-        P = _build(V, F, thickness, surface_distance=surface_distance, ids=ids, **kw)
+        P = _build(V, F, ctx, surface_distance, ids)
         P.face_index = np.arange(len(F))
         return P
-    return _build_with_rejects(V, F, thickness, surface_distance, ids, kw)
+    return _build_with_rejects(V, F, ctx, surface_distance, ids)
 
 
-def _build_with_rejects(V, F, thickness, surface_distance, ids, kw) -> Panels:
+def _build_with_rejects(V, F, ctx, surface_distance, ids) -> Panels:
     """:func:`build_panels` leaving out, round by round, the faces that cannot be panels."""
     m = len(F)
     user_ids = None if ids is None else _panel_ids(ids, m)
@@ -376,8 +399,8 @@ def _build_with_rejects(V, F, thickness, surface_distance, ids, kw) -> Panels:
         Fk = F[keep]
         Fk = Fk[:, : int(face_sizes(Fk).max())]
         try:
-            P = _build(V, Fk, thickness, ids=None if user_ids is None else [user_ids[i] for i in keep],
-                       surface_distance=np.asarray(sd).ravel()[keep] if per_face else sd, **kw)
+            P = _build(V, Fk, ctx, np.asarray(sd).ravel()[keep] if per_face else sd,
+                       None if user_ids is None else [user_ids[i] for i in keep])
             break
         except FaceRejects as exc:
             out += keep[exc.faces].tolist()
@@ -403,85 +426,83 @@ def reject_summary(reasons) -> str:
     return ", ".join(f"{k}: {v}" for k, v in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
-def _build(V, F, thickness, side="out", edges="square", gap=0.0, tolerance=None,
-           allow_nonplanar=False, normals=None, surface_distance=None, ids=None, solid=None) -> Panels:
-    """One build of every face of ``(V, F)`` (validated); raises :class:`FaceRejects`."""
+class _Context:
+    """The checked parameters of a build: ``t``, ``solid``, ``side``, ``style``, ``gap``,
+    ``tolerance``, ``allow_nonplanar``, ``normals``, levels ``a``/``b``."""
+
+    def __init__(self, thickness, opt: PanelOptions, normals):
+        try:
+            t = float(thickness)
+        except (TypeError, ValueError):
+            raise InputError(f"thickness must be a number, got {thickness!r}") from None
+        if not math.isfinite(t) or t < 0:
+            raise InputError(f"thickness must be a finite number >= 0, got {thickness} "
+                             f"(use side='in' to put the thickness inside)")
+        solid = opt.solid
+        if solid is None:
+            solid = t > 0
+        elif solid and t <= 0:
+            raise InputError(f"thickness must be > 0 for solid panels, got {thickness}")
+        if opt.side not in SIDES:
+            raise InputError(f"side must be one of {', '.join(SIDES)}, got {opt.side!r}")
+        style = _EDGE_ALIASES.get(str(opt.edges).lower())
+        if style is None:
+            raise InputError(f"edges must be 'square' or 'mitre', got {opt.edges!r}")
+        try:
+            gap = float(opt.gap)
+        except (TypeError, ValueError):
+            raise InputError(f"gap must be a number, got {opt.gap!r}") from None
+        if not math.isfinite(gap) or gap < 0:
+            raise InputError(f"joint gap must be a finite number >= 0, got {gap}")
+        self.t, self.solid, self.side, self.style, self.gap = t, bool(solid), opt.side, style, gap
+        self.tolerance, self.allow_nonplanar, self.normals = opt.tolerance, opt.allow_nonplanar, normals
+        self.a, self.b = {"out": (0.0, t), "in": (-t, 0.0), "mid": (-0.5 * t, 0.5 * t)}[opt.side]
+
+
+def _flatten(V, F, sizes):
+    """Best-fit planes and flattening per face size -> dict of per-face arrays."""
     m, k = F.shape
-    n = len(V)
-    sizes = face_sizes(F)
-
-    # ---- parameters
-    try:
-        t = float(thickness)
-    except (TypeError, ValueError):
-        raise InputError(f"thickness must be a number, got {thickness!r}") from None
-    if not math.isfinite(t) or t < 0:
-        raise InputError(f"thickness must be a finite number >= 0, got {thickness} "
-                         f"(use side='in' to put the thickness inside)")
-    if solid is None:
-        solid = t > 0
-    elif solid and t <= 0:
-        raise InputError(f"thickness must be > 0 for solid panels, got {thickness}")
-    solid = bool(solid)
-    if side not in SIDES:
-        raise InputError(f"side must be one of {', '.join(SIDES)}, got {side!r}")
-    style = _EDGE_ALIASES.get(str(edges).lower())
-    if style is None:
-        raise InputError(f"edges must be 'square' or 'mitre', got {edges!r}")
-    try:
-        gap = float(gap)
-    except (TypeError, ValueError):
-        raise InputError(f"gap must be a number, got {gap!r}") from None
-    if not math.isfinite(gap) or gap < 0:
-        raise InputError(f"joint gap must be a finite number >= 0, got {gap}")
-    ids = _panel_ids(ids, m)
-    bb = V.max(axis=0) - V.min(axis=0)
-    size = float(np.linalg.norm(bb)) or 1.0
-    kind, tolval = _resolve_tolerance(tolerance, size)
-    a_lvl, b_lvl = {"out": (0.0, t), "in": (-t, 0.0), "mid": (-0.5 * t, 0.5 * t)}[side]
-
-    # ---- best-fit planes and flattening, per face size
-    nan3 = np.full((m, k, 3), np.nan)
-    flat = nan3.copy()
-    P_all = nan3.copy()
-    face_normal = np.zeros((m, 3))
-    origin = np.zeros((m, 3))
-    move = np.zeros(m)
-    vec_area = np.zeros(m)
-    min_edge = np.zeros(m)
-    crossing = np.zeros(m, dtype=bool)
+    r = {"flat": np.full((m, k, 3), np.nan), "face_normal": np.zeros((m, 3)), "origin": np.zeros((m, 3)),
+         "move": np.zeros(m), "vec_area": np.zeros(m), "min_edge": np.zeros(m),
+         "crossing": np.zeros(m, dtype=bool)}
     for s in np.unique(sizes):
         idx = np.flatnonzero(sizes == s)
         P = V[F[idx, :s]]
-        P_all[idx, :s] = P
-        c = P.mean(axis=1)
-        Q = P - c[:, None]
+        Q = P - P.mean(axis=1)[:, None]
         A = 0.5 * np.cross(Q, np.roll(Q, -1, axis=1)).sum(axis=1)
-        vec_area[idx] = np.linalg.norm(A, axis=1)
+        r["vec_area"][idx] = np.linalg.norm(A, axis=1)
         _, _, vt = np.linalg.svd(Q, full_matrices=False)
         nrm = vt[:, -1, :]
         nrm = np.where((_dot(nrm, A) < 0)[:, None], -nrm, nrm)
         dist = np.einsum("fsi,fi->fs", Q, nrm)
-        move[idx] = np.abs(dist).max(axis=1) if s > 3 else 0.0
+        r["move"][idx] = np.abs(dist).max(axis=1) if s > 3 else 0.0
         X = P - dist[..., None] * nrm[:, None, :] if s > 3 else P.copy()
-        flat[idx, :s] = X
-        face_normal[idx] = nrm
-        origin[idx] = X.mean(axis=1)
-        min_edge[idx] = np.linalg.norm(np.roll(X, -1, axis=1) - X, axis=-1).min(axis=1)
-        if s > 3:  # self-intersection of the flattened polygon in its plane
-            e1 = _unit(X[:, 1] - X[:, 0])
-            e2 = np.cross(nrm, e1)
-            Y = np.stack([_dot(X - X[:, :1], e1[:, None]), _dot(X - X[:, :1], e2[:, None])], axis=-1)
-            bad = np.zeros(len(idx), dtype=bool)
-            for i in range(s):
-                for j in range(i + 2, s):
-                    if i == 0 and j == s - 1:
-                        continue
-                    bad |= _segments_cross(Y[:, i], Y[:, (i + 1) % s], Y[:, j], Y[:, (j + 1) % s])
-            crossing[idx] = bad
+        r["flat"][idx, :s] = X
+        r["face_normal"][idx] = nrm
+        r["origin"][idx] = X.mean(axis=1)
+        r["min_edge"][idx] = np.linalg.norm(np.roll(X, -1, axis=1) - X, axis=-1).min(axis=1)
+        if s > 3:
+            r["crossing"][idx] = _self_crossing(X, nrm)
+    return r
 
-    degenerate = (vec_area <= 1e-12 * size * size) | (min_edge <= 1e-9 * size)
-    crossing &= ~degenerate
+
+def _self_crossing(X, nrm):
+    """(f,) whether flattened polygons ``X`` (f, s, 3) cross themselves in their plane."""
+    s = X.shape[1]
+    e1 = _unit(X[:, 1] - X[:, 0])
+    e2 = np.cross(nrm, e1)
+    Y = np.stack([_dot(X - X[:, :1], e1[:, None]), _dot(X - X[:, :1], e2[:, None])], axis=-1)
+    bad = np.zeros(len(X), dtype=bool)
+    for i in range(s):
+        for j in range(i + 2, s):
+            if not (i == 0 and j == s - 1):
+                bad |= _segments_cross(Y[:, i], Y[:, (i + 1) % s], Y[:, j], Y[:, (j + 1) % s])
+    return bad
+
+
+def _refuse_degenerate(fl, size, ids):
+    degenerate = (fl["vec_area"] <= 1e-12 * size * size) | (fl["min_edge"] <= 1e-9 * size)
+    crossing = fl["crossing"] & ~degenerate
     if degenerate.any() or crossing.any():
         bad = np.flatnonzero(degenerate | crossing)
         why = ["degenerate" if degenerate[f] else "self-intersecting" for f in bad]
@@ -493,58 +514,59 @@ def _build(V, F, thickness, side="out", edges="square", gap=0.0, tolerance=None,
             text = f"{bad.size} self-intersecting face(s) cannot become panels: faces {_list_faces(bad, ids)}"
         raise FaceRejects(text, bad, why)
 
-    # ---- planarity against the tolerance
+
+def _planarity(V, F, move, ctx, size, ids):
+    """Planarity against the tolerance -> (ap, rp, over, ratio, kind, value, warnings)."""
+    kind, tolval = _resolve_tolerance(ctx.tolerance, size)
     ap = absolute_planarity(V, F)
     rp = relative_planarity(V, F)
-    if kind == "absolute":
-        measure, limit, floor = move, tolval, 1e-12 * size
-    else:
-        measure, limit, floor = rp, tolval, 1e-12
-    over = measure > limit + floor
+    measure, floor = (move, 1e-12 * size) if kind == "absolute" else (rp, 1e-12)
+    over = measure > tolval + floor
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(limit > 0, measure / max(limit, 1e-300), np.where(measure > floor, np.inf, 0.0))
+        ratio = np.where(tolval > 0, measure / max(tolval, 1e-300), np.where(measure > floor, np.inf, 0.0))
     ratio = np.where(over, np.maximum(ratio, 1.0 + 1e-12), np.minimum(ratio, 1.0))
     warnings = []
-    what = (f"flattening move {tolval:g}" if kind == "absolute"
-            else f"relative planarity {tolval:g}")
+    what = f"flattening move {tolval:g}" if kind == "absolute" else f"relative planarity {tolval:g}"
     if over.any():
         bad = np.flatnonzero(over)
         worst = int(bad[np.argmax(measure[bad])])
         text = (f"{bad.size} face(s) beyond the planarity tolerance ({what}; worst face {worst}: "
                 f"move {move[worst]:.4g}, rp {rp[worst]:.3g}): faces {_list_faces(bad, ids)}")
-        if not allow_nonplanar:
+        if not ctx.allow_nonplanar:
             raise FaceRejects(text + "; planarise the mesh, raise the tolerance, or allow "
                               "non-planar faces to write them flagged", bad,
                               ["not planar within tolerance"] * bad.size)
         warnings.append(text + "; flattened and flagged")
+    return ap, rp, over, ratio, kind, tolval, warnings
 
-    # ---- outside
-    sign = 1.0
-    if normals is not None:
-        try:
-            Nd = np.asarray(normals(origin.copy()), dtype=np.float64)
-        except InputError:
-            raise
-        except Exception as exc:  # noqa: BLE001  (a user callable: report it, one line)
-            raise InputError(f"design-surface normals callable failed: {type(exc).__name__}: {exc}") from None
-        if Nd.shape != (m, 3) or not np.all(np.isfinite(Nd)):
-            raise InputError(f"design-surface normals must be finite (p, 3) for p points, got shape {Nd.shape}")
-        d = _dot(_unit(Nd), face_normal)
-        if np.sum(d < 0) > np.sum(d > 0):
-            sign = -1.0
-        disagree = np.flatnonzero(sign * d < 0)
-        if disagree.size:
-            warnings.append(f"{disagree.size} face(s) disagree with the design-surface normal "
-                            f"(mesh folds over?): faces {_list_faces(disagree, ids)}")
-    normal = sign * face_normal
-    e1 = _unit(flat[:, 1] - flat[:, 0] - _dot(flat[:, 1] - flat[:, 0], normal)[:, None] * normal)
-    e2 = np.cross(normal, e1)
-    axes = np.stack([e1, e2], axis=1)
 
-    # ---- half-edge topology
+def _outside_sign(normals, origin, face_normal, ids, warnings) -> float:
+    """+1 or -1 for the whole mesh: the face orientation or its flip, by the design normals."""
+    if normals is None:
+        return 1.0
+    m = len(origin)
+    try:
+        Nd = np.asarray(normals(origin.copy()), dtype=np.float64)
+    except InputError:
+        raise
+    except Exception as exc:  # noqa: BLE001  (a user callable: report it, one line)
+        raise InputError(f"design-surface normals callable failed: {type(exc).__name__}: {exc}") from None
+    if Nd.shape != (m, 3) or not np.all(np.isfinite(Nd)):
+        raise InputError(f"design-surface normals must be finite (p, 3) for p points, got shape {Nd.shape}")
+    d = _dot(_unit(Nd), face_normal)
+    sign = -1.0 if np.sum(d < 0) > np.sum(d > 0) else 1.0
+    disagree = np.flatnonzero(sign * d < 0)
+    if disagree.size:
+        warnings.append(f"{disagree.size} face(s) disagree with the design-surface normal "
+                        f"(mesh folds over?): faces {_list_faces(disagree, ids)}")
+    return sign
+
+
+def _topology(F, sizes, n):
+    """Half-edges with twins -> dict (H, hface, hpos, nxt, twin, interior, neighbour (m, k))."""
+    m, k = F.shape
     H, hface, hpos = half_edges(F)
-    hs = sizes[hface]
-    nxt = (hpos + 1) % hs
+    nxt = (hpos + 1) % sizes[hface]
     key = H[:, 0] * n + H[:, 1]
     order = np.argsort(key)
     skey = key[order]
@@ -554,20 +576,23 @@ def _build(V, F, thickness, side="out", edges="square", gap=0.0, tolerance=None,
     interior = twin >= 0
     neighbour = np.full((m, k), -1, dtype=np.int64)
     neighbour[hface, hpos] = np.where(interior, hface[np.maximum(twin, 0)], -1)
+    return {"H": H, "hface": hface, "hpos": hpos, "nxt": nxt, "twin": twin, "interior": interior,
+            "neighbour": neighbour}
 
-    A = flat[hface, hpos]
-    B = flat[hface, nxt]
-    nf = face_normal[hface]
-    s_sq = _unit(np.cross(B - A, nf))
+
+def _side_planes(T, flat, face_normal, ctx, shape, ids):
+    """Side planes of every panel edge (square, or the shared bisector for a mitre, minus the
+    half gap) -> (side_normal (m, k, 3), side_offset (m, k), prim, sb)."""
+    hface, hpos, nxt, twin, interior = T["hface"], T["hpos"], T["nxt"], T["twin"], T["interior"]
+    A, B = flat[hface, hpos], flat[hface, nxt]
+    s_sq = _unit(np.cross(B - A, face_normal[hface]))
     d_sq = _dot(s_sq, A)
-    # bisector planes, computed once per interior edge (primary: lower face index)
-    bis_n = np.full((len(H), 3), np.nan)
-    bis_d = np.full(len(H), np.nan)
-    prim = np.flatnonzero(interior & (hface < hface[np.maximum(twin, 0)]))
+    bis_n = np.full((len(hface), 3), np.nan)
+    bis_d = np.full(len(hface), np.nan)
+    prim = np.flatnonzero(interior & (hface < hface[np.maximum(twin, 0)]))  # once per interior edge
     tw = twin[prim]
     g = hface[tw]
-    Ag = flat[g, nxt[tw]]  # head of the twin = our tail
-    Bg = flat[g, hpos[tw]]
+    Ag, Bg = flat[g, nxt[tw]], flat[g, hpos[tw]]  # the twin's head is our tail
     Pm = 0.25 * ((A[prim] + B[prim]) + (Ag + Bg))
     u = _unit((B[prim] - A[prim]) + (Bg - Ag))
     msum = face_normal[hface[prim]] + face_normal[g]
@@ -580,114 +605,129 @@ def _build(V, F, thickness, side="out", edges="square", gap=0.0, tolerance=None,
     db = _dot(sb, Pm)
     bis_n[prim], bis_d[prim] = sb, db
     bis_n[tw], bis_d[tw] = -sb, -db
+    use_bis = interior & (ctx.style == "mitre")
+    side_normal = np.full(shape + (3,), np.nan)
+    side_offset = np.full(shape, np.nan)
+    side_normal[hface, hpos] = np.where(use_bis[:, None], bis_n, s_sq)
+    side_offset[hface, hpos] = np.where(use_bis, bis_d, d_sq) - np.where(interior, 0.5 * ctx.gap, 0.0)
+    return side_normal, side_offset, prim, sb
 
-    use_bis = interior & (style == "mitre")
-    sn = np.where(use_bis[:, None], bis_n, s_sq)
-    sd = np.where(use_bis, bis_d, d_sq) - np.where(interior, 0.5 * gap, 0.0)
-    side_normal = np.full((m, k, 3), np.nan)
-    side_offset = np.full((m, k), np.nan)
-    side_normal[hface, hpos] = sn
-    side_offset[hface, hpos] = sd
 
-    # ---- outline and caps
-    shortcut = style == "square" and gap == 0.0
+def _caps(flat, normal, origin, side_normal, side_offset, sizes, ctx, ids):
+    """Outline and caps: level plane meets the two side planes of each corner -> (outline, bottom, top)."""
+    m, k = sizes.size, flat.shape[1]
+    shortcut = ctx.style == "square" and ctx.gap == 0.0
     ref = _dot(normal, origin)
-    outline, bottom, top = nan3.copy(), nan3.copy(), nan3.copy()
+    outline, bottom, top = (np.full((m, k, 3), np.nan) for _ in range(3))
     straight = np.zeros(m, dtype=bool)
     for s in np.unique(sizes):
         idx = np.flatnonzero(sizes == s)
-        X0 = flat[idx, :s]
-        nn = normal[idx]
+        X0, nn = flat[idx, :s], normal[idx]
         if shortcut:
             outline[idx, :s] = X0
-            bottom[idx, :s] = X0 + a_lvl * nn[:, None]
-            top[idx, :s] = X0 + b_lvl * nn[:, None]
+            bottom[idx, :s] = X0 + ctx.a * nn[:, None]
+            top[idx, :s] = X0 + ctx.b * nn[:, None]
             continue
-        S_cur = side_normal[idx, :s]
-        D_cur = side_offset[idx, :s]
-        S_prv = np.roll(S_cur, 1, axis=1)
-        D_prv = np.roll(D_cur, 1, axis=1)
-        M = np.stack([np.broadcast_to(nn[:, None], S_cur.shape), S_prv, S_cur], axis=2)
+        S_cur, D_cur = side_normal[idx, :s], side_offset[idx, :s]
+        M = np.stack([np.broadcast_to(nn[:, None], S_cur.shape), np.roll(S_cur, 1, axis=1), S_cur], axis=2)
         det = np.linalg.det(M)
         straight[idx] = np.any(np.abs(det) < 1e-9, axis=1)
         Msafe = np.where((np.abs(det) < 1e-9)[..., None, None], np.eye(3), M)
-        for lvl, dest in ((0.0, outline), (a_lvl, bottom), (b_lvl, top)):
-            rhs = np.stack([np.broadcast_to((ref[idx] + lvl)[:, None], D_cur.shape), D_prv, D_cur], axis=-1)
+        for lvl, dest in ((0.0, outline), (ctx.a, bottom), (ctx.b, top)):
+            rhs = np.stack([np.broadcast_to((ref[idx] + lvl)[:, None], D_cur.shape),
+                            np.roll(D_cur, 1, axis=1), D_cur], axis=-1)
             dest[idx, :s] = np.linalg.solve(Msafe, rhs[..., None])[..., 0]
     if straight.any():
         bad = np.flatnonzero(straight)
         raise FaceRejects(f"{bad.size} face(s) have a straight (180 degree) corner, which cannot be "
                           f"mitred or inset: faces {_list_faces(bad, ids)}", bad, ["straight corner"] * bad.size)
-    inverted = np.zeros(m, dtype=bool)
     if not shortcut:
-        for s in np.unique(sizes):
-            idx = np.flatnonzero(sizes == s)
-            E0 = np.roll(flat[idx, :s], -1, axis=1) - flat[idx, :s]
-            for X in (outline, bottom, top):
-                E = np.roll(X[idx, :s], -1, axis=1) - X[idx, :s]
-                L = np.linalg.norm(E, axis=-1)
-                inverted[idx] |= np.any((_dot(E, E0) <= 0) | (L <= 1e-9 * size), axis=1)
-        if inverted.any():
-            bad = np.flatnonzero(inverted)
-            why = "the thickness is too large for the mitre angles" if style == "mitre" else "the gap is too large"
-            raise FaceRejects(f"{bad.size} panel(s) would have an inverted or vanishing edge ({why}, "
-                              f"thickness {t:g}, gap {gap:g}): faces {_list_faces(bad, ids)}", bad,
-                              ["inverted edge"] * bad.size)
+        _refuse_inverted(flat, (outline, bottom, top), sizes, ctx, ids)
+    return outline, bottom, top
 
-    # ---- measures of the outline
-    area = np.zeros(m)
-    area_b = np.zeros(m)
-    area_t = np.zeros(m)
+
+def _refuse_inverted(flat, caps, sizes, ctx, ids):
+    size = ctx.size
+    inverted = np.zeros(sizes.size, dtype=bool)
+    for s in np.unique(sizes):
+        idx = np.flatnonzero(sizes == s)
+        E0 = np.roll(flat[idx, :s], -1, axis=1) - flat[idx, :s]
+        for X in caps:
+            E = np.roll(X[idx, :s], -1, axis=1) - X[idx, :s]
+            L = np.linalg.norm(E, axis=-1)
+            inverted[idx] |= np.any((_dot(E, E0) <= 0) | (L <= 1e-9 * size), axis=1)
+    if inverted.any():
+        bad = np.flatnonzero(inverted)
+        why = "the thickness is too large for the mitre angles" if ctx.style == "mitre" else "the gap is too large"
+        raise FaceRejects(f"{bad.size} panel(s) would have an inverted or vanishing edge ({why}, "
+                          f"thickness {ctx.t:g}, gap {ctx.gap:g}): faces {_list_faces(bad, ids)}", bad,
+                          ["inverted edge"] * bad.size)
+
+
+def _measures(outline, bottom, top, normal, face_normal, sizes, ctx):
+    """Areas, edge lengths, corner angles, diagonals and volumes -> dict."""
+    m, k = sizes.size, outline.shape[1]
+    r = {"area": np.zeros(m), "area_bottom": np.zeros(m), "area_top": np.zeros(m),
+         "edge_lengths": np.full((m, k), np.nan), "corner_angles": np.full((m, k), np.nan)}
     area_mid = np.zeros(m)
-    elen = np.full((m, k), np.nan)
-    cang = np.full((m, k), np.nan)
     pairs = sorted({(i, j) for s in np.unique(sizes) for i in range(s) for j in range(i + 2, s)
                     if not (i == 0 and j == s - 1)})
     diags = np.full((m, len(pairs)), np.nan)
     for s in np.unique(sizes):
         idx = np.flatnonzero(sizes == s)
-        nn = normal[idx]
-        X = outline[idx, :s]
-        area[idx] = np.abs(_poly_area(X, nn))
-        area_b[idx] = np.abs(_poly_area(bottom[idx, :s], nn))
-        area_t[idx] = np.abs(_poly_area(top[idx, :s], nn))
+        nn, X = normal[idx], outline[idx, :s]
+        r["area"][idx] = np.abs(_poly_area(X, nn))
+        r["area_bottom"][idx] = np.abs(_poly_area(bottom[idx, :s], nn))
+        r["area_top"][idx] = np.abs(_poly_area(top[idx, :s], nn))
         area_mid[idx] = np.abs(_poly_area(0.5 * (bottom[idx, :s] + top[idx, :s]), nn))
-        nxtX = np.roll(X, -1, axis=1)
-        prvX = np.roll(X, 1, axis=1)
-        elen[idx, :s] = np.linalg.norm(nxtX - X, axis=-1)
-        a = nxtX - X
-        b = prvX - X
+        a, b = np.roll(X, -1, axis=1) - X, np.roll(X, 1, axis=1) - X
+        r["edge_lengths"][idx, :s] = np.linalg.norm(a, axis=-1)
         ang = np.arctan2(_dot(np.cross(a, b), face_normal[idx][:, None]), _dot(a, b))
-        cang[idx, :s] = np.mod(ang, 2 * np.pi)
+        r["corner_angles"][idx, :s] = np.mod(ang, 2 * np.pi)
         for c, (i, j) in enumerate(pairs):
             if j < s and not (i == 0 and j == s - 1):
                 diags[idx, c] = np.linalg.norm(X[:, j] - X[:, i], axis=-1)
-    if style == "square" and gap == 0.0:
-        volume = area * t
+    if ctx.style == "square" and ctx.gap == 0.0:
+        r["volume"] = r["area"] * ctx.t
     else:
-        volume = t / 6.0 * (area_b + area_t + 4.0 * area_mid)
+        r["volume"] = ctx.t / 6.0 * (r["area_bottom"] + r["area_top"] + 4.0 * area_mid)
+    r["diagonal_pairs"], r["diagonals"] = pairs, diags
+    return r
 
-    # ---- design-surface distance
+
+def _build(V, F, ctx: _Context, surface_distance, ids) -> Panels:
+    """One build of every face of ``(V, F)`` (validated); raises :class:`FaceRejects`."""
+    m, k = F.shape
+    n = len(V)
+    sizes = face_sizes(F)
+    ids = _panel_ids(ids, m)
+    size = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))) or 1.0
+    ctx.size = size
+    fl = _flatten(V, F, sizes)
+    _refuse_degenerate(fl, size, ids)
+    ap, rp, over, ratio, kind, tolval, warnings = _planarity(V, F, fl["move"], ctx, size, ids)
+    flat, face_normal, origin = fl["flat"], fl["face_normal"], fl["origin"]
+    normal = _outside_sign(ctx.normals, origin, face_normal, ids, warnings) * face_normal
+    e1 = _unit(flat[:, 1] - flat[:, 0] - _dot(flat[:, 1] - flat[:, 0], normal)[:, None] * normal)
+    axes = np.stack([e1, np.cross(normal, e1)], axis=1)
+    T = _topology(F, sizes, n)
+    side_normal, side_offset, prim, sb = _side_planes(T, flat, face_normal, ctx, (m, k), ids)
+    outline, bottom, top = _caps(flat, normal, origin, side_normal, side_offset, sizes, ctx, ids)
+    meas = _measures(outline, bottom, top, normal, face_normal, sizes, ctx)
     sdist = None
     if surface_distance is not None:
         sdist = _surface_distance(surface_distance, F, sizes, outline, origin, n, m)
-
-    # ---- node torsion
-    torsion, torsion_deg, axis = _node_torsion(H, hface, prim, sb, interior, n, F)
-
+    torsion, torsion_deg, axis = _node_torsion(T["H"], T["hface"], prim, sb, T["interior"], n, F)
     return Panels(
-        V=V, F=F, ids=ids, sizes=sizes, thickness=t, side=side, edges=style, gap=gap,
-        levels=(a_lvl, b_lvl), solid=solid,
-        tolerance={"kind": kind, "value": tolval,
-                   "limit_abs": tolval if kind == "absolute" else None},
+        V=V, F=F, ids=ids, sizes=sizes, thickness=ctx.t, side=ctx.side, edges=ctx.style, gap=ctx.gap,
+        levels=(ctx.a, ctx.b), solid=ctx.solid,
+        tolerance={"kind": kind, "value": tolval, "limit_abs": tolval if kind == "absolute" else None},
         size=size, face_normal=face_normal, normal=normal, origin=origin, axes=axes,
         flat=flat, outline=outline, bottom=bottom, top=top,
-        side_normal=side_normal, side_offset=side_offset, neighbour=neighbour,
-        planarity_abs=ap, planarity_rel=rp, move=move, planarity_ratio=ratio,
-        flagged=over.copy(), area=area, area_bottom=area_b, area_top=area_t, volume=volume,
-        edge_lengths=elen, corner_angles=cang, diagonal_pairs=pairs, diagonals=diags,
-        surface_distance=sdist, node_torsion=torsion, node_torsion_deg=torsion_deg,
-        node_axis=axis, warnings=warnings)
+        side_normal=side_normal, side_offset=side_offset, neighbour=T["neighbour"],
+        planarity_abs=ap, planarity_rel=rp, move=fl["move"], planarity_ratio=ratio,
+        flagged=over.copy(), surface_distance=sdist, node_torsion=torsion, node_torsion_deg=torsion_deg,
+        node_axis=axis, warnings=warnings, **meas)
 
 
 def _surface_distance(sd, F, sizes, outline, origin, n, m):
