@@ -482,3 +482,71 @@ def test_mixed_polygons_square_gap_and_mitre(tmp_path):
     assert all(closed)
     assert sorted(len(P) for P in polys) == sorted(p.sizes.tolist()) and len(labels) == 17
     assert info["sheets"] >= 1
+
+
+# ----------------------------------------------------------------------------------------
+# compact faceted STEP: size, sharing, determinism, and a verification that still fails
+# ----------------------------------------------------------------------------------------
+def test_faceted_step_compact_shared_and_stable(tmp_path, curved):
+    from OCP.ShapeAnalysis import ShapeAnalysis_ShapeTolerance
+
+    from pqcad.fabricate.panels import PanelOptions
+
+    V, F, rc = curved
+    p = build_panels(V, F, T, PanelOptions(tolerance=0.002), ids=rc)
+    a, b = tmp_path / "a.step", tmp_path / "b.step"
+    info = write_panels_step(a, p, "m")
+    write_panels_step(b, p, "m")
+    assert info["format"] == "faceted" and a.read_bytes() == b.read_bytes()  # byte-identical runs
+    text = a.read_text()
+    assert info["bytes"] / p.count < 4000  # issue 15: at most 4 KB a square-edged panel
+    # each corner once per panel (8 for a quad) + the origin; one plane per face; no edge curves
+    assert text.count("CARTESIAN_POINT(") == 8 * p.count + 1
+    assert text.count("= PLANE(") == 6 * p.count and "EDGE_CURVE" not in text and "PCURVE" not in text
+    assert text.count("GEOMETRIC_REPRESENTATION_CONTEXT") == 1
+    items, unit = read_named_step(a)  # OpenCascade's XCAF reader: names, colours, layers
+    assert unit == "m" and [it.name for it in items] == p.ids
+    assert all(it.layer == "panels" and it.color is not None for it in items)
+    for it, v in zip(items, p.volume):
+        assert volume(it.shape) == pytest.approx(v, rel=1e-9)
+        assert ShapeAnalysis_ShapeTolerance().Tolerance(it.shape, 1) <= 1e-6  # read as written
+    rep = verify_step(a, p, unit="m", sample=5)
+    assert rep["ok"] and rep["occt_checked"] == 5 and rep["count"] == p.count
+
+
+def test_faceted_verification_fails_on_a_damaged_file(tmp_path):
+    import re
+
+    V, F, _ = grid_mesh(3, 3, 1.0)
+    p = build_panels(V, F, T)
+    path = tmp_path / "p.step"
+    write_panels_step(path, p, "m")
+    good = path.read_text()
+
+    def damaged(text, match):
+        path.write_text(text)
+        with pytest.raises(InputError, match=match):
+            verify_step(path, p, unit="m")
+
+    # one corner point moved 1 mm: not planar, corners moved, volume off
+    m = re.search(r"#(\d+) = CARTESIAN_POINT\('',\(([^,]+),", good.split("CARTESIAN_POINT('',(0.,0.,0.))")[1])
+    moved = good.replace(m.group(0), m.group(0).replace(m.group(2), repr(float(m.group(2)) + 1e-3)), 1)
+    damaged(moved, r"not planar within .*corners moved")
+    damaged(good.replace("PRODUCT('P-0005','P-0005'", "PRODUCT('X','X'"), "names differ")
+    damaged(good[: len(good) // 2], "STEP")  # cut off
+    # a face turned inside out (sense flipped): an inconsistently oriented solid
+    damaged(re.sub(r"(FACE_SURFACE\('',\(#\d+\),#\d+,)\.T\.", r"\1.F.", good, count=1), "invalid")
+    path.write_text(good)
+    assert verify_step(path, p, unit="m")["ok"]
+
+
+def test_build_panels_options_object_equals_keywords():
+    from pqcad.fabricate.panels import PanelOptions
+
+    V, F, rc = curved_mesh()
+    a = build_panels(V, F, T, PanelOptions(edges="mitre", gap=0.004, tolerance=0.002, side="mid"))
+    b = build_panels(V, F, T, edges="mitre", gap=0.004, tolerance=0.002, side="mid")
+    np.testing.assert_array_equal(a.top, b.top)
+    assert a.edges == "mitre" and a.side == "mid" and a.levels == (-T / 2, T / 2)
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        build_panels(V, F, T, edge="mitre")

@@ -11,11 +11,16 @@ its corner arrays into B-rep:
 * zero thickness: one planar face per panel.
 
 :func:`write_panels_step` writes one named (``P-0001`` / ``R03-C07``) solid per panel,
-coloured by planarity (green -> yellow -> red), through
-:func:`pqcad.cad.xcaf.write_named_step` (AP214, atomic, never over an input), optionally
-with the design surface on the layer ``"design surface"``. :func:`verify_step` reads the
-file back and checks counts, names, validity, planarity of every face, volumes and corner
-positions, raising :class:`~pqcad.errors.InputError` with a one-line summary on failure.
+coloured by planarity (green -> yellow -> red), on the layer ``"panels"``: solids in an SI
+unit as compact faceted B-rep (:mod:`pqcad.fabricate.step_text`, ~3.5 KB a panel: each corner
+once, one plane per face), otherwise (faces, other units, with the design surface on the
+layer ``"design surface"``) through :func:`pqcad.cad.xcaf.write_named_step` (AP214, atomic,
+never over an input). :func:`verify_step` reads the file back and checks counts, names,
+validity, planarity of every face, volumes and corner positions, raising
+:class:`~pqcad.errors.InputError` with a one-line summary on failure: faceted files by an
+OpenCascade parse of the whole file, a streamed parse of every panel and OpenCascade
+transfers of a spread sample, one shape at a time (no second document); others by an
+XCAF re-read.
 """
 from __future__ import annotations
 
