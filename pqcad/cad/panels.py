@@ -174,9 +174,9 @@ def expected_from_panels(panels: Panels, unit: str) -> dict:
 def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protect=()) -> dict:
     """Write one named, planarity-coloured solid (or face, for ``t = 0``) per panel to STEP.
 
-    Solids in an SI unit without a design surface are written as compact faceted B-rep
-    (:func:`pqcad.fabricate.step_text.faceted_step_text`, ~3.5 KB a quad panel); faces,
-    other units or a design surface go through OpenCascade's XCAF writer
+    Solids in an SI unit with ASCII names and without a design surface are written as
+    compact faceted B-rep (:func:`pqcad.fabricate.step_text.faceted_step_text`, ~3.4 KB a
+    quad panel); faces, other units, other names or a design surface go through OpenCascade's XCAF writer
     (:func:`pqcad.cad.xcaf.write_named_step`, ~10 KB a panel).
 
     Parameters
@@ -204,7 +204,7 @@ def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protec
     surface = _as_shape(surface_face)
     t0 = time.perf_counter()
     colors = planarity_rgb(panels)
-    if panels.solid and surface is None and u in SI_UNITS:
+    if panels.solid and surface is None and u in SI_UNITS and all(n.isascii() for n in panels.ids):
         fmt = "faceted"
         text = faceted_step_text(panels, u, colors, PANEL_LAYER)
         t1 = time.perf_counter()
@@ -433,7 +433,7 @@ def _open_reader(path):
     return reader, _step_unit(reader, path)
 
 
-def _occt_sample(reader, unit, path, count, sample):
+def _occt_sample(reader, unit, path, sample):
     """Transfer ``sample`` evenly spread roots of a parsed file through OpenCascade, one at a time."""
     n = reader.NbRootsForTransfer()
     picks = sorted(set(np.linspace(0, n - 1, min(n, sample)).round().astype(int).tolist())) if n else []
@@ -464,7 +464,7 @@ def _verify_faceted(path, exp, judge, sample):
     if off_layer:
         failures.append(f"{len(off_layer)} panels not on the layer {PANEL_LAYER!r} ({_short(off_layer)})")
     failures += judge.failures()
-    n_roots, shapes = _occt_sample(reader, file_unit, path, len(parsed), sample)
+    n_roots, shapes = _occt_sample(reader, file_unit, path, sample)
     if n_roots != len(parsed):
         failures.append(f"OpenCascade finds {n_roots} shapes, the parse {len(parsed)} panels")
     occt = _Judge(exp, judge.panels, judge.tol, judge.vol_tol)

@@ -8,7 +8,7 @@ and direction, every face its own placement points) and its ``FACETED_BREP`` mod
 ``PLANE`` whose placement uses a corner point, the face normal and an in-plane edge
 direction (OpenCascade reads the loop against that frame; without the reference
 direction it gets side faces wrong). Each panel is a named product (``PRODUCT``), coloured
-(``STYLED_ITEM``; one style chain per distinct colour) and on the layer ``"panels"``;
+(``STYLED_ITEM``; one style chain per distinct colour, one presentation for all) and on the layer ``"panels"``;
 one representation context for all. About 3.5 KB per quad panel, written in ~0.2 ms.
 
 :func:`parse_panels` reads such a file back line by line (each entity on one line, as
@@ -144,7 +144,7 @@ def faceted_step_text(panels, unit: str, colors, layer: str = "panels") -> str:
     L = _Lines()
     pc, pdc, ctx, ax = _context(L, unit)
     styles = {}
-    breps = []
+    breps, styled = [], []
     for i in range(panels.count):
         s = int(panels.sizes[i])
         brep = _solid(L, panels.bottom[i, :s], panels.top[i, :s], panels.normal[i], panels.side_normal[i, :s])
@@ -153,9 +153,9 @@ def faceted_step_text(panels, unit: str, colors, layer: str = "panels") -> str:
         key = tuple(round(float(c), 10) for c in colors[i])
         if key not in styles:
             styles[key] = _style(L, key)
-        L.add(f"MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION('',"
-              f"(#{L.add(f'STYLED_ITEM({chr(39)}color{chr(39)},(#{styles[key]}),#{brep})')}),#{ctx})")
+        styled.append(L.add(f"STYLED_ITEM('color',(#{styles[key]}),#{brep})"))
         breps.append(brep)
+    L.add(f"MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION('',{_refs(styled)},#{ctx})")
     L.add(f"PRESENTATION_LAYER_ASSIGNMENT('{_name(layer)}','visible',{_refs(breps)})")
     head = ("ISO-10303-21;\nHEADER;\n"
             f"FILE_DESCRIPTION(('{MARKER}'),'2;1');\n"
