@@ -140,6 +140,7 @@ def test_curved_mesh_flattened_square(tmp_path, curved):
     # which read_named_step does not look at: check the layer in the file itself
     assert "PRESENTATION_LAYER_ASSIGNMENT('design surface'" in path.read_text()
     assert info["design_surface"] and info["bytes"] == path.stat().st_size
+    assert info["format"] == "faceted" and rep["occt_checked"] == 36  # the surface appended to the compact file
 
 
 def test_mitred_neighbours_meet_without_overlap(tmp_path, curved):

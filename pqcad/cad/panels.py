@@ -24,6 +24,7 @@ XCAF re-read.
 """
 from __future__ import annotations
 
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -171,12 +172,20 @@ def expected_from_panels(panels: Panels, unit: str) -> dict:
     }
 
 
+def _surface_step_text(surface, unit) -> str:
+    """The design surface alone as STEP text, written by OpenCascade's XCAF writer."""
+    with tempfile.TemporaryDirectory(prefix="pqcad-surface-") as tmp:
+        p = Path(tmp) / "surface.step"
+        write_named_step(p, [Item(surface, SURFACE_NAME, (0.6, 0.6, 0.65), SURFACE_LAYER)], unit)
+        return p.read_text(encoding="latin-1")
+
+
 def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protect=()) -> dict:
     """Write one named, planarity-coloured solid (or face, for ``t = 0``) per panel to STEP.
 
-    Solids in an SI unit with ASCII names and without a design surface are written as
-    compact faceted B-rep (:func:`pqcad.fabricate.step_text.faceted_step_text`, ~3.4 KB a
-    quad panel); faces, other units, other names or a design surface go through OpenCascade's XCAF writer
+    Solids in an SI unit with ASCII names are written as compact faceted B-rep
+    (:func:`pqcad.fabricate.step_text.faceted_step_text`, ~3.4 KB a quad panel; the design
+    surface, written by OpenCascade, appended); faces, other units or other names go through OpenCascade's XCAF writer
     (:func:`pqcad.cad.xcaf.write_named_step`, ~10 KB a panel).
 
     Parameters
@@ -204,9 +213,10 @@ def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protec
     surface = _as_shape(surface_face)
     t0 = time.perf_counter()
     colors = planarity_rgb(panels)
-    if panels.solid and surface is None and u in SI_UNITS and all(n.isascii() for n in panels.ids):
+    if panels.solid and u in SI_UNITS and all(n.isascii() for n in panels.ids):
         fmt = "faceted"
-        text = faceted_step_text(panels, u, colors, PANEL_LAYER)
+        extra = None if surface is None else _surface_step_text(surface, u)
+        text = faceted_step_text(panels, u, colors, PANEL_LAYER, extra=extra)
         t1 = time.perf_counter()
         with open_atomic(path, protect, encoding="latin-1") as fh:
             fh.write(text)
@@ -433,10 +443,13 @@ def _open_reader(path):
     return reader, _step_unit(reader, path)
 
 
-def _occt_sample(reader, unit, path, sample):
-    """Transfer ``sample`` evenly spread roots of a parsed file through OpenCascade, one at a time."""
+def _occt_sample(reader, unit, path, sample, count):
+    """Transfer ``sample`` evenly spread roots among the first ``count`` (the panels) of a
+    parsed file through OpenCascade, one at a time. Returns the number of roots and
+    ``[(root index, shape or None)]``."""
     n = reader.NbRootsForTransfer()
-    picks = sorted(set(np.linspace(0, n - 1, min(n, sample)).round().astype(int).tolist())) if n else []
+    m = min(n, count)
+    picks = sorted(set(np.linspace(0, m - 1, min(m, sample)).round().astype(int).tolist())) if m else []
     out = []
     Interface_Static.SetCVal_s("xstep.cascade.unit", _occt_code(unit, path))
     try:
@@ -454,7 +467,7 @@ def _occt_sample(reader, unit, path, sample):
 def _verify_faceted(path, exp, judge, sample):
     """Streamed re-read of a faceted panel file: every panel parsed, ``sample`` through OCCT."""
     reader, file_unit = _open_reader(path)
-    parsed = parse_panels(path.read_text(encoding="latin-1"))
+    parsed, others = parse_panels(path.read_text(encoding="latin-1"))
     sizes = exp.get("sizes")
     for j, pp in enumerate(parsed):
         i = judge.index(j, pp.name)
@@ -464,9 +477,9 @@ def _verify_faceted(path, exp, judge, sample):
     if off_layer:
         failures.append(f"{len(off_layer)} panels not on the layer {PANEL_LAYER!r} ({_short(off_layer)})")
     failures += judge.failures()
-    n_roots, shapes = _occt_sample(reader, file_unit, path, sample)
-    if n_roots != len(parsed):
-        failures.append(f"OpenCascade finds {n_roots} shapes, the parse {len(parsed)} panels")
+    n_roots, shapes = _occt_sample(reader, file_unit, path, sample, len(parsed))
+    if n_roots != len(parsed) + len(others):
+        failures.append(f"OpenCascade finds {n_roots} shapes, the parse {len(parsed) + len(others)}")
     occt = _Judge(exp, judge.panels, judge.tol, judge.vol_tol)
     for k, shape in shapes:
         name = parsed[k].name if k < len(parsed) else ""
@@ -479,7 +492,8 @@ def _verify_faceted(path, exp, judge, sample):
     failures += occt.failures("OpenCascade re-read: ")
     for key in judge.worst:
         judge.worst[key] = max(judge.worst[key], occt.worst[key])
-    return file_unit, len(parsed), [], len(judge.bad["invalid"]) + len(occt.bad["invalid"]), len(shapes), failures
+    surf = [nm for nm in others if nm == SURFACE_NAME]
+    return file_unit, len(parsed), surf, len(judge.bad["invalid"]) + len(occt.bad["invalid"]), len(shapes), failures
 
 
 def _verify_xcaf(path, exp, judge):

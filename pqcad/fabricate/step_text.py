@@ -9,10 +9,11 @@ and direction, every face its own placement points) and its ``FACETED_BREP`` mod
 direction (OpenCascade reads the loop against that frame; without the reference
 direction it gets side faces wrong). Each panel is a named product (``PRODUCT``), coloured
 (``STYLED_ITEM``; one style chain per distinct colour, one presentation for all) and on the layer ``"panels"``;
-one representation context for all. About 3.5 KB per quad panel, written in ~0.2 ms.
+one representation context for all. About 3.4 KB per quad panel, written in ~0.1 ms.
+Other entities (the design surface, written by OpenCascade) can be appended, renumbered.
 
 :func:`parse_panels` reads such a file back line by line (each entity on one line, as
-written here) into names, points and faces for the checks of
+written here) into names, points and faces (and the names of other products) for the checks of
 :func:`pqcad.cad.panels.verify_step`.
 """
 from __future__ import annotations
@@ -130,7 +131,27 @@ def _product(L: _Lines, name, rep, pc, pdc) -> None:
     L.add(f"SHAPE_DEFINITION_REPRESENTATION(#{L.add(f'PRODUCT_DEFINITION_SHAPE({_E_},{_E_},#{pd})')},#{rep})")
 
 
-def faceted_step_text(panels, unit: str, colors, layer: str = "panels") -> str:
+_ENTITY_START = re.compile(r"(?m)^(?=#\d+ = )")
+_TOKEN = re.compile(r"'(?:[^']|'')*'|#(\d+)")
+_WRAP = re.compile(r"\n\s*")
+
+
+def _append_step(L: _Lines, step_text: str) -> None:
+    """Append the DATA entities of another STEP file (e.g. OpenCascade's, for the design
+    surface), renumbered after ours and each on one line."""
+    body = step_text.partition("DATA;\n")[2].rpartition("ENDSEC;")[0]
+    chunks = [c for c in _ENTITY_START.split(body) if c.strip()]
+    base = len(L.lines)
+    for c in chunks:
+        name, _, content = c.partition(" = ")
+        content = _WRAP.sub("", content.strip())
+        if not content.endswith(";"):
+            raise InputError("cannot merge a STEP entity that does not end with ';'")
+        text = _TOKEN.sub(lambda m: f"#{int(m.group(1)) + base}" if m.group(1) else m.group(0), content[:-1])
+        L.lines.append(f"#{int(name.strip()[1:]) + base} = {text};\n")
+
+
+def faceted_step_text(panels, unit: str, colors, layer: str = "panels", extra: str | None = None) -> str:
     """The whole STEP file of ``panels`` (solids) as text, in ``unit`` (an SI length unit).
 
     Parameters
@@ -138,6 +159,8 @@ def faceted_step_text(panels, unit: str, colors, layer: str = "panels") -> str:
     panels : :class:`pqcad.fabricate.panels.Panels` with ``solid`` True
     unit : one of :data:`SI_UNITS` (coordinates are written as they are)
     colors : (m, 3) sRGB 0..1, one per panel
+    extra : text of another STEP file (same unit) whose entities are appended after the
+        panels (the design surface, written by OpenCascade)
     """
     if unit not in _SI_PREFIX:
         raise InputError(f"the compact STEP writer takes SI length units only, got {unit!r}")
@@ -157,6 +180,8 @@ def faceted_step_text(panels, unit: str, colors, layer: str = "panels") -> str:
         breps.append(brep)
     L.add(f"MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION('',{_refs(styled)},#{ctx})")
     L.add(f"PRESENTATION_LAYER_ASSIGNMENT('{_name(layer)}','visible',{_refs(breps)})")
+    if extra:
+        _append_step(L, extra)
     head = ("ISO-10303-21;\nHEADER;\n"
             f"FILE_DESCRIPTION(('{MARKER}'),'2;1');\n"
             "FILE_NAME('panels','2000-01-01T00:00:00',(''),(''),'pqcad','pqcad','');\n"
@@ -216,6 +241,8 @@ def _panel(ents, sdr_args, layer_of, styled, points_cache):
     pdf = _REF.findall(_get(ents, pd, "PRODUCT_DEFINITION"))[0]
     prod = _REF.findall(_get(ents, pdf, "PRODUCT_DEFINITION_FORMATION"))[0]
     name = _STR.findall(_get(ents, prod, "PRODUCT"))[0].replace("''", "'")
+    if ents.get(int(rep), ("",))[0] != "FACETED_BREP_SHAPE_REPRESENTATION":
+        return name  # another product (the design surface): its name only
     brep = [r for r in _REF.findall(_get(ents, rep, "FACETED_BREP_SHAPE_REPRESENTATION"))
             if ents.get(int(r), ("",))[0] == "FACETED_BREP"]
     if len(brep) != 1:
@@ -238,8 +265,9 @@ def _panel(ents, sdr_args, layer_of, styled, points_cache):
     return ParsedPanel(name, layer_of.get(brep[0]), brep[0] in styled, np.array(pts), loops, np.array(planes))
 
 
-def parse_panels(text: str) -> list:
-    """The panels of a faceted panel file, in file order (:class:`ParsedPanel` each).
+def parse_panels(text: str) -> tuple[list, list]:
+    """The panels of a faceted panel file, in file order (:class:`ParsedPanel` each), and
+    the names of its other products (not faceted solids, e.g. the design surface).
 
     Raises :class:`InputError` when the structure is broken (a reference to a missing or
     wrong entity, a representation without one solid, unreadable numbers).
@@ -265,7 +293,8 @@ def parse_panels(text: str) -> list:
         return cache[ref]
 
     try:
-        return [_panel(ents, args, layer_of, styled, point)
-                for _, (kind, args) in sorted(ents.items()) if kind == "SHAPE_DEFINITION_REPRESENTATION"]
+        found = [_panel(ents, args, layer_of, styled, point)
+                 for _, (kind, args) in sorted(ents.items()) if kind == "SHAPE_DEFINITION_REPRESENTATION"]
     except (IndexError, ValueError) as exc:
         raise InputError(f"malformed panel entity ({type(exc).__name__}: {exc})") from None
+    return [f for f in found if isinstance(f, ParsedPanel)], [f for f in found if isinstance(f, str)]
