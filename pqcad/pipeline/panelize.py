@@ -256,16 +256,15 @@ def _top_down(run, mesh) -> dict:
 
 def _panels(run) -> None:
     """Panels with thickness, schedule and flat patterns, verified on re-read; rejects listed."""
-    from pqcad.fabricate import run_panels
+    from pqcad.fabricate import PanelOptions, PanelOutputs, run_panels
 
-    p, res, reached = run.p, run.data["res"], run.data["reached"]
+    p, res, reached, out = run.p, run.data["res"], run.data["reached"], run.out
     name = "panels.step" if reached else "panels.NOT-REACHED.step"
-    P, info, check, ptimes = run_panels(
-        None, res.V, res.F, run.out / name, run.thickness, run.unit, surface=run.s,
-        surface_path=str(p.surface.path), side=p.panel.side, edges=p.panel.edges, gap=run.gap,
-        tolerance=(run.kind, run.tol) if reached else None, allow_nonplanar=not reached,
-        schedule=run.out / "schedule.csv", schedule_json=run.out / "schedule.json", dxf=run.out / "flat.dxf",
-        rejects_obj=run.out / "rejects.obj")
+    opts = PanelOptions(side=p.panel.side, edges=p.panel.edges, gap=run.gap, allow_nonplanar=not reached,
+                        tolerance=(run.kind, run.tol) if reached else None)
+    files = PanelOutputs(out / name, out / "schedule.csv", out / "schedule.json", out / "flat.dxf", out / "rejects.obj")
+    P, info, check, ptimes = run_panels(None, res.V, res.F, files, run.thickness, run.unit, opts, surface=run.s,
+                                        surface_path=str(p.surface.path))
     if P.rejects:
         from pqcad.fabricate.panels import reject_summary
 

@@ -252,7 +252,7 @@ class PlanarizeParams:
 
 
 @dataclass(frozen=True)
-class PanelOptions:
+class PanelSpec:
     """What the panels are made of and how they are cut (shared by ``panels`` and ``panelize``)."""
 
     thickness: Length
@@ -264,7 +264,7 @@ class PanelOptions:
     include_surface: bool = False
 
     @classmethod
-    def parse(cls, raw, default_thickness=None) -> "PanelOptions":
+    def parse(cls, raw, default_thickness=None) -> "PanelSpec":
         sheet = raw.get("sheet")
         if sheet:
             parts = str(sheet).lower().split("x")
@@ -280,7 +280,7 @@ class PanelOptions:
 @dataclass(frozen=True)
 class PanelsParams:
     source: MeshInput
-    panel: PanelOptions
+    panel: PanelSpec
     output: Path
     tolerance: Tolerance | None = None
     allow_nonplanar: bool = False
@@ -293,7 +293,7 @@ class PanelsParams:
         src = MeshInput.parse(raw)
         tol = Tolerance.parse(raw["tolerance"]) if raw.get("tolerance") else None
         out = [output_file(raw.get(k), src.inputs) for k in ("output", "schedule", "json", "dxf")]
-        return cls(src, PanelOptions.parse(raw), out[0], tol, bool(raw.get("allow_nonplanar")), *out[1:])
+        return cls(src, PanelSpec.parse(raw), out[0], tol, bool(raw.get("allow_nonplanar")), *out[1:])
 
 
 @dataclass(frozen=True)
@@ -304,7 +304,7 @@ class PanelizeParams:
     outdir: Path
     panel_size: Length
     tolerance: Tolerance
-    panel: PanelOptions
+    panel: PanelSpec
     layout: str = "auto"
     topology: Path | None = None
     levels: int = 2
@@ -322,7 +322,7 @@ class PanelizeParams:
         dev = raw.get("max_deviation")
         p = cls(s, Path(_get(raw, "outdir", "pqcad-out")), Length.parse(_get(raw, "panel_size", "1.5m"), "--panel-size",
                                                                         positive=True),
-                Tolerance.parse(_get(raw, "tolerance", "1%")), PanelOptions.parse(raw, "24mm"),
+                Tolerance.parse(_get(raw, "tolerance", "1%")), PanelSpec.parse(raw, "24mm"),
                 choice(_get(raw, "layout", "auto"), "layout"), topo, whole(_get(raw, "levels", 2), "--levels", 0, False),
                 choice(_get(raw, "method", "fast"), "method"), whole(raw.get("max_iter"), "--max-iter", 1),
                 Share.parse(dev, "--max-deviation") if dev is not None else None, bool(raw.get("force")))

@@ -304,19 +304,19 @@ class PanelsResult:
 
 def panels(p, log=_quiet) -> PanelsResult:
     """``pqcad panels``: panel solids (verified STEP), schedule and flat patterns of a planar mesh."""
-    from pqcad.fabricate import run_panels
+    from pqcad.fabricate import PanelOptions, PanelOutputs, run_panels
 
     t0 = time.perf_counter()
     m = read_mesh(p.source)
     if m.note:
         log(m.note)
     u, o = m.unit, p.panel
-    tol = (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None
-    sheet = tuple(x.to("m") for x in o.sheet) if o.sheet else None  # the nesting takes metres
+    opts = PanelOptions(side=o.side, edges=o.edges, gap=o.gap.to(u), allow_nonplanar=p.allow_nonplanar,
+                        tolerance=(p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None,
+                        density=o.density, include_surface=o.include_surface,
+                        sheet=tuple(x.to("m") for x in o.sheet) if o.sheet else None)  # the nesting takes metres
     P, _info, _check, _t = run_panels(
-        p.source.mesh, m.V, m.F, p.output, o.thickness.to(u), u, surface=m.surface,
-        surface_path=p.source.surface.path if p.source.surface else None, side=o.side, edges=o.edges,
-        gap=o.gap.to(u), tolerance=tol, allow_nonplanar=p.allow_nonplanar, density=o.density,
-        schedule=p.schedule, schedule_json=p.json, dxf=p.dxf, sheet=sheet, include_surface=o.include_surface)
+        p.source.mesh, m.V, m.F, PanelOutputs(p.output, p.schedule, p.json, p.dxf), o.thickness.to(u), u, opts,
+        surface=m.surface, surface_path=p.source.surface.path if p.source.surface else None)
     written = [x for x in (p.output, p.schedule, p.json, p.dxf, P.rejects_file) if x]
     return PanelsResult(P, written, o.thickness.to(u), u, int(len(m.F)), time.perf_counter() - t0)
