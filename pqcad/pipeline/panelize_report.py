@@ -37,6 +37,11 @@ def _planarize_section(res) -> dict:
             "min_edge_ratio": float(res.min_edge_ratio), "min_corner_sine": float(res.min_corner_sine)}
 
 
+def _scalars(info: dict) -> dict:
+    """The entries of a dict that are not per-panel lists (those are in the schedule)."""
+    return {k: v for k, v in info.items() if not isinstance(v, (list, tuple, dict))}
+
+
 def build_report(run, outputs) -> dict:
     """The report of a run (before the manifest), every time moved into ``timings_s``."""
     d = run.data
@@ -55,7 +60,7 @@ def build_report(run, outputs) -> dict:
         "planarize": _planarize_section(res),
         "planar": summary(d["m_pl"]),
         "panels": {"file": name, "count": int(P.count), "faces": int(len(res.F)),
-                   "verified": {**d["check"], "path": name}, "step": {**d["step_info"], "path": name},
+                   "verified": {**d["check"], "path": name}, "step": {**_scalars(d["step_info"]), "path": name},
                    "times_s": d["ptimes"], "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
         "rejects": rejects_section(P, len(res.F)),
         "warnings": run.warnings + list(P.warnings),
