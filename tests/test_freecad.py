@@ -401,7 +401,8 @@ def test_open_panels_helper(tmp_path):
     panels = group["panels"]
     assert [q["label"] for q in panels] == [q["panel_name"] for q in panels] == names
     assert len(names) == report["panels"]["count"]
-    for q, vol in zip(panels, report["panels"]["step"]["volumes"]):  # m^3 -> mm^3
+    volumes = [r["volume"] for r in json.loads((outdir / "schedule.json").read_text())["panels"]]
+    for q, vol in zip(panels, volumes):  # m^3 -> mm^3
         assert q["solids"] == 1 and q["valid"] and abs(q["volume"] - vol * 1e9) < 1e-6 * vol * 1e9
     info = json.loads(Path(str(brep) + ".json").read_text())
     want = expected_colours(outdir)
