@@ -66,6 +66,33 @@ def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
     return bool(np.degrees(np.arccos(np.clip(cosang, -1, 1))).min() >= min_angle_deg and ln.min() >= min_edge * L)
 
 
+def structured_levels(s, panel_size, levels, across: int = 3):
+    """Subdivision levels to try for the structured curvature grid, coarsest first: from the
+    most that leaves ``across`` crude cells across the face's narrow direction down to 0."""
+    from pqcad.topology.field import _arclength_knots
+
+    narrow = min(_arclength_knots(s, 0, 1)[1], _arclength_knots(s, 1, 1)[1])
+    top = int(np.floor(np.log2(max(narrow / (across * panel_size), 1.0))))
+    return list(range(min(levels, top), -1, -1))
+
+
+def _structured(s, panel_size, levels, reasons):
+    """The structured curvature grid (:func:`pqcad.topology.structured.structured_layout`) at
+    the first of :func:`structured_levels` that gives valid cells, or None (reasons noted)."""
+    from pqcad.topology.quadmesh import LayoutError
+    from pqcad.topology.structured import structured_layout
+
+    for lev in structured_levels(s, panel_size, levels):
+        try:
+            V, F, uv, extra = structured_layout(s, panel_size, lev)
+            return V, F, uv, lev, extra
+        except LayoutError as e:
+            reasons.append(f"curvature grid at {lev} level(s): {e}")
+            if e.final:
+                break
+    return None
+
+
 def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     """The auto / grid layouts.
 
@@ -97,6 +124,10 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
                 reasons.append(f"curvature-aligned at {lev} level(s): {e}")
                 if e.final:
                     break
+        if _plain_grid_valid(s):
+            got = _structured(s, panel_size, levels, reasons)
+            if got is not None:
+                return done(*got[:3], got[3], "curvature grid", got[4])
     if _plain_grid_valid(s):
         V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
         if _cells_ok(V, F, topo.crude_edge_length(panel_size, levels)):
@@ -139,7 +170,7 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
 
     s = _surface(surface)
     cands = [crude_mesh(s, panel_size, levels, layout="auto")]
-    if cands[0].info.get("ran") == "curvature-aligned":
+    if cands[0].info.get("ran") in ("curvature-aligned", "curvature grid"):
         cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
     scored = []
     for c in cands:
