@@ -234,3 +234,45 @@ def test_auto_layout_is_unit_free(tmp_path):
     from scipy.spatial import cKDTree
 
     assert cKDTree(a.V * 1000.0).query(b.V)[0].max() <= 1e-6 * 1000.0 * s_m.size
+
+
+# ----------------------------------------------------------------------------- issue 10: narrow faces
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_structured_curvature_grid_on_a_narrow_hull():
+    """The Wigley hull at 1/30 of its size is ~1 crude cell deep at 2 levels: the conforming
+    curvature grid at 0 levels is a valid quad grid on the four sides, sized by the panel,
+    and follows the principal directions better than the parameter lines."""
+    from pqcad.topology.structured import structured_layout
+
+    s = pqcad.load(REAL / "dealii_wigley.iges")
+    panel = s.size / 30.0
+    V, F, uv, info = structured_layout(s, panel, 0)
+    ns, nt = info["cells"]
+    assert len(F) == ns * nt and (F >= 0).all() and F.shape[1] == 4
+    rep = cell_report(V, F, uv, panel)
+    assert all(rep[:, 2]) and min(rep[:, 0]) >= 20.0 and min(rep[:, 1]) >= 0.3
+    e = np.linalg.norm(V[F] - V[np.roll(F, -1, axis=1)], axis=2)
+    assert 0.7 * panel <= np.median(e) <= 1.3 * panel
+    # every boundary node on a side of the parameter rectangle, the four corners exactly
+    u0, u1, v0, v1 = s.bounds
+    on_side = np.isclose(uv[:, 0], u0) | np.isclose(uv[:, 0], u1) | np.isclose(uv[:, 1], v0) | np.isclose(uv[:, 1], v1)
+    assert on_side.sum() == 2 * (ns + nt)
+    for c in ((u0, v0), (u1, v0), (u0, v1), (u1, v1)):
+        assert np.min(np.linalg.norm(uv - c, axis=1)) <= 1e-12
+    assert info["alignment_deg"] < info["grid_alignment_deg"]
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_auto_on_a_narrow_face_keeps_the_flatter_at_the_same_panels():
+    """auto on a narrow untrimmed face: the curvature grid and the grid at the same level
+    (the same panel count), the kept one the flatter after subdivision."""
+    from pqcad.topology.auto import auto_topology
+
+    s = pqcad.load(REAL / "dealii_wigley.iges")
+    crude, mesh = auto_topology(s, s.size / 30.0, 2)
+    cmp = crude.info["compared"]
+    assert [c["ran"] for c in cmp][0] == "curvature grid" and len(cmp) == 2
+    assert cmp[0]["levels"] == cmp[1]["levels"] == 0 and cmp[0]["crude_faces"] == cmp[1]["crude_faces"]
+    rp = relative_planarity(mesh.V, mesh.F)
+    assert np.isclose(np.percentile(rp, 95), min(c["p95_rp_subdivided"] for c in cmp))
+    assert_valid_layout(crude, s.size / 30.0)

@@ -170,8 +170,11 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
 
     s = _surface(surface)
     cands = [crude_mesh(s, panel_size, levels, layout="auto")]
-    if cands[0].info.get("ran") in ("curvature-aligned", "curvature grid"):
+    ran = cands[0].info.get("ran")
+    if ran == "curvature-aligned":
         cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
+    elif ran == "curvature grid":  # a narrow face: the grid at the same level, so the same panels
+        cands.append(crude_mesh(s, panel_size, int(cands[0].info["levels"]), layout="grid"))
     scored = []
     for c in cands:
         m = onto_surface(c, s, levels=int(c.info.get("levels", levels)), callback=callback)
