@@ -3,10 +3,11 @@
 
 One row per surface and layout: crude faces, the layout that ran, panels written and
 rejected, max rp, max distance of the planar mesh to the surface (absolute and over the
-panel size), status and seconds. Fixtures at the sizes of the tests, real files at a panel
+panel size), ``panel * max |k|`` (above ~1 a panel spans more than a radian of the
+tightest bend: no layout keeps it planar near the surface), status and seconds. Fixtures at the sizes of the tests, real files at a panel
 of 1/30 of the face's size. Run from the project root:
 
-    python scripts/bench_layouts.py [--only NAME ...] [--tolerance 1%]
+    python scripts/bench_layouts.py [--only NAME ...] [--tolerance 1%] [--divide 30]
 
 Jobs run one at a time, in this process.
 """
@@ -19,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -29,7 +32,8 @@ from pqcad.workflow import panelize  # noqa: E402
 
 FIX = ROOT / "fixtures"
 REAL = ROOT.parent / "shared" / "fixtures-real"
-#: (name, path, face, panel size or None for 1/30 of the face's size)
+DIVIDE = 30.0  # real files: panel = face size / DIVIDE (--divide)
+#: (name, path, face, panel size or None for 1/DIVIDE of the face's size)
 CASES = [
     ("court roof", FIX / "court_roof.step", None, "2m"),
     ("wave roof", FIX / "wave_roof.step", None, "1.5m"),
@@ -43,11 +47,21 @@ CASES = [
 ]
 
 
+def curvature_reach(s, panel):
+    """``panel * max |k|`` over the face (sampled): a panel much wider than the smallest radius
+    of curvature (``> ~1``) cannot stay planar near the surface, whatever its layout."""
+    u0, u1, v0, v1 = s.bounds
+    U, W = np.meshgrid(np.linspace(u0, u1, 61)[1:-1], np.linspace(v0, v1, 61)[1:-1], indexing="ij")
+    uv = np.column_stack([U.ravel(), W.ravel()])
+    c = s.curvature(uv[s.contains(uv)])
+    return float(panel * np.nanmax(np.maximum(np.abs(c.k1), np.abs(c.k2))))
+
+
 def run(path, face, panel, layout, tolerance):
     from pqcad.cad import load_surface
 
     s = load_surface(path, face)
-    panel = panel or repr(s.size / 30.0)
+    panel = panel or repr(s.size / DIVIDE)
     out = Path(tempfile.mkdtemp(prefix="pqcad-lay-"))
     t = time.perf_counter()
     try:
@@ -66,24 +80,27 @@ def run(path, face, panel, layout, tolerance):
 
     p = parse_length(panel, s.unit)
     if rep is None:
-        return dict(unit=s.unit, panel=p, status=status, secs=secs)
+        return dict(unit=s.unit, panel=p, status=status, secs=secs, reach=curvature_reach(s, p))
     pl = rep.get("planar", {})
     dist = pl.get("surface_distance", {}).get("max")
     return dict(unit=s.unit, panel=p, status=status, secs=secs, crude=rep["crude"]["n_faces"],
                 ran=rep["crude"].get("layout", {}).get("ran", layout), panels=rep["panels"]["count"],
                 rejects=rep.get("rejects", {}).get("count", 0),
                 rp=pl.get("relative_planarity", {}).get("max"), dist=dist,
-                rel=None if dist is None else dist / p)
+                rel=None if dist is None else dist / p, reach=curvature_reach(s, p))
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="case names (substring) to run")
     ap.add_argument("--tolerance", default="1%")
+    ap.add_argument("--divide", type=float, default=30.0, help="real files: panel = face size / this")
     args = ap.parse_args()
+    global DIVIDE
+    DIVIDE = args.divide
     print(machine())
-    print("| surface | layout | ran | crude faces | panels | rejects | max rp | max distance | / panel | status | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| surface | layout | ran | crude faces | panels | rejects | max rp | max distance | / panel | panel max|k| | status | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, path, face, panel in CASES:
         if args.only and not any(o.lower() in name.lower() for o in args.only):
             continue
@@ -95,8 +112,8 @@ def main():
             f = lambda k, fmt: (fmt.format(r[k]) if r.get(k) is not None else "-")  # noqa: E731
             print(f"| {name} | {layout} | {r.get('ran', '-')} | {f('crude', '{}')} | {f('panels', '{}')} | "
                   f"{f('rejects', '{}')} | {100 * r['rp']:.3g} % | {r['dist']:.3g} {r['unit']} | "
-                  f"{100 * r['rel']:.2g} % | {r['status']} | {r['secs']:.0f} |" if r.get("rp") is not None else
-                  f"| {name} | {layout} | - | - | - | - | - | - | - | {r['status']} | {r['secs']:.0f} |", flush=True)
+                  f"{100 * r['rel']:.2g} % | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |" if r.get("rp") is not None else
+                  f"| {name} | {layout} | - | - | - | - | - | - | - | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -276,3 +276,32 @@ def test_auto_on_a_narrow_face_keeps_the_flatter_at_the_same_panels():
     rp = relative_planarity(mesh.V, mesh.F)
     assert np.isclose(np.percentile(rp, 95), min(c["p95_rp_subdivided"] for c in cmp))
     assert_valid_layout(crude, s.size / 30.0)
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_wigley_hull_default_layout_end_to_end(tmp_path):
+    """``pqcad panelize`` with the default layout on the Wigley hull at 1/30 of its size.
+
+    At this panel the reachable planarity is about 6 %, whichever layout: at the keel-stem
+    corners the keel and the stem lie in the centre plane and the hull is a hyperbolic
+    paraboloid whose rulings they are (``y ~ 2B (1 - xi)(1 - zeta)``), so a corner panel has
+    three vertices in that plane and the fourth ``~ 2B dxi dzeta`` off it: its rp falls only
+    linearly with the panel. The test asks for that tolerance (7 %), exit 0, every panel
+    valid and the mesh within 5 % of the panel of the surface.
+    """
+    path = REAL / "dealii_wigley.iges"
+    s = pqcad.load(path)
+    panel = s.size / 30.0
+    out = tmp_path / "wigley"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
+                        repr(panel), "--tolerance", "7%", "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr + r.stdout
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["crude"]["layout"]["ran"] in ("curvature grid", "grid", "iso-grid")
+    assert rep.get("rejects", {}).get("count", 0) == 0
+    V, F = read_obj(out / "planar.obj")
+    assert len(F) >= 100 and relative_planarity(V, F).max() <= 0.07 * (1 + 1e-9)
+    assert _faces_simple_in_plane(V, F)
+    assert s.closest_point(V).distance.max() <= 0.05 * panel
+    items, _ = read_named_step(out / "panels.step")
+    assert len(items) == len(F)

@@ -11,6 +11,8 @@ Layouts:
 - :func:`lpc_layout`: vertices at the crossings of an evenly spaced network of max and min
   lines of curvature, edges along them, holes around umbilics filled with the thesis's
   templates;
+- :func:`pqcad.topology.structured.structured_layout`: on an untrimmed four-sided face
+  (narrow hulls, blades), the grid of fitted curvature coordinates held on the four sides;
 - :func:`validate_crude`: a user-sculpted crude mesh checked against the surface.
 """
 from __future__ import annotations

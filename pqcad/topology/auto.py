@@ -99,7 +99,11 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     ``auto`` tries the curvature-aligned lattice at ``levels``, then (a face too narrow for
     the crude edge) one level finer and so on down to one level (the ring's triangles and
     pentagons become quads at the first subdivision), with one subdivision level less each
-    time (``info["levels"]``); then the grid. The grid is the plain iso-parametric grid on an
+    time (``info["levels"]``); then, on an untrimmed face without collapsed edges (the
+    narrow hulls and blades), the structured curvature grid conforming to the four sides
+    (:func:`pqcad.topology.structured.structured_layout`, ``ran = "curvature grid"``) at the
+    most levels that leave three crude cells across the narrow direction, down to 0 (the
+    panels themselves); then the grid. The grid is the plain iso-parametric grid on an
     untrimmed face without collapsed edges, else the lattice with a boundary ring (at fewer
     levels where the face is too narrow), else the plain grid.
     """
@@ -159,7 +163,9 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
     one whose subdivided mesh is flatter (no quad with rp above 1/3, then the 95th
     percentile of the thesis's rp, then the max) is kept: following the curvature lines is the point, and where a lattice cannot follow
     them well (lemons and stars bend it, a narrow face leaves it one level coarse) the grid
-    may be the better start. ``info["compared"]`` holds both figures.
+    may be the better start. On a narrow face (the curvature grid ran, at fewer levels) the
+    grid is built at the same level, so both have the same panels. ``info["compared"]``
+    holds both figures.
 
     Returns
     -------

@@ -683,7 +683,9 @@ def lattice_mesh(surface, stmap: StMap, L: float, opt: RingOptions | None = None
     if bad:
         where = "; ".join(f"({', '.join(f'{x:.4g}' for x in V[c].mean(axis=0))}): "
                           f"angle {cell_quality(V[c[::-1] if flip else c], _unit(np.nansum(N[c], axis=0)))[0]:.3g} deg, "
-                          f"edge {cell_quality(V[c], _unit(np.nansum(N[c], axis=0)))[1] / L:.2g} L" for c in bad[:3])
+                          f"edge {cell_quality(V[c], _unit(np.nansum(N[c], axis=0)))[1] / L:.2g} L, {len(c)} sides"
+                          f"{'' if cell_quality(V[c[::-1] if flip else c], _unit(np.nansum(N[c], axis=0)))[2] else ', not simple'}"
+                          for c in bad[:3])
         raise LayoutError(f"{len(bad)} crude cell(s) near the boundary stay slivers or fold at this crude edge "
                           f"(at {where})")
     if flip:
