@@ -305,3 +305,21 @@ def test_wigley_hull_default_layout_end_to_end(tmp_path):
     assert s.closest_point(V).distance.max() <= 0.05 * panel
     items, _ = read_named_step(out / "panels.step")
     assert len(items) == len(F)
+
+
+def test_trimmed_freeform_default_layout_end_to_end(tmp_path):
+    """The trimmed freeform at 1 m panels: the curvature-aligned layout is kept and reaches
+    1 % (the grid stops at about 3 %, scripts/bench_layouts.py), every panel valid, within
+    5 % of the panel of the surface."""
+    path = FIX / "trimmed_freeform.step"
+    out = tmp_path / "tf"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size", "1m",
+                        "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr + r.stdout
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["crude"]["layout"]["ran"] == "curvature-aligned", rep["crude"]["layout"]
+    assert rep.get("rejects", {}).get("count", 0) == 0
+    V, F = read_obj(out / "planar.obj")
+    assert len(F) >= 500 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    assert _faces_simple_in_plane(V, F)
+    assert pqcad.load(path).closest_point(V).distance.max() <= 0.05 * 1.0
