@@ -4,7 +4,9 @@
 One row per surface and layout: crude faces, the layout that ran, panels written and
 rejected, max rp, max distance of the planar mesh to the surface (absolute and over the
 panel size), ``panel * max |k|`` (above ~1 a panel spans more than a radian of the
-tightest bend: no layout keeps it planar near the surface), status and seconds. Fixtures at the sizes of the tests, real files at a panel
+tightest bend: no layout keeps it planar near the surface), status and seconds. Where
+auto runs at fewer subdivision levels (a narrow face), a third row runs the grid at those
+levels: the same panels. Fixtures at the sizes of the tests, real files at a panel
 of 1/30 of the face's size. Run from the project root:
 
     python scripts/bench_layouts.py [--only NAME ...] [--tolerance 1%] [--divide 30]
@@ -57,7 +59,7 @@ def curvature_reach(s, panel):
     return float(panel * np.nanmax(np.maximum(np.abs(c.k1), np.abs(c.k2))))
 
 
-def run(path, face, panel, layout, tolerance):
+def run(path, face, panel, layout, tolerance, levels=2):
     from pqcad.cad import load_surface
 
     s = load_surface(path, face)
@@ -65,7 +67,7 @@ def run(path, face, panel, layout, tolerance):
     out = Path(tempfile.mkdtemp(prefix="pqcad-lay-"))
     t = time.perf_counter()
     try:
-        rep = panelize(path, out, panel_size=panel, tolerance=tolerance, layout=layout, face=face,
+        rep = panelize(path, out, panel_size=panel, tolerance=tolerance, layout=layout, face=face, levels=levels,
                        log=lambda *a: None)
         status = rep["status"]
     except PqcadError as e:
@@ -85,6 +87,7 @@ def run(path, face, panel, layout, tolerance):
     dist = pl.get("surface_distance", {}).get("max")
     return dict(unit=s.unit, panel=p, status=status, secs=secs, crude=rep["crude"]["n_faces"],
                 ran=rep["crude"].get("layout", {}).get("ran", layout), panels=rep["panels"]["count"],
+                levels=rep["crude"].get("layout", {}).get("levels", levels),
                 rejects=rep.get("rejects", {}).get("count", 0),
                 rp=pl.get("relative_planarity", {}).get("max"), dist=dist,
                 rel=None if dist is None else dist / p, reach=curvature_reach(s, p))
@@ -107,8 +110,14 @@ def main():
         if not path.exists():
             print(f"| {name} | - | {path} absent |")
             continue
-        for layout in ("grid", "auto"):
-            r = run(path, face, panel, layout, args.tolerance)
+        jobs = [("grid", 2), ("auto", 2)]
+        while jobs:
+            layout, lev = jobs.pop(0)
+            r = run(path, face, panel, layout, args.tolerance, lev)
+            if layout == "auto" and r.get("levels", 2) != 2:  # a narrow face: the grid at auto's levels too
+                jobs.append(("grid", int(r["levels"])))
+            if lev != 2:
+                layout = f"grid --levels {lev}"
             f = lambda k, fmt: (fmt.format(r[k]) if r.get(k) is not None else "-")  # noqa: E731
             print(f"| {name} | {layout} | {r.get('ran', '-')} | {f('crude', '{}')} | {f('panels', '{}')} | "
                   f"{f('rejects', '{}')} | {100 * r['rp']:.3g} % | {r['dist']:.3g} {r['unit']} | "
