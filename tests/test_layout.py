@@ -323,3 +323,28 @@ def test_trimmed_freeform_default_layout_end_to_end(tmp_path):
     assert len(F) >= 500 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
     assert _faces_simple_in_plane(V, F)
     assert pqcad.load(path).closest_point(V).distance.max() <= 0.05 * 1.0
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_optiwise_face3_default_layout_no_rejected_panel(tmp_path):
+    """OptiWISE face 3 (a trimmed hull face with a slit) at 1/30 of its size: no lattice fits
+    (the face is about two crude edges wide at 1-2 levels), the iso-grid fallback is laid at
+    0 levels (subdivided cut cells folded into 4 self-intersecting panels). rp stays far from
+    1 % (a panel spans ~5 radians of the tightest bend there), so exit 3; but every panel is
+    written, simple in its plane, and within 5 % of the panel of the surface."""
+    path = REAL / "neumannkelvin_optiwise_hull.step"
+    s = pqcad.load(path, 3)
+    panel = s.size / 30.0
+    out = tmp_path / "ow"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "--face", "3", "-o", str(out),
+                        "--panel-size", repr(panel), "--tolerance", "1%", "-q"], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 3, r.stderr + r.stdout
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["crude"]["layout"]["ran"] == "iso-grid" and rep["crude"]["layout"]["levels"] == 0
+    assert rep.get("rejects", {}).get("count", 0) == 0, rep.get("rejects")
+    V, F = read_obj(out / "planar.NOT-REACHED.obj")
+    assert _faces_simple_in_plane(V, F)
+    assert s.closest_point(V).distance.max() <= 0.05 * panel
+    items, _ = read_named_step(out / "panels.NOT-REACHED.step")
+    assert len(items) == len(F)

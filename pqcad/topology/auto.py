@@ -153,7 +153,13 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
                 return done(*topo.grid_layout(s, panel_size, lev, relaxed), lev, "grid (relaxed ring)")
             except LayoutError as e:
                 reasons.append(f"relaxed grid at {lev} level(s): {e}")
-    return done(*topo.iso_grid_layout(s, panel_size, levels), levels, "iso-grid")
+    # the last resort: on a trimmed face its cut cells (vertices snapped onto the trim) fold
+    # when subdivided (OptiWISE face 3: 4-5 self-intersecting panels at 1-2 levels, none at
+    # 0), so there the iso-grid is laid at the panel size itself
+    lev = 0 if s.trimmed else levels
+    if s.trimmed:
+        reasons.append("a trimmed face: the iso-grid at 0 levels")
+    return done(*topo.iso_grid_layout(s, panel_size, lev), lev, "iso-grid")
 
 
 def auto_topology(surface, panel_size: float, levels: int, callback=None):
