@@ -234,3 +234,117 @@ def test_auto_layout_is_unit_free(tmp_path):
     from scipy.spatial import cKDTree
 
     assert cKDTree(a.V * 1000.0).query(b.V)[0].max() <= 1e-6 * 1000.0 * s_m.size
+
+
+# ----------------------------------------------------------------------------- issue 10: narrow faces
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_structured_curvature_grid_on_a_narrow_hull():
+    """The Wigley hull at 1/30 of its size is ~1 crude cell deep at 2 levels: the conforming
+    curvature grid at 0 levels is a valid quad grid on the four sides, sized by the panel,
+    and follows the principal directions better than the parameter lines."""
+    from pqcad.topology.structured import structured_layout
+
+    s = pqcad.load(REAL / "dealii_wigley.iges")
+    panel = s.size / 30.0
+    V, F, uv, info = structured_layout(s, panel, 0)
+    ns, nt = info["cells"]
+    assert len(F) == ns * nt and (F >= 0).all() and F.shape[1] == 4
+    rep = cell_report(V, F, uv, panel)
+    assert all(rep[:, 2]) and min(rep[:, 0]) >= 20.0 and min(rep[:, 1]) >= 0.3
+    e = np.linalg.norm(V[F] - V[np.roll(F, -1, axis=1)], axis=2)
+    assert 0.7 * panel <= np.median(e) <= 1.3 * panel
+    # every boundary node on a side of the parameter rectangle, the four corners exactly
+    u0, u1, v0, v1 = s.bounds
+    on_side = np.isclose(uv[:, 0], u0) | np.isclose(uv[:, 0], u1) | np.isclose(uv[:, 1], v0) | np.isclose(uv[:, 1], v1)
+    assert on_side.sum() == 2 * (ns + nt)
+    for c in ((u0, v0), (u1, v0), (u0, v1), (u1, v1)):
+        assert np.min(np.linalg.norm(uv - c, axis=1)) <= 1e-12
+    assert info["alignment_deg"] < info["grid_alignment_deg"]
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_auto_on_a_narrow_face_keeps_the_flatter_at_the_same_panels():
+    """auto on a narrow untrimmed face: the curvature grid and the grid at the same level
+    (the same panel count), the kept one the flatter after subdivision."""
+    from pqcad.topology.auto import auto_topology
+
+    s = pqcad.load(REAL / "dealii_wigley.iges")
+    crude, mesh = auto_topology(s, s.size / 30.0, 2)
+    cmp = crude.info["compared"]
+    assert [c["ran"] for c in cmp][0] == "curvature grid" and len(cmp) == 2
+    assert cmp[0]["levels"] == cmp[1]["levels"] == 0 and cmp[0]["crude_faces"] == cmp[1]["crude_faces"]
+    rp = relative_planarity(mesh.V, mesh.F)
+    assert np.isclose(np.percentile(rp, 95), min(c["p95_rp_subdivided"] for c in cmp))
+    assert_valid_layout(crude, s.size / 30.0)
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_wigley_hull_default_layout_end_to_end(tmp_path):
+    """``pqcad panelize`` with the default layout on the Wigley hull at 1/30 of its size.
+
+    At this panel the reachable planarity is about 6 %, whichever layout: at the keel-stem
+    corners the keel and the stem lie in the centre plane and the hull is a hyperbolic
+    paraboloid whose rulings they are (``y ~ 2B (1 - xi)(1 - zeta)``), so a corner panel has
+    three vertices in that plane and the fourth ``~ 2B dxi dzeta`` off it: its rp falls only
+    linearly with the panel. The test asks for that tolerance (7 %), exit 0, every panel
+    valid and the mesh within 5 % of the panel of the surface.
+    """
+    path = REAL / "dealii_wigley.iges"
+    s = pqcad.load(path)
+    panel = s.size / 30.0
+    out = tmp_path / "wigley"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
+                        repr(panel), "--tolerance", "7%", "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr + r.stdout
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["crude"]["layout"]["ran"] in ("curvature grid", "grid", "iso-grid")
+    assert rep.get("rejects", {}).get("count", 0) == 0
+    V, F = read_obj(out / "planar.obj")
+    assert len(F) >= 100 and relative_planarity(V, F).max() <= 0.07 * (1 + 1e-9)
+    assert _faces_simple_in_plane(V, F)
+    assert s.closest_point(V).distance.max() <= 0.05 * panel
+    items, _ = read_named_step(out / "panels.step")
+    assert len(items) == len(F)
+
+
+def test_trimmed_freeform_default_layout_end_to_end(tmp_path):
+    """The trimmed freeform at 1 m panels: the curvature-aligned layout is kept and reaches
+    1 % (the grid stops at about 3 %, scripts/bench_layouts.py), every panel valid, within
+    5 % of the panel of the surface."""
+    path = FIX / "trimmed_freeform.step"
+    out = tmp_path / "tf"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size", "1m",
+                        "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr + r.stdout
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["crude"]["layout"]["ran"] == "curvature-aligned", rep["crude"]["layout"]
+    assert rep.get("rejects", {}).get("count", 0) == 0
+    V, F = read_obj(out / "planar.obj")
+    assert len(F) >= 500 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    assert _faces_simple_in_plane(V, F)
+    assert pqcad.load(path).closest_point(V).distance.max() <= 0.05 * 1.0
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_optiwise_face3_default_layout_no_rejected_panel(tmp_path):
+    """OptiWISE face 3 (a trimmed hull face with a slit) at 1/30 of its size: no lattice fits
+    (the face is about two crude edges wide at 1-2 levels), the iso-grid fallback is laid at
+    0 levels (subdivided cut cells folded into 4 self-intersecting panels). rp stays far from
+    1 % (a panel spans ~5 radians of the tightest bend there), so exit 3; but every panel is
+    written, simple in its plane, and within 5 % of the panel of the surface."""
+    path = REAL / "neumannkelvin_optiwise_hull.step"
+    s = pqcad.load(path, 3)
+    panel = s.size / 30.0
+    out = tmp_path / "ow"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "--face", "3", "-o", str(out),
+                        "--panel-size", repr(panel), "--tolerance", "1%", "-q"], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 3, r.stderr + r.stdout
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["crude"]["layout"]["ran"] == "iso-grid" and rep["crude"]["layout"]["levels"] == 0
+    assert rep.get("rejects", {}).get("count", 0) == 0, rep.get("rejects")
+    V, F = read_obj(out / "planar.NOT-REACHED.obj")
+    assert _faces_simple_in_plane(V, F)
+    assert s.closest_point(V).distance.max() <= 0.05 * panel
+    items, _ = read_named_step(out / "panels.NOT-REACHED.step")
+    assert len(items) == len(F)

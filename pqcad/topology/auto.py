@@ -66,13 +66,44 @@ def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
     return bool(np.degrees(np.arccos(np.clip(cosang, -1, 1))).min() >= min_angle_deg and ln.min() >= min_edge * L)
 
 
+def structured_levels(s, panel_size, levels, across: int = 3):
+    """Subdivision levels to try for the structured curvature grid, coarsest first: from the
+    most that leaves ``across`` crude cells across the face's narrow direction down to 0."""
+    from pqcad.topology.field import _arclength_knots
+
+    narrow = min(_arclength_knots(s, 0, 1)[1], _arclength_knots(s, 1, 1)[1])
+    top = int(np.floor(np.log2(max(narrow / (across * panel_size), 1.0))))
+    return list(range(min(levels, top), -1, -1))
+
+
+def _structured(s, panel_size, levels, reasons):
+    """The structured curvature grid (:func:`pqcad.topology.structured.structured_layout`) at
+    the first of :func:`structured_levels` that gives valid cells, or None (reasons noted)."""
+    from pqcad.topology.quadmesh import LayoutError
+    from pqcad.topology.structured import structured_layout
+
+    for lev in structured_levels(s, panel_size, levels):
+        try:
+            V, F, uv, extra = structured_layout(s, panel_size, lev)
+            return V, F, uv, lev, extra
+        except LayoutError as e:
+            reasons.append(f"curvature grid at {lev} level(s): {e}")
+            if e.final:
+                break
+    return None
+
+
 def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     """The auto / grid layouts.
 
     ``auto`` tries the curvature-aligned lattice at ``levels``, then (a face too narrow for
     the crude edge) one level finer and so on down to one level (the ring's triangles and
     pentagons become quads at the first subdivision), with one subdivision level less each
-    time (``info["levels"]``); then the grid. The grid is the plain iso-parametric grid on an
+    time (``info["levels"]``); then, on an untrimmed face without collapsed edges (the
+    narrow hulls and blades), the structured curvature grid conforming to the four sides
+    (:func:`pqcad.topology.structured.structured_layout`, ``ran = "curvature grid"``) at the
+    most levels that leave three crude cells across the narrow direction, down to 0 (the
+    panels themselves); then the grid. The grid is the plain iso-parametric grid on an
     untrimmed face without collapsed edges, else the lattice with a boundary ring (at fewer
     levels where the face is too narrow), else the plain grid.
     """
@@ -97,6 +128,10 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
                 reasons.append(f"curvature-aligned at {lev} level(s): {e}")
                 if e.final:
                     break
+        if _plain_grid_valid(s):
+            got = _structured(s, panel_size, levels, reasons)
+            if got is not None:
+                return done(*got[:3], got[3], "curvature grid", got[4])
     if _plain_grid_valid(s):
         V, F, uv = topo.iso_grid_layout(s, panel_size, levels)
         if _cells_ok(V, F, topo.crude_edge_length(panel_size, levels)):
@@ -118,7 +153,13 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
                 return done(*topo.grid_layout(s, panel_size, lev, relaxed), lev, "grid (relaxed ring)")
             except LayoutError as e:
                 reasons.append(f"relaxed grid at {lev} level(s): {e}")
-    return done(*topo.iso_grid_layout(s, panel_size, levels), levels, "iso-grid")
+    # the last resort: on a trimmed face its cut cells (vertices snapped onto the trim) fold
+    # when subdivided (OptiWISE face 3: 4-5 self-intersecting panels at 1-2 levels, none at
+    # 0), so there the iso-grid is laid at the panel size itself
+    lev = 0 if s.trimmed else levels
+    if s.trimmed:
+        reasons.append("a trimmed face: the iso-grid at 0 levels")
+    return done(*topo.iso_grid_layout(s, panel_size, lev), lev, "iso-grid")
 
 
 def auto_topology(surface, panel_size: float, levels: int, callback=None):
@@ -128,7 +169,9 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
     one whose subdivided mesh is flatter (no quad with rp above 1/3, then the 95th
     percentile of the thesis's rp, then the max) is kept: following the curvature lines is the point, and where a lattice cannot follow
     them well (lemons and stars bend it, a narrow face leaves it one level coarse) the grid
-    may be the better start. ``info["compared"]`` holds both figures.
+    may be the better start. On a narrow face (the curvature grid ran, at fewer levels) the
+    grid is built at the same level, so both have the same panels. ``info["compared"]``
+    holds both figures.
 
     Returns
     -------
@@ -139,8 +182,11 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
 
     s = _surface(surface)
     cands = [crude_mesh(s, panel_size, levels, layout="auto")]
-    if cands[0].info.get("ran") == "curvature-aligned":
+    ran = cands[0].info.get("ran")
+    if ran == "curvature-aligned":
         cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
+    elif ran == "curvature grid":  # a narrow face: the grid at the same level, so the same panels
+        cands.append(crude_mesh(s, panel_size, int(cands[0].info["levels"]), layout="grid"))
     scored = []
     for c in cands:
         m = onto_surface(c, s, levels=int(c.info.get("levels", levels)), callback=callback)
