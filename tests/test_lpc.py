@@ -352,3 +352,32 @@ def test_written_sketch_within_tolerance_of_every_node(roof, roof_sketch, tmp_pa
         t = np.clip(np.einsum("nmk,mk->nm", ln.points[:, None, :] - A[None], d) / np.einsum("mk,mk->m", d, d), 0, 1)
         dist = np.linalg.norm(A[None] + t[..., None] * d[None] - ln.points[:, None, :], axis=2).min(axis=1)
         assert dist.max() <= tol * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("name,spacing", [("wave_roof", 3.0), ("court_roof", 8.0)])
+def test_spine_sketch_covers_the_face_with_curvature_lines(name, spacing):
+    """The panelize sketch (spines + grown seeds + gap seeds): every traced segment follows its
+    principal direction, and every inside point is within 2.5 spacings of a line of each family
+    (the court roof's hole and four stars cut the spines short: the gap seeds fill in)."""
+    from scipy.spatial import cKDTree
+
+    from pqcad.sketch.umbilics import find
+
+    s = load_surface(FIX / f"{name}.step")
+    sk = lpc.spine_sketch(s, spacing, lpc.network_step(s, spacing), find(s))
+    for fam in ("max", "min"):
+        lines = sk.family(fam)
+        assert lines
+        P = np.concatenate([ln.points for ln in lines])
+        g = lpc.seed_grid(s, 30)
+        d, _ = cKDTree(P).query(s.points(g))
+        assert d.max() <= 2.5 * spacing, (fam, d.max())
+        for ln in lines[:10]:  # tangents against the principal direction at segment midpoints
+            mid = 0.5 * (ln.uv[1:] + ln.uv[:-1])
+            tan = np.diff(ln.points, axis=0)
+            tan /= np.linalg.norm(tan, axis=1, keepdims=True)
+            c = s.curvature(mid)
+            d1 = c.d1 if fam == "max" else c.d2
+            ok = np.abs(c.k1 - c.k2) > 1e-3 * np.abs(c.k1).max()  # away from umbilics
+            cos = np.abs(np.einsum("ij,ij->i", tan, d1))[ok]
+            assert cos.size == 0 or np.percentile(cos, 5) > 0.98, (fam, np.percentile(cos, 5))

@@ -132,11 +132,12 @@ def _load(run) -> None:
 
 
 def _sketch(run) -> None:
-    """Step 1: umbilics (points and regions) and the evenly spaced LPC network; umbilics.json, lpc.step."""
+    """Step 1: umbilics (points and regions) and the LPC sketch (the evenly spaced network for the
+    ``lpc`` layout, which is made of it, else the spine sketch); umbilics.json, lpc.step."""
     from pqcad.cad.curves import write_sketch_step
     from pqcad.errors import UmbilicEverywhere
     from pqcad.io_util import write_json
-    from pqcad.sketch.lpc import Sketch, network_step, sketch
+    from pqcad.sketch.lpc import Sketch, network_step, sketch, spine_sketch
     from pqcad.sketch.umbilics import find_all
     from pqcad.topology import crude_edge_length
 
@@ -145,7 +146,10 @@ def _sketch(run) -> None:
     try:
         search = find_all(s)
         umb, regions = search.points, [g.to_dict() for g in search.regions]
-        sk = sketch(s, spacing=spacing, umbilics=umb, step=network_step(s, spacing))
+        if run.p.layout == "lpc":  # the layout is made of the traced lines: the evenly spaced network
+            sk = sketch(s, spacing=spacing, umbilics=umb, step=network_step(s, spacing))
+        else:  # a sketch to look at and export, in a few batches
+            sk = spine_sketch(s, spacing, network_step(s, spacing), umb)
     except UmbilicEverywhere as e:  # a sphere or plane patch: no curvature lines, any layout will do
         run.log(f"      {e}: going on with the grid")
         umb, regions = [], [{"kind": "whole face", "area": float(s.area), "note": str(e)}]

@@ -564,6 +564,69 @@ def network(surface, spacing: float, step: float, steps: int, seeds_uv=None, umb
     return out
 
 
+def spine_sketch(surface, spacing: float, step: float, umbilics=(), rounds: int = 2) -> Sketch:
+    """A sketch of both families about ``spacing`` apart, in a few batches (thesis "Seed Grow").
+
+    The two curvature lines through the inside point nearest the face's middle are the
+    spines; seeds ``spacing`` apart along each (:func:`grow_seeds`) start the lines of the
+    other family, all traced in one batch. Where a family leaves a gap wider than twice the
+    spacing (a spine cut short by a hole, an umbilic or the trim), seeds in the gaps are
+    traced in up to ``rounds`` more batches. Lines of one family are not kept apart (they may
+    crowd near umbilics): a sketch to look at and to export, for layouts that do not trace
+    lines; :func:`network` is the evenly spaced network the ``lpc`` layout needs.
+
+    Returns
+    -------
+    Sketch
+    """
+    check_curvature_network(surface)
+    umbilics = list(umbilics or [])
+    umb_uv = np.array([u.uv for u in umbilics]).reshape(-1, 2) if umbilics else None
+    g = seed_grid(surface, 9)
+    if len(g) == 0:
+        raise InputError("no seed lies inside the face")
+    u0, u1, v0, v1 = surface.bounds
+    mid = g[[np.argmin(np.linalg.norm(g - [0.5 * (u0 + u1), 0.5 * (v0 + v1)], axis=1))]]
+    steps = int(math.ceil(2.0 * surface.size / step))
+    spines = trace_lines(surface, np.repeat(mid, 2, axis=0), np.array([0, 1]), step, steps, umbilics_uv=umb_uv)
+    count = int(math.ceil(surface.size / spacing)) + 1
+    seeds = [(grow_seeds(surface, ln, count, spacing), 1 - FAMILIES.index(ln.family)) for ln in spines]
+    lines = list(spines)
+    for _ in range(rounds + 1):
+        S = np.concatenate([s for s, _f in seeds]) if seeds else np.zeros((0, 2))
+        if len(S) == 0:
+            break
+        fam = np.concatenate([np.full(len(s), f) for s, f in seeds])
+        lines.extend(trace_lines(surface, S, fam, step, steps, umbilics_uv=umb_uv))
+        seeds = _gap_seeds(surface, lines, spacing)
+    params = {"step": step, "steps": steps, "spacing": spacing, "method": "spines"}
+    return Sketch(lines, umbilics, params, surface.unit, surface.name)
+
+
+def _gap_seeds(surface, lines, spacing) -> list:
+    """Per family, inside points farther than twice ``spacing`` from its lines: ``[(uv, family)]``,
+    thinned to one seed per ``2 * spacing``."""
+    n = int(np.clip(2 * surface.size / spacing, 8, 80))
+    g = seed_grid(surface, n)
+    if len(g) == 0:
+        return []
+    P = surface.points(g)
+    out = []
+    for f, name in enumerate(FAMILIES):
+        pts = [ln.points for ln in lines if ln.family == name and len(ln.points)]
+        if not pts:
+            continue
+        d, _ = cKDTree(np.concatenate(pts)).query(P)
+        far = np.flatnonzero(d > 2.0 * spacing)
+        chosen = []
+        for i in far[np.argsort(-d[far])]:
+            if all(np.linalg.norm(P[i] - P[j]) >= 2.0 * spacing for j in chosen):
+                chosen.append(i)
+        if chosen:
+            out.append((g[chosen], f))
+    return out
+
+
 # ----------------------------------------------------------------------------- the sketch
 @dataclass(frozen=True)
 class SketchOptions:
