@@ -92,7 +92,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -104,6 +104,7 @@ from pqcad.planarize.nofold import FoldGuard, FoldSummary, Guard
 
 __all__ = [
     "LOG_COLUMNS",
+    "DROptions",
     "DRResult",
     "PlanarityMonitor",
     "auto_time_step",
@@ -212,8 +213,8 @@ def prepare_mesh(V, F, tolerance, kind, fixed):
     indices, the fixed mask and ``kind``.
     """
     tol = _num(tolerance, "tolerance", lo=0.0, lo_open=True)
-    if kind not in ("relative", "absolute"):
-        raise InputError(f"kind must be 'relative' or 'absolute', got {kind!r}")
+    if kind not in ("relative", "absolute", "diagonal"):
+        raise InputError(f"kind must be 'relative', 'absolute' or 'diagonal', got {kind!r}")
     validate(V, F)
     V = np.array(V, dtype=np.float64)
     F = _faces(F).copy()
@@ -462,27 +463,12 @@ def write_log_csv(path, rows):
 # ----------------------------------------------------------------------------------------
 # the relaxation
 # ----------------------------------------------------------------------------------------
-@np.errstate(over="ignore", invalid="ignore")
-def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=20000,
-          residual=0.0, damping=1.0, edge_stiffness=0.0, max_displacement=0.0,
-          nodal_load=0.0, mass=1.0, time_step=0.01, auto_step=True, smoothing_every=0,
-          merge_tol=None, log=None, progress=None, kinetic=False, continuity=True,
-          control_kind=None, guard=None):
-    """Planarise the quads of a mesh by dynamic relaxation (thesis 4.5, "Planar Rlx").
+@dataclass
+class DROptions:
+    """Settings of :func:`relax` (the thesis's "Planar Rlx" box, appendix 7.3).
 
-    Parameters
+    Attributes
     ----------
-    V : (n, 3) float array
-    F : (m, k) int array
-        Padded faces; only quads are optimised (others are kept and reported).
-    tolerance : float > 0
-        Target: max relative planarity (``kind="relative"``, dimensionless, 0.01 = 1 %) or
-        max absolute planarity (``kind="absolute"``, model units) of the quads.
-    kind : {"relative", "absolute"}
-    fixed : (n,) bool mask or int indices, optional
-        Vertices that never move (kept bit-exact).
-    controls : sequence of control objects
-        :mod:`pqcad.subdivision.controls` protocol, applied every cycle (eq. 4.31).
     max_cycles : int >= 0
         "Cycles" limit.
     residual : float >= 0
@@ -493,7 +479,7 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
     edge_stiffness : float >= 0
         Perimeter cable stiffness (0 = no cables).
     max_displacement : float >= 0
-        "Max Displace" (0 = unlimited), model units.
+        "Max Displace" (0 or None = unlimited), model units.
     nodal_load : float
         "Nodal Load" in global z per vertex (negative = downward, form finding).
     mass : float > 0
@@ -506,11 +492,6 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         "Smoothing Frq": a Catmull-Clark smoothing step every N cycles (0 = never).
     merge_tol : float, optional
         "Auto-Merge" distance.
-    log : path, optional
-        Write the per-cycle log CSV there at the end (:func:`write_log_csv`).
-    progress : callable(row) -> None, optional
-        Called after every cycle with the log row; returning ``False`` aborts (reason
-        ``"aborted"``).
     kinetic : bool
         Experimental kinetic damping (not in the thesis; see the module docstring).
     continuity : bool
@@ -525,6 +506,93 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         ``min_corner_sine`` (in the tangent planes of the previous cycle) and ``held``
         (vertices held in that cycle). With ``merge_tol`` (merging collapses edges on
         purpose) the default is no guard.
+    """
+
+    max_cycles: int = 20000
+    residual: float = 0.0
+    damping: float = 1.0
+    edge_stiffness: float = 0.0
+    max_displacement: float | None = 0.0
+    nodal_load: float = 0.0
+    mass: float = 1.0
+    time_step: float = 0.01
+    auto_step: bool = True
+    smoothing_every: int = 0
+    merge_tol: float | None = None
+    kinetic: bool = False
+    continuity: bool = True
+    control_kind: np.ndarray | None = None
+    guard: FoldGuard | None = None
+
+    @classmethod
+    def merged(cls, options, settings: dict):
+        """``options`` (default ``cls()``) with the fields named in ``settings`` replaced;
+        an unknown name is a ``TypeError`` as for any keyword argument."""
+        base = options if options is not None else cls()
+        if not isinstance(base, cls):
+            raise InputError(f"options must be a {cls.__name__}, got {type(base).__name__}")
+        unknown = sorted(set(settings) - {f.name for f in fields(cls)})
+        if unknown:
+            raise TypeError(f"got an unexpected keyword argument {unknown[0]!r}")
+        return replace(base, **settings)
+
+    def checked(self) -> "DROptions":
+        """A copy with every setting checked (:class:`pqcad.errors.InputError`)."""
+        return replace(
+            self, max_cycles=_int(self.max_cycles, "max_cycles"), residual=_num(self.residual, "residual", lo=0.0),
+            damping=_num(self.damping, "damping", lo=1.0),
+            edge_stiffness=_num(self.edge_stiffness, "edge_stiffness", lo=0.0),
+            max_displacement=_num(0.0 if self.max_displacement is None else self.max_displacement,
+                                  "max_displacement", lo=0.0),
+            nodal_load=_num(self.nodal_load, "nodal_load"), mass=_num(self.mass, "mass", lo=0.0, lo_open=True),
+            time_step=_num(self.time_step, "time_step", lo=0.0, lo_open=True),
+            smoothing_every=_int(self.smoothing_every, "smoothing_every"),
+            merge_tol=None if self.merge_tol is None else _num(self.merge_tol, "merge_tol", lo=0.0))
+
+
+def target_value(kind, row, V=None, Fq=None):
+    """The value the stop test compares with the tolerance: max rp, max ap or (``kind``
+    ``"diagonal"``) the max diagonal planarity, read from a log row (``max_dp``)."""
+    return row["max_rp"] if kind == "relative" else row["max_ap"] if kind == "absolute" else row["max_dp"]
+
+
+def _with_diagonal(row, kind, V, Fq):
+    if kind == "diagonal":
+        from pqcad.mesh.metrics import diagonal_planarity
+
+        row["max_dp"] = float(np.nanmax(diagonal_planarity(V, Fq)[0]))
+    return row
+
+
+@np.errstate(over="ignore", invalid="ignore")
+def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), options: DROptions | None = None,
+          log=None, progress=None, **settings):
+    """Planarise the quads of a mesh by dynamic relaxation (thesis 4.5, "Planar Rlx").
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, k) int array
+        Padded faces; only quads are optimised (others are kept and reported).
+    tolerance : float > 0
+        Target: max relative planarity (``kind="relative"``, dimensionless, 0.01 = 1 %),
+        max absolute planarity (``kind="absolute"``, model units) or max diagonal planarity
+        (``kind="diagonal"``, :func:`pqcad.mesh.metrics.diagonal_planarity`) of the quads.
+    kind : {"relative", "absolute", "diagonal"}
+    fixed : (n,) bool mask or int indices, optional
+        Vertices that never move (kept bit-exact).
+    controls : sequence of control objects
+        :mod:`pqcad.subdivision.controls` protocol, applied every cycle (eq. 4.31).
+    options : DROptions, optional
+        The box's settings (:class:`DROptions`).
+    log : path, optional
+        Write the per-cycle log CSV there at the end (:func:`write_log_csv`).
+    progress : callable(row) -> None, optional
+        Called after every cycle with the log row; returning ``False`` aborts (reason
+        ``"aborted"``).
+    **settings
+        Any :class:`DROptions` field by keyword (``max_cycles``, ``damping``,
+        ``continuity``, ``guard``, ...), overriding ``options``.
 
     Returns
     -------
@@ -537,179 +605,195 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), max_cycles=
         every vertex of the quads fixed while the target is not met, bad parameters.
     """
     t0 = time.perf_counter()
+    o = DROptions.merged(options, settings)
     V, F, quads, ignored, fx, tol = prepare_mesh(V, F, tolerance, kind, fixed)
-    max_cycles = _int(max_cycles, "max_cycles")
-    residual = _num(residual, "residual", lo=0.0)
-    damping = _num(damping, "damping", lo=1.0)
-    edge_stiffness = _num(edge_stiffness, "edge_stiffness", lo=0.0)
-    max_displacement = _num(0.0 if max_displacement is None else max_displacement,
-                            "max_displacement", lo=0.0)
-    nodal_load = _num(nodal_load, "nodal_load")
-    M = _num(mass, "mass", lo=0.0, lo_open=True)
-    time_step = _num(time_step, "time_step", lo=0.0, lo_open=True)
-    smoothing_every = _int(smoothing_every, "smoothing_every")
-    if merge_tol is not None:
-        merge_tol = _num(merge_tol, "merge_tol", lo=0.0)
-    controls = list(controls or ())
-    C = damping - 1.0
-
-    def target_value(V_, Fq_):
-        rp, ap = quad_planarity(V_, Fq_)
-        return float((rp if kind == "relative" else ap).max())
-
-    ignored_faces = ignored.copy()
-    if merge_tol is not None:
-        n_in = len(V)
-        V, F, fx, _, I_new = _merge(V, F, fx, merge_tol, with_rep=True)
-        if len(V) != n_in:
-            controls = [_remap_control(c, I_new, len(V)) for c in controls]
-        quads = np.flatnonzero(face_sizes(F) == 4)
-        if len(quads) == 0:
-            raise InputError("no quad faces left after merging close vertices")
-    Fq = F[quads][:, :4]
-    in_quad = np.zeros(len(V), dtype=bool)
-    in_quad[Fq.ravel()] = True
-    if np.all(fx[in_quad]) and target_value(V, Fq) > tol:
-        raise InputError("every vertex of the quads is fixed: the planarity target cannot be "
-                         "reached (infeasible)")
-
-    cab = _perimeter_edges(F) if edge_stiffness > 0 else None
-    dt = _auto_dt(V, Fq, cab, M, C, edge_stiffness, fx) if auto_step else time_step
-    F1, F2 = M / dt - C / 2.0, M / dt + C / 2.0
-    if F2 <= 0:
-        raise InputError("mass / time_step + C / 2 must be > 0")
-
-    kind_arr = control_kind
-    if controls and kind_arr is None and any(
-            isinstance(getattr(c, "applies_to", "all"), str)
-            and getattr(c, "applies_to", "all") != "all" for c in controls):
-        from pqcad.subdivision.catmull_clark import vertex_kind
-        kind_arr = vertex_kind(V, F)
-    states = [None] * len(controls)
-
-    V0 = V.copy()
-    scale = max(float(np.abs(V0).max()), float(np.ptp(V0, axis=0).max()), 1e-300)
-    mon = PlanarityMonitor(V0, F, quads, continuity=continuity)
-    vel = np.zeros_like(V)
-    acc = np.zeros_like(V)
-    f_prev = np.zeros_like(V)
-    load = np.array([0.0, 0.0, nodal_load])
-    smooth_fn = None
-    if smoothing_every:
-        try:
-            from pqcad.subdivision.catmull_clark import smooth as smooth_fn
-        except ImportError:  # pragma: no cover
-            smooth_fn = None
-    ev = _QuadEval(Fq, len(V))
-    # merging close vertices collapses edges on purpose: no default guard then
-    gset = guard if guard is not None else FoldGuard(enabled=merge_tol is None)
-    grd = Guard(V, Fq, edges(F), gset) if gset.enabled else None
-    rp_, ap_, f_cur = ev(V)
-    rows = [mon.row(V, 0, math.nan, dt, rp_, ap_)]
-    if grd is not None:
-        _, _, s0_, r0_ = grd.check(V)
-        rows[0].update(min_edge_ratio=float(r0_.min()), min_corner_sine=float(s0_.min()), held=0)
-    val = rows[0]["max_rp"] if kind == "relative" else rows[0]["max_ap"]
-    reason = "tolerance" if val <= tol else "cycles"
-    it = 0
-    ke_prev = 0.0
-    while reason != "tolerance" and it < max_cycles:
-        it += 1
-        f = f_cur
-        if cab is not None:
-            d = V[cab[:, 1]] - V[cab[:, 0]]
-            f += edge_stiffness * (_scatter(cab[:, 0], d, len(V)) - _scatter(cab[:, 1], d, len(V)))
-        if nodal_load:
-            f += load
-        f[fx] = 0.0
-        rw = (f + acc * M + vel * C) - f_prev                      # eq. 4.24 / 4.36
-        vnew = vel * (F1 / F2) + rw / F2                           # eq. 4.26
-        if kinetic:
-            ke = float((vnew ** 2).sum())
-            if ke < ke_prev:
-                vnew[:] = 0.0
-                vel[:] = 0.0
-                f = np.zeros_like(f)  # restart: next r' = fp
-                ke = 0.0
-            ke_prev = ke
-        acc = vnew - vel                                           # eq. 4.29
-        vel = vnew
-        Vn = V + vel * dt                                          # eq. 4.30
-        moved = np.zeros(len(V), dtype=bool)
-        if controls:
-            from pqcad.subdivision.controls import apply_controls
-            Vn, states, moved = apply_controls(Vn, controls, kind=kind_arr, states=states)
-        if smooth_fn is not None and it % smoothing_every == 0:
-            Vn = smooth_fn(Vn, F, naked="fixed")
-        if max_displacement > 0:
-            dv = Vn - V0
-            L = np.sqrt((dv ** 2).sum(axis=1))
-            over = (L > max_displacement) & ~moved
-            if over.any():
-                Vn[over] = V0[over] + dv[over] * (max_displacement / L[over])[:, None]
-        Vn[fx] = V0[fx]
-        vel[fx] = 0.0
-        acc[fx] = 0.0
-        ginfo = None
-        if grd is not None:  # a quad that would fold or collapse is held where it was
-            Vn, _, held, smin, rmin = grd.hold(V, Vn, halvings=0)
-            # a held vertex restarts at rest under its force: with vel = 0 and acc = f / M the
-            # next cycle's velocity is f / F2 (zeroing acc would subtract f from it for good)
-            vel[held] = 0.0
-            acc[held] = f[held] / M
-            ginfo = dict(min_edge_ratio=rmin, min_corner_sine=smin, held=int(held.sum()))
-        f_prev = f
-        R = float(np.sqrt(((Vn - V) ** 2).sum(axis=1)).sum())      # eq. 4.32-4.33
-        V = Vn
-        if not np.all(np.isfinite(V)) or np.abs(V).max() > _BLOWUP * scale:
-            reason = "diverged"
-            break
-        if merge_tol is not None:
-            V2, F2m, fx2, rep, I_new = _merge(V, F, fx, merge_tol, with_rep=True)
-            if len(V2) != len(V):
-                F, fx, V = F2m, fx2, V2
-                V0, vel, acc, f_prev = V0[rep], vel[rep], acc[rep], f_prev[rep]
-                quads = np.flatnonzero(face_sizes(F) == 4)
-                if len(quads) == 0:
-                    raise InputError("no quad faces left after merging close vertices")
-                Fq = F[quads][:, :4]
-                if grd is not None:  # merged: the floors restart from the merged mesh
-                    grd = Guard(V, Fq, edges(F), gset)
-                cab = _perimeter_edges(F) if edge_stiffness > 0 else None
-                mon = PlanarityMonitor(V0, F, quads, continuity=continuity)
-                ev = _QuadEval(Fq, len(V))
-                if controls:
-                    controls = [_remap_control(c, I_new, len(V)) for c in controls]
-                    states = [None] * len(controls)
-                    if kind_arr is not None:
-                        from pqcad.subdivision.catmull_clark import vertex_kind
-                        kind_arr = vertex_kind(V, F)
-        rp_, ap_, f_cur = ev(V)
-        row = mon.row(V, it, R, dt, rp_, ap_)
-        if ginfo is not None:
-            row.update(ginfo)
-        rows.append(row)
-        if progress is not None and progress(row) is False:
-            reason = "aborted"
-            break
-        val = row["max_rp"] if kind == "relative" else row["max_ap"]
-        if val <= tol:
-            reason = "tolerance"
-            break
-        if residual > 0 and R < residual:
-            reason = "residual"
-            break
-    last = rows[-1]
-    res = DRResult(V=V, iterations=it, converged=reason == "tolerance", reason=reason,
-                   log_rows=rows, seconds=time.perf_counter() - t0, F=F, fixed=fx,
-                   ignored_faces=ignored_faces, max_rp=last["max_rp"], max_ap=last["max_ap"],
-                   time_step=dt)
-    summ = (grd if grd is not None else Guard(V0, Fq, edges(F), FoldGuard())).summary(V)
-    res.min_edge_ratio, res.min_corner_sine, res.min_signed_area_ratio = summ
+    run = _Relaxation(V, F, quads, fx, o.checked(), kind, tol, controls)
+    rows, reason, it = run.loop(progress)
+    res = DRResult(V=run.V, iterations=it, converged=reason == "tolerance", reason=reason,
+                   log_rows=rows, F=run.F, fixed=run.fx, ignored_faces=ignored.copy(),
+                   max_rp=rows[-1]["max_rp"], max_ap=rows[-1]["max_ap"], time_step=run.dt)
+    grd = run.grd if run.grd is not None else Guard(run.V0, run.Fq, edges(run.F), FoldGuard())
+    res.min_edge_ratio, res.min_corner_sine, res.min_signed_area_ratio = grd.summary(run.V)
     if log is not None:
         write_log_csv(log, rows)
     res.seconds = time.perf_counter() - t0
     return res
+
+
+class _Relaxation:
+    """The state of one dynamic relaxation (positions, velocities, forces, topology)."""
+
+    def __init__(self, V, F, quads, fx, o: DROptions, kind, tol, controls):
+        self.o, self.kind, self.tol = o, kind, tol
+        self.controls = list(controls or ())
+        self.C = o.damping - 1.0
+        if o.merge_tol is not None:
+            n_in = len(V)
+            V, F, fx, _, I_new = _merge(V, F, fx, o.merge_tol, with_rep=True)
+            if len(V) != n_in:
+                self.controls = [_remap_control(c, I_new, len(V)) for c in self.controls]
+            quads = np.flatnonzero(face_sizes(F) == 4)
+            if len(quads) == 0:
+                raise InputError("no quad faces left after merging close vertices")
+        self.V, self.F, self.fx, self.quads = V, F, fx, quads
+        self.Fq = Fq = F[quads][:, :4]
+        in_quad = np.zeros(len(V), dtype=bool)
+        in_quad[Fq.ravel()] = True
+        if np.all(fx[in_quad]):
+            rp, ap = quad_planarity(V, Fq)
+            row = _with_diagonal({"max_rp": float(rp.max()), "max_ap": float(ap.max())}, kind, V, Fq)
+            if target_value(kind, row) > tol:
+                raise InputError("every vertex of the quads is fixed: the planarity target cannot be "
+                                 "reached (infeasible)")
+        self.cab = _perimeter_edges(F) if o.edge_stiffness > 0 else None
+        self.dt = _auto_dt(V, Fq, self.cab, o.mass, self.C, o.edge_stiffness, fx) if o.auto_step else o.time_step
+        self.F1, self.F2 = o.mass / self.dt - self.C / 2.0, o.mass / self.dt + self.C / 2.0
+        if self.F2 <= 0:
+            raise InputError("mass / time_step + C / 2 must be > 0")
+        self.kind_arr = o.control_kind
+        if self.controls and self.kind_arr is None and any(
+                isinstance(getattr(c, "applies_to", "all"), str)
+                and getattr(c, "applies_to", "all") != "all" for c in self.controls):
+            from pqcad.subdivision.catmull_clark import vertex_kind
+            self.kind_arr = vertex_kind(V, F)
+        self.states = [None] * len(self.controls)
+        self.V0 = V.copy()
+        self.scale = max(float(np.abs(self.V0).max()), float(np.ptp(self.V0, axis=0).max()), 1e-300)
+        self.vel, self.acc, self.f_prev = np.zeros_like(V), np.zeros_like(V), np.zeros_like(V)
+        self.smooth_fn = None
+        if o.smoothing_every:
+            from pqcad.subdivision.catmull_clark import smooth as smooth_fn
+            self.smooth_fn = smooth_fn
+        # merging close vertices collapses edges on purpose: no default guard then
+        self.gset = o.guard if o.guard is not None else FoldGuard(enabled=o.merge_tol is None)
+        self._topology()
+
+    def _topology(self):
+        """Monitor, evaluator and guard of the current faces (again after a merge)."""
+        V, F = self.V, self.F
+        self.mon = PlanarityMonitor(self.V0, F, self.quads, continuity=self.o.continuity)
+        self.ev = _QuadEval(self.Fq, len(V))
+        self.grd = Guard(V, self.Fq, edges(F), self.gset) if self.gset.enabled else None
+
+    def _row(self, it, R, rp, ap, extra=None):
+        row = _with_diagonal(self.mon.row(self.V, it, R, self.dt, rp, ap), self.kind, self.V, self.Fq)
+        if extra:
+            row.update(extra)
+        return row
+
+    def loop(self, progress):
+        """Cycles until a stop; returns ``(log rows, reason, cycles)``."""
+        rp_, ap_, self.f_cur = self.ev(self.V)
+        rows = [self._row(0, math.nan, rp_, ap_)]
+        if self.grd is not None:
+            _, _, s0_, r0_ = self.grd.check(self.V)
+            rows[0].update(min_edge_ratio=float(r0_.min()), min_corner_sine=float(s0_.min()), held=0)
+        reason = "tolerance" if target_value(self.kind, rows[0]) <= self.tol else "cycles"
+        it = 0
+        self.ke_prev = 0.0
+        while reason != "tolerance" and it < self.o.max_cycles:
+            it += 1
+            R, ginfo = self._cycle(it)
+            if not np.all(np.isfinite(self.V)) or np.abs(self.V).max() > _BLOWUP * self.scale:
+                reason = "diverged"
+                break
+            if self.o.merge_tol is not None:
+                self._remerge()
+            rp_, ap_, self.f_cur = self.ev(self.V)
+            row = self._row(it, R, rp_, ap_, ginfo)
+            rows.append(row)
+            if progress is not None and progress(row) is False:
+                reason = "aborted"
+                break
+            if target_value(self.kind, row) <= self.tol:
+                reason = "tolerance"
+                break
+            if self.o.residual > 0 and R < self.o.residual:
+                reason = "residual"
+                break
+        return rows, reason, it
+
+    def _forces(self):
+        o, V = self.o, self.V
+        f = self.f_cur
+        if self.cab is not None:
+            cab = self.cab
+            d = V[cab[:, 1]] - V[cab[:, 0]]
+            f += o.edge_stiffness * (_scatter(cab[:, 0], d, len(V)) - _scatter(cab[:, 1], d, len(V)))
+        if o.nodal_load:
+            f += np.array([0.0, 0.0, o.nodal_load])
+        f[self.fx] = 0.0
+        return f
+
+    def _cycle(self, it):
+        """One cycle (module docstring, steps 1-6); returns ``R`` and the guard's log values."""
+        o, V, M, C = self.o, self.V, self.o.mass, self.C
+        f = self._forces()
+        rw = (f + self.acc * M + self.vel * C) - self.f_prev       # eq. 4.24 / 4.36
+        vnew = self.vel * (self.F1 / self.F2) + rw / self.F2       # eq. 4.26
+        if o.kinetic:
+            ke = float((vnew ** 2).sum())
+            if ke < self.ke_prev:
+                vnew[:] = 0.0
+                self.vel[:] = 0.0
+                f = np.zeros_like(f)  # restart: next r' = fp
+                ke = 0.0
+            self.ke_prev = ke
+        self.acc = vnew - self.vel                                 # eq. 4.29
+        self.vel = vnew
+        Vn = self._constrain(V + self.vel * self.dt, it)           # eq. 4.30, boundary conditions
+        ginfo = None
+        if self.grd is not None:  # a quad that would fold or collapse is held where it was
+            Vn, _, held, smin, rmin = self.grd.hold(V, Vn, halvings=0)
+            # a held vertex restarts at rest under its force: with vel = 0 and acc = f / M the
+            # next cycle's velocity is f / F2 (zeroing acc would subtract f from it for good)
+            self.vel[held] = 0.0
+            self.acc[held] = f[held] / M
+            ginfo = dict(min_edge_ratio=rmin, min_corner_sine=smin, held=int(held.sum()))
+        self.f_prev = f
+        R = float(np.sqrt(((Vn - V) ** 2).sum(axis=1)).sum())      # eq. 4.32-4.33
+        self.V = Vn
+        return R, ginfo
+
+    def _constrain(self, Vn, it):
+        """Controls, smoothing, "Max Displace" and the fixed vertices (step 5)."""
+        o, V0, fx = self.o, self.V0, self.fx
+        moved = np.zeros(len(Vn), dtype=bool)
+        if self.controls:
+            from pqcad.subdivision.controls import apply_controls
+            Vn, self.states, moved = apply_controls(Vn, self.controls, kind=self.kind_arr, states=self.states)
+        if self.smooth_fn is not None and it % o.smoothing_every == 0:
+            Vn = self.smooth_fn(Vn, self.F, naked="fixed")
+        if o.max_displacement > 0:
+            dv = Vn - V0
+            L = np.sqrt((dv ** 2).sum(axis=1))
+            over = (L > o.max_displacement) & ~moved
+            if over.any():
+                Vn[over] = V0[over] + dv[over] * (o.max_displacement / L[over])[:, None]
+        Vn[fx] = V0[fx]
+        self.vel[fx] = 0.0
+        self.acc[fx] = 0.0
+        return Vn
+
+    def _remerge(self):
+        """"Auto-Merge": vertices that came closer than ``merge_tol`` become one."""
+        V2, F2m, fx2, rep, I_new = _merge(self.V, self.F, self.fx, self.o.merge_tol, with_rep=True)
+        if len(V2) == len(self.V):
+            return
+        self.F, self.fx, self.V = F2m, fx2, V2
+        self.V0, self.vel, self.acc, self.f_prev = self.V0[rep], self.vel[rep], self.acc[rep], self.f_prev[rep]
+        self.quads = np.flatnonzero(face_sizes(self.F) == 4)
+        if len(self.quads) == 0:
+            raise InputError("no quad faces left after merging close vertices")
+        self.Fq = self.F[self.quads][:, :4]
+        self.cab = _perimeter_edges(self.F) if self.o.edge_stiffness > 0 else None
+        self._topology()  # merged: the floors restart from the merged mesh
+        if self.controls:
+            self.controls = [_remap_control(c, I_new, len(self.V)) for c in self.controls]
+            self.states = [None] * len(self.controls)
+            if self.kind_arr is not None:
+                from pqcad.subdivision.catmull_clark import vertex_kind
+                self.kind_arr = vertex_kind(self.V, self.F)
 
 
 class _MaskedControl:

@@ -98,7 +98,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -110,8 +110,8 @@ from pqcad.errors import InputError
 from pqcad.mesh.metrics import absolute_planarity, diagonal_planarity, relative_planarity
 from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome, corner_sines
 
-__all__ = ["planarize", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry", "planarity_values",
-           "KINDS", "DEFAULT_DEVIATION"]
+__all__ = ["planarize", "prepare", "solve", "Problem", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry",
+           "planarity_values", "KINDS", "DEFAULT_DEVIATION"]
 
 KINDS = ("relative", "absolute", "diagonal")
 _MARGIN = 0.8  # planarity dead zone as a fraction of the tolerance
@@ -141,7 +141,7 @@ class HistoryEntry(NamedTuple):
 
 @dataclass
 class FastOptions:
-    """Settings of :func:`planarize` beyond the weights.
+    """Settings of :func:`planarize`: weights, limits, deviation target, no-fold guard.
 
     Attributes
     ----------
@@ -157,11 +157,67 @@ class FastOptions:
         The no-fold guard (:mod:`pqcad.planarize.nofold`): corner sines and edge-length floor.
     deviation_weight : float > 0
         Initial weight of the deviation term relative to the planarity term.
+    fairness : float >= 0
+        Initial weight of the second differences along mesh polylines (regular vertices);
+        it decreases with the remaining planarity error (to 1 % of the initial value).
+    closeness : float >= 0
+        Weight of the surface (tangent-plane) term.
+    max_iter : int >= 1
+    boundary_weight, control_weight : float >= 0
+        Weights of the boundary-curve and control terms (relative to ``closeness``' scale:
+        all soft terms share the continuation factor).
+    damping : float > 0
+        Initial Levenberg-Marquardt damping, relative to the soft terms.
+    cg_tol, cg_max_iter
+        Relative residual and iteration cap of the conjugate-gradient solve per step.
+    soft_start : float in (0, 1]
+        Weight of the soft terms relative to planarity at the first step (the
+        continuation lowers it from there). 1 = the two balanced; 0.1 saves a step on a
+        noisy net that is nearly conjugate, but a net far from conjugate (a grid turned
+        against the principal directions) then stalls: it needs the first, strongly
+        regularised steps to slide.
     """
 
     max_deviation: float | None = None
     guard: FoldGuard = field(default_factory=FoldGuard)
     deviation_weight: float = 1.0
+    fairness: float = 0.01
+    closeness: float = 1.0
+    max_iter: int = 100
+    boundary_weight: float = 10.0
+    control_weight: float = 1.0
+    damping: float = 1e-3
+    cg_tol: float = 1e-4
+    cg_max_iter: int = 200
+    soft_start: float = 1.0
+
+    @classmethod
+    def merged(cls, options, settings: dict) -> "FastOptions":
+        """``options`` (default ``FastOptions()``) with the fields in ``settings`` replaced;
+        an unknown name is a ``TypeError`` as for any keyword argument."""
+        base = options if options is not None else cls()
+        if not isinstance(base, cls):
+            raise InputError(f"options must be a FastOptions, got {type(base).__name__}")
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(settings) - names)
+        if unknown:
+            raise TypeError(f"planarize() got an unexpected keyword argument {unknown[0]!r}")
+        return replace(base, **settings)
+
+    def checked(self) -> "FastOptions":
+        """A copy with the weights checked (:class:`pqcad.errors.InputError` if one is bad)."""
+        out = replace(self)
+        for name, what, zero in (("fairness", "fairness weight", True), ("closeness", "closeness weight", True),
+                                 ("boundary_weight", "boundary weight", True),
+                                 ("control_weight", "control weight", True),
+                                 ("damping", "damping", False), ("cg_tol", "cg_tol", False),
+                                 ("soft_start", "soft_start", False)):
+            setattr(out, name, _check_positive(getattr(self, name), what, allow_zero=zero))
+        for name in ("max_iter", "cg_max_iter"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
+                raise InputError(f"{name} must be an integer >= 1, got {val!r}")
+        return out
 
 
 @dataclass
@@ -288,57 +344,70 @@ class _Factor:
 
 # ----------------------------------------------------------------------------------------
 # the solver
+
+
 # ----------------------------------------------------------------------------------------
-def _vertex_kinds(F, n):
-    """0 interior, 1 boundary, 2 corner (boundary vertex with one face)."""
+# topology: built once per mesh, reused by every iteration and every retry
+# ----------------------------------------------------------------------------------------
+def _boundary_topology(F, n):
+    """From one edge map: the edges ``(e, 2)``, the vertex kinds ``(n,)`` (0 interior,
+    1 boundary, 2 corner = boundary vertex with one face) and each boundary vertex's
+    previous and next vertex along its boundary loop (``-1`` elsewhere; a vertex on two
+    loops, a pinch, keeps the first)."""
+    E, inv, H, _, _ = _mesh._edge_map(F)
+    Hb = H[np.bincount(inv, minlength=len(E))[inv] == 1]  # boundary half-edges, face orientation
     kind = np.zeros(n, np.int64)
-    b = _mesh.boundary_vertices(F)
-    kind[b] = 1
+    kind[Hb[:, 0]] = 1
     nf = np.bincount(F[F >= 0], minlength=n)
-    kind[b[nf[b] == 1]] = 2
-    return kind
+    kind[(kind == 1) & (nf == 1)] = 2
+    prev = np.full(n, -1, np.int64)
+    nxt = np.full(n, -1, np.int64)
+    nxt[Hb[::-1, 0]] = Hb[::-1, 1]  # reversed: the first half-edge of a vertex wins
+    prev[Hb[::-1, 1]] = Hb[::-1, 0]
+    return E, kind, (prev, nxt)
 
 
-def _fairness_operator(F, n, kind):
+def _corner_next_prev(Fq):
+    """Per quad corner ``c = 4 f + a`` ``(4 mq,)``: its vertex, the next and the previous vertex of the quad."""
+    return Fq.ravel(), Fq[:, [1, 2, 3, 0]].ravel(), Fq[:, [3, 0, 1, 2]].ravel()
+
+
+def _fairness_operator(F, Fq, n, kind, E, bnb):
     """Second differences along mesh polylines: rows ``v_a - 2 v_b + v_c`` (k x n CSR).
 
     Regular interior vertices (valence 4, four quads) give two rows (the two pairs of
     opposite neighbours); regular boundary vertices (valence 3, two quads) give one row
-    along the boundary.
+    along the boundary (``bnb``: previous and next boundary neighbour). Vectorised: around
+    an interior vertex the quad across the edge ``v -> next`` is the one whose corner at
+    ``v`` has that vertex as ``prev``; ``prev(c) - 2 v + next(across(c))`` is then a
+    straight line of the grid (each line found twice, kept once).
     """
-    F = np.asarray(F)
-    ring = _mesh.vertex_neighbours(F, n)
-    flat = np.concatenate(ring) if n else np.zeros(0, np.int64)
-    cnt = _mesh.valence(F, n)  # = len(ring[i]) on a manifold mesh
-    if int(cnt.sum()) != len(flat):  # non-manifold fans: count the lists themselves
-        cnt = np.array([len(r) for r in ring], dtype=np.int64)
-    off = np.concatenate([[0], np.cumsum(cnt)[:-1]])
+    cnt = np.bincount(E.ravel(), minlength=n)
     s = _mesh.face_sizes(F)
     nq = np.bincount(F[s == 4, :4].ravel(), minlength=n)
     nf = np.bincount(F[F >= 0], minlength=n)
-    inner = np.flatnonzero((kind == 0) & (cnt == 4) & (nq == 4) & (nf == 4))
-    edge = np.flatnonzero((kind == 1) & (cnt == 3) & (nq == 2) & (nf == 2))
-    a = np.concatenate([flat[off[inner]], flat[off[inner] + 1], flat[off[edge]]])
-    b = np.concatenate([inner, inner, edge])
-    c = np.concatenate([flat[off[inner] + 2], flat[off[inner] + 3], flat[off[edge] + 2]])
+    inner = (kind == 0) & (cnt == 4) & (nq == 4) & (nf == 4)
+    v, nx, pv = _corner_next_prev(Fq)
+    sel = np.flatnonzero(inner[v])
+    key = v[sel] * n + pv[sel]
+    order = np.argsort(key, kind="stable")
+    want = v[sel] * n + nx[sel]
+    j = np.minimum(np.searchsorted(key[order], want), len(order) - 1) if len(order) else want
+    hit = key[order][j] == want if len(order) else np.zeros(0, bool)
+    a, c = pv[sel][hit], nx[sel][order[j[hit]]]
+    once = a < c
+    a, b, c = a[once], v[sel][hit][once], c[once]
+    bprev, bnext = bnb
+    edge = np.flatnonzero((kind == 1) & (cnt == 3) & (nq == 2) & (nf == 2) & (bprev >= 0))
+    a = np.concatenate([a, bprev[edge]])
+    b = np.concatenate([b, edge])
+    c = np.concatenate([c, bnext[edge]])
+    order = np.lexsort((a, b))  # rows by centre vertex (deterministic)
+    a, b, c = a[order], b[order], c[order]
     k = len(a)
     rows = np.repeat(np.arange(k), 3)
     cols = np.stack([a, b, c], axis=1).ravel()
-    vals = np.tile([1.0, -2.0, 1.0], k)
-    return sp.csr_matrix((vals, (rows, cols)), shape=(k, n))
-
-
-def _boundary_neighbours(F, n):
-    """For boundary vertices: their previous and next vertex along the boundary loop."""
-    prev = np.full(n, -1, np.int64)
-    nxt = np.full(n, -1, np.int64)
-    for loop in _mesh.boundary_loops(F):  # one Python iteration per loop, not per vertex
-        loop = np.asarray(loop)
-        p, q = np.roll(loop, 1), np.roll(loop, -1)
-        first = prev[loop] < 0  # a vertex visited twice (pinch) keeps its first neighbours
-        prev[loop[first]] = p[first]
-        nxt[loop[first]] = q[first]
-    return prev, nxt
+    return sp.csr_matrix((np.tile([1.0, -2.0, 1.0], k), (rows, cols)), shape=(k, n))
 
 
 def _control_mask(c, n, kind):
@@ -357,10 +426,625 @@ def _control_mask(c, n, kind):
     return m
 
 
+class _FacePattern:
+    """The sparsity of ``S = I + J K^-1 J^T`` (one row per quad; quads sharing a vertex),
+    built once: every pair of quad corners at one vertex and its slot in the CSC arrays.
+    Each step only computes the values (:meth:`matrix`), linear in the mesh size."""
+
+    def __init__(self, Fq, n):
+        mq = len(Fq)
+        vc = Fq.ravel()
+        order = np.argsort(vc, kind="stable")
+        deg = np.bincount(vc, minlength=n)
+        start = np.concatenate([[0], np.cumsum(deg)[:-1]])
+        self.groups, keys = [], []
+        for d in np.unique(deg[deg > 0]):  # one pass per vertex degree, not per vertex
+            verts = np.flatnonzero(deg == d)
+            blk = order[start[verts][:, None] + np.arange(d)]  # (nv, d) corners at each vertex
+            self.groups.append((verts, blk))
+            f = blk // 4
+            keys.append((f[:, None, :] * mq + f[:, :, None]).ravel())  # column f2, row f1
+        inc = sp.csr_matrix((np.ones(4 * mq), (np.repeat(np.arange(mq), 4), vc)), shape=(mq, n))
+        C = (inc @ inc.T).tocsc()  # the pattern: quads sharing a vertex
+        C.sort_indices()
+        col = np.repeat(np.arange(mq, dtype=np.int64), np.diff(C.indptr))
+        uniq = col * mq + C.indices  # sorted: column-major, rows ascending
+        self.pos = np.searchsorted(uniq, np.concatenate(keys))
+        self.indices, self.indptr = C.indices.astype(np.int32), C.indptr.astype(np.int32)
+        self.diag = np.searchsorted(uniq, np.arange(mq, dtype=np.int64) * (mq + 1))
+        self.mq, self.nnz = mq, len(uniq)
+
+    def matrix(self, G, Kinv):
+        """``S`` (CSC) for the quad gradients ``G`` (mq, 4, 3) and the vertex blocks ``Kinv``:
+        per vertex of degree ``d`` the ``d x d`` products ``G_a^T Kinv_v G_b`` of its corners."""
+        Gc = G.reshape(-1, 3)
+        vals = []
+        for verts, blk in self.groups:
+            Gb = Gc[blk]  # (nv, d, 3)
+            vals.append(np.matmul(np.matmul(Gb, Kinv[verts]), Gb.transpose(0, 2, 1)).ravel())
+        data = np.bincount(self.pos, weights=np.concatenate(vals), minlength=self.nnz)
+        data[self.diag] += 1.0
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.mq, self.mq))
+
+
+class _Woodbury:
+    """Exact inverse of ``M = K + J^T J``: ``K`` block diagonal (3 x 3 per vertex, inverse
+    ``Kinv``, zero rows for fixed vertices), ``J`` the quad rows ``G`` (mq, 4, 3).
+
+    ``M^-1 = K^-1 - K^-1 J^T S^-1 J K^-1``, ``S = I + J K^-1 J^T``: scalar, one row per quad,
+    the sparsity of quads sharing a vertex (:class:`_FacePattern`); factorised once per
+    step, used by every CG iteration.
+    """
+
+    def __init__(self, Kinv, G, pb):
+        self.Kinv, self.G, self.pb = Kinv, G, pb
+        self.fac = _Factor()
+        self.fac.factor(pb.pattern.matrix(G, Kinv))
+
+    def apply(self, R):
+        y = np.einsum("nij,nj->ni", self.Kinv, R)
+        z = self.fac.solve(np.einsum("fki,fki->f", self.G, y[self.pb.Fq]))
+        return y - np.einsum("nij,nj->ni", self.Kinv, self.pb.JT(z, self.G))
+
+
+def _inv3(K):
+    """Inverses of symmetric 3 x 3 blocks ``(n, 3, 3)`` (adjugate over determinant)."""
+    a, b, c = K[:, 0, 0], K[:, 0, 1], K[:, 0, 2]
+    d, e, f = K[:, 1, 1], K[:, 1, 2], K[:, 2, 2]
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+    D, E, Fc = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * A + b * B + c * C
+    out = np.stack([A, B, C, B, D, E, C, E, Fc], axis=1).reshape(-1, 3, 3)
+    return out / det[:, None, None]
+
+
+# ----------------------------------------------------------------------------------------
+# the problem: checked inputs and everything built from the mesh alone
+# ----------------------------------------------------------------------------------------
+def _check_mesh(V, F, fixed):
+    """Vertices as float64, faces, the quads, the fixed mask and notes on skipped faces."""
+    try:
+        V = np.asarray(V)
+    except (TypeError, ValueError):
+        raise InputError("vertex coordinates are not numbers") from None
+    if V.dtype.kind not in "fiu":
+        raise InputError("vertex coordinates are not numbers")
+    V = V.astype(np.float64)
+    _mesh.validate(V, F)
+    F = _mesh._faces(F)
+    n = len(V)
+    s = _mesh.face_sizes(F)
+    quads = s == 4
+    skipped = np.flatnonzero(~quads)
+    if not quads.any():
+        raise InputError(f"the mesh has no quad face ({len(F)} faces of "
+                         f"{'/'.join(map(str, np.unique(s)))} vertices): nothing to planarise")
+    notes = []
+    if len(skipped):
+        notes.append(f"{len(skipped)} non-quad face(s) left out of the planarity terms "
+                     f"(first: face {int(skipped[0])} with {int(s[skipped[0]])} vertices)")
+    fixed_m = _fixed_mask(fixed, n)
+    if fixed_m.all():
+        raise InputError(f"all {n} vertices are fixed: nothing can move")
+    return V, F, quads, skipped, fixed_m, notes
+
+
+class Problem:
+    """One mesh prepared for :func:`solve`: inputs checked, the scaling, the vertex kinds,
+    the fairness operator, the incidence matrix and the face-system pattern. Built once
+    (:func:`prepare`) and reused by every run on it (the dispatcher's retries)."""
+
+    def __init__(self, V, F, tolerance, kind, surface, boundary, fixed, controls):
+        if isinstance(tolerance, (str, bytes)):
+            raise InputError(f"planarity tolerance must be a number > 0, got {tolerance!r}")
+        self.tol = _check_positive(tolerance, "planarity tolerance")
+        if kind not in KINDS:
+            raise InputError(f"unknown planarity kind {kind!r} (choose one of {', '.join(KINDS)})")
+        self.kind = kind
+        self.V, self.F, self.quads, self.skipped, self.fixed, self.notes = _check_mesh(V, F, fixed)
+        self.controls = list(controls or ())
+        for i, c in enumerate(self.controls):
+            if not callable(getattr(c, "closest", None)):
+                raise InputError(f"control {i} ({type(c).__name__}) has no closest() method")
+        for what, obj in (("surface", surface), ("boundary", boundary)):
+            if obj is not None and not callable(getattr(obj, "closest", None)):
+                raise InputError(f"{what} ({type(obj).__name__}) has no closest(P, state) method")
+        self.surface, self.boundary = surface, boundary
+        self.n = n = len(self.V)
+        self.Fq = self.F[self.quads, :4].copy()
+        self.E, self.kindv, self.bnb = _boundary_topology(self.F, n)
+        self.h = float(np.mean(np.linalg.norm(self.V[self.E[:, 1]] - self.V[self.E[:, 0]], axis=1)))
+        if not self.h > 0:
+            raise InputError("all edges have zero length")
+        self.c0 = self.V.mean(axis=0)
+        self.X0 = (self.V - self.c0) / self.h
+        self.tau = _MARGIN * (self.tol / self.h if kind == "absolute" else self.tol)  # dead zone, scaled
+        self.freef = (~self.fixed).astype(np.float64)
+        self._topology()
+        self._guards, self._starts = {}, {}
+
+    def _topology(self):
+        n, Fq, F = self.n, self.Fq, self.F
+        bnb = self.bnb
+        self.Lf = _fairness_operator(F, Fq, n, self.kindv, self.E, bnb)
+        self.LtL = (self.Lf.T @ self.Lf).tocsr()
+        self.dL = self.LtL.diagonal()
+        mq = len(Fq)
+        self.Bq = sp.csr_matrix((np.ones(4 * mq), (Fq.ravel(), np.arange(4 * mq))), shape=(n, 4 * mq))
+        self.pattern = _FacePattern(Fq, n)
+        self.bverts = np.flatnonzero(self.kindv >= 1) if self.boundary is not None else np.zeros(0, np.int64)
+        if len(self.bverts):
+            pos_in_b = np.full(n, -1, np.int64)
+            pos_in_b[self.bverts] = np.arange(len(self.bverts))
+            self.ip, self.inx = pos_in_b[bnb[0][self.bverts]], pos_in_b[bnb[1][self.bverts]]
+        self.normals_fn = None
+        if self.surface is not None:
+            fn = getattr(self.surface, "normals", None)
+            if not callable(fn):
+                inner = getattr(self.surface, "surface", None)
+                fn = inner.normals if callable(getattr(inner, "normals", None)) else None
+            self.normals_fn = fn
+        self.ref_N = self.vertex_normals(self.X0) if self.surface is None else None
+
+    # ------------------------------------------------------------------ helpers
+    def to_model(self, Xs):
+        """Input + displacement: unmoved vertices keep their exact input bits."""
+        out = self.V + (Xs - self.X0) * self.h
+        out[self.fixed] = self.V[self.fixed]
+        return out
+
+    def JT(self, z, G):
+        """``J^T z`` as ``(n, 3)`` for per-quad values ``z`` (mq,) and gradients ``G``."""
+        return self.Bq @ (np.repeat(z, 4)[:, None] * G.reshape(-1, 3))
+
+    def vertex_normals(self, Xs):
+        P = Xs[self.Fq]
+        A = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
+        N = _unit(self.Bq @ np.repeat(A, 4, axis=0))
+        N[np.linalg.norm(N, axis=1) == 0] = (0.0, 0.0, 1.0)
+        return N
+
+    def guard(self, settings: FoldGuard) -> Guard:
+        """The no-fold guard of these start positions (one per setting, reused)."""
+        key = (bool(settings.enabled), settings.min_edge_ratio, settings.min_angle, settings.weight)
+        if key not in self._guards:
+            self._guards[key] = Guard(self.X0, self.Fq, self.E, settings)
+        return self._guards[key]
+
+    def start(self, opts, st):
+        """The geometry terms at the start positions (cached per weights): ``g`` and the
+        warm-start states after it (the projections are the costly part of a retry)."""
+        key = (opts.closeness, opts.boundary_weight, opts.control_weight)
+        if key not in self._starts:
+            st0 = {"surface": None, "boundary": None, "controls": [None] * len(self.controls)}
+            g = self.refresh(self.X0, st0, opts)
+            self._starts[key] = (g, st0)
+        g, st0 = self._starts[key]
+        st.update(st0, controls=list(st0["controls"]))
+        return g
+
+    # ------------------------------------------------------------------ geometry refresh
+    def refresh(self, Xs, st, opts):
+        """Foot points, normals, tangents, targets at the vertices ``Xs`` (scaled units);
+        ``st`` holds the projections' warm starts (updated)."""
+        P = self.to_model(Xs)
+        g = self._surface_terms(Xs, P, st, opts.closeness)
+        g.update(self._boundary_terms(Xs, P, st, opts.boundary_weight))
+        kap, ktar = self._control_terms(P, st, opts.control_weight)
+        if self.surface is None and opts.closeness > 0:
+            # no design surface: the input mesh is the reference; besides its tangent
+            # planes a weak pull to the input positions keeps vertices from sliding far
+            own = kap == 0
+            kap[own] = _REF_ANCHOR * opts.closeness
+            ktar[own] = self.X0[own]
+        g["kap"], g["ktar"] = kap, ktar
+        return g
+
+    def _surface_terms(self, Xs, P, st, closeness):
+        n, h, c0 = self.n, self.h, self.c0
+        if self.surface is None:
+            return {"q": self.X0, "nu": self.ref_N, "c": np.full(n, closeness), "dist": None}
+        Q, d, st["surface"] = self.surface.closest(P, st["surface"])
+        Q = np.asarray(Q, float).reshape(n, 3)
+        d = np.asarray(d, float).reshape(n)
+        Nn = (np.asarray(self.normals_fn(st["surface"]), float).reshape(n, 3)
+              if self.normals_fn is not None else self.vertex_normals(Xs))
+        ok = np.isfinite(d) & np.all(np.isfinite(Q), axis=1) & np.all(np.isfinite(Nn), axis=1)
+        return {"q": np.where(ok[:, None], (Q - c0) / h, Xs), "nu": np.where(ok[:, None], _unit(np.nan_to_num(Nn)), 0.0),
+                "c": np.where(ok, closeness, 0.0), "dist": np.where(ok, d, np.nan)}
+
+    def _boundary_terms(self, Xs, P, st, weight):
+        n, bv = self.n, self.bverts
+        beta, btan, by = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
+        if len(bv):
+            Qb, db, st["boundary"] = self.boundary.closest(P[bv], st["boundary"])
+            Qb = (np.asarray(Qb, float).reshape(-1, 3) - self.c0) / self.h
+            db = np.asarray(db, float).reshape(-1)
+            okb = np.isfinite(db) & np.all(np.isfinite(Qb), axis=1)
+            Qb = np.where(okb[:, None], Qb, Xs[bv])
+            ip, inx = self.ip, self.inx
+            t = _unit(Qb[inx] - Qb[ip])
+            turn = _dot(_unit(Qb - Qb[ip]), _unit(Qb[inx] - Qb))
+            corner = (self.kindv[bv] == 2) | (turn < math.cos(math.radians(_CORNER_DEG))) | \
+                (np.linalg.norm(t, axis=1) == 0)
+            t[corner] = 0.0  # a point target
+            beta[bv] = np.where(okb, weight, 0.0)
+            btan[bv], by[bv] = t, Qb
+        return {"beta": beta, "btan": btan, "by": by}
+
+    def _control_terms(self, P, st, weight):
+        """Soft targets of the controls: priority points > curves > surfaces (``dim``),
+        the closest control within a dimension."""
+        n = self.n
+        kap, ktar = np.zeros(n), np.zeros((n, 3))
+        taken = np.zeros(n, bool)
+        for dim in sorted({int(getattr(c, "dim", 2)) for c in self.controls}):
+            best = np.full(n, np.inf)
+            hit = np.zeros(n, bool)
+            for i, c in enumerate(self.controls):
+                if int(getattr(c, "dim", 2)) != dim:
+                    continue
+                Qc, dc, st["controls"][i] = c.closest(P, st["controls"][i])
+                Qc = np.asarray(Qc, float).reshape(n, 3)
+                dc = np.asarray(dc, float).reshape(n)
+                rng = float(getattr(c, "range", math.inf))
+                w = 1.0 if getattr(c, "snap", False) else float(getattr(c, "weight", 1.0))
+                sel = (_control_mask(c, n, self.kindv) & ~taken & np.isfinite(dc) & (dc <= rng)
+                       & (dc < best) & np.all(np.isfinite(Qc), axis=1))
+                best[sel] = dc[sel]
+                ktar[sel] = (Qc[sel] - self.c0) / self.h
+                kap[sel] = weight * w
+                hit |= sel
+            taken |= hit
+        return kap, ktar
+
+    # ------------------------------------------------------------------ planarity model
+    def planarity_model(self, Xs):
+        """Signed residual per quad (``|r|`` = the measure of ``kind`` at ``Xs``, scaled
+        units), its gradient ``(mq, 4, 3)`` with the scale frozen, and whether ``|r|`` is
+        the measure exactly (False where a degenerate quad's scale was floored)."""
+        P = Xs[self.Fq]
+        p0, p1, p2, p3 = P[:, 0], P[:, 1], P[:, 2], P[:, 3]
+        e1, e2, e3 = p1 - p0, p2 - p0, p3 - p0
+        g1, g2, g3 = _cross(e2, e3), _cross(e3, e1), _cross(e1, e2)
+        D = _dot(e1, g1)
+        d1, d2 = e2, p3 - p1
+        L1, L2 = _norm(d1), _norm(d2)
+        if self.kind == "diagonal":
+            sc = _norm(_cross(d1, d2)) * (0.5 * (L1 + L2))
+        else:
+            # distance of corner i to the plane of the other three = |D| / c_i
+            ca = _norm(_cross(p2 - p1, p3 - p1))
+            cb = _norm(_cross(p3 - p2, p0 - p2))
+            cc = _norm(_cross(p0 - p3, p1 - p3))
+            cd = _norm(g3)
+            if self.kind == "relative":
+                ca, cb, cc, cd = ca * L1, cb * L2, cc * L1, cd * L2
+            sc = np.minimum(np.minimum(ca, cb), np.minimum(cc, cd))
+        size = L1 + L2 + 1e-300
+        floor = 1e-9 * size ** (2 if self.kind == "absolute" else 3)
+        exact = bool(np.all(sc > floor))
+        sc = np.maximum(sc, 1e-3 * floor)
+        G = np.stack([-(g1 + g2 + g3), g1, g2, g3], axis=1) / sc[:, None, None]
+        return D / sc, G, exact
+
+    def measure(self, Xs, r, exact):
+        """Per-quad planarity of ``kind`` (model units for ``"absolute"``): from the
+        residual where it is the measure, else from :mod:`pqcad.mesh.metrics`."""
+        if exact:
+            return np.abs(r) * (self.h if self.kind == "absolute" else 1.0)
+        return planarity_values(self.to_model(Xs), self.Fq, self.kind)
+
+
+def prepare(V, F, tolerance, kind="relative", surface=None, boundary=None, fixed=None, controls=()) -> Problem:
+    """Check the inputs of :func:`planarize` and build what depends on the mesh alone.
+
+    Returns a :class:`Problem` for :func:`solve`; solving it again (other weights, a retry)
+    reuses its topology, the face-system pattern, the guard and the start projections.
+    Parameters and errors as in :func:`planarize`.
+    """
+    return Problem(V, F, tolerance, kind, surface, boundary, fixed, controls)
+
+
+def _norm(a):
+    return np.sqrt(_dot(a, a))
+
+
+# ----------------------------------------------------------------------------------------
+# one run: continuation, Levenberg-Marquardt steps, line search back from folds
+# ----------------------------------------------------------------------------------------
+class _Step(NamedTuple):
+    """The linear system of one iteration (scaled units): right-hand side and operators."""
+
+    b: np.ndarray  # (n, 3) gradient of the objective
+    Kb: np.ndarray  # (n, 3, 3) vertex blocks of the non-planarity terms
+    cwd: np.ndarray  # (n,) weight of the normal (closeness + deviation) term
+    w_f: float  # fairness weight
+    Jx: object  # guard rows (sparse) or None
+
+
+class _Run:
+    """The state of one solve of a :class:`Problem` with :class:`FastOptions`."""
+
+    def __init__(self, pb: Problem, o: FastOptions, progress, t_start):
+        self.pb, self.o, self.progress, self.t_start = pb, o, progress, t_start
+        self.guard = pb.guard(o.guard if o.guard is not None else FoldGuard())
+        self.l0_ok = self.guard.l0 > 0
+        self.maxdev = math.inf
+        if pb.surface is not None:
+            md = o.max_deviation
+            self.maxdev = DEFAULT_DEVIATION * pb.h if md is None else \
+                math.inf if md == math.inf else _check_positive(md, "max_deviation")
+        self.tau_d = _MARGIN * self.maxdev / pb.h  # dead zone of the deviation term, scaled units
+        self.w_dev = _check_positive(o.deviation_weight, "deviation_weight")
+        self.dev_on = False
+        self.notes = list(pb.notes)
+        self.st = {}
+        self.soft, self.lm = o.soft_start, 1.0  # soft-term weight (continuation), LM damping multiplier
+
+    # ------------------------------------------------------------------ state
+    def _set(self, X, g, model, checked=None, rows=None):
+        """Accept ``X`` (with its geometry ``g``, planarity model and guard results)."""
+        self.X, self.g = X, g
+        self.r, self.G, exact = model
+        self.pv = self.pb.measure(X, self.r, exact)
+        self.exact = not exact  # True when pv came from the metrics already
+        self.pmax = float(np.max(self.pv))
+        dist = g["dist"]
+        self.dmax = float(np.nanmax(dist)) if dist is not None and np.isfinite(dist).any() else math.nan
+        if self.guard.enabled:
+            self.checked = checked if checked is not None else self.guard.check(X, self.guard.N0)
+            self.rows = rows if rows is not None else self.guard.rows(X, self.guard.N0)
+        else:
+            self.checked, self.rows = None, []
+
+    def _summary(self):
+        """``(min edge ratio, min corner sine)`` at the current iterate."""
+        if self.checked is None:
+            return self.guard.summary(self.X)[:2]
+        _, _, s, ratio = self.checked
+        er = float(np.min(ratio[self.l0_ok])) if self.l0_ok.any() else 1.0
+        return er, float(s.min()) if s.size else 1.0
+
+    def score(self):  # <= 1: target reached
+        dm, md = self.dmax, self.maxdev
+        return max(self.pmax / self.pb.tol, dm / md if math.isfinite(dm) and math.isfinite(md) else 0.0)
+
+    def rank(self):  # the iterate returned: within the deviation first, then the flattest
+        near = not (math.isfinite(self.dmax) and self.dmax > self.maxdev)
+        return (0, self.pmax / self.pb.tol) if near else (1, self.score())
+
+    def reached(self):
+        """Target met; confirmed with :mod:`pqcad.mesh.metrics` when the residuals say so."""
+        if self.score() > 1.0:
+            return False
+        if not self.exact:
+            self.pv = planarity_values(self.pb.to_model(self.X), self.pb.Fq, self.pb.kind)
+            self.pmax, self.exact = float(np.max(self.pv)), True
+        return self.score() <= 1.0
+
+    def _dev(self, X, g):
+        if math.isfinite(self.tau_d) and self.dev_on:
+            return self.w_dev * _hinge(_dot(g["nu"], X - g["q"]), self.tau_d)
+        return None
+
+    def _phi(self, X, g, r, w_f, rows):
+        """The objective a step must decrease (weights of this iteration)."""
+        return _merit(X, g, r, self.pb.tau, self.soft, w_f, self.pb.Lf) + _extra_merit(rows, self._dev(X, g))
+
+    # ------------------------------------------------------------------ one iteration
+    def _system(self, w_f):
+        pb, g, X, soft = self.pb, self.g, self.X, self.soft
+        n = pb.n
+        nu, cw = g["nu"], g["c"] * soft
+        beta, btan = g["beta"] * soft, g["btan"]
+        Jx, rx = _rows_matrix(self.rows, n)
+        b = pb.JT(_hinge(self.r, pb.tau), self.G)
+        b += nu * (cw * _dot(nu, X - g["q"]))[:, None]
+        bd = X - g["by"]
+        b += beta[:, None] * (bd - btan * _dot(btan, bd)[:, None])
+        b += (g["kap"] * soft)[:, None] * (X - g["ktar"])
+        if w_f > 0:
+            b += w_f * (pb.LtL @ X)
+        cwd = cw
+        dev = self._dev(X, g)
+        if dev is not None:
+            b += nu * (self.w_dev * dev)[:, None]
+            cwd = cw + np.where(dev != 0, self.w_dev * self.w_dev, 0.0)
+        if Jx is not None:
+            b += (Jx.T @ rx).reshape(n, 3)
+        b *= pb.freef[:, None]
+        # 3 x 3 blocks of the non-planarity terms (fairness, guard rows: their diagonal only)
+        Kb = (cwd[:, None, None] * nu[:, :, None] * nu[:, None, :]
+              + beta[:, None, None] * (np.eye(3) - btan[:, :, None] * btan[:, None, :]))
+        if self.rows:
+            Kb += _rows_blocks(self.rows, n)
+        return _Step(b, Kb, cwd, w_f, Jx)
+
+    def _direction(self, sy):
+        """The Gauss-Newton step for the current damping: PCG preconditioned with the exact
+        inverse of the block-diagonal + planarity part (:class:`_Woodbury`)."""
+        pb, g, o, G = self.pb, self.g, self.o, self.G
+        diag = g["kap"] * self.soft + o.damping * self.soft * self.lm
+        K = sy.Kb + (diag + sy.w_f * pb.dL)[:, None, None] * np.eye(3)
+        K += (1e-12 * np.trace(K, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(3)
+        pre = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, pb)
+        nu, beta, btan = g["nu"], g["beta"] * self.soft, g["btan"]
+
+        def matvec(Y):
+            out = pb.JT(np.einsum("fki,fki->f", G, Y[pb.Fq]), G)
+            out += nu * (sy.cwd * _dot(nu, Y))[:, None]
+            out += beta[:, None] * (Y - btan * _dot(btan, Y)[:, None])
+            out += diag[:, None] * Y
+            if sy.w_f > 0:
+                out += sy.w_f * (pb.LtL @ Y)
+            if sy.Jx is not None:
+                out += (sy.Jx.T @ (sy.Jx @ Y.ravel())).reshape(pb.n, 3)
+            out *= pb.freef[:, None]
+            return out
+
+        delta, ncg = _pcg(matvec, -sy.b, pre.apply, o.cg_tol, o.cg_max_iter)
+        step = float(np.sqrt(np.max(_dot(delta, delta))))
+        if step > _MAX_STEP:  # trust region: the linear models are local
+            delta *= _MAX_STEP / step
+        return delta, ncg
+
+    def _shorten(self, delta):
+        """Halve ``delta`` until no quad folds or collapses; ``(delta, halvings, check)``,
+        ``delta`` None when even the last halving breaks a floor."""
+        if not self.guard.enabled:
+            return delta, 0, None
+        s_ref = self.checked[2]
+        for k in range(_HALVINGS):
+            chk = self.guard.check(self.X + delta, self.guard.N0, s_ref)
+            if not (chk[0].any() or chk[1].any()):
+                return delta, k, chk
+            delta = delta * 0.5
+        return None, _HALVINGS, None
+
+    def iterate(self, it):
+        """One iteration: LM attempts until a step decreases the objective. Returns the
+        history entry and whether a step was accepted."""
+        pb, o = self.pb, self.o
+        decay = min(1.0, max(0.01, (self.pmax - pb.tol) / (self.p0 - pb.tol))) if self.p0 > pb.tol else 0.01
+        w_f = o.fairness * self.soft * decay
+        phi0 = self._phi(self.X, self.g, self.r, w_f, self.rows)
+        sy = self._system(w_f)
+        accepted, halvings, ncg = False, 0, 0
+        for _attempt in range(_LM_TRIES):
+            delta, ncg = self._direction(sy)
+            delta, k, chk = self._shorten(delta)
+            halvings += k
+            if delta is None:
+                self.lm *= 10.0
+                continue
+            saved = dict(self.st, controls=list(self.st["controls"]))
+            Xt = self.X + delta
+            gt = pb.refresh(Xt, self.st, o)
+            model = pb.planarity_model(Xt)
+            rows = self.guard.rows(Xt, self.guard.N0) if self.guard.enabled else []
+            if self._phi(Xt, gt, model[0], w_f, rows) <= phi0 * (1.0 + 1e-12):
+                self.lm = max(1.0, self.lm * 0.3)
+                self._set(Xt, gt, model, chk, rows)
+                accepted = True
+                break
+            self.st.update(saved)  # rejected: restore the warm starts
+            self.lm *= 10.0
+        summ = self._summary()
+        entry = HistoryEntry(it, self.pmax, self.dmax, time.perf_counter() - self.t_start, 1.0 / self.soft,
+                             ncg if accepted else 0, summ[0], summ[1], halvings)
+        return entry, accepted
+
+    # ------------------------------------------------------------------ the loop
+    def run(self):
+        pb, o = self.pb, self.o
+        g = pb.start(o, self.st)
+        self._set(pb.X0.copy(), g, pb.planarity_model(pb.X0))
+        self.p0 = self.pmax
+        summ = self._summary()
+        history = [HistoryEntry(0, self.pmax, self.dmax, time.perf_counter() - self.t_start, 0.0, 0, summ[0], summ[1])]
+        best = (self.rank(), self._snapshot())
+        best_sc = self.score()
+        reason, it, since_best = None, 0, 0
+        while True:
+            if self.reached():
+                reason = "target reached"
+                break
+            if it >= o.max_iter:
+                reason = "max_iter"
+                break
+            it += 1
+            entry, accepted = self.iterate(it)
+            history.append(entry)
+            sc = self.score()
+            since_best = 0 if sc < best_sc * 0.99 else since_best + 1
+            best_sc = min(best_sc, sc)
+            if self.rank() < best[0]:
+                best = (self.rank(), self._snapshot())
+            if self.progress is not None and self.progress(entry) is False:
+                reason = "stopped by progress"
+                break
+            stalled = not accepted or ((self.soft <= _SOFT_MIN or self.pmax <= pb.tol) and since_best >= 10)
+            off_surface = math.isfinite(self.dmax) and self.dmax > self.maxdev
+            if off_surface and not self.dev_on and (self.pmax <= pb.tol or stalled):
+                # the deviation term joins when planarity is met (or stalls) off the surface:
+                # from the start it would hold the mesh from the detours that lead it back
+                self.dev_on, since_best, best_sc = True, 0, sc
+                continue
+            if stalled:
+                reason = "stagnation"
+                break
+            self._continue(off_surface)
+        return self._result(reason, it, history, best)
+
+    def _continue(self, off_surface):
+        """Continuation after an iteration that missed the target."""
+        pb = self.pb
+        if self.pmax > pb.tol:
+            # planarity weight driven up: the excess over the dead zone falls about like
+            # the soft weight, so divide it by the factor the excess asks for (2..10)
+            grow = (self.pmax - _MARGIN * pb.tol) / ((1.0 - _MARGIN) * pb.tol)
+            self.soft = max(self.soft / min(max(grow, 2.0), 10.0), _SOFT_MIN)
+        if off_surface and self.dev_on:
+            self.w_dev = min(2.0 * self.w_dev, 1e3 * self.o.deviation_weight)  # the deviation term stiffens
+
+    def _snapshot(self):
+        return (self.X, self.g, self.pv, self.pmax, self.dmax, self.exact)
+
+    def _result(self, reason, it, history, best):
+        pb = self.pb
+        if reason != "target reached" and best[0] < self.rank():
+            self.X, self.g, self.pv, self.pmax, self.dmax, self.exact = best[1]
+            self.notes.append(f"stopped ({reason}) without reaching the target: returning the flattest iterate "
+                              f"within the deviation (max planarity {self.pmax:.3g}, max distance {self.dmax:.3g})")
+        V = pb.to_model(self.X)
+        if not self.exact:  # the reported values are those of pqcad.mesh.metrics
+            self.pv = planarity_values(V, pb.Fq, pb.kind)
+            self.pmax = float(np.max(self.pv))
+        p_ok = self.pmax <= pb.tol
+        d_ok = not (math.isfinite(self.dmax) and self.dmax > self.maxdev)
+        stop = reason
+        if not (p_ok and d_ok):
+            missed = ([] if p_ok else [f"planarity not reached ({self.pmax:.3g} > {pb.tol:g})"]) + \
+                ([] if d_ok else [f"max distance to the surface {self.dmax:.3g} > {self.maxdev:.3g}"])
+            reason = f"{stop}: " + "; ".join(missed)
+        pv_full = np.full(len(pb.F), np.nan)
+        pv_full[pb.quads] = self.pv
+        summ = self.guard.summary(self.X)
+        dist = self.g["dist"]
+        return FastResult(
+            V=V, iterations=it, converged=p_ok and d_ok, reason=reason,
+            history=history, seconds=time.perf_counter() - self.t_start, kind=pb.kind, tolerance=pb.tol,
+            max_planarity=self.pmax, max_surface_distance=self.dmax, planarity=pv_full,
+            surface_distance=None if dist is None else dist.copy(),
+            skipped_faces=pb.skipped, notes=self.notes, surface_state=self.st.get("surface"), stop=stop,
+            max_deviation=self.maxdev, planarity_reached=p_ok, deviation_reached=d_ok,
+            min_edge_ratio=summ[0], min_corner_sine=summ[1], min_signed_area_ratio=summ[2])
+
+
+def solve(problem: Problem, options: FastOptions | None = None, progress=None) -> FastResult:
+    """Planarise a prepared :class:`Problem` (see :func:`planarize`).
+
+    Parameters
+    ----------
+    problem : Problem, from :func:`prepare`
+    options : FastOptions, optional (checked here)
+    progress : callable, optional
+        ``progress(entry: HistoryEntry)`` after each iteration; returning ``False`` stops.
+
+    Returns
+    -------
+    FastResult
+    """
+    t_start = time.perf_counter()
+    opts = options if options is not None else FastOptions()
+    if not isinstance(opts, FastOptions):
+        raise InputError(f"options must be a FastOptions, got {type(opts).__name__}")
+    return _Run(problem, opts.checked(), progress, t_start).run()
+
+
 def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fixed=None,
-              controls=(), fairness=0.01, closeness=1.0, max_iter=100, progress=None, *,
-              boundary_weight=10.0, control_weight=1.0, damping=1e-3, cg_tol=1e-4,
-              cg_max_iter=200, options: FastOptions | None = None) -> FastResult:
+              controls=(), options: FastOptions | None = None, **settings) -> FastResult:
     """Planarise the quads of ``(V, F)`` to ``tolerance`` while staying on ``surface``.
 
     Parameters
@@ -397,26 +1081,17 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         soft targets of weight ``control_weight * weight`` (``snap``: weight 1).
         Priority points > curves > surfaces (``dim``), the closest control within a
         dimension.
-    fairness : float >= 0
-        Initial weight of the second differences along mesh polylines (regular vertices);
-        it decreases with the remaining planarity error (to 1 % of the initial value).
-    closeness : float >= 0
-        Weight of the surface (tangent-plane) term.
-    max_iter : int >= 1
-    progress : callable, optional
-        ``progress(entry: HistoryEntry)`` after each iteration; returning ``False`` stops.
-    boundary_weight, control_weight : float >= 0
-        Weights of the boundary-curve and control terms (relative to ``closeness``' scale:
-        all soft terms share the continuation factor).
-    damping : float > 0
-        Initial Levenberg-Marquardt damping, relative to the soft terms.
-    cg_tol, cg_max_iter
-        Relative residual and iteration cap of the conjugate-gradient solve per step.
     options : FastOptions, optional
-        Deviation target and no-fold guard (default ``FastOptions()``: 2.5 % of the mean
-        edge, corners kept convex, no edge below 0.3 of its start length). Every step is
-        checked: one that would fold a quad or collapse an edge is halved until it does
-        not (a line search back from the floors; the barrier rows keep steps off them).
+        Weights, limits, deviation target and no-fold guard (default ``FastOptions()``:
+        2.5 % of the mean edge, corners kept convex, no edge below 0.3 of its start
+        length). Every step is checked: one that would fold a quad or collapse an edge is
+        halved until it does not (a line search back from the floors; the barrier rows
+        keep steps off them).
+    **settings
+        Any :class:`FastOptions` field by keyword (``fairness``, ``closeness``,
+        ``max_iter``, ``boundary_weight``, ``control_weight``, ``damping``, ``cg_tol``,
+        ``cg_max_iter``, ...), overriding ``options``; and ``progress``:
+        ``progress(entry: HistoryEntry)`` after each iteration, returning ``False`` stops.
 
     Returns
     -------
@@ -430,382 +1105,11 @@ def planarize(V, F, tolerance, kind="relative", surface=None, boundary=None, fix
         negative or NaN weights, objects without ``closest``.
     """
     t_start = time.perf_counter()
-    # ------------------------------------------------------------------ checks
-    if isinstance(tolerance, (str, bytes)):
-        raise InputError(f"planarity tolerance must be a number > 0, got {tolerance!r}")
-    tol = _check_positive(tolerance, "planarity tolerance")
-    if kind not in KINDS:
-        raise InputError(f"unknown planarity kind {kind!r} (choose one of {', '.join(KINDS)})")
-    fairness = _check_positive(fairness, "fairness weight", allow_zero=True)
-    closeness = _check_positive(closeness, "closeness weight", allow_zero=True)
-    boundary_weight = _check_positive(boundary_weight, "boundary weight", allow_zero=True)
-    control_weight = _check_positive(control_weight, "control weight", allow_zero=True)
-    damping = _check_positive(damping, "damping")
-    cg_tol = _check_positive(cg_tol, "cg_tol")
-    for name, val in (("max_iter", max_iter), ("cg_max_iter", cg_max_iter)):
-        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
-            raise InputError(f"{name} must be an integer >= 1, got {val!r}")
-    try:
-        V = np.asarray(V)
-    except (TypeError, ValueError):
-        raise InputError("vertex coordinates are not numbers") from None
-    if V.dtype.kind not in "fiu":
-        raise InputError("vertex coordinates are not numbers")
-    V = V.astype(np.float64)
-    _mesh.validate(V, F)
-    F = _mesh._faces(F)
-    n = len(V)
-    s = _mesh.face_sizes(F)
-    quads = s == 4
-    skipped = np.flatnonzero(~quads)
-    if not quads.any():
-        raise InputError(f"the mesh has no quad face ({len(F)} faces of "
-                         f"{'/'.join(map(str, np.unique(s)))} vertices): nothing to planarise")
-    notes = []
-    if len(skipped):
-        notes.append(f"{len(skipped)} non-quad face(s) left out of the planarity terms "
-                     f"(first: face {int(skipped[0])} with {int(s[skipped[0]])} vertices)")
-    Fq = F[quads, :4].copy()
-    mq = len(Fq)
-    fixed_m = _fixed_mask(fixed, n)
-    free = ~fixed_m
-    if not free.any():
-        raise InputError(f"all {n} vertices are fixed: nothing can move")
-    controls = list(controls or ())
-    for i, c in enumerate(controls):
-        if not callable(getattr(c, "closest", None)):
-            raise InputError(f"control {i} ({type(c).__name__}) has no closest() method")
-    for what, obj in (("surface", surface), ("boundary", boundary)):
-        if obj is not None and not callable(getattr(obj, "closest", None)):
-            raise InputError(f"{what} ({type(obj).__name__}) has no closest(P, state) method")
-
-    # ------------------------------------------------------------------ scaling
-    E = _mesh.edges(F)
-    h = float(np.mean(np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)))
-    if not h > 0:
-        raise InputError("all edges have zero length")
-    c0 = V.mean(axis=0)
-    X = (V - c0) / h
-    X0 = X.copy()
-    tau = _MARGIN * (tol / h if kind == "absolute" else tol)  # dead zone, scaled units
-
-    def to_model(Xs):  # input + displacement: unmoved vertices keep their exact input bits
-        out = V + (Xs - X0) * h
-        out[fixed_m] = V[fixed_m]
-        return out
-
-    # ------------------------------------------------------------------ topology
-    kindv = _vertex_kinds(F, n)
-    Lf = _fairness_operator(F, n, kindv)
-    LtL = (Lf.T @ Lf).tocsr()
-    dL = LtL.diagonal()
-    Bq = sp.csr_matrix((np.ones(4 * mq), (Fq.ravel(), np.arange(4 * mq))), shape=(n, 4 * mq))
-    freef = free.astype(np.float64)
-    bverts = np.flatnonzero(kindv >= 1) if boundary is not None else np.zeros(0, np.int64)
-    if len(bverts):
-        bprev, bnext = _boundary_neighbours(F, n)
-        pos_in_b = np.full(n, -1, np.int64)
-        pos_in_b[bverts] = np.arange(len(bverts))
-        ip, inx = pos_in_b[bprev[bverts]], pos_in_b[bnext[bverts]]
-
-    def vertex_normals(Xs):
-        P = Xs[Fq]
-        A = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
-        N = _unit(Bq @ np.repeat(A, 4, axis=0))
-        N[np.linalg.norm(N, axis=1) == 0] = (0.0, 0.0, 1.0)
-        return N
-
-    # ------------------------------------------------------------------ geometry refresh
-    normals_fn = None
-    if surface is not None:
-        normals_fn = getattr(surface, "normals", None)
-        if not callable(normals_fn):
-            inner = getattr(surface, "surface", None)
-            normals_fn = inner.normals if callable(getattr(inner, "normals", None)) else None
-    st = {"surface": None, "boundary": None, "controls": [None] * len(controls)}
-    ref_N = vertex_normals(X0) if surface is None else None
-
-    def refresh(Xs):
-        """Foot points, normals, tangents, targets at the vertices ``Xs`` (scaled units)."""
-        g = {}
-        P = to_model(Xs)
-        if surface is not None:
-            Q, d, st["surface"] = surface.closest(P, st["surface"])
-            Q = np.asarray(Q, float).reshape(n, 3)
-            d = np.asarray(d, float).reshape(n)
-            Nn = (np.asarray(normals_fn(st["surface"]), float).reshape(n, 3)
-                  if normals_fn is not None else vertex_normals(Xs))
-            ok = np.isfinite(d) & np.all(np.isfinite(Q), axis=1) & np.all(np.isfinite(Nn), axis=1)
-            g["q"] = np.where(ok[:, None], (Q - c0) / h, Xs)
-            g["nu"] = np.where(ok[:, None], _unit(np.nan_to_num(Nn)), 0.0)
-            g["c"] = np.where(ok, closeness, 0.0)
-            g["dist"] = np.where(ok, d, np.nan)
-        else:
-            g["q"], g["nu"], g["c"], g["dist"] = X0, ref_N, np.full(n, closeness), None
-        beta, btan, by = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3))
-        if len(bverts):
-            Qb, db, st["boundary"] = boundary.closest(P[bverts], st["boundary"])
-            Qb = (np.asarray(Qb, float).reshape(-1, 3) - c0) / h
-            db = np.asarray(db, float).reshape(-1)
-            okb = np.isfinite(db) & np.all(np.isfinite(Qb), axis=1)
-            Qb = np.where(okb[:, None], Qb, Xs[bverts])
-            t = _unit(Qb[inx] - Qb[ip])
-            turn = _dot(_unit(Qb - Qb[ip]), _unit(Qb[inx] - Qb))
-            corner = (kindv[bverts] == 2) | (turn < math.cos(math.radians(_CORNER_DEG))) | \
-                (np.linalg.norm(t, axis=1) == 0)
-            t[corner] = 0.0  # a point target
-            beta[bverts] = np.where(okb, boundary_weight, 0.0)
-            btan[bverts], by[bverts] = t, Qb
-        g["beta"], g["btan"], g["by"] = beta, btan, by
-        kap, ktar = np.zeros(n), np.zeros((n, 3))
-        if controls:
-            taken = np.zeros(n, bool)
-            for dim in sorted({int(getattr(c, "dim", 2)) for c in controls}):
-                best = np.full(n, np.inf)
-                hit = np.zeros(n, bool)
-                for i, c in enumerate(controls):
-                    if int(getattr(c, "dim", 2)) != dim:
-                        continue
-                    Qc, dc, st["controls"][i] = c.closest(P, st["controls"][i])
-                    Qc = np.asarray(Qc, float).reshape(n, 3)
-                    dc = np.asarray(dc, float).reshape(n)
-                    rng = float(getattr(c, "range", math.inf))
-                    w = 1.0 if getattr(c, "snap", False) else float(getattr(c, "weight", 1.0))
-                    sel = (_control_mask(c, n, kindv) & ~taken & np.isfinite(dc) & (dc <= rng)
-                           & (dc < best) & np.all(np.isfinite(Qc), axis=1))
-                    best[sel] = dc[sel]
-                    ktar[sel] = (Qc[sel] - c0) / h
-                    kap[sel] = control_weight * w
-                    hit |= sel
-                taken |= hit
-        if surface is None and closeness > 0:
-            # no design surface: the input mesh is the reference; besides its tangent
-            # planes a weak pull to the input positions keeps vertices from sliding far
-            own = kap == 0
-            kap[own] = _REF_ANCHOR * closeness
-            ktar[own] = X0[own]
-        g["kap"], g["ktar"] = kap, ktar
-        return g
-
-    # ------------------------------------------------------------------ planarity model
-    def planarity_model(Xs):
-        """Signed residual per quad (``|r|`` = the measure of ``kind`` at ``Xs``, scaled
-        units) and its gradient ``(mq, 4, 3)`` with the scale frozen."""
-        P = Xs[Fq]
-        p0, p1, p2, p3 = P[:, 0], P[:, 1], P[:, 2], P[:, 3]
-        e1, e2, e3 = p1 - p0, p2 - p0, p3 - p0
-        g1, g2, g3 = _cross(e2, e3), _cross(e3, e1), _cross(e1, e2)
-        D = _dot(e1, g1)
-        d1, d2 = e2, p3 - p1
-        L1, L2 = np.linalg.norm(d1, axis=1), np.linalg.norm(d2, axis=1)
-        if kind == "diagonal":
-            sc = np.linalg.norm(_cross(d1, d2), axis=1) * (0.5 * (L1 + L2))
-        else:
-            # distance of corner i to the plane of the other three = |D| / c_i
-            ca = np.linalg.norm(_cross(p2 - p1, p3 - p1), axis=1)
-            cb = np.linalg.norm(_cross(p3 - p2, p0 - p2), axis=1)
-            cc = np.linalg.norm(_cross(p0 - p3, p1 - p3), axis=1)
-            cd = np.linalg.norm(g3, axis=1)
-            if kind == "relative":
-                ca, cb, cc, cd = ca * L1, cb * L2, cc * L1, cd * L2
-            sc = np.minimum(np.minimum(ca, cb), np.minimum(cc, cd))
-        size = L1 + L2 + 1e-300
-        sc = np.maximum(sc, 1e-12 * size ** (2 if kind == "absolute" else 3))
-        G = np.stack([-(g1 + g2 + g3), g1, g2, g3], axis=1) / sc[:, None, None]
-        return D / sc, G
-
-    def measure(Xs, g):
-        pv = planarity_values(to_model(Xs), Fq, kind)
-        dist = g["dist"]
-        dmax = float(np.nanmax(dist)) if dist is not None and np.isfinite(dist).any() else math.nan
-        return pv, float(np.max(pv)), dmax
-
-    # ------------------------------------------------------------------ guard, deviation
-    opts = options if options is not None else FastOptions()
-    if not isinstance(opts, FastOptions):
-        raise InputError(f"options must be a FastOptions, got {type(opts).__name__}")
-    guard = Guard(X0, Fq, E, opts.guard if opts.guard is not None else FoldGuard())
-    maxdev = math.inf
-    if surface is not None:
-        md = opts.max_deviation
-        maxdev = DEFAULT_DEVIATION * h if md is None else \
-            math.inf if md == math.inf else _check_positive(md, "max_deviation")
-    tau_d = _MARGIN * maxdev / h  # dead zone of the deviation term, scaled units
-    w_dev = _check_positive(opts.deviation_weight, "deviation_weight")
-
-    dev_on = [False]
-
-    def extra(Xs, gg, N, w_d):
-        """The guard's penalty rows and the deviation hinge at ``Xs`` (normals ``N``)."""
-        rows = guard.rows(Xs, N) if guard.enabled else []
-        dev = None
-        if math.isfinite(tau_d) and dev_on[0]:
-            dev = w_d * _hinge(_dot(gg["nu"], Xs - gg["q"]), tau_d)
-        return rows, dev
-
-    def score(pm, dm):  # <= 1: target reached
-        return max(pm / tol, dm / maxdev if math.isfinite(dm) and math.isfinite(maxdev) else 0.0)
-
-    def rank(pm, dm):  # the iterate returned: within the deviation first, then the flattest
-        near = not (math.isfinite(dm) and dm > maxdev)
-        return (0, pm / tol) if near else (1, score(pm, dm))
-
-    # ------------------------------------------------------------------ iteration
-    g = refresh(X)
-    r, G = planarity_model(X)
-    pv, pmax, dmax = measure(X, g)
-    p0 = pmax
-    summ = guard.summary(X)
-    history = [HistoryEntry(0, pmax, dmax, time.perf_counter() - t_start, 0.0, 0, summ[0], summ[1])]
-    best = (rank(pmax, dmax), X, g, pv, pmax, dmax)
-    best_sc = score(pmax, dmax)
-    soft = 1.0  # weight of the soft terms relative to planarity (continuation)
-    lm = 1.0  # Levenberg-Marquardt multiplier of the damping
-    reason = None
-    it = 0
-    since_best = 0
-    while True:
-        if score(pmax, dmax) <= 1.0:
-            reason = "target reached"
-            break
-        if it >= max_iter:
-            reason = "max_iter"
-            break
-        it += 1
-        decay = min(1.0, max(0.01, (pmax - tol) / (p0 - tol))) if p0 > tol else 0.01
-        w_f = fairness * soft * decay
-        N = guard.N0  # the tangent planes of the start (a normal that follows a quad turns over with it)
-        s_ref = corner_sines(X, Fq, N) if guard.enabled else None
-        rows, dev = extra(X, g, N, w_dev)
-        phi0 = _merit(X, g, r, tau, soft, w_f, Lf) + _extra_merit(rows, dev)
-        nu, cw = g["nu"], g["c"] * soft
-        beta, btan, kap = g["beta"] * soft, g["btan"], g["kap"] * soft
-        Gf = G.reshape(-1, 3)
-        Jx, rx = _rows_matrix(rows, n)
-        b = Bq @ (np.repeat(_hinge(r, tau), 4)[:, None] * Gf)
-        b += nu * (cw * _dot(nu, X - g["q"]))[:, None]
-        bd = X - g["by"]
-        b += beta[:, None] * (bd - btan * _dot(btan, bd)[:, None])
-        b += kap[:, None] * (X - g["ktar"])
-        if w_f > 0:
-            b += w_f * (LtL @ X)
-        cdev = np.zeros(n)
-        if dev is not None:
-            b += nu * (w_dev * dev)[:, None]
-            cdev = np.where(dev != 0, w_dev * w_dev, 0.0)
-        if Jx is not None:
-            b += (Jx.T @ rx).reshape(n, 3)
-        b *= freef[:, None]
-        # 3 x 3 blocks of the non-planarity terms (fairness, guard rows: their diagonal only)
-        Kb = ((cw + cdev)[:, None, None] * nu[:, :, None] * nu[:, None, :]
-              + beta[:, None, None] * (np.eye(3) - btan[:, :, None] * btan[:, None, :]))
-        Kb += _rows_blocks(rows, n)
-        accepted = False
-        halvings = 0
-        for _attempt in range(_LM_TRIES):
-            diag = kap + damping * soft * lm
-            K = Kb + (diag + w_f * dL)[:, None, None] * np.eye(3)
-            K += (1e-12 * np.trace(K, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(3)
-            Kinv = np.linalg.inv(K) * freef[:, None, None]
-            pre = _Woodbury(Kinv, G, Fq, Bq, n)
-
-            def matvec(Y, diag=diag):
-                JY = np.einsum("fki,fki->f", G, Y[Fq])
-                out = Bq @ (np.repeat(JY, 4)[:, None] * Gf)
-                out += nu * ((cw + cdev) * _dot(nu, Y))[:, None]
-                out += beta[:, None] * (Y - btan * _dot(btan, Y)[:, None])
-                out += diag[:, None] * Y
-                if w_f > 0:
-                    out += w_f * (LtL @ Y)
-                if Jx is not None:
-                    out += (Jx.T @ (Jx @ Y.ravel())).reshape(n, 3)
-                out *= freef[:, None]
-                return out
-
-            delta, ncg = _pcg(matvec, -b, pre.apply, cg_tol, cg_max_iter)
-            step = float(np.sqrt(np.max(_dot(delta, delta))))
-            if step > _MAX_STEP:  # trust region: the linear models are local
-                delta *= _MAX_STEP / step
-            if guard.enabled:  # line search back from a fold or a collapsed edge
-                for _ in range(_HALVINGS):
-                    bq, be = guard.violations(X + delta, N, s_ref)
-                    if not (bq.any() or be.any()):
-                        break
-                    delta *= 0.5
-                    halvings += 1
-                else:
-                    lm *= 10.0
-                    continue
-            saved = dict(st, controls=list(st["controls"]))
-            for _ls in range(_LINE_SEARCH):  # the step, then a quarter, a sixteenth of it
-                Xt = X + delta
-                gt = refresh(Xt)
-                rt, Gt = planarity_model(Xt)
-                phit = _merit(Xt, gt, rt, tau, soft, w_f, Lf) + _extra_merit(*extra(Xt, gt, N, w_dev))
-                if phit <= phi0 * (1.0 + 1e-12):
-                    accepted = True
-                    break
-                st.update(saved)  # rejected: restore the warm starts
-                delta *= 0.25
-            if accepted:
-                lm = max(1.0, lm * 0.3)
-                break
-            lm *= 10.0
-        if accepted:
-            X, g, r, G = Xt, gt, rt, Gt
-            pv, pmax, dmax = measure(X, g)
-        summ = guard.summary(X)
-        entry = HistoryEntry(it, pmax, dmax, time.perf_counter() - t_start, 1.0 / soft,
-                             ncg if accepted else 0, summ[0], summ[1], halvings)
-        history.append(entry)
-        sc = score(pmax, dmax)
-        since_best = 0 if sc < best_sc * 0.99 else since_best + 1
-        best_sc = min(best_sc, sc)
-        if rank(pmax, dmax) < best[0]:
-            best = (rank(pmax, dmax), X, g, pv, pmax, dmax)
-        if progress is not None and progress(entry) is False:
-            reason = "stopped by progress"
-            break
-        stalled = not accepted or ((soft <= _SOFT_MIN or pmax <= tol) and since_best >= 10)
-        off_surface = math.isfinite(dmax) and dmax > maxdev
-        if off_surface and not dev_on[0] and (pmax <= tol or stalled):
-            # the deviation term joins when planarity is met (or stalls) off the surface:
-            # from the start it would hold the mesh from the detours that lead it back
-            dev_on[0], since_best, best_sc = True, 0, sc
-            continue
-        if stalled:
-            reason = "stagnation"
-            break
-        if pmax > tol:
-            # planarity weight driven up: the excess over the dead zone falls about like
-            # the soft weight, so divide it by the factor the excess asks for (2..10)
-            grow = (pmax - _MARGIN * tol) / ((1.0 - _MARGIN) * tol)
-            soft = max(soft / min(max(grow, 2.0), 10.0), _SOFT_MIN)
-        if off_surface and dev_on[0]:
-            w_dev = min(2.0 * w_dev, 1e3 * opts.deviation_weight)  # the deviation term stiffens
-
-    if reason != "target reached" and best[0] < rank(pmax, dmax):
-        _, X, g, pv, pmax, dmax = best
-        notes.append(f"stopped ({reason}) without reaching the target: returning the flattest iterate "
-                     f"within the deviation (max planarity {pmax:.3g}, max distance {dmax:.3g})")
-    p_ok = pmax <= tol
-    d_ok = not (math.isfinite(dmax) and dmax > maxdev)
-    stop = reason
-    if not (p_ok and d_ok):
-        missed = ([] if p_ok else [f"planarity not reached ({pmax:.3g} > {tol:g})"]) + \
-            ([] if d_ok else [f"max distance to the surface {dmax:.3g} > {maxdev:.3g}"])
-        reason = f"{stop}: " + "; ".join(missed)
-    pv_full = np.full(len(F), np.nan)
-    pv_full[quads] = pv
-    summ = guard.summary(X)
-    return FastResult(
-        V=to_model(X), iterations=it, converged=p_ok and d_ok, reason=reason,
-        history=history, seconds=time.perf_counter() - t_start, kind=kind, tolerance=tol,
-        max_planarity=pmax, max_surface_distance=dmax, planarity=pv_full,
-        surface_distance=None if g["dist"] is None else g["dist"].copy(),
-        skipped_faces=skipped, notes=notes, surface_state=st["surface"], stop=stop,
-        max_deviation=maxdev, planarity_reached=p_ok, deviation_reached=d_ok,
-        min_edge_ratio=summ[0], min_corner_sine=summ[1], min_signed_area_ratio=summ[2])
+    progress = settings.pop("progress", None)
+    opts = FastOptions.merged(options, settings)
+    pb = prepare(V, F, tolerance, kind, surface, boundary, fixed, controls)
+    opts = opts.checked()
+    return _Run(pb, opts, progress, t_start).run()
 
 
 def _rows_matrix(rows, n):
@@ -861,32 +1165,6 @@ def _merit(X, g, r, tau, soft, w_f, Lf):
         LX = Lf @ X
         e += w_f * float(np.sum(LX * LX))
     return e
-
-
-class _Woodbury:
-    """Exact inverse of ``M = K + J^T J``: ``K`` block diagonal (3 x 3 per vertex, inverse
-    ``Kinv``, zero rows for fixed vertices), ``J`` the quad rows ``G`` (mq, 4, 3).
-
-    ``M^-1 = K^-1 - K^-1 J^T S^-1 J K^-1``, ``S = I + J K^-1 J^T``: scalar, one row per quad,
-    the sparsity of quads sharing a vertex; factorised once, used by every CG iteration.
-    """
-
-    def __init__(self, Kinv, G, Fq, Bq, n):
-        self.Kinv, self.G, self.Fq, self.Bq = Kinv, G, Fq, Bq
-        mq = len(G)
-        U = np.einsum("fkij,fkj->fki", Kinv[Fq], G)
-        rows = np.repeat(np.arange(mq), 12)
-        cols = (3 * Fq[:, :, None] + np.arange(3)).reshape(mq, 12).ravel()
-        H = sp.csr_matrix((G.ravel(), (rows, cols)), shape=(mq, 3 * n))
-        HU = sp.csr_matrix((U.ravel(), (rows, cols)), shape=(mq, 3 * n))
-        self.fac = _Factor()
-        self.fac.factor(HU @ H.T + sp.identity(mq, format="csr"))
-
-    def apply(self, R):
-        y = np.einsum("nij,nj->ni", self.Kinv, R)
-        z = self.fac.solve(np.einsum("fki,fki->f", self.G, y[self.Fq]))
-        JTz = self.Bq @ (np.repeat(z, 4)[:, None] * self.G.reshape(-1, 3))
-        return y - np.einsum("nij,nj->ni", self.Kinv, JTz)
 
 
 def _pcg(matvec, b, precond, rtol, maxit):

@@ -126,8 +126,8 @@ def tangent_normals(X, Fq):
     P = X[Fq]
     A = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
     n = int(Fq.max()) + 1 if Fq.size else 0
-    VN = np.zeros((max(n, len(X)), 3))
-    np.add.at(VN, Fq.ravel(), np.repeat(A, 4, axis=0))
+    m = max(n, len(X))
+    VN = np.stack([np.bincount(Fq.ravel(), weights=np.repeat(A[:, k], 4), minlength=m) for k in range(3)], axis=1)
     L = np.linalg.norm(VN, axis=1, keepdims=True)
     VN = np.divide(VN, L, out=np.zeros_like(VN), where=L > 0)
     N = VN[Fq].sum(axis=1)
@@ -143,10 +143,10 @@ def _corner_parts(X, Fq, N):
     corner ``(mq, 4, 3)``, ``|u| |w|`` and ``a = n . (u x w)`` (twice the signed area of the
     corner triangle in the plane of ``n``). ``w_i = -u_{i-1}``, so one set of edges does."""
     P = X[Fq]
-    u = np.roll(P, -1, axis=1) - P
-    w = -np.roll(u, 1, axis=1)
+    u = P[:, [1, 2, 3, 0]] - P
+    w = -u[:, [3, 0, 1, 2]]
     lu = np.sqrt(np.einsum("fki,fki->fk", u, u))
-    L = lu * np.roll(lu, 1, axis=1)
+    L = lu * lu[:, [3, 0, 1, 2]]
     n = N[:, None, :]
     # n . (u x w) = n . (u_prev x u)
     p = w
