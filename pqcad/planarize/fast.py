@@ -793,8 +793,9 @@ class _Run:
         dist = g["dist"]
         self.dmax = float(np.nanmax(dist)) if dist is not None and np.isfinite(dist).any() else math.nan
         if self.guard.enabled:
-            self.checked = checked if checked is not None else self.guard.check(X, self.guard.N0)
-            self.rows = rows if rows is not None else self.guard.rows(X, self.guard.N0)
+            if checked is None:
+                checked, rows = self.guard.assess(X)
+            self.checked, self.rows = checked, rows
         else:
             self.checked, self.rows = None, []
 
@@ -828,9 +829,10 @@ class _Run:
             return self.w_dev * _hinge(_dot(g["nu"], X - g["q"]), self.tau_d)
         return None
 
-    def _phi(self, X, g, r, w_f, rows):
-        """The objective a step must decrease (weights of this iteration)."""
-        return _merit(X, g, r, self.pb.tau, self.soft, w_f, self.pb.Lf) + _extra_merit(rows, self._dev(X, g))
+    def _phi(self, parts, w_f, rows, dev):
+        """The objective a step must decrease (weights of this iteration) from the
+        :func:`_merit_parts` of the point and its guard rows and deviation residuals."""
+        return parts[0] + self.soft * parts[1] + w_f * parts[2] + _extra_merit(rows, dev)
 
     # ------------------------------------------------------------------ one iteration
     def _system(self, w_f):
@@ -890,17 +892,18 @@ class _Run:
         return delta, ncg
 
     def _shorten(self, delta):
-        """Halve ``delta`` until no quad folds or collapses; ``(delta, halvings, check)``,
-        ``delta`` None when even the last halving breaks a floor."""
+        """Halve ``delta`` until no quad folds or collapses; ``(delta, halvings, check,
+        rows)`` (the guard's check and penalty rows at the end point), ``delta`` None when
+        even the last halving breaks a floor."""
         if not self.guard.enabled:
-            return delta, 0, None
+            return delta, 0, None, []
         s_ref = self.checked[2]
         for k in range(_HALVINGS):
-            chk = self.guard.check(self.X + delta, self.guard.N0, s_ref)
+            chk, rows = self.guard.assess(self.X + delta, s_ref)
             if not (chk[0].any() or chk[1].any()):
-                return delta, k, chk
+                return delta, k, chk, rows
             delta = delta * 0.5
-        return None, _HALVINGS, None
+        return None, _HALVINGS, None, []
 
     def iterate(self, it):
         """One iteration: LM attempts until a step decreases the objective. Returns the
@@ -908,12 +911,12 @@ class _Run:
         pb, o = self.pb, self.o
         decay = min(1.0, max(0.01, (self.pmax - pb.tol) / (self.p0 - pb.tol))) if self.p0 > pb.tol else 0.01
         w_f = o.fairness * self.soft * decay
-        phi0 = self._phi(self.X, self.g, self.r, w_f, self.rows)
+        phi0 = self._phi(self.mparts, w_f, self.rows, self._dev(self.X, self.g))
         sy = self._system(w_f)
         accepted, halvings, ncg = False, 0, 0
         for _attempt in range(_LM_TRIES):
             delta, ncg = self._direction(sy)
-            delta, k, chk = self._shorten(delta)
+            delta, k, chk, rows = self._shorten(delta)
             halvings += k
             if delta is None:
                 self.lm *= 10.0
@@ -922,10 +925,11 @@ class _Run:
             Xt = self.X + delta
             gt = pb.refresh(Xt, self.st, o)
             model = pb.planarity_model(Xt)
-            rows = self.guard.rows(Xt, self.guard.N0) if self.guard.enabled else []
-            if self._phi(Xt, gt, model[0], w_f, rows) <= phi0 * (1.0 + 1e-12):
+            parts = _merit_parts(Xt, gt, model[0], pb.tau, pb.Lf)
+            if self._phi(parts, w_f, rows, self._dev(Xt, gt)) <= phi0 * (1.0 + 1e-12):
                 self.lm = max(1.0, self.lm * 0.3)
                 self._set(Xt, gt, model, chk, rows)
+                self.mparts = parts
                 accepted = True
                 break
             self.st.update(saved)  # rejected: restore the warm starts
@@ -940,6 +944,7 @@ class _Run:
         pb, o = self.pb, self.o
         g = pb.start(o, self.st)
         self._set(pb.X0.copy(), g, pb.planarity_model(pb.X0))
+        self.mparts = _merit_parts(self.X, g, self.r, pb.tau, pb.Lf)
         self.p0 = self.pmax
         summ = self._summary()
         history = [HistoryEntry(0, self.pmax, self.dmax, time.perf_counter() - self.t_start, 0.0, 0, summ[0], summ[1])]
@@ -1151,20 +1156,20 @@ def _hinge(r, tau):
     return np.sign(r) * np.maximum(np.abs(r) - tau, 0.0)
 
 
-def _merit(X, g, r, tau, soft, w_f, Lf):
-    """The objective a step must decrease (scaled units, weights of this iteration)."""
+def _merit_parts(X, g, r, tau, Lf):
+    """The objective at ``X`` in parts ``(planarity, soft terms, fairness)``: with this
+    iteration's weights it is ``planarity + soft * soft_terms + w_f * fairness`` (scaled
+    units), so a point's parts serve every later iteration's weights."""
     hr = _hinge(r, tau)
     e = float(hr @ hr)
-    e += soft * float(np.sum(g["c"] * _dot(g["nu"], X - g["q"]) ** 2))
+    soft = float(np.sum(g["c"] * _dot(g["nu"], X - g["q"]) ** 2))
     bd = X - g["by"]
     bd = bd - g["btan"] * _dot(g["btan"], bd)[:, None]
-    e += soft * float(np.sum(g["beta"] * _dot(bd, bd)))
+    soft += float(np.sum(g["beta"] * _dot(bd, bd)))
     kd = X - g["ktar"]
-    e += soft * float(np.sum(g["kap"] * _dot(kd, kd)))
-    if w_f > 0:
-        LX = Lf @ X
-        e += w_f * float(np.sum(LX * LX))
-    return e
+    soft += float(np.sum(g["kap"] * _dot(kd, kd)))
+    LX = Lf @ X
+    return e, soft, float(np.sum(LX * LX))
 
 
 def _pcg(matvec, b, precond, rtol, maxit):

@@ -140,19 +140,21 @@ def tangent_normals(X, Fq):
 
 def _corner_parts(X, Fq, N):
     """Per corner ``(mq, 4)``: the edge vectors ``u`` to the next and ``w`` to the previous
-    corner ``(mq, 4, 3)``, ``|u| |w|`` and ``a = n . (u x w)`` (twice the signed area of the
-    corner triangle in the plane of ``n``). ``w_i = -u_{i-1}``, so one set of edges does."""
-    P = X[Fq]
-    u = P[:, [1, 2, 3, 0]] - P
-    w = -u[:, [3, 0, 1, 2]]
-    lu = np.sqrt(np.einsum("fki,fki->fk", u, u))
-    L = lu * lu[:, [3, 0, 1, 2]]
-    n = N[:, None, :]
+    corner (each a tuple of three ``(mq, 4)`` coordinate arrays), ``|u| |w|`` and
+    ``a = n . (u x w)`` (twice the signed area of the corner triangle in the plane of
+    ``n``). ``w_i = -u_{i-1}``, so one set of edges does; coordinates kept apart (no
+    strided ``(mq, 4, 3)`` temporaries)."""
+    nxt, prv = [1, 2, 3, 0], [3, 0, 1, 2]
+    P = [X[:, k][Fq] for k in range(3)]
+    u = tuple(c[:, nxt] - c for c in P)
+    up = tuple(c[:, prv] for c in u)  # u_{i-1} = -w_i
+    lu = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    L = lu * lu[:, prv]
+    n0, n1, n2 = N[:, 0:1], N[:, 1:2], N[:, 2:3]
     # n . (u x w) = n . (u_prev x u)
-    p = w
-    a = (n[..., 0] * (u[..., 1] * p[..., 2] - u[..., 2] * p[..., 1])
-         + n[..., 1] * (u[..., 2] * p[..., 0] - u[..., 0] * p[..., 2])
-         + n[..., 2] * (u[..., 0] * p[..., 1] - u[..., 1] * p[..., 0]))
+    a = (n0 * (up[1] * u[2] - up[2] * u[1]) + n1 * (up[2] * u[0] - up[0] * u[2])
+         + n2 * (up[0] * u[1] - up[1] * u[0]))
+    w = tuple(-c for c in up)
     return u, w, L, a
 
 
@@ -226,10 +228,11 @@ class Guard:
         bad_q, bad_e, _, _ = self.check(X, N, s_ref)
         return bad_q, bad_e
 
-    def check(self, X, N=None, s_ref=None):
+    def check(self, X, N=None, s_ref=None, parts=None):
         """As :meth:`violations`, plus the corner sines ``(mq, 4)`` and the edge length
-        ratios ``(e,)`` at ``X``."""
-        s = corner_sines(X, self.Fq, self.N0 if N is None else N)
+        ratios ``(e,)`` at ``X`` (``parts``: :func:`_corner_parts` at ``X``, if known)."""
+        _, _, L, a = _corner_parts(X, self.Fq, self.N0 if N is None else N) if parts is None else parts
+        s = np.divide(a, L, out=np.zeros_like(a), where=L > 0)
         floor = self.s_hard
         if s_ref is not None:
             # a corner already below its floor in these planes (the tangent planes turned)
@@ -241,6 +244,12 @@ class Guard:
         bad_e = le < self.l_hard
         ratio = np.divide(le, self.l0, out=np.ones_like(le), where=self.l0 > 0)
         return bad_q, bad_e, s, ratio
+
+    def assess(self, X, s_ref=None):
+        """:meth:`check` and :meth:`rows` at ``X`` in the start normals, from one
+        evaluation of the corners: ``((bad_q, bad_e, s, ratio), rows)``."""
+        parts = _corner_parts(X, self.Fq, self.N0)
+        return self.check(X, self.N0, s_ref, parts), self.rows(X, self.N0, parts)
 
     def hold(self, X_old, X_new, halvings=10, max_rounds=12):
         """A move ``X_old -> X_new`` that keeps every quad unfolded: the whole move is halved
@@ -276,18 +285,20 @@ class Guard:
         return X, alpha, held, float(s.min()) if s.size else 1.0, float(ratio.min()) if ratio.size else 1.0
 
     # ------------------------------------------------------------------ penalty rows
-    def corner_rows(self, X, N):
+    def corner_rows(self, X, N, parts=None):
         """Barrier rows ``weight * (s_act - s) / (s - s_hard)`` of the corners below
         ``s_act`` (normals ``N`` frozen; the denominator is floored at 5 % of
         ``s_act - s_hard``, linear beyond), with their exact derivatives."""
-        u, w, L, a = _corner_parts(X, self.Fq, N)
+        u, w, L, a = _corner_parts(X, self.Fq, N) if parts is None else parts
         Ls = np.where(L > 0, L, 1.0)
         s = a / Ls
         act = (s < self.s_act) & (L > 0)
         f, k = np.nonzero(act)
         if len(f) == 0:
             return Rows(np.zeros(0), np.zeros((0, 3), np.int64), np.zeros((0, 3, 3)))
-        n, uu, ww, sk = N[f], u[f, k], w[f, k], s[f, k]
+        n, sk = N[f], s[f, k]
+        uu = np.stack([c[f, k] for c in u], axis=-1)
+        ww = np.stack([c[f, k] for c in w], axis=-1)
         Lk = Ls[f, k][:, None]
         # exact derivatives of s = n . (u x w) / (|u| |w|)
         gb = _cross(ww, n) / Lk - sk[:, None] * uu / np.einsum("ij,ij->i", uu, uu)[:, None]  # d s / d p_{i+1}
@@ -311,13 +322,13 @@ class Guard:
         g = (dr / l0)[:, None] * t
         return Rows(r, self.E[act], np.stack([-g, g], axis=1))
 
-    def rows(self, X, N=None):
+    def rows(self, X, N=None, parts=None):
         """All active penalty rows at ``X`` (a list of :class:`Rows`; sines in the planes of
-        ``N``, default the start normals)."""
+        ``N``, default the start normals; ``parts`` as in :meth:`check`)."""
         if not self.enabled:
             return []
         N = self.N0 if N is None else N
-        out = [self.corner_rows(X, N)]
+        out = [self.corner_rows(X, N, parts)]
         if self.settings.min_edge_ratio > 0:
             out.append(self.edge_rows(X))
         return [r for r in out if len(r.r)]
