@@ -48,16 +48,225 @@ def _measure(V, F, kind):
     return float(np.nanmax(vals)) if np.isfinite(vals).any() else 0.0
 
 
+#: the arguments of :func:`planarize` after ``surface``, in their positional order
+CALL_ARGUMENTS = ("fixed", "controls", "max_iter", "boundary", "log", "progress", "max_deviation")
+
+
+@dataclass(frozen=True)
+class Request:
+    """What every method is asked, checked once by :func:`planarize`: the mesh, the
+    target, the fixed mask (``(n,)`` bool), the controls, the surface terms (the fast
+    solver's :class:`~pqcad.subdivision.surface_controls.SurfaceControl` and
+    ``BoundaryControl``, or None), the iteration limit (None: the method's default) and
+    ``progress(iteration: int)``."""
+
+    V: np.ndarray
+    F: np.ndarray
+    tolerance: float
+    kind: str
+    fixed: np.ndarray
+    controls: tuple = ()
+    surface_term: object = None
+    boundary_term: object = None
+    max_iter: int | None = None
+    max_deviation: float | None = None
+    progress: object = None
+
+
+class Strategy:
+    """One planarisation method behind :func:`planarize`: ``solve(request, options)``
+    returns a :class:`PlanarizeResult`; ``options`` are the caller's method settings
+    (keywords of the method's options dataclass, ``options=`` an instance of it,
+    ``guard=``)."""
+
+    name = ""
+
+    def solve(self, req: Request, options: dict) -> PlanarizeResult:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class FastStrategy(Strategy):
+    """:mod:`pqcad.planarize.fast`: one :class:`~pqcad.planarize.fast.Problem` per call,
+    solved again with less fairness when the first run stagnates."""
+
+    name = "fast"
+
+    def solve(self, req, options):
+        from dataclasses import replace
+
+        from pqcad.planarize import fast
+
+        guard = options.pop("guard", None)
+        opts = replace(options.pop("options", None) or fast.FastOptions())
+        if req.max_deviation is not None:
+            opts.max_deviation = float(req.max_deviation)
+        if guard is not None:
+            opts.guard = guard if isinstance(guard, fast.FoldGuard) else fast.FoldGuard(enabled=bool(guard))
+        user_fairness = "fairness" in options
+        opts = fast.FastOptions.merged(opts, options)
+        opts.max_iter = req.max_iter or opts.max_iter
+        pb = fast.prepare(req.V, req.F, req.tolerance, req.kind, req.surface_term, req.boundary_term,
+                          req.fixed, req.controls)
+        res = fast.solve(pb, opts, req.progress)
+        if not res.converged and res.stop == "stagnation" and not user_fairness:
+            # fairness can hold a strongly curved mesh away from the target (the Wigley hull's
+            # pointed ends): try again with a tenth, then none, and keep the first that gets
+            # there; a retry counts only when it meets the deviation target too (converged).
+            # The problem (topology, face-system pattern, start projections) is reused.
+            for fair in (1e-3, 0.0):
+                retry = fast.solve(pb, replace(opts, fairness=fair), req.progress)
+                if retry.converged:
+                    retry.reason = f"{retry.reason} (fairness {fair:g} after stagnation)"
+                    res = retry
+                    break
+        return self.result(res, req)
+
+    @staticmethod
+    def result(res, req):
+        h = res.history
+        hist = {"planarity": [e.planarity for e in h], "surface_distance": [e.surface_distance for e in h],
+                "seconds": [e.seconds for e in h], "min_edge_ratio": [e.min_edge_ratio for e in h],
+                "min_corner_sine": [e.min_corner_sine for e in h]}
+        out = PlanarizeResult(res.V, req.F, "fast", req.kind, req.tolerance, res.converged, res.reason,
+                              res.iterations, res.seconds, hist, res.max_planarity, res.max_surface_distance,
+                              res.skipped_faces, **carried(res))
+        out.log_rows = [{"iteration": e.iteration, "max_planarity": e.planarity,
+                         "max_surface_distance": e.surface_distance, "min_edge_ratio": e.min_edge_ratio,
+                         "min_corner_sine": e.min_corner_sine} for e in h]
+        return out
+
+
+class _RelaxationStrategy(Strategy):
+    """DR and ShapeUp: both return a :class:`~pqcad.planarize.dr.DRResult`."""
+
+    limit = "max_iter"
+
+    def run(self, req, options):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def solve(self, req, options):
+        if req.max_iter:
+            options[self.limit] = req.max_iter
+        res = self.run(req, options)
+        key = {"relative": "max_rp", "absolute": "max_ap", "diagonal": "max_dp"}[req.kind]
+        hist = {"planarity": [r.get(key, math.nan) for r in res.log_rows]}
+        for k in ("min_edge_ratio", "min_corner_sine"):
+            if res.log_rows and k in res.log_rows[0]:
+                hist[k] = [r.get(k, math.nan) for r in res.log_rows]
+        ignored = getattr(res, "ignored_faces", np.zeros(0, np.int64))
+        # all quads: the last log row holds the final maximum already
+        pmax = res.log_rows[-1][key] if len(ignored) == 0 and res.log_rows else _measure(res.V, res.F, req.kind)
+        out = PlanarizeResult(res.V, res.F, self.name, req.kind, req.tolerance, res.converged, res.reason,
+                              res.iterations, res.seconds, hist, float(pmax), math.nan, ignored, list(res.log_rows))
+        out.planarity_reached = bool(res.converged)
+        for k, v in carried(res, FoldSummary).items():
+            setattr(out, k, float(v))
+        return out
+
+
+class DRStrategy(_RelaxationStrategy):
+    """:func:`pqcad.planarize.dr.relax` (``max_iter`` is its cycle limit)."""
+
+    name, limit = "dr", "max_cycles"
+
+    def run(self, req, options):
+        from pqcad.planarize.dr import relax
+
+        return relax(req.V, req.F, req.tolerance, kind=req.kind, fixed=req.fixed, controls=req.controls,
+                     progress=req.progress, **options)
+
+
+class ShapeUpStrategy(_RelaxationStrategy):
+    """:func:`pqcad.planarize.shapeup.shapeup` (the baseline: no controls, no guard)."""
+
+    name = "shapeup"
+
+    def run(self, req, options):
+        from pqcad.planarize.shapeup import shapeup
+
+        options.pop("guard", None)  # the baseline has no guard
+        return shapeup(req.V, req.F, req.tolerance, kind=req.kind, fixed=req.fixed, progress=req.progress, **options)
+
+
+STRATEGIES = {s.name: s for s in (FastStrategy(), DRStrategy(), ShapeUpStrategy())}
+
+
+def _call_arguments(args, options):
+    """The arguments after ``surface`` (positional or keyword) as a dict, taken out of
+    ``options`` (what remains there is the method's settings)."""
+    if len(args) > len(CALL_ARGUMENTS):
+        raise TypeError(f"planarize() takes at most {6 + len(CALL_ARGUMENTS)} positional arguments")
+    call = dict(zip(CALL_ARGUMENTS, args))
+    for k in CALL_ARGUMENTS:
+        if k in options:
+            if k in call:
+                raise TypeError(f"planarize() got multiple values for argument {k!r}")
+            call[k] = options.pop(k)
+    defaults = {"fixed": None, "controls": (), "max_iter": None, "boundary": "slide", "log": None,
+                "progress": None, "max_deviation": None}
+    return {**defaults, **call}
+
+
+def _progress_adapter(user_progress):
+    """Every method reports its iterations as ``progress(iteration: int)``."""
+    if user_progress is None:
+        return None
+
+    def progress(entry):
+        it = getattr(entry, "iteration", None)
+        if it is None and isinstance(entry, dict):
+            it = entry.get("iteration", 0)
+        return user_progress(int(it or 0))
+
+    return progress
+
+
+def _request(V, F, tolerance, kind, method, surface, call) -> Request:
+    """Check the method-independent arguments once and build the :class:`Request`."""
+    from pqcad.mesh import corner_vertices
+
+    if method not in STRATEGIES:
+        raise InputError(f"unknown method {method!r} (one of {', '.join(METHODS)})")
+    if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance > 0):
+        raise InputError(f"tolerance must be a positive number, got {tolerance!r}")
+    V = np.asarray(V, float)
+    F = np.asarray(F)
+    n = len(V)
+    fixed = call["fixed"]
+    if fixed is None:
+        mask = np.zeros(n, bool)
+        mask[corner_vertices(V, F)] = True
+    else:
+        fixed = np.asarray(fixed)
+        mask = fixed.astype(bool) if fixed.dtype == bool and fixed.shape == (n,) else np.isin(np.arange(n), fixed)
+    surf_ctrl = bnd_ctrl = None
+    if surface is not None and method == "fast":
+        from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
+
+        surf_ctrl = SurfaceControl(surface)
+        if call["boundary"] == "slide":
+            bnd_ctrl = BoundaryControl(surface)
+    md = call["max_deviation"]
+    if md is not None and not (isinstance(md, (int, float)) and md > 0):
+        raise InputError(f"max_deviation must be a positive length, got {md!r}")
+    return Request(V, F, float(tolerance), kind, mask, tuple(call["controls"] or ()), surf_ctrl, bnd_ctrl,
+                   call["max_iter"], md, _progress_adapter(call["progress"]))
+
+
 def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fast", surface=None,
-              fixed=None, controls=(), max_iter: int | None = None, boundary: str = "slide",
-              log=None, progress=None, max_deviation=None, **options) -> PlanarizeResult:
+              *args, **options) -> PlanarizeResult:
     """Make the quads of a mesh planar to ``tolerance``.
+
+    Called as ``planarize(V, F, tolerance, kind="relative", method="fast", surface=None,
+    fixed=None, controls=(), max_iter=None, boundary="slide", log=None, progress=None,
+    max_deviation=None, **options)`` (the arguments after ``surface`` may be given by
+    position too, in this order: :data:`CALL_ARGUMENTS`).
 
     Parameters
     ----------
     V, F : the mesh (faces padded with -1; non-quads are left out and reported)
-    tolerance : float > 0, in the measure ``kind``
-    method : "fast", "dr" or "shapeup"
+    tolerance : float > 0, in the measure ``kind`` ("relative", "absolute", "diagonal")
+    method : "fast", "dr" or "shapeup" (:data:`STRATEGIES`)
     surface : :class:`pqcad.cad.Surface`, optional: the fast solver keeps the vertices on
         it (tangent-plane closeness, refreshed foot points) and, with ``boundary="slide"``,
         boundary vertices on its boundary curves; every method reports the distance to it
@@ -73,110 +282,21 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         ``deviation_reached``, and ``reason`` says which one failed). Default for the fast
         solver: 2.5 % of the mean edge length of the input; for DR and ShapeUp (which do not
         keep to the surface) only a given value is a target.
-    options : passed to the method (e.g. ``fairness``, ``damping``, ``edge_stiffness``;
-        ``guard=FoldGuard(...)`` for the no-fold guard of the fast solver and DR)
+    options : the method's settings: keywords of its options dataclass
+        (:class:`~pqcad.planarize.fast.FastOptions`, :class:`~pqcad.planarize.dr.DROptions`,
+        :class:`~pqcad.planarize.shapeup.ShapeUpOptions`, e.g. ``fairness``, ``damping``,
+        ``edge_stiffness``), or ``options=`` an instance of it; ``guard=FoldGuard(...)`` for
+        the no-fold guard of the fast solver and DR
     """
-    from pqcad.mesh import corner_vertices
-
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r} (one of {', '.join(METHODS)})")
-    if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance > 0):
-        raise InputError(f"tolerance must be a positive number, got {tolerance!r}")
-    V = np.asarray(V, float)
-    F = np.asarray(F)
-    n = len(V)
-    if fixed is None:
-        mask = np.zeros(n, bool)
-        mask[corner_vertices(V, F)] = True
-    else:
-        fixed = np.asarray(fixed)
-        mask = fixed.astype(bool) if fixed.dtype == bool and fixed.shape == (n,) else np.isin(np.arange(n), fixed)
-    user_progress = progress
-
-    def progress(entry):  # every method reports its iterations as progress(iteration: int)
-        if user_progress is None:
-            return None
-        it = getattr(entry, "iteration", None)
-        if it is None and isinstance(entry, dict):
-            it = entry.get("iteration", 0)
-        return user_progress(int(it or 0))
-
-    surf_ctrl = bnd_ctrl = None
-    if surface is not None:
-        from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
-
-        surf_ctrl = SurfaceControl(surface)
-        if boundary == "slide":
-            bnd_ctrl = BoundaryControl(surface)
-    if max_deviation is not None and not (isinstance(max_deviation, (int, float)) and max_deviation > 0):
-        raise InputError(f"max_deviation must be a positive length, got {max_deviation!r}")
-    if method == "fast":
-        from pqcad.planarize.fast import FastOptions, FoldGuard, planarize as fast
-
-        guard = options.pop("guard", None)
-        from dataclasses import replace
-
-        opts = replace(options.pop("options", None) or FastOptions())
-        if max_deviation is not None:
-            opts.max_deviation = float(max_deviation)
-        if guard is not None:
-            opts.guard = guard if isinstance(guard, FoldGuard) else FoldGuard(enabled=bool(guard))
-        res = fast(V, F, tolerance, kind=kind, surface=surf_ctrl, boundary=bnd_ctrl, fixed=mask,
-                   controls=controls, max_iter=max_iter or 100, progress=progress, options=opts, **options)
-        if not res.converged and res.stop == "stagnation" and "fairness" not in options:
-            # fairness can hold a strongly curved mesh away from the target (the Wigley hull's
-            # pointed ends): try again with a tenth, then none, and keep the first that gets
-            # there; a retry counts only when it meets the deviation target too (converged)
-            for fair in (1e-3, 0.0):
-                retry = fast(V, F, tolerance, kind=kind, surface=surf_ctrl, boundary=bnd_ctrl, fixed=mask,
-                             controls=controls, max_iter=max_iter or 100, progress=progress,
-                             fairness=fair, options=opts, **options)
-                if retry.converged:
-                    retry.reason = f"{retry.reason} (fairness {fair:g} after stagnation)"
-                    res = retry
-                    break
-        hist = {"planarity": [h.planarity for h in res.history],
-                "surface_distance": [h.surface_distance for h in res.history],
-                "seconds": [h.seconds for h in res.history] if hasattr(res.history[0], "seconds") else []}
-        hist["min_edge_ratio"] = [h.min_edge_ratio for h in res.history]
-        hist["min_corner_sine"] = [h.min_corner_sine for h in res.history]
-        out = PlanarizeResult(res.V, F, method, kind, tolerance, res.converged, res.reason, res.iterations,
-                              res.seconds, hist, res.max_planarity, res.max_surface_distance, res.skipped_faces,
-                              **carried(res))
-        rows = [{"iteration": h.iteration, "max_planarity": h.planarity, "max_surface_distance": h.surface_distance,
-                 "min_edge_ratio": h.min_edge_ratio, "min_corner_sine": h.min_corner_sine} for h in res.history]
-        out.log_rows = rows
-    else:
-        if kind == "diagonal":
-            raise InputError(f"the {method} method stops on rp or ap: use a relative (%) or absolute tolerance")
-        if method == "dr":
-            from pqcad.planarize.dr import relax
-
-            res = relax(V, F, tolerance, kind=kind, fixed=mask, controls=controls,
-                        max_cycles=max_iter or 20000, progress=progress, **options)
-        else:
-            from pqcad.planarize.shapeup import shapeup
-
-            options.pop("guard", None)  # the baseline has no guard
-            res = shapeup(V, F, tolerance, kind=kind, fixed=mask, max_iter=max_iter or 10000,
-                          progress=progress, **options)
-        key = "max_rp" if kind == "relative" else "max_ap"
-        hist = {"planarity": [r.get(key, math.nan) for r in res.log_rows]}
-        for k in ("min_edge_ratio", "min_corner_sine"):
-            if res.log_rows and k in res.log_rows[0]:
-                hist[k] = [r.get(k, math.nan) for r in res.log_rows]
-        out = PlanarizeResult(res.V, res.F, method, kind, tolerance, res.converged, res.reason, res.iterations,
-                              res.seconds, hist, _measure(res.V, res.F, kind), math.nan,
-                              getattr(res, "ignored_faces", np.zeros(0, np.int64)), list(res.log_rows))
-        out.planarity_reached = bool(res.converged)
-        for k, v in carried(res, FoldSummary).items():
-            setattr(out, k, float(v))
+    call = _call_arguments(args, options)
+    req = _request(V, F, tolerance, kind, method, surface, call)
+    out = STRATEGIES[method].solve(req, options)
     if surface is not None:
         out.max_surface_distance = float(surface.closest_point(out.V).distance.max())
-        if method != "fast" and max_deviation is not None:
-            _deviation_target(out, float(max_deviation))
-    if log is not None:
-        write_log(log, out.log_rows)
+        if method != "fast" and req.max_deviation is not None:
+            _deviation_target(out, float(req.max_deviation))
+    if call["log"] is not None:
+        write_log(call["log"], out.log_rows)
     return out
 
 

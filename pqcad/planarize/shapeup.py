@@ -22,13 +22,15 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from pqcad.errors import InputError
-from pqcad.planarize.dr import DRResult, PlanarityMonitor, _int, _num, _QuadEval, prepare_mesh, write_log_csv
+from pqcad.planarize.dr import (DROptions, DRResult, PlanarityMonitor, _int, _num, _QuadEval, _scatter,
+                                _with_diagonal, prepare_mesh, target_value, write_log_csv)
 
-__all__ = ["project_quads", "shapeup"]
+__all__ = ["ShapeUpOptions", "project_quads", "shapeup"]
 
 
 def project_quads(V, Fq):
@@ -53,9 +55,32 @@ def project_quads(V, Fq):
     return P - h[..., None] * nrm[:, None, :]
 
 
+@dataclass
+class ShapeUpOptions:
+    """Settings of :func:`shapeup`.
+
+    Attributes
+    ----------
+    max_iter : int >= 0
+    residual : float >= 0
+        Stop when the sum of vertex moves of an iteration drops below this (0 = off).
+    continuity : bool
+        Compute the continuity log columns.
+    """
+
+    max_iter: int = 10000
+    residual: float = 0.0
+    continuity: bool = True
+
+    merged = classmethod(DROptions.merged.__func__)
+
+    def checked(self) -> "ShapeUpOptions":
+        return replace(self, max_iter=_int(self.max_iter, "max_iter"), residual=_num(self.residual, "residual", lo=0.0))
+
+
 @np.errstate(over="ignore", invalid="ignore")
-def shapeup(V, F, tolerance, kind="relative", fixed=None, max_iter=10000, residual=0.0,
-            log=None, progress=None, continuity=True):
+def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOptions | None = None,
+            log=None, progress=None, **settings):
     """Planarise the quads with local (plane projection) / global (averaging) steps.
 
     Parameters
@@ -63,19 +88,18 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, max_iter=10000, residu
     V : (n, 3) float array
     F : (m, k) int array
     tolerance : float > 0
-        Target max rp (``kind="relative"``) or max ap (``kind="absolute"``, model units).
-    kind : {"relative", "absolute"}
+        Target max rp (``kind="relative"``), max ap (``kind="absolute"``, model units) or
+        max diagonal planarity (``kind="diagonal"``).
+    kind : {"relative", "absolute", "diagonal"}
     fixed : (n,) bool mask or int indices, optional
         Vertices held exactly.
-    max_iter : int >= 0
-    residual : float >= 0
-        Stop when the sum of vertex moves of an iteration drops below this (0 = off).
+    options : ShapeUpOptions, optional
     log : path, optional
         Write the per-iteration CSV log (same columns as :func:`pqcad.planarize.dr.relax`).
     progress : callable(row), optional
         Called after every iteration; returning ``False`` aborts.
-    continuity : bool
-        Compute the continuity log columns.
+    **settings
+        :class:`ShapeUpOptions` fields by keyword (``max_iter``, ``residual``, ``continuity``).
 
     Returns
     -------
@@ -89,53 +113,45 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, max_iter=10000, residu
         Same checks as :func:`pqcad.planarize.dr.relax`.
     """
     t0 = time.perf_counter()
+    o = ShapeUpOptions.merged(options, settings)
     V, F, quads, ignored, fx, tol = prepare_mesh(V, F, tolerance, kind, fixed)
-    max_iter = _int(max_iter, "max_iter")
-    residual = _num(residual, "residual", lo=0.0)
+    o = o.checked()
     Fq = F[quads][:, :4]
     n = len(V)
     ev = _QuadEval(Fq, n)
+    mon = PlanarityMonitor(V.copy(), F, quads, continuity=o.continuity)
     rp, ap, _ = ev(V, forces=False)
-
-    def value(rp_, ap_):
-        return float((rp_ if kind == "relative" else ap_).max())
-
+    rows = [_with_diagonal(mon.row(V, 0, math.nan, math.nan, rp, ap), kind, V, Fq)]
     in_quad = np.zeros(n, dtype=bool)
     in_quad[Fq.ravel()] = True
-    if np.all(fx[in_quad]) and value(rp, ap) > tol:
+    if np.all(fx[in_quad]) and target_value(kind, rows[0]) > tol:
         raise InputError("every vertex of the quads is fixed: the planarity target cannot be "
                          "reached (infeasible)")
     count = np.bincount(Fq.ravel(), minlength=n).astype(np.float64)
     upd = in_quad & ~fx
     idx = Fq.ravel()
-    V0 = V.copy()
-    mon = PlanarityMonitor(V0, F, quads, continuity=continuity)
-    rows = [mon.row(V, 0, math.nan, math.nan, rp, ap)]
-    reason = "tolerance" if value(rp, ap) <= tol else "cycles"
+    reason = "tolerance" if target_value(kind, rows[0]) <= tol else "cycles"
     it = 0
-    while reason != "tolerance" and it < max_iter:
+    while reason != "tolerance" and it < o.max_iter:
         it += 1
         Q = project_quads(V, Fq).reshape(-1, 3)
-        S = np.empty((n, 3))
-        for c in range(3):
-            S[:, c] = np.bincount(idx, weights=Q[:, c], minlength=n)
         Vn = V.copy()
-        Vn[upd] = S[upd] / count[upd, None]
+        Vn[upd] = _scatter(idx, Q, n)[upd] / count[upd, None]
         R = float(np.sqrt(((Vn - V) ** 2).sum(axis=1)).sum())
         V = Vn
         if not np.all(np.isfinite(V)):
             reason = "diverged"
             break
         rp, ap, _ = ev(V, forces=False)
-        row = mon.row(V, it, R, math.nan, rp, ap)
+        row = _with_diagonal(mon.row(V, it, R, math.nan, rp, ap), kind, V, Fq)
         rows.append(row)
         if progress is not None and progress(row) is False:
             reason = "aborted"
             break
-        if value(rp, ap) <= tol:
+        if target_value(kind, row) <= tol:
             reason = "tolerance"
             break
-        if residual > 0 and R < residual:
+        if o.residual > 0 and R < o.residual:
             reason = "residual"
             break
     res = DRResult(V=V, iterations=it, converged=reason == "tolerance", reason=reason,
