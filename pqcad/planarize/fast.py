@@ -80,10 +80,24 @@ SPD matrix with one row per quad (the pattern of quads sharing a vertex), factor
 per step by SuperLU (minimum-degree ordering, diagonal pivots) and reused by every CG
 iteration of that step. The CG then only has to resolve the off-diagonal fairness
 coupling: 1-50 iterations per step. (A direct factorisation of the coupled ``3n`` system
-costs ~50 s at 100,000 faces, the face system ~1 s.)
+costs ~50 s at 100,000 faces, the face system ~0.5 s.) While the soft weight is still
+large (the first step, ``s >= 0.3``) the system is well conditioned and the vertex blocks
+of ``K + J^T J`` (block Jacobi) precondition it for less than a factorisation; a step whose
+CG does not converge within 30 iterations that way falls back to the exact preconditioner.
+
+Set-up is done once per mesh and reused by every iteration and every retry
+(:func:`prepare` returns a :class:`Problem`; :func:`solve` runs on it): the scaling, the
+vertex kinds and boundary neighbours (one edge map), the fairness operator (vectorised over
+quad corners), the incidence matrix, the guard's start values, the projections at the
+start positions, and the sparsity of ``S`` with the slot of every corner pair in its CSC
+arrays, so each step only computes values (batched ``d x d`` products per vertex of degree
+``d`` and one ``bincount``). The planarity values of the iterates come from the residuals
+(``|r_f|`` is the measure by construction); the reported values and the stop are confirmed
+with :mod:`pqcad.mesh.metrics`.
 
 Everything is vectorised over faces and vertices (index arrays, ``scipy.sparse``); the
-work per iteration is about linear in the mesh size. The result is deterministic.
+work per iteration is about linear in the mesh size (plus the sparse factorisation). The
+result is deterministic.
 
 Limits
 ------
@@ -115,6 +129,8 @@ __all__ = ["planarize", "prepare", "solve", "Problem", "FastResult", "FastOption
 
 KINDS = ("relative", "absolute", "diagonal")
 _MARGIN = 0.8  # planarity dead zone as a fraction of the tolerance
+_JACOBI_SOFT = 0.3  # soft weight above which a step is preconditioned block-Jacobi (no factorisation)
+_JACOBI_CG = 30  # CG iterations a block-Jacobi step may take before the exact preconditioner is used
 _SOFT_MIN = 1e-8  # smallest weight of the soft terms relative to planarity
 _LM_TRIES = 8  # step attempts (damping x 10 each) before giving up
 _REF_ANCHOR = 0.1  # without a surface: pull to the input positions, relative to closeness
@@ -485,6 +501,23 @@ class _Woodbury:
         y = np.einsum("nij,nj->ni", self.Kinv, R)
         z = self.fac.solve(np.einsum("fki,fki->f", self.G, y[self.pb.Fq]))
         return y - np.einsum("nij,nj->ni", self.Kinv, self.pb.JT(z, self.G))
+
+
+class _BlockJacobi:
+    """The inverse of the vertex 3 x 3 blocks of ``K + J^T J``: the preconditioner of the
+    strongly regularised first steps (soft weight >= ``_JACOBI_SOFT``), where the system is
+    well conditioned and a factorisation of the face system would cost more than the
+    extra CG iterations it saves."""
+
+    def __init__(self, K, G, pb):
+        Gc = G.reshape(-1, 3)
+        v = pb.Fq.ravel()
+        JJ = np.stack([np.bincount(v, weights=Gc[:, i] * Gc[:, j], minlength=pb.n)
+                       for i in range(3) for j in range(3)], axis=1).reshape(-1, 3, 3)
+        self.Binv = _inv3(K + JJ) * pb.freef[:, None, None]
+
+    def apply(self, R):
+        return np.einsum("nij,nj->ni", self.Binv, R)
 
 
 def _inv3(K):
@@ -870,7 +903,8 @@ class _Run:
         diag = g["kap"] * self.soft + o.damping * self.soft * self.lm
         K = sy.Kb + (diag + sy.w_f * pb.dL)[:, None, None] * np.eye(3)
         K += (1e-12 * np.trace(K, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(3)
-        pre = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, pb)
+        exact = self.soft < _JACOBI_SOFT
+        pre = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, pb) if exact else _BlockJacobi(K, G, pb)
         nu, beta, btan = g["nu"], g["beta"] * self.soft, g["btan"]
 
         def matvec(Y):
@@ -885,7 +919,11 @@ class _Run:
             out *= pb.freef[:, None]
             return out
 
-        delta, ncg = _pcg(matvec, -sy.b, pre.apply, o.cg_tol, o.cg_max_iter)
+        delta, ncg, done = _pcg(matvec, -sy.b, pre.apply, o.cg_tol, o.cg_max_iter if exact else _JACOBI_CG)
+        if not (exact or done):  # not enough: the exact preconditioner after all
+            pre = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, pb)
+            delta, k, _ = _pcg(matvec, -sy.b, pre.apply, o.cg_tol, o.cg_max_iter)
+            ncg += k
         step = float(np.sqrt(np.max(_dot(delta, delta))))
         if step > _MAX_STEP:  # trust region: the linear models are local
             delta *= _MAX_STEP / step
@@ -1173,12 +1211,13 @@ def _merit_parts(X, g, r, tau, Lf):
 
 
 def _pcg(matvec, b, precond, rtol, maxit):
-    """Preconditioned conjugate gradients on ``(n, 3)`` arrays from zero; returns ``(x, its)``."""
+    """Preconditioned conjugate gradients on ``(n, 3)`` arrays from zero; returns ``(x, its,
+    converged)`` (``converged``: the relative residual reached ``rtol``)."""
     x = np.zeros_like(b)
     r = b.copy()
     bn = math.sqrt(float(np.sum(b * b)))
     if bn == 0:
-        return x, 0
+        return x, 0, True
     z = precond(r)
     p = z.copy()
     rz = float(np.sum(r * z))
@@ -1187,14 +1226,14 @@ def _pcg(matvec, b, precond, rtol, maxit):
         Ap = matvec(p)
         pAp = float(np.sum(p * Ap))
         if not pAp > 0:
-            break
+            return x, k, False
         alpha = rz / pAp
         x += alpha * p
         r -= alpha * Ap
         if math.sqrt(float(np.sum(r * r))) <= rtol * bn:
-            break
+            return x, k, True
         z = precond(r)
         rz_new = float(np.sum(r * z))
         p = z + (rz_new / rz) * p
         rz = rz_new
-    return x, k
+    return x, k, False
