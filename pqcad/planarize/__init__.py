@@ -11,6 +11,7 @@ model units) or ``"diagonal"`` (distance between the diagonals over their mean l
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -105,9 +106,10 @@ class FastStrategy(Strategy):
         user_fairness = "fairness" in options
         opts = fast.FastOptions.merged(opts, options)
         opts.max_iter = req.max_iter or opts.max_iter
+        t0 = time.perf_counter()  # the first run's times include the set-up
         pb = fast.prepare(req.V, req.F, req.tolerance, req.kind, req.surface_term, req.boundary_term,
                           req.fixed, req.controls)
-        res = fast.solve(pb, opts, req.progress)
+        res = fast.solve(pb, opts, req.progress, t0)
         if not res.converged and res.stop == "stagnation" and not user_fairness:
             # fairness can hold a strongly curved mesh away from the target (the Wigley hull's
             # pointed ends): try again with a tenth, then none, and keep the first that gets

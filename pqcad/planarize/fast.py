@@ -1065,7 +1065,7 @@ class _Run:
             min_edge_ratio=summ[0], min_corner_sine=summ[1], min_signed_area_ratio=summ[2])
 
 
-def solve(problem: Problem, options: FastOptions | None = None, progress=None) -> FastResult:
+def solve(problem: Problem, options: FastOptions | None = None, progress=None, t_start=None) -> FastResult:
     """Planarise a prepared :class:`Problem` (see :func:`planarize`).
 
     Parameters
@@ -1074,12 +1074,15 @@ def solve(problem: Problem, options: FastOptions | None = None, progress=None) -
     options : FastOptions, optional (checked here)
     progress : callable, optional
         ``progress(entry: HistoryEntry)`` after each iteration; returning ``False`` stops.
+    t_start : float, optional
+        ``time.perf_counter()`` the result's ``seconds`` and history times count from
+        (default: now; give the time before :func:`prepare` to count the set-up too).
 
     Returns
     -------
     FastResult
     """
-    t_start = time.perf_counter()
+    t_start = time.perf_counter() if t_start is None else t_start
     opts = options if options is not None else FastOptions()
     if not isinstance(opts, FastOptions):
         raise InputError(f"options must be a FastOptions, got {type(opts).__name__}")
