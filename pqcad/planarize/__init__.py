@@ -6,7 +6,15 @@
 - ``method="shapeup"``: the common local-global baseline (:mod:`pqcad.planarize.shapeup`).
 
 Tolerances: ``kind="relative"`` (thesis rp, ``0.01`` = 1 %), ``"absolute"`` (thesis ap in
-model units) or ``"diagonal"`` (distance between the diagonals over their mean length).
+model units) or ``"diagonal"`` (distance between the diagonals over their mean length),
+for every method.
+
+The methods are strategies behind one interface (:data:`STRATEGIES`): :func:`planarize`
+checks the method-independent arguments once into a :class:`Request` and hands it, with
+the caller's method settings, to the :class:`Strategy` of ``method``. Each method keeps
+its settings in an options dataclass (:class:`~pqcad.planarize.fast.FastOptions`,
+:class:`~pqcad.planarize.dr.DROptions`, :class:`~pqcad.planarize.shapeup.ShapeUpOptions`),
+given as ``options=`` or field by field as keywords.
 """
 from __future__ import annotations
 
