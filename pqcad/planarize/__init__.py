@@ -321,27 +321,6 @@ def _deviation_target(out, max_deviation):
         out.reason = f"{out.reason}: " + "; ".join(missed)
 
 
-def parse_deviation(text, unit, panel):
-    """A max deviation as given by a user: a length (``"2cm"``, ``0.02``) in the model
-    ``unit`` or a percentage of ``panel`` (the panel size / mean edge, ``"2.5%"``)."""
-    from pqcad.units import parse_length
-
-    if text is None:
-        return None
-    t = str(text).strip()
-    if t.endswith("%"):
-        try:
-            pct = float(t[:-1])
-        except ValueError:
-            raise InputError(f"--max-deviation: not a percentage: {text!r}") from None
-        value = pct / 100.0 * float(panel)
-    else:
-        value = parse_length(t, unit, "--max-deviation")
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"--max-deviation must be positive, got {text!r}")
-    return float(value)
-
-
 def mean_edge(V, F) -> float:
     """Mean edge length of a mesh (the panel size when none is given)."""
     from pqcad.mesh import edges
