@@ -36,7 +36,14 @@ def _logger(args):
     """Progress lines on stderr, none with ``--quiet``."""
     if getattr(args, "quiet", False):
         return lambda msg: None
-    return lambda msg: print(msg, file=sys.stderr, flush=True)
+    return _log_line
+
+
+def _log_line(msg) -> None:
+    """One progress line in one write (``print`` writes the text and the newline apart, so an
+    interrupt between them would glue the next line onto it)."""
+    sys.stderr.write(f"{msg}\n")
+    sys.stderr.flush()
 
 
 def _json(obj) -> int:
