@@ -70,7 +70,19 @@ def cmd_info(args) -> int:
           f"{'trimmed':7s} {'area (' + u + '^2)':>14s}  size ({u})")
     for f in r.faces:
         _print_face(f, u)
+    if r.shell is not None:
+        _print_shell(r.shell, u)
     return EXIT_OK
+
+
+def _print_shell(st, u) -> None:
+    groups = st.components()
+    print(f"  sewn within {_fmt(st.tolerance, 3)} {u}: {len(st.joins)} join(s), {len(st.creases)} crease(s) above "
+          f"{st.crease_deg:g} deg, {st.free_edges} free edge(s) ({_fmt(st.free_length)} {u}), "
+          f"{len(groups)} connected group(s): " + "; ".join(" ".join(map(str, g)) for g in groups))
+    for j in st.joins:
+        print(f"    faces {j.faces[0]:3d} - {j.faces[1]:<3d} {_fmt(j.length):>10s} {u}, gap {_fmt(j.gap, 2)}, "
+              f"angle {j.angle_deg:6.2f} deg" + ("  crease" if j.crease else ""))
 
 
 def _print_face(f, u) -> None:
@@ -228,6 +240,8 @@ def _add_info(sub) -> None:
     s.add_argument("file", help="STEP or IGES file")
     s.add_argument("--face", type=int, help="only this face (index as listed)")
     s.add_argument("--curvature", action="store_true", help="also sample principal curvatures")
+    s.add_argument("--shell", action="store_true", help="also how the faces meet: joins, creases, free edges")
+    s.add_argument("--crease", default="5", metavar="DEG", help="a join is a crease above this angle (default 5)")
     s.add_argument("--json", action="store_true", help="print JSON")
     s.set_defaults(func=cmd_info)
 

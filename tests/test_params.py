@@ -20,6 +20,7 @@ from conftest import FIX  # noqa: E402  (shared test paths)
 ROOF = str(FIX / "wave_roof.step")
 
 BAD = {
+    "info": [("--crease", "-1"), ("--crease", "abc"), ("--crease", "200")],
     "topology": [("--panel-size", v) for v in ("-1", "0", "abc", "2zz", "nan")] + [("--levels", "-1")],
     "lpc": [("--step", "0"), ("--step", "-0.1"), ("--spacing", "abc"), ("--spacing", "3zz"), ("--seed-grid", "1"),
             ("--grow", "-1"), ("--grow-alpha", "nan"), ("--grow-alpha", "-2"), ("--steps", "0"), ("--grow-h", "-1m")],
@@ -34,6 +35,8 @@ CASES = [(cmd, o, v) for cmd, rows in BAD.items() for o, v in rows]
 
 
 def _args(cmd, mesh, out):
+    if cmd == "info":
+        return ["info", ROOF, "--shell"]
     if cmd in ("topology", "lpc"):
         base = [cmd, ROOF, "-o", str(out / ("x.obj" if cmd == "topology" else "x.step"))]
         return base + (["--panel-size", "6m"] if cmd == "topology" else [])

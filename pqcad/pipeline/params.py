@@ -112,10 +112,16 @@ class InfoParams:
     file: Path
     face: int | None = None
     curvature: bool = False
+    shell: bool = False
+    crease_deg: float = 5.0
 
     @classmethod
     def parse(cls, raw) -> "InfoParams":
-        return cls(input_file(raw.get("file")), whole(raw.get("face"), "--face"), bool(raw.get("curvature")))
+        crease = number(_get(raw, "crease", 5.0), "--crease", 0)
+        if not crease < 180:
+            raise InputError(f"--crease must be an angle below 180 degrees, got {raw.get('crease')!r}")
+        return cls(input_file(raw.get("file")), whole(raw.get("face"), "--face"), bool(raw.get("curvature")),
+                   bool(raw.get("shell")), crease)
 
 
 @dataclass(frozen=True)

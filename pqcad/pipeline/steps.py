@@ -31,9 +31,12 @@ class InfoResult:
     n_shells: int
     bbox: list | None
     faces: list
+    shell: object = None  # pqcad.cad.shell.ShellTopology, with --shell
 
     def to_dict(self) -> dict:
-        return dict(self.__dict__)
+        d = dict(self.__dict__)
+        d["shell"] = self.shell.to_dict() if self.shell is not None else None
+        return d
 
 
 def info(p, log=_quiet) -> InfoResult:
@@ -50,7 +53,13 @@ def info(p, log=_quiet) -> InfoResult:
         for f in d["faces"]:
             if f["type"] != "plane" and "error" not in f:
                 f["curvature"] = curvature_stats(load_surface(p.file, f["index"]))
-    return InfoResult(d["path"], d["format"], d["unit"], d["n_faces"], d["n_shells"], d["bbox"], d["faces"])
+    shell = None
+    if p.shell:
+        from pqcad.cad import read_cad
+        from pqcad.cad.shell import shell_topology
+
+        shell = shell_topology(read_cad(p.file), crease_deg=p.crease_deg)
+    return InfoResult(d["path"], d["format"], d["unit"], d["n_faces"], d["n_shells"], d["bbox"], d["faces"], shell)
 
 
 @dataclass
