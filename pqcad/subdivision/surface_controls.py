@@ -43,30 +43,11 @@ class BoundaryControl:
         return Q, d, uv
 
 
-def edge_polylines(shape, samples_per_edge: int = 200) -> list:
-    """Every edge of a shape sampled as a 3D polyline (for curve control objects)."""
-    from OCP.BRepAdaptor import BRepAdaptor_Curve
-    from OCP.TopAbs import TopAbs_EDGE
-    from OCP.TopExp import TopExp
-    from OCP.TopTools import TopTools_IndexedMapOfShape
-    from OCP.TopoDS import TopoDS
-
-    from pqcad.cad._ocp import static
-
-    emap = TopTools_IndexedMapOfShape()
-    static(TopExp, "MapShapes")(shape, TopAbs_EDGE, emap)
-    out = []
-    for i in range(emap.Size()):
-        c = BRepAdaptor_Curve(static(TopoDS, "Edge")(emap.FindKey(i + 1)))
-        ts = np.linspace(c.FirstParameter(), c.LastParameter(), samples_per_edge)
-        out.append(np.array([(p.X(), p.Y(), p.Z()) for p in (c.Value(float(t)) for t in ts)]))
-    return out
-
-
 def control_resolver(entry: dict):
     """Build "surface" and "curve" control entries of a controls file from CAD files."""
     from pqcad.subdivision.controls import PolylineControl
     from pqcad.errors import InputError
+    from pqcad.cad.curves import edge_polylines
     from pqcad.cad.faces import load_surface
     from pqcad.cad.io import read_cad
 
