@@ -162,3 +162,27 @@ def test_panelize_lpc_layout_on_the_wave_roof(tmp_path):
     assert p.returncode == 0, p.stderr
     rep = check_outputs(out, 0.005, "m")
     assert rep["params"]["layout"] == "lpc"
+
+
+def test_pipeline_result_matches_its_report_and_prints_the_step_table(tmp_path, capsys):
+    """The front door from Python: a typed result whose figures are the report's, every step
+    timed with its peak memory (report.json timings_s), and the CLI prints the per-step table."""
+    from pqcad import cli, pipeline
+
+    r = pipeline.panelize_files(FIX / "wave_roof.step", tmp_path / "a", panel_size="3m", tolerance="1%",
+                                thickness="20mm")
+    rep = json.loads((tmp_path / "a" / "report.json").read_text())
+    assert isinstance(r, pipeline.PanelizeResult) and r.ok and r.status == rep["status"] == "ok"
+    assert r.panels == rep["panels"]["count"] and r.unit == "m" and r.rejects == 0
+    assert r.max_rp == pytest.approx(rep["planar"]["relative_planarity"]["max"])
+    assert r.max_distance == pytest.approx(rep["planar"]["surface_distance"]["max"])
+    steps = ("surface", "lpc", "topology", "subdivide", "planarize", "panels", "pictures")
+    t = rep["timings_s"]
+    assert all(t[s] >= 0 for s in steps) and sum(t[s] for s in steps) <= t["total"] + 1e-6
+    assert set(t["peak_mb"]) == set(steps) and min(t["peak_mb"].values()) > 50  # OCP alone is ~350 MB
+    assert "steps" not in rep and "peak_mb" not in json.dumps({k: v for k, v in rep.items() if k != "timings_s"})
+    assert cli.main(["panelize", str(FIX / "wave_roof.step"), "-o", str(tmp_path / "b"), "--panel-size", "3m",
+                     "--thickness", "20mm"]) == 0
+    err = capsys.readouterr().err
+    table = err[err.index("  step "):].splitlines()
+    assert [ln.split()[0] for ln in table[1:len(steps) + 2]] == list(steps) + ["total"]
