@@ -181,6 +181,9 @@ def _topology(run) -> None:
               protect=[p.surface.path, p.topology], unit=run.unit)
     info = crude.info or {}
     run.log(f"      {len(crude.F)} crude faces, layout {info.get('ran', p.layout)}: {info.get('why', '')}")
+    if info.get("cell_warning"):
+        run.warnings.append(info["cell_warning"])
+        run.log(f"      warning: {info['cell_warning']}")
     run.data.update(crude=crude, mesh=mesh)
 
 

@@ -57,13 +57,19 @@ def _plain_grid_valid(s) -> bool:
     return not s.trimmed and not has_collapsed_edge(s)
 
 
-def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
-    """Every quad of ``F (m, 4)``: corner angles >= ``min_angle_deg``, edges >= ``min_edge * L``."""
+def cell_quality(V, F, L) -> tuple:
+    """Smallest corner angle (degrees) and shortest edge over ``L`` of the quads ``F (m, 4)``."""
     P = V[F]
     e = np.roll(P, -1, axis=1) - P
     ln = np.linalg.norm(e, axis=2)
     cosang = np.einsum("mki,mki->mk", -np.roll(e, 1, axis=1), e) / np.maximum(np.roll(ln, 1, axis=1) * ln, 1e-300)
-    return bool(np.degrees(np.arccos(np.clip(cosang, -1, 1))).min() >= min_angle_deg and ln.min() >= min_edge * L)
+    return float(np.degrees(np.arccos(np.clip(cosang, -1, 1))).min()), float(ln.min() / L)
+
+
+def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
+    """Every quad of ``F (m, 4)``: corner angles >= ``min_angle_deg``, edges >= ``min_edge * L``."""
+    angle, edge = cell_quality(V, F, L)
+    return angle >= min_angle_deg and edge >= min_edge
 
 
 def structured_levels(s, panel_size, levels, across: int = 3):
@@ -159,7 +165,13 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     lev = 0 if s.trimmed else levels
     if s.trimmed:
         reasons.append("a trimmed face: the iso-grid at 0 levels")
-    return done(*topo.iso_grid_layout(s, panel_size, lev), lev, "iso-grid")
+    V, F, uv = topo.iso_grid_layout(s, panel_size, lev)
+    angle, edge = cell_quality(V, F, topo.crude_edge_length(panel_size, lev))
+    extra = {}
+    if angle < 20.0 or edge < 0.3:  # the last resort is not valid by construction: say so
+        extra["cell_warning"] = (f"the iso-grid's cells break the sliver rules (smallest angle {angle:.3g} deg, "
+                                 f"shortest edge {edge:.2g} of the crude edge; rules 20 deg, 0.3)")
+    return done(V, F, uv, lev, "iso-grid", extra)
 
 
 def auto_topology(surface, panel_size: float, levels: int, callback=None):
