@@ -69,6 +69,8 @@ _RGEO = 0.05
 _NUMERIC_GAP = 1e-7
 #: at most this many cells are refined per quadtree level (the most promising ones)
 _MAX_CELLS = 4096
+_FINE_LEVEL = 3  # from this quadtree level on, fewer samples a cell (f is nearly linear there)
+_FINE_SAMPLES = 3
 #: a sample is *flat* (umbilic region) if max(|k1|, |k2|) < FLAT_TOL * kappa, kappa the
 #: typical curvature of the face (:func:`curvature_scale`): on the hullmod hull's bottom
 #: max|k| / kappa is ~5e-4 (median), the bilge next to it ~1e-1
@@ -580,8 +582,9 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
         if _level == depth or idx.size == 0:
             break
         lo, hi = _split(lo[idx], hi[idx])
-        uv, f, _ = _cells(surface, lo, hi, s)
-        fmin, thr, wind, af = _cell_tests(f, s)
+        sk = s if _level < _FINE_LEVEL else _FINE_SAMPLES  # deep cells are small: f is nearly linear on them
+        uv, f, _ = _cells(surface, lo, hi, sk)
+        fmin, thr, wind, af = _cell_tests(f, sk)
         # sub-cells away from the face, or (from level _POLE_LEVEL on) along a collapsed edge
         ci = _cell_index(0.5 * (lo + hi), grid_lo, step_uv, grid)
         region = ~on_face[ci]
