@@ -96,18 +96,23 @@ def parse_length(text, unit: str, what: str = "length") -> float:
     >>> parse_length("24mm", "m")
     0.024
     """
-    if isinstance(text, (int, float)):
-        return float(text)
+    value, u = _read_length(text, what)
+    return value if u is None else value * scale(u, unit)
+
+
+def _read_length(text, what: str) -> tuple:
+    """``(value, canonical unit or None)`` of a typed length (a number has no unit)."""
+    if isinstance(text, (int, float)) and not isinstance(text, bool):
+        return float(text), None
     m = _LENGTH_RE.match(str(text))
     if not m:
         raise InputError(f"{what}: cannot read {text!r} as a length (examples: 24mm, 1.5m, 0.3)")
-    value = float(m.group(1))
-    if m.group(2):
-        try:
-            return value * scale(m.group(2), unit)
-        except InputError:
-            raise InputError(f"{what}: unknown unit {m.group(2)!r} in {text!r}") from None
-    return value
+    if not m.group(2):
+        return float(m.group(1)), None
+    try:
+        return float(m.group(1)), canonical_unit(m.group(2))
+    except InputError:
+        raise InputError(f"{what}: unknown unit {m.group(2)!r} in {text!r}") from None
 
 
 def parse_tolerance(text, unit: str, what: str = "tolerance") -> tuple[str, float]:
@@ -143,20 +148,7 @@ class Length:
     def parse(cls, text, what: str = "length", positive: bool = False) -> "Length":
         """Read ``text`` (``"24mm"``, ``1.5``); refuse a value that is not finite, an unknown
         unit, a negative value and, when ``positive``, zero."""
-        if isinstance(text, bool):
-            raise InputError(f"{what}: cannot read {text!r} as a length")
-        if isinstance(text, (int, float)):
-            value, unit = float(text), None
-        else:
-            m = _LENGTH_RE.match(str(text))
-            if not m:
-                raise InputError(f"{what}: cannot read {text!r} as a length (examples: 24mm, 1.5m, 0.3)")
-            value, unit = float(m.group(1)), (m.group(2) or None)
-            if unit is not None:
-                try:
-                    unit = canonical_unit(unit)
-                except InputError:
-                    raise InputError(f"{what}: unknown unit {m.group(2)!r} in {text!r}") from None
+        value, unit = _read_length(text, what)
         if not math.isfinite(value):
             raise InputError(f"{what} must be a finite length, got {text!r}")
         if value < 0 or (positive and value == 0):
