@@ -29,8 +29,9 @@ def face_info(face, index: int, shell: int = -1, unit: str = "mm") -> dict:
 
 
 def list_faces(path) -> dict:
-    """Read a STEP/IGES file and describe it: unit, format and every face (JSON-ready)."""
-    cad = read_cad(path)
+    """Describe a STEP/IGES file (a path, or a :class:`CadFile` already read): unit, format and
+    every face (JSON-ready)."""
+    cad = path if isinstance(path, CadFile) else read_cad(path)
     faces = [face_info(f, i, s, cad.unit) for i, (f, s) in enumerate(zip(cad.faces, cad.shell_of_face))]
     return {"path": cad.path, "format": cad.format, "unit": cad.unit, "n_faces": len(faces),
             "n_shells": len({s for s in cad.shell_of_face if s >= 0}),
@@ -69,7 +70,7 @@ def load_surface(path, face: int | None = None) -> Surface:
 
     Parameters
     ----------
-    path : str or Path
+    path : str or Path, or a :class:`CadFile` already read
     face : int, optional
         Index of the face (as listed by :func:`list_faces` / ``pqcad info``). By default
         the largest freeform face.
@@ -79,7 +80,8 @@ def load_surface(path, face: int | None = None) -> Surface:
     InputError
         Missing/unreadable file, no curved face, face index out of range.
     """
-    cad = read_cad(path)
+    cad = path if isinstance(path, CadFile) else read_cad(path)
+    path = cad.path
     if not cad.faces:
         raise InputError("the file holds no face", path)
     if face is None:

@@ -41,10 +41,11 @@ class InfoResult:
 
 def info(p, log=_quiet) -> InfoResult:
     """``pqcad info``: the faces of a STEP/IGES file, with curvature statistics on request."""
-    from pqcad.cad import list_faces, load_surface
+    from pqcad.cad import list_faces, load_surface, read_cad
     from pqcad.sketch.curvature import curvature_stats
 
-    d = list_faces(p.file)
+    cad = read_cad(p.file)  # read once: the listing, the curvature and the shell all use it
+    d = list_faces(cad)
     if p.face is not None:
         if not p.face < d["n_faces"]:
             raise InputError(f"face {p.face} does not exist (faces 0..{d['n_faces'] - 1})", p.file)
@@ -52,13 +53,12 @@ def info(p, log=_quiet) -> InfoResult:
     if p.curvature:
         for f in d["faces"]:
             if f["type"] != "plane" and "error" not in f:
-                f["curvature"] = curvature_stats(load_surface(p.file, f["index"]))
+                f["curvature"] = curvature_stats(load_surface(cad, f["index"]))
     shell = None
     if p.shell:
-        from pqcad.cad import read_cad
         from pqcad.cad.shell import shell_topology
 
-        shell = shell_topology(read_cad(p.file), crease_deg=p.crease_deg)
+        shell = shell_topology(cad, crease_deg=p.crease_deg)
     return InfoResult(d["path"], d["format"], d["unit"], d["n_faces"], d["n_shells"], d["bbox"], d["faces"], shell)
 
 
