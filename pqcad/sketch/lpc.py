@@ -492,6 +492,26 @@ def _truncate(line: Line, tree, sep: float) -> Line | None:
     return Line(line.family, line.uv[lo:hi], line.points[lo:hi], k - lo, stops, False)
 
 
+def _middle_seed(surface):
+    """The inside point of a 9 x 9 seed grid nearest the middle of the parameter box,
+    ``(1, 2)``, or None when no grid point lies inside the face."""
+    g = seed_grid(surface, 9)
+    if len(g) == 0:
+        return None
+    u0, u1, v0, v1 = surface.bounds
+    return g[[np.argmin(np.linalg.norm(g - [0.5 * (u0 + u1), 0.5 * (v0 + v1)], axis=1))]]
+
+
+def _spread(P, order, distance) -> list:
+    """Greedy thinning: the indices of ``order`` (into ``P (n, 3)``), in that order, kept
+    when at least ``distance`` from every one kept before."""
+    chosen = []
+    for i in order:
+        if all(np.linalg.norm(P[i] - P[j]) >= distance for j in chosen):
+            chosen.append(i)
+    return chosen
+
+
 def network(surface, spacing: float, step: float, steps: int, seeds_uv=None, umbilics_uv=None,
             separation: float = 0.5, seed_fraction: float = 0.55, max_lines: int = 2000,
             progress=None) -> list:
@@ -513,10 +533,11 @@ def network(surface, spacing: float, step: float, steps: int, seeds_uv=None, umb
         raise InputError(f"separation must be between 0 and 1, got {separation!r}")
     sep = separation * spacing
     if seeds_uv is None or len(seeds_uv) == 0:
-        u0, u1, v0, v1 = surface.bounds
-        g = seed_grid(surface, 9)
-        centre = np.array([[0.5 * (u0 + u1), 0.5 * (v0 + v1)]])
-        seeds_uv = g[[np.argmin(np.linalg.norm(g - centre, axis=1))]] if len(g) else centre
+        mid = _middle_seed(surface)
+        if mid is None:
+            u0, u1, v0, v1 = surface.bounds
+            mid = np.array([[0.5 * (u0 + u1), 0.5 * (v0 + v1)]])
+        seeds_uv = mid
     out = []
     for f in (0, 1):
         accepted, pts = [], []
@@ -539,10 +560,7 @@ def network(surface, spacing: float, step: float, steps: int, seeds_uv=None, umb
                 d, _ = tree.query(P)
                 keep &= d >= seed_fraction * spacing
             # candidates of one round must not duplicate each other
-            chosen = []
-            for i in np.flatnonzero(keep):
-                if all(np.linalg.norm(P[i] - P[j]) >= seed_fraction * spacing for j in chosen):
-                    chosen.append(i)
+            chosen = _spread(P, np.flatnonzero(keep), seed_fraction * spacing)
             if not chosen:
                 queue = np.zeros((0, 2))
                 continue
@@ -582,11 +600,9 @@ def spine_sketch(surface, spacing: float, step: float, umbilics=(), rounds: int 
     check_curvature_network(surface)
     umbilics = list(umbilics or [])
     umb_uv = np.array([u.uv for u in umbilics]).reshape(-1, 2) if umbilics else None
-    g = seed_grid(surface, 9)
-    if len(g) == 0:
+    mid = _middle_seed(surface)
+    if mid is None:
         raise InputError("no seed lies inside the face")
-    u0, u1, v0, v1 = surface.bounds
-    mid = g[[np.argmin(np.linalg.norm(g - [0.5 * (u0 + u1), 0.5 * (v0 + v1)], axis=1))]]
     steps = int(math.ceil(2.0 * surface.size / step))
     spines = trace_lines(surface, np.repeat(mid, 2, axis=0), np.array([0, 1]), step, steps, umbilics_uv=umb_uv)
     count = int(math.ceil(surface.size / spacing)) + 1
@@ -618,10 +634,7 @@ def _gap_seeds(surface, lines, spacing) -> list:
             continue
         d, _ = cKDTree(np.concatenate(pts)).query(P)
         far = np.flatnonzero(d > 2.0 * spacing)
-        chosen = []
-        for i in far[np.argsort(-d[far])]:
-            if all(np.linalg.norm(P[i] - P[j]) >= 2.0 * spacing for j in chosen):
-                chosen.append(i)
+        chosen = _spread(P, far[np.argsort(-d[far])], 2.0 * spacing)
         if chosen:
             out.append((g[chosen], f))
     return out
