@@ -1,6 +1,7 @@
 """What a job records: per-step seconds and peak memory, versions, summaries for report.json."""
 from __future__ import annotations
 
+import contextlib
 import platform
 import resource
 import time
@@ -49,20 +50,16 @@ class StepClock:
     steps: list = field(default_factory=list)
     start: float = field(default_factory=time.perf_counter)
 
+    @contextlib.contextmanager
     def step(self, name: str, title: str | None = None, number: str | None = None):
-        import contextlib
-
-        @contextlib.contextmanager
-        def run():
-            if self.log and title:
-                self.log(f"[{number}] {title}" if number else title)
-            _reset_peak()
-            t = time.perf_counter()
-            try:
-                yield
-            finally:
-                self.steps.append(StepRecord(name, time.perf_counter() - t, _peak_rss_bytes()))
-        return run()
+        if self.log and title:
+            self.log(f"[{number}] {title}" if number else title)
+        _reset_peak()
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.steps.append(StepRecord(name, time.perf_counter() - t, _peak_rss_bytes()))
 
     @property
     def total(self) -> float:
