@@ -29,7 +29,6 @@ def read_mesh(src, near: float | None = None) -> LoadedMesh:
     surface unit. With ``near``, a mesh farther from the surface than ``near`` times its
     mean edge is refused (wrong surface, face or unit)."""
     from pqcad.mesh.io import read_obj
-    from pqcad.units import scale
 
     V, F, obj_unit = read_obj(src.mesh, with_unit=True)
     if src.unit and obj_unit and src.unit != obj_unit:
@@ -37,13 +36,20 @@ def read_mesh(src, near: float | None = None) -> LoadedMesh:
     if src.surface is None:
         return LoadedMesh(V, F, None, src.unit or obj_unit or "m")
     surf = src.surface.load()
-    note = None
-    if obj_unit and obj_unit != surf.unit:
-        f = scale(obj_unit, surf.unit)
-        V = V * f
-        note = f"{src.mesh}: unit {obj_unit}, converted to the surface unit {surf.unit} (x {f:g})"
+    V, note = in_unit(V, obj_unit, surf.unit, src.mesh)
     foot = check_near(src, V, F, surf, near) if near is not None else None
     return LoadedMesh(V, F, surf, surf.unit, note, foot)
+
+
+def in_unit(V, obj_unit, unit, path) -> tuple:
+    """``(V, note)``: an OBJ's coordinates ``V (n, 3)`` in ``unit``, converted when the OBJ
+    declares another unit (``note`` says so, for the log; None when nothing changed)."""
+    from pqcad.units import scale
+
+    if not obj_unit or obj_unit == unit:
+        return V, None
+    f = scale(obj_unit, unit)
+    return V * f, f"{path}: unit {obj_unit}, converted to the surface unit {unit} (x {f:g})"
 
 
 def check_near(src, V, F, surf, fraction):

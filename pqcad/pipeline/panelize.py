@@ -190,13 +190,13 @@ def _topology(run) -> None:
 def _user_crude(run):
     """The user's topology mesh (``--topology``), in the surface unit, checked against the surface."""
     from pqcad.mesh import Mesh
+    from pqcad.pipeline.inputs import in_unit
     from pqcad.topology import validate_crude
-    from pqcad.units import scale
 
     V0, F0, obj_unit = run.user_crude
-    if obj_unit and obj_unit != run.unit:
-        V0 = V0 * scale(obj_unit, run.unit)
-        run.log(f"      {run.p.topology}: unit {obj_unit}, converted to the surface unit {run.unit}")
+    V0, note = in_unit(V0, obj_unit, run.unit, run.p.topology)
+    if note:
+        run.log(f"      {note}")
     chk = validate_crude(V0, F0, run.s, path=run.p.topology)
     if len(chk["far"]):
         run.log(f"      warning: {len(chk['far'])} crude vertices are more than 5% of the size off the surface")

@@ -143,15 +143,18 @@ def _write_sketch(p, sk, surf) -> list:
     if p.output:
         from pqcad.cad.curves import write_sketch_step
 
-        written.append(write_sketch_step(p.output, sk, protect=[p.surface.path]) and p.output)
+        write_sketch_step(p.output, sk, protect=[p.surface.path])
+        written.append(p.output)
     if p.json:
         from pqcad.io_util import write_json
 
-        written.append(write_json(p.json, sk.to_dict()) and p.json)
+        write_json(p.json, sk.to_dict())
+        written.append(p.json)
     if p.png:
         from pqcad.report import plot_sketch
 
-        written.append(plot_sketch(sk, surf, p.png) and p.png)
+        plot_sketch(sk, surf, p.png)
+        written.append(p.png)
     return written
 
 
