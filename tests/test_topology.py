@@ -169,3 +169,16 @@ def test_cli_topology_and_subdivide(tmp_path):
     assert bad.returncode == 2 and bad.stderr.startswith("pqcad: ") and "Traceback" not in bad.stderr
     same = run("subdivide", crude, "--levels", "1", "-o", crude)
     assert same.returncode == 2 and "overwrite" in same.stderr
+
+
+def test_cell_quality_measures_a_pole_cell_as_its_triangle():
+    """The sliver check of the last-resort grid: a quad collapsed at a pole is its triangle
+    (no zero-length edge reported), a real short edge still counts."""
+    from pqcad.topology.auto import cell_quality
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 2, 0], [1.1, 0, 0]], float)
+    assert cell_quality(V, np.array([[0, 1, 2, 3]]), 1.0) == pytest.approx((90.0, 1.0))
+    angle, edge = cell_quality(V, np.array([[3, 2, 4, 4]]), 1.0)  # triangle 3-2-4, edge 4-4 collapsed
+    assert edge == pytest.approx(1.0) and angle == pytest.approx(np.degrees(np.arccos(0.6)))  # the apex at 4
+    angle, edge = cell_quality(V, np.array([[0, 1, 5, 2]]), 1.0)  # edge 1-5 is 0.1 long
+    assert edge == pytest.approx(0.1)

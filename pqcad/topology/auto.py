@@ -58,12 +58,27 @@ def _plain_grid_valid(s) -> bool:
 
 
 def cell_quality(V, F, L) -> tuple:
-    """Smallest corner angle (degrees) and shortest edge over ``L`` of the quads ``F (m, 4)``."""
+    """Smallest corner angle (degrees) and shortest edge over ``L`` of the quads ``F (m, 4)``.
+
+    A quad with an edge collapsed at a pole (shorter than 1e-9 L) is measured as the triangle
+    (or polygon) of its distinct corners."""
     P = V[F]
-    e = np.roll(P, -1, axis=1) - P
-    ln = np.linalg.norm(e, axis=2)
-    cosang = np.einsum("mki,mki->mk", -np.roll(e, 1, axis=1), e) / np.maximum(np.roll(ln, 1, axis=1) * ln, 1e-300)
-    return float(np.degrees(np.arccos(np.clip(cosang, -1, 1))).min()), float(ln.min() / L)
+    ln = np.linalg.norm(np.roll(P, -1, axis=1) - P, axis=2)
+    dead = (ln <= 1e-9 * L).any(axis=1)
+    polys = [P[i] for i in np.flatnonzero(~dead)]
+    for i in np.flatnonzero(dead):  # the few cells at a pole
+        Q = P[i][ln[i] > 1e-9 * L]  # drop each corner that starts a collapsed edge
+        if len(Q) >= 3:
+            polys.append(Q)
+    angle, edge = 180.0, np.inf
+    for k in sorted({len(Q) for Q in polys}):
+        A = np.array([Q for Q in polys if len(Q) == k])
+        e = np.roll(A, -1, axis=1) - A
+        n = np.linalg.norm(e, axis=2)
+        c = np.einsum("mki,mki->mk", -np.roll(e, 1, axis=1), e) / np.maximum(np.roll(n, 1, axis=1) * n, 1e-300)
+        angle = min(angle, float(np.degrees(np.arccos(np.clip(c, -1, 1))).min()))
+        edge = min(edge, float(n.min() / L))
+    return angle, edge
 
 
 def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
