@@ -355,7 +355,10 @@ def _add_panelize(sub) -> None:
     s = sub.add_parser("panelize", help="the whole job: surface in, verified STEP panels out")
     s.add_argument("surface", nargs="?", help="STEP/IGES design surface (default: the bundled wave roof)")
     s.add_argument("-o", "--output", default="pqcad-out", metavar="OUTDIR", help="output folder (default pqcad-out)")
-    s.add_argument("--face", type=int)
+    s.add_argument("--face", metavar="N|all|N,M,...", help="the design face (default the largest freeform face); "
+                   "'all' or a list: several faces joined into one shell, panels meeting across their shared edges")
+    s.add_argument("--crease", type=float, metavar="DEG", help="with several faces: a join whose faces meet at a "
+                   "larger angle is a crease, a fold line of the panels (default 5)")
     s.add_argument("--panel-size", default="1.5m", help="target panel edge (default 1.5m)")
     s.add_argument("--tolerance", default="1%", help="planarity target: 1%% (rp) or a length (default 1%%)")
     s.add_argument("--thickness", default="24mm", help="panel thickness (default 24mm)")

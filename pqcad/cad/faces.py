@@ -94,6 +94,64 @@ def load_surface(path, face: int | None = None) -> Surface:
         raise InputError(str(exc), path) from None
 
 
+def load_compound(path, faces="all", tol: float | None = None):
+    """Several faces of a file as one :class:`~pqcad.cad.compound.CompoundSurface`.
+
+    Parameters
+    ----------
+    path : str or Path, or a :class:`CadFile` already read
+    faces : "all" or a sequence of face indices
+    tol : float, optional: the distance under which faces touch (default: the sewing
+        tolerance of :func:`pqcad.cad.shell.default_tolerance`)
+
+    Returns
+    -------
+    CompoundSurface; its ``skipped`` lists the faces that could not be used (degenerate),
+    each ``{"face": index, "reason": ...}``.
+
+    Raises
+    ------
+    InputError
+        Missing/unreadable file, a face index out of range, no usable face.
+    """
+    from pqcad.cad.compound import CompoundSurface
+    from pqcad.cad.shell import default_tolerance
+
+    cad = path if isinstance(path, CadFile) else read_cad(path)
+    if not cad.faces:
+        raise InputError("the file holds no face", cad.path)
+    idx = list(range(len(cad.faces))) if faces == "all" else [int(i) for i in faces]
+    for i in idx:
+        if not 0 <= i < len(cad.faces):
+            raise InputError(f"face {i} does not exist (the file has faces 0..{len(cad.faces) - 1})", cad.path)
+    used, surfaces, skipped = [], [], []
+    for i in idx:
+        try:
+            surfaces.append(Surface(cad.faces[i], unit=cad.unit, name=_name(cad, i), allow_plane=True))
+            used.append(i)
+        except InputError as exc:
+            skipped.append({"face": i, "reason": str(exc)})
+    if not surfaces:
+        raise InputError("no usable face: " + "; ".join(f"face {x['face']}: {x['reason']}" for x in skipped),
+                         cad.path)
+    tol = default_tolerance(cad, used) if tol is None else tol
+    cs = CompoundSurface(surfaces, used, name=f"{Path(cad.path).name} faces {_ranges(used)}", tol=tol)
+    cs.skipped = skipped
+    return cs
+
+
+def _ranges(idx) -> str:
+    """``[0, 1, 2, 5]`` -> ``"0-2,5"``."""
+    out, start = [], None
+    for k, i in enumerate(idx):
+        if start is None:
+            start = i
+        if k + 1 == len(idx) or idx[k + 1] != i + 1:
+            out.append(str(start) if start == i else f"{start}-{i}")
+            start = None
+    return ",".join(out)
+
+
 def load_surfaces(path, shell: int | None = None) -> list[Surface]:
     """Every curved face of a file, or of one shell of it, as Surfaces."""
     cad = read_cad(path)

@@ -122,12 +122,15 @@ class Surface:
         Length unit of the coordinates (pqcad short name: "m", "mm", "ft", ...).
     name : str, optional
         For messages, e.g. ``"roof.step face 2"``.
+    allow_plane : bool
+        Take a planar face too (converted to a degree-1 B-spline; a face of a shell).
     """
 
-    def __init__(self, face, unit: str = "mm", name: str | None = None, samples_per_edge: int = 200):
+    def __init__(self, face, unit: str = "mm", name: str | None = None, samples_per_edge: int = 200,
+                 allow_plane: bool = False):
         face = _as_topods_face(face)
         self.source_type = surface_type(face)
-        if self.source_type == "plane":
+        if self.source_type == "plane" and not allow_plane:
             raise InputError(f"{name or 'face'} is planar: nothing to panelise (need a curved face)")
         self.unit = unit
         self.name = name or "surface"

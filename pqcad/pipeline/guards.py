@@ -35,10 +35,10 @@ def estimate_job(surface, panel, levels, crude_F=None) -> dict:
         faces = crude if levels == 0 else first * 4.0 ** (int(levels) - 1)
     else:
         edge = crude_edge_length(panel, levels)
-        with np.errstate(over="ignore"):
-            nu = max(1.0, round(_iso_length(surface, 0) / edge))
-            nv = max(1.0, round(_iso_length(surface, 1) / edge))
-        crude = nu * nv
+        crude = 0.0
+        for face in getattr(surface, "faces", [surface]):  # a shell: face by face
+            with np.errstate(over="ignore"):
+                crude += max(1.0, round(_iso_length(face, 0) / edge)) * max(1.0, round(_iso_length(face, 1) / edge))
         faces = crude * 4.0 ** int(levels)
     return {"panels": float(panels), "crude_faces": crude, "faces": float(faces),
             "memory_bytes": float(max(faces, panels) * BYTES_PER_FACE), "area": area}

@@ -117,6 +117,11 @@ def _load(run) -> None:
 
     p = run.p
     run.s = s = p.surface.load()
+    if p.surface.several:
+        run.log(f"      {len(s.faces)} face(s): {s.name}")
+        for x in s.skipped:
+            run.warnings.append(f"face {x['face']} is not used: {x['reason']}")
+            run.log(f"      warning: face {x['face']} is not used: {x['reason']}")
     run.unit = u = s.unit
     run.panel, run.thickness, run.gap = p.panel_size.to(u), p.panel.thickness.to(u), p.panel.gap.to(u)
     run.kind, run.tol = p.tolerance.kind, p.tolerance.value(u)
@@ -143,6 +148,8 @@ def _sketch(run) -> None:
 
     s, path = run.s, run.p.surface.path
     spacing = crude_edge_length(run.panel, run.levels)
+    if run.p.surface.several:
+        return _sketch_shell(run, spacing)
     try:
         search = find_all(s)
         umb, regions = search.points, [g.to_dict() for g in search.regions]
@@ -163,6 +170,64 @@ def _sketch(run) -> None:
     run.data.update(umbilics=umb, sketch=sk, spacing=spacing)
 
 
+@dataclass
+class OnFace:
+    """An umbilic point or region of one face of a shell (``face``: its index in the file)."""
+
+    item: object
+    face: int
+
+    def __getattr__(self, name):
+        return getattr(self.item, name)
+
+    def to_dict(self) -> dict:
+        return {**self.item.to_dict(), "face": self.face}
+
+
+def _sketch_shell(run, spacing) -> None:
+    """Step 1 on several faces: the umbilics and umbilic regions of every face, with their face.
+    (No LPC sketch: tracing across the joins is not built yet.)"""
+    from pqcad.errors import UmbilicEverywhere
+    from pqcad.io_util import write_json
+    from pqcad.sketch.lpc import Sketch
+    from pqcad.sketch.umbilics import find_all
+
+    s = run.s
+    umb, regions = [], []
+    for face, index in zip(s.faces, s.indices):
+        try:
+            search = find_all(face)
+            umb += [OnFace(u, index) for u in search.points]
+            regions += [{**g.to_dict(), "face": index} for g in search.regions]
+        except UmbilicEverywhere as e:  # a plane or sphere patch
+            regions.append({"kind": "whole face", "area": float(face.area), "note": str(e), "face": index})
+    write_json(run.out / "umbilics.json", {"surface": str(run.p.surface.path), "unit": run.unit, "faces": s.indices,
+                                           "umbilics": [x.to_dict() for x in umb], "regions": regions})
+    sk = Sketch(lines=[], unit=run.unit, surface=str(run.p.surface.path), params={"spacing": spacing})
+    run.log(f"      {len(umb)} umbilic(s) and {len(regions)} umbilic region(s) on {len(s.faces)} faces "
+            f"(no LPC sketch across faces)")
+    run.data.update(umbilics=umb, sketch=sk, spacing=spacing)
+
+
+def _topology_shell(run):
+    """Step 2 on several faces: the shell grid (:func:`pqcad.topology.shell.shell_layout`); the
+    faces' normals are oriented like the mesh."""
+    from pqcad.topology.shell import shell_layout
+
+    s = run.s
+    lay = shell_layout(s, run.panel, run.levels, crease_deg=run.p.crease_deg)
+    for f, o in lay.orient.items():
+        s.orient[f] = o
+    for x in lay.left_out:
+        msg = f"face {x['face']} is not panelled: {x['reason']}"
+        run.warnings.append(msg)
+        run.log(f"      warning: {msg}")
+    creases = [j for j in lay.joins if j["crease"]]
+    run.log(f"      {len(lay.counts)} face(s), {len(lay.joins)} join(s), {len(creases)} crease(s)")
+    run.data["shell"] = lay
+    return lay.crude, lay.mesh
+
+
 def _topology(run) -> None:
     """Step 2: the user's crude mesh, or the layout asked for (auto: aligned against the grid)."""
     from pqcad.mesh.io import write_obj
@@ -170,7 +235,9 @@ def _topology(run) -> None:
 
     p, s = run.p, run.s
     mesh = None  # the subdivided mesh, when step 2 already made it
-    if run.user_crude is not None:
+    if p.surface.several:
+        crude, mesh = _topology_shell(run)
+    elif run.user_crude is not None:
         crude = _user_crude(run)
     elif p.layout == "auto":  # curvature-aligned against the grid, judged after subdivision
         crude, mesh = auto_topology(s, run.panel, run.levels)
@@ -210,7 +277,10 @@ def _subdivide(run) -> None:
     from pqcad.subdivision import onto_surface
 
     mesh = run.data["mesh"]
-    if mesh is None:
+    if run.p.surface.several:
+        run.log(f"      {len(mesh.F)} faces: each face's grid at {2 ** run.levels} x its crude cells, in its "
+                f"parameters (every vertex on its face, join vertices shared)")
+    elif mesh is None:
         mesh = onto_surface(run.data["crude"], run.s, levels=run.levels,
                             callback=lambda k, r: run.log(f"      level {k}: {len(r.F)} faces"))
     else:
@@ -235,6 +305,7 @@ def _planarize(run) -> None:
         Vb, Fb, run.data["bu_hist"] = bottom_up(s, run.panel, run.tol, kind=run.kind, method=p.method, log=run.log)
         mesh = run.data["mesh"] = Mesh(Vb, Fb, None, {"layout": "bottom-up"})
     res = planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=p.method, surface=s, max_iter=p.max_iter,
+                    controls=_crease_controls(run, mesh),
                     progress=lambda it, *a: (it % 10 == 0 and run.log(f"      iteration {it}")) or True,
                     log=run.out / "convergence.csv", max_deviation=run.max_dev)
     reached = bool(res.converged)
@@ -247,6 +318,21 @@ def _planarize(run) -> None:
             f"max rp {100 * m_pl['metrics']['relative_planarity']['max']:.3g}%, max distance to surface "
             f"{d_pl.max():.3g} {run.unit}")
     run.data.update(res=res, reached=reached, d_pl=d_pl, m_pl=m_pl)
+
+
+def _crease_controls(run, mesh) -> list:
+    """Curve controls keeping the mesh vertices of a shell's creases on the crease curves."""
+    from pqcad.subdivision.controls import PolylineControl, closest_on_segments
+
+    lay = run.data.get("shell")
+    lines = [j["polyline"] for j in lay.joins if j["crease"]] if lay is not None else []
+    if not lines:
+        return []
+    A = np.concatenate([ln[:-1] for ln in lines])
+    B = np.concatenate([ln[1:] for ln in lines])
+    on = closest_on_segments(mesh.V, A, B)[1] <= 1e-5 * run.s.size
+    run.data["crease_vertices"] = int(on.sum())
+    return [PolylineControl(lines, snap=False, applies_to=on)] if on.any() else []
 
 
 def _top_down(run, mesh) -> dict:
@@ -289,8 +375,12 @@ def _pictures(run) -> None:
     rp_sub = metrics.relative_planarity(mesh.V, mesh.F)
     rp_pl = metrics.relative_planarity(res.V, res.F)
     vmax = max(float(rp_sub.max()), run.tol if run.kind == "relative" else 0.0)
-    rep.plot_sketch(d["sketch"], s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
-                    title=f"LPC sketch and topology mesh: {s.name}")
+    if "shell" in d:  # several faces: the panels coloured by their design face
+        rep.plot_face_values(mesh.V, mesh.F, d["shell"].panel_face.astype(float), out / "lpc.png",
+                             title=f"shell layout by face: {s.name}", label="face", cmap="tab10")
+    else:
+        rep.plot_sketch(d["sketch"], s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
+                        title=f"LPC sketch and topology mesh: {s.name}")
     rep.plot_face_values(mesh.V, mesh.F, rp_sub, out / "planarity_before.png",
                          title="relative planarity after subdivision", label="rp", vmax=vmax)
     rep.plot_face_values(res.V, res.F, rp_pl, out / "planarity_after.png",

@@ -24,7 +24,8 @@ def _status(run) -> str:
 
 def _params(run) -> dict:
     p = run.p
-    return {"surface": str(p.surface.path), "face": p.surface.face, "unit": run.unit, "panel_size": run.panel,
+    face = list(p.surface.face) if isinstance(p.surface.face, tuple) else p.surface.face
+    return {"surface": str(p.surface.path), "face": face, "unit": run.unit, "panel_size": run.panel,
             "tolerance": {"kind": run.kind, "value": run.tol}, "thickness": run.thickness,
             "layout": p.layout if p.topology is None else f"user mesh {p.topology}", "levels": p.levels,
             "method": p.method, "side": p.panel.side, "edges": p.panel.edges, "gap": run.gap, "max_iter": p.max_iter}
@@ -67,11 +68,38 @@ def build_report(run, outputs) -> dict:
         "warnings": run.warnings + list(P.warnings),
         "outputs": sorted(set(outputs) | {"report.html", "report.json"}),
     }
+    if "shell" in d:
+        report["shell"] = shell_section(run)
     if "topdown" in d:
         report["bottom_up"] = {"rounds": d["bu_hist"], "final_max_rp": float(d["rp_pl"].max()),
                                "final_max_surface_distance": float(d["d_pl"].max()), "top_down": d["topdown"]}
     collect_timings(report)
     return report
+
+
+def shell_section(run) -> dict:
+    """Several faces: the faces used and left out, the joins and creases, per-face metrics of
+    the planar mesh (each face of the mesh counted on the design face it was laid on)."""
+    from pqcad.mesh.metrics import face_areas, relative_planarity
+
+    lay, res, s = run.data["shell"], run.data["res"], run.s
+    rp = relative_planarity(res.V, res.F)
+    dist = run.data["d_pl"]
+    area = face_areas(res.V, res.F)
+    per_face = []
+    for f, index in enumerate(s.indices):
+        sel = np.flatnonzero(lay.panel_face == f)
+        if not len(sel):
+            continue
+        verts = np.unique(res.F[sel][res.F[sel] >= 0])
+        per_face.append({"face": index, "panels": int(len(sel)), "panel_area": float(area[sel].sum()),
+                         "face_area": float(s.faces[f].area), "max_rp": float(np.nanmax(rp[sel])),
+                         "max_surface_distance": float(dist[verts].max()),
+                         "crude_cells": lay.counts.get(index)})
+    joins = [{k: v for k, v in j.items() if k != "polyline"} for j in lay.joins]
+    return {"faces_used": [x["face"] for x in per_face], "left_out": lay.left_out, "joins": joins,
+            "creases": [j for j in joins if j["crease"]], "crease_deg": run.p.crease_deg,
+            "crease_vertices": run.data.get("crease_vertices", 0), "per_face": per_face}
 
 
 def _sections(run, report) -> list:

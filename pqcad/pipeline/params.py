@@ -83,27 +83,58 @@ def length(value, what: str, positive: bool = False) -> Length | None:
 
 @dataclass(frozen=True)
 class SurfaceRef:
-    """One face of a STEP/IGES file (``face`` None: the largest freeform face)."""
+    """The design surface of a STEP/IGES file: one face (``face`` an index, None the largest
+    freeform face) or several as one shell (``"all"`` or a tuple of indices)."""
 
     path: Path
-    face: int | None = None
+    face: int | str | tuple | None = None
 
     @classmethod
-    def parse(cls, raw, key: str = "surface", default: Path | None = None) -> "SurfaceRef | None":
+    def parse(cls, raw, key: str = "surface", default: Path | None = None, several: bool = False) -> "SurfaceRef | None":
         path = raw.get(key) or default
         if path is None:
             return None
-        return cls(input_file(path), whole(raw.get("face"), "--face"))
+        return cls(input_file(path), faces(raw.get("face")) if several else whole(raw.get("face"), "--face"))
+
+    @property
+    def several(self) -> bool:
+        """Several faces joined into one design surface (``--face all`` or a list)."""
+        return isinstance(self.face, (str, tuple))
 
     def load(self):
         from pqcad.cad import load_surface
+        from pqcad.cad.faces import load_compound
 
+        if self.several:
+            return load_compound(self.path, self.face)
         return load_surface(self.path, self.face)
+
+
+def faces(value):
+    """``--face``: None, one index, ``all`` or a comma-separated list of indices (a tuple)."""
+    if value is None or isinstance(value, int) and not isinstance(value, bool):
+        return whole(value, "--face")
+    text = str(value).strip().lower()
+    if text == "all":
+        return "all"
+    if "," not in text:
+        return whole(text, "--face")
+    idx = tuple(whole(x.strip(), "--face") for x in text.split(",") if x.strip())
+    if len(set(idx)) != len(idx):
+        raise InputError(f"--face lists a face twice: {value!r}")
+    return idx if len(idx) > 1 else idx[0]
 
 
 def _get(raw, key, default=None):
     v = raw.get(key, default)
     return default if v is None else v
+
+
+def _crease(raw) -> float:
+    crease = number(_get(raw, "crease", 5.0), "--crease", 0)
+    if not crease < 180:
+        raise InputError(f"--crease must be an angle below 180 degrees, got {raw.get('crease')!r}")
+    return crease
 
 
 # ----------------------------------------------------------------------------- per subcommand
@@ -117,11 +148,8 @@ class InfoParams:
 
     @classmethod
     def parse(cls, raw) -> "InfoParams":
-        crease = number(_get(raw, "crease", 5.0), "--crease", 0)
-        if not crease < 180:
-            raise InputError(f"--crease must be an angle below 180 degrees, got {raw.get('crease')!r}")
         return cls(input_file(raw.get("file")), whole(raw.get("face"), "--face"), bool(raw.get("curvature")),
-                   bool(raw.get("shell")), crease)
+                   bool(raw.get("shell")), _crease(raw))
 
 
 @dataclass(frozen=True)
@@ -318,12 +346,13 @@ class PanelizeParams:
     max_iter: int | None = None
     max_deviation: Share | None = None
     force: bool = False
+    crease_deg: float = 5.0
 
     @classmethod
     def parse(cls, raw) -> "PanelizeParams":
         from pqcad.job import check_outdir
 
-        s = SurfaceRef.parse(raw, default=DEFAULT_SURFACE)
+        s = SurfaceRef.parse(raw, default=DEFAULT_SURFACE, several=True)
         topo = input_file(raw.get("topology"), "topology mesh")
         dev = raw.get("max_deviation")
         p = cls(s, Path(_get(raw, "outdir", "pqcad-out")), Length.parse(_get(raw, "panel_size", "1.5m"), "--panel-size",
@@ -331,8 +360,12 @@ class PanelizeParams:
                 Tolerance.parse(_get(raw, "tolerance", "1%")), PanelSpec.parse(raw, "24mm"),
                 choice(_get(raw, "layout", "auto"), "layout"), topo, whole(_get(raw, "levels", 2), "--levels", 0, False),
                 choice(_get(raw, "method", "fast"), "method"), whole(raw.get("max_iter"), "--max-iter", 1),
-                Share.parse(dev, "--max-deviation") if dev is not None else None, bool(raw.get("force")))
+                Share.parse(dev, "--max-deviation") if dev is not None else None, bool(raw.get("force")),
+                _crease(raw))
         if p.method == "shapeup":
             raise InputError("--method must be one of fast, dr, got 'shapeup'")
+        if s.several and (topo is not None or p.layout not in ("auto", "grid")):
+            raise InputError(f"--face {raw.get('face')}: several faces are laid out as one shell grid; "
+                             f"--topology and --layout {p.layout} work on one face")
         check_outdir(p.outdir, inputs=[s.path, topo])
         return p

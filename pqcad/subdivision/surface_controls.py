@@ -27,7 +27,7 @@ class SurfaceControl:
 
     def normals(self, state):
         """Unit surface normals at the parameters kept in the state (from :meth:`closest`)."""
-        return self.surface.normals(np.asarray(state, float).reshape(-1, 2))
+        return self.surface.normals(np.asarray(state, float))  # (N, 2) uv, or (N, 3) of a compound
 
 
 class BoundaryControl:

@@ -1,0 +1,211 @@
+"""Several faces as one design surface (issue: whole shells).
+
+A :class:`CompoundSurface` answers the questions the pipeline asks of a
+:class:`~pqcad.cad.surface.Surface` - closest points, normals, points, the boundary - over
+a set of faces. Parameters are *face parameters* ``(N, 3)``: the face's position in the
+compound as a float, then its ``u, v``. A closest point is the nearest of the faces'
+closest points; a warm start keeps each point on its last face unless the foot lies on that
+face's boundary (then every face is asked again: the point may have crossed a join).
+
+The boundary of the compound is made of the *free* edges: boundary edges of a face that no
+other face touches (within ``tol``). Joined edges are inside the design surface.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from pqcad.cad.surface import ClosestPoint
+
+
+@dataclass
+class FreeEdge:
+    """A boundary edge of one face that no other face touches."""
+
+    face: int  # position in the compound
+    points: np.ndarray  # (k, 3) samples along it
+
+
+class CompoundSurface:
+    """Faces joined along shared edges, seen as one surface.
+
+    Parameters
+    ----------
+    faces : list of :class:`~pqcad.cad.surface.Surface` (one unit)
+    indices : list of int
+        Each face's index in its file (for reports and messages).
+    name : str
+    tol : float, optional
+        Distance under which two faces touch (default ``1e-4`` of the size, the sewing tolerance).
+    """
+
+    def __init__(self, faces, indices, name: str = "shell", tol: float | None = None):
+        if not faces:
+            raise ValueError("a compound needs at least one face")
+        units = {f.unit for f in faces}
+        if len(units) != 1:
+            raise ValueError(f"faces in several units: {sorted(units)}")
+        self.faces, self.indices, self.name = list(faces), [int(i) for i in indices], name
+        self.unit = faces[0].unit
+        lo = np.min([f.bbox[0] for f in faces], axis=0)
+        hi = np.max([f.bbox[1] for f in faces], axis=0)
+        self.bbox = np.array([lo, hi])
+        self.size = float(np.linalg.norm(hi - lo))
+        self.tol = 1e-4 * self.size if tol is None else float(tol)
+        self.face = None  # no single kernel face (fabrication does not add the design surface)
+        #: +1 / -1 per face: its normals against the panel mesh's orientation (set by the layout)
+        self.orient = np.ones(len(self.faces))
+        self.skipped = []  # faces of the request that could not be read: {"face", "reason"}
+
+    def __repr__(self) -> str:
+        return f"CompoundSurface({self.name!r}, faces {self.indices}, unit {self.unit!r})"
+
+    @property
+    def area(self) -> float:
+        return float(sum(f.area for f in self.faces))
+
+    @property
+    def trimmed(self) -> bool:
+        return any(f.trimmed for f in self.faces)
+
+    # ------------------------------------------------------------------ evaluation
+    def _split(self, fuv):
+        fuv = np.asarray(fuv, float).reshape(-1, 3)
+        return fuv[:, 0].astype(np.int64), fuv[:, 1:]
+
+    def _per_face(self, fuv, fn, width):
+        which, uv = self._split(fuv)
+        out = np.full((len(which), width), np.nan)
+        for k in np.unique(which):
+            sel = which == k
+            out[sel] = fn(self.faces[k], uv[sel])
+        return out
+
+    def points(self, fuv) -> np.ndarray:
+        """Points ``(N, 3)`` at face parameters ``fuv (N, 3)``."""
+        return self._per_face(fuv, lambda f, uv: f.points(uv), 3)
+
+    def normals(self, fuv) -> np.ndarray:
+        """Unit normals ``(N, 3)`` at face parameters ``fuv (N, 3)`` (each face's orientation)."""
+        which, _ = self._split(fuv)
+        return self._per_face(fuv, lambda f, uv: f.normals(uv), 3) * self.orient[which][:, None]
+
+    # ------------------------------------------------------------------ closest points
+    def closest_point(self, P, uv0=None, tol: float | None = None, max_iter: int = 40) -> ClosestPoint:
+        """Closest points over all faces; ``uv`` of the result are face parameters ``(N, 3)``.
+
+        Parameters
+        ----------
+        P : (N, 3)
+        uv0 : (N, 3) face parameters, optional: warm starts (each point tries its last face
+            first; one whose foot is on that face's boundary, or farther than ``tol`` of the
+            compound, is asked of every face).
+        """
+        P = np.asarray(P, float).reshape(-1, 3)
+        n = len(P)
+        best = (np.zeros((n, 3)), np.zeros((n, 3)), np.full(n, np.inf), np.ones(n, bool))
+        if uv0 is not None and np.shape(uv0) == (n, 3):
+            which, uv = self._split(uv0)
+            groups = [(k, np.flatnonzero(which == k)) for k in np.unique(which)]
+            for k, sel in groups:
+                self._try_faces(P, sel, [k], best, tol, max_iter, uv[sel])
+            onb = best[3].copy()
+            for k, sel in groups:  # a foot on the face's boundary: the point may have crossed a join
+                self._try_faces(P, sel[onb[sel]], self.neighbours[k], best, tol, max_iter)
+        else:
+            self._try_faces(P, np.arange(n), range(len(self.faces)), best, tol, max_iter)
+        fuv, S, d, onb = best
+        free = onb.copy()
+        free[onb] = self._near_free(S[onb])
+        return ClosestPoint(fuv, S, d, free)
+
+    def _try_faces(self, P, idx, faces, best, tol, max_iter, uv0=None) -> None:
+        """Closest points of ``P[idx]`` on ``faces`` (cold, or from ``uv0``), kept where nearer
+        than ``best`` (``fuv, S, d, onb``, updated; on a tie the face whose foot is inside wins)."""
+        fuv, S, d, onb = best
+        if not len(idx):
+            return
+        for k in faces:
+            cp = self.faces[k].closest_point(P[idx], uv0=uv0, tol=tol, max_iter=max_iter)
+            better = (cp.distance < d[idx] - self.tol) | ((cp.distance <= d[idx] + self.tol) & onb[idx]
+                                                          & ~cp.on_boundary)
+            j = idx[better]
+            fuv[j, 0], fuv[j, 1:], S[j], d[j], onb[j] = (k, cp.uv[better], cp.points[better],
+                                                         cp.distance[better], cp.on_boundary[better])
+
+    def _near_free(self, S) -> np.ndarray:
+        """Points within ``tol`` of a free edge (on the compound's own boundary)."""
+        if not self.free_edges:
+            return np.zeros(len(S), bool)
+        return self.closest_boundary_point(S)[2] <= max(self.tol, 1e-9 * self.size)
+
+    # ------------------------------------------------------------------ boundary
+    @cached_property
+    def _edge_contacts(self) -> list:
+        """Per face, per boundary edge (not collapsed): ``(edge, {other face: share of its
+        samples on that face})``."""
+        out = []
+        for k, f in enumerate(self.faces):
+            rows = []
+            for e in f.boundary_edges:
+                if e.degenerated:
+                    continue
+                pts = e.points[np.unique(np.linspace(0, len(e.points) - 1, 33).round().astype(int))]
+                rows.append((e, {j: share for j, share in self._touched(pts, k).items() if share > 0}))
+            out.append(rows)
+        return out
+
+    @cached_property
+    def free_edges(self) -> list:
+        """The boundary edges no other face touches (sampled), as :class:`FreeEdge`."""
+        return [FreeEdge(k, e.points) for k, rows in enumerate(self._edge_contacts)
+                for e, contacts in rows if sum(contacts.values()) < 0.5]
+
+    @cached_property
+    def neighbours(self) -> list:
+        """Per face, the faces that touch its boundary (sorted positions)."""
+        return [sorted({j for _, c in rows for j in c}) for rows in self._edge_contacts]
+
+    def _touched(self, pts, k) -> dict:
+        """The share of the points ``(m, 3)`` of face ``k`` that lie on each other face (within ``tol``)."""
+        out = {}
+        for j, g in enumerate(self.faces):
+            if j == k or not _boxes_meet(g.bbox, pts, self.tol):
+                continue
+            out[j] = float(np.mean(g.closest_point(pts).distance <= self.tol))
+        return out
+
+    @cached_property
+    def _free_segments(self):
+        A = np.concatenate([e.points[:-1] for e in self.free_edges])
+        B = np.concatenate([e.points[1:] for e in self.free_edges])
+        owner = np.concatenate([np.full(len(e.points) - 1, e.face) for e in self.free_edges])
+        return A, B, owner
+
+    def closest_boundary_point(self, P):
+        """Closest points on the free edges: ``points (N, 3), face parameters (N, 3), distance (N,)``
+        (NaN parameters and infinite distances when the compound is closed)."""
+        from pqcad.subdivision.controls import closest_on_segments
+
+        P = np.asarray(P, float).reshape(-1, 3)
+        if not self.free_edges:
+            return np.full_like(P, np.nan), np.full((len(P), 3), np.nan), np.full(len(P), np.inf)
+        A, B, owner = self._free_segments
+        Q, d, seg, _ = closest_on_segments(P, A, B)
+        fuv = np.zeros((len(P), 3))
+        for k in np.unique(owner[seg]):
+            sel = owner[seg] == k
+            fuv[sel, 0] = k
+            fuv[sel, 1:] = self.faces[k].closest_point(Q[sel]).uv
+        return Q, fuv, d
+
+    def face_of(self, P) -> np.ndarray:
+        """The compound position of the face nearest to each point ``(N,)``."""
+        return self.closest_point(P).uv[:, 0].astype(np.int64)
+
+
+def _boxes_meet(bbox, pts, tol) -> bool:
+    lo, hi = bbox[0] - tol, bbox[1] + tol
+    return bool(np.any(np.all((pts >= lo) & (pts <= hi), axis=1)))

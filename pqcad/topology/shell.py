@@ -1,0 +1,449 @@
+"""One panel mesh across the faces of a shell (issue: whole shells).
+
+Each face whose outer wire has four sides (a collapsed edge, a pole, counts as a side; an
+untrimmed face has the four sides of its parameter rectangle) gets a structured grid:
+
+1. **Sides.** The outer wire is cut at its corners (the tangent turns by 20 degrees or
+   more, or an edge collapses) into four sides, each a dense polyline in ``(u, v)`` and 3D.
+2. **Matching.** Two sides of different faces are one *join* when each lies on the other
+   within the shell's tolerance (whole sides; a side touched only in part is a T-junction
+   of the face layout, and its face is left out and listed). A join whose faces meet at an
+   angle above the crease threshold is a *crease*.
+3. **Counts.** Opposite sides of a face have one division count; a join ties the counts
+   of its two faces. A union-find over ``(face, direction)`` gives chains of sides that
+   must agree; each chain gets ``round(mean side length / crude edge)`` crude cells
+   (at least one), and ``2^levels`` panels per crude cell.
+4. **Grids.** The nodes of each side are placed by arc length; the inside of a face is the
+   Coons patch of its four sides in ``(u, v)``, evaluated on the face, so every vertex lies
+   on its face and no cell folds where the face's parameters do not. Nodes of a join are
+   one vertex for both faces (their mean): panels meet edge to edge, no crack, no overlap.
+   The nodes of a collapsed side are one vertex (a pole: its cells become triangles).
+
+The crude mesh is this grid at the crude counts; the subdivided mesh the same grid at
+``2^levels`` times the counts (subdivision in each face's parameters: its vertices are on
+the surface exactly, and every join vertex is shared).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pqcad.mesh import Mesh, pad_faces
+
+CORNER_DEG = 20.0
+
+
+@dataclass
+class Side:
+    """One side of a four-sided face: dense samples in wire order."""
+
+    face: int  # position in the compound
+    k: int  # 0..3 along the outer wire
+    uv: np.ndarray  # (m, 2)
+    P: np.ndarray  # (m, 3)
+    length: float
+    degenerate: bool
+
+    def at(self, frac) -> np.ndarray:
+        """``(u, v)`` at arc-length fractions ``frac (q,)`` (uv length on a collapsed side)."""
+        d = np.linalg.norm(np.diff(self.uv if self.degenerate else self.P, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(d)])
+        s = s / s[-1] if s[-1] > 0 else np.linspace(0.0, 1.0, len(s))
+        return np.column_stack([np.interp(frac, s, self.uv[:, 0]), np.interp(frac, s, self.uv[:, 1])])
+
+
+@dataclass
+class ShellLayout:
+    """The result of :func:`shell_layout`."""
+
+    crude: Mesh
+    mesh: Mesh
+    panel_face: np.ndarray  # (m,) compound position of each subdivided face's design face
+    joins: list = field(default_factory=list)  # dicts: faces, sides, length, crease
+    left_out: list = field(default_factory=list)  # dicts: face (file index), reason
+    counts: dict = field(default_factory=dict)  # face file index -> [n_s, n_t] crude cells
+    orient: dict = field(default_factory=dict)  # compound position -> +1 / -1: face normal against the mesh's
+
+
+def face_sides(surface, face: int):
+    """The four sides of a face, or a reason why it has not four.
+
+    Returns
+    -------
+    list of :class:`Side` (4), or str
+    """
+    if len(surface.uv_loops) > 1:
+        return f"it has {len(surface.uv_loops) - 1} hole(s)"
+    edges = [e for e in surface.boundary_edges if e.wire == 0]
+    breaks = [k for k in range(len(edges)) if _corner_before(edges[k - 1], edges[k])]
+    if len(breaks) != 4:
+        return f"its outline has {len(breaks)} corner(s), not 4"
+    sides = []
+    for j in range(4):
+        a, b = breaks[j], breaks[(j + 1) % 4]
+        group = [edges[i % len(edges)] for i in range(a, b if b > a else b + len(edges))]
+        uv = np.concatenate([g.uv[:-1] for g in group] + [group[-1].uv[-1:]])
+        P = np.concatenate([g.points[:-1] for g in group] + [group[-1].points[-1:]])
+        length = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+        sides.append(Side(face, j, uv, P, length, all(g.degenerated for g in group)))
+    return sides
+
+
+def _corner_before(prev, cur) -> bool:
+    """A corner where ``prev`` ends and ``cur`` starts: a collapsed edge, or a sharp turn."""
+    if prev.degenerated or cur.degenerated:
+        return True
+    t0 = _unit(prev.points[-1] - prev.points[-2])
+    t1 = _unit(cur.points[1] - cur.points[0])
+    return float(np.dot(t0, t1)) < math.cos(math.radians(CORNER_DEG))
+
+
+def _unit(x):
+    n = np.linalg.norm(x)
+    return x / n if n > 0 else x
+
+
+def match_sides(sides, tol: float):
+    """Joins between sides of different faces.
+
+    Parameters
+    ----------
+    sides : list of list of :class:`Side` (one list per face)
+    tol : float: distance under which two sides coincide
+
+    Returns
+    -------
+    pairs : list of ``(Side, Side, reversed)``
+    partial : dict face -> reason (a side met by another face in part only)
+    """
+    from pqcad.subdivision.controls import closest_on_segments
+
+    flat = [s for ss in sides for s in ss if not s.degenerate]
+    pairs, partial = [], {}
+    for i, a in enumerate(flat):
+        pa = a.P[np.unique(np.linspace(0, len(a.P) - 1, 17).round().astype(int))]
+        for b in flat[i + 1:]:
+            if b.face == a.face:
+                continue
+            d_ab = closest_on_segments(pa, b.P[:-1], b.P[1:])[1]
+            near = d_ab <= tol
+            if not near.any():
+                continue
+            pb = b.P[np.unique(np.linspace(0, len(b.P) - 1, 17).round().astype(int))]
+            d_ba = closest_on_segments(pb, a.P[:-1], a.P[1:])[1]
+            if near.all() and np.all(d_ba <= tol):
+                rev = np.linalg.norm(a.P[0] - b.P[-1]) < np.linalg.norm(a.P[0] - b.P[0])
+                pairs.append((a, b, bool(rev)))
+            elif near.sum() > 2 or np.sum(d_ba <= tol) > 2:  # more than a shared corner
+                small = a if a.length < b.length else b
+                partial[small.face] = (f"its side {small.k} meets another face along part of its length only "
+                                       f"(a T-junction of the face layout)")
+    return pairs, partial
+
+
+class _UnionFind:
+    def __init__(self):
+        self.parent = {}
+
+    def find(self, x):
+        self.parent.setdefault(x, x)
+        while self.parent[x] != x:
+            self.parent[x] = self.parent[self.parent[x]]
+            x = self.parent[x]
+        return x
+
+    def union(self, a, b):
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.parent[max(ra, rb)] = min(ra, rb)
+
+
+def chain_counts(sides, pairs, crude_edge: float) -> dict:
+    """Crude cells per ``(face, direction)``: one count per chain of opposite and joined sides.
+
+    ``direction`` 0 counts along sides 0 and 2, 1 along sides 1 and 3.
+    """
+    uf = _UnionFind()
+    for ss in sides:
+        for d in (0, 1):
+            uf.find((ss[0].face, d))
+    for a, b, _ in pairs:
+        uf.union((a.face, a.k % 2), (b.face, b.k % 2))
+    lengths = {}
+    for ss in sides:
+        for s in ss:
+            if not s.degenerate:
+                lengths.setdefault(uf.find((s.face, s.k % 2)), []).append(s.length)
+    out = {}
+    for ss in sides:
+        for d in (0, 1):
+            L = lengths.get(uf.find((ss[0].face, d)), [crude_edge])
+            out[(ss[0].face, d)] = max(1, int(round(float(np.mean(L)) / crude_edge)))
+    return out
+
+
+def coons_uv(sides, ns: int, nt: int) -> np.ndarray:
+    """The Coons patch of four sides in ``(u, v)``: ``(ns + 1, nt + 1, 2)`` nodes.
+
+    Sides in wire order: 0 from corner 0 to 1 (``t = 0``), 1 from 1 to 2 (``s = 1``),
+    2 from 2 to 3 (``t = 1``, reversed), 3 from 3 to 0 (``s = 0``, reversed).
+    """
+    s = np.linspace(0.0, 1.0, ns + 1)
+    t = np.linspace(0.0, 1.0, nt + 1)
+    B, R = sides[0].at(s), sides[1].at(t)
+    T, L = sides[2].at(1.0 - s), sides[3].at(1.0 - t)
+    c0, c1, c2, c3 = B[0], B[-1], T[-1], T[0]
+    S, Tt = s[:, None, None], t[None, :, None]
+    return ((1 - Tt) * B[:, None] + Tt * T[:, None] + (1 - S) * L[None] + S * R[None]
+            - ((1 - S) * (1 - Tt) * c0 + S * (1 - Tt) * c1 + S * Tt * c2 + (1 - S) * Tt * c3))
+
+
+# ----------------------------------------------------------------------------------------
+# the grids and the weld
+# ----------------------------------------------------------------------------------------
+def _side_nodes(ns: int, nt: int, k: int) -> tuple:
+    """Grid indices ``(i, j)`` of the nodes of side ``k`` in wire order."""
+    q = np.arange((ns if k % 2 == 0 else nt) + 1)
+    if k == 0:
+        return q, np.zeros_like(q)
+    if k == 1:
+        return np.full_like(q, ns), q
+    if k == 2:
+        return ns - q, np.full_like(q, nt)
+    return np.zeros_like(q), nt - q
+
+
+def _grid_ok(surface, uv) -> bool:
+    """No cell of the ``(ns + 1, nt + 1, 2)`` grid folds in ``(u, v)``; every node inside the face."""
+    a, b = uv[1:, 1:] - uv[:-1, :-1], uv[:-1, 1:] - uv[1:, :-1]
+    area = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    if not (np.all(area > 0) or np.all(area < 0)):
+        return False
+    inner = uv[1:-1, 1:-1].reshape(-1, 2)  # the side nodes lie on the trim itself
+    return not (surface.trimmed and len(inner)) or bool(np.all(surface.contains(inner)))
+
+
+def _weld(grids, pairs, sides):
+    """Global vertex numbers of the face grids' nodes.
+
+    ``grids``: face -> (ns, nt, P (ns+1, nt+1, 3)). Joined side nodes and the nodes of a
+    collapsed side are one vertex. Returns ``ids`` face -> (ns+1, nt+1) ints and the
+    vertex positions ``V`` (the mean of each vertex's nodes)."""
+    uf = _UnionFind()
+    for a, b, rev in pairs:
+        if a.face not in grids or b.face not in grids:
+            continue
+        ia, ja = _side_nodes(*grids[a.face][:2], a.k)
+        ib, jb = _side_nodes(*grids[b.face][:2], b.k)
+        if rev:
+            ib, jb = ib[::-1], jb[::-1]
+        for p, q, r, s in zip(ia, ja, ib, jb):
+            uf.union((a.face, int(p), int(q)), (b.face, int(r), int(s)))
+    for f, (ns, nt, _) in grids.items():
+        for s in sides[f]:
+            if s.degenerate:
+                i, j = _side_nodes(ns, nt, s.k)
+                for p, q in zip(i[1:], j[1:]):
+                    uf.union((f, int(i[0]), int(j[0])), (f, int(p), int(q)))
+    roots, ids = {}, {}
+    for f, (ns, nt, _) in grids.items():
+        ids[f] = np.empty((ns + 1, nt + 1), np.int64)
+        for i in range(ns + 1):
+            for j in range(nt + 1):
+                ids[f][i, j] = roots.setdefault(uf.find((f, i, j)), len(roots))
+    V = np.zeros((len(roots), 3))
+    cnt = np.zeros(len(roots))
+    for f, (_, _, P) in grids.items():
+        np.add.at(V, ids[f].ravel(), P.reshape(-1, 3))
+        np.add.at(cnt, ids[f].ravel(), 1.0)
+    return ids, V / cnt[:, None]
+
+
+def _grid_faces(idv) -> np.ndarray:
+    """The cells of one grid of vertex numbers ``(ns+1, nt+1)``: ``(ns * nt, 4)``."""
+    return np.stack([idv[:-1, :-1], idv[1:, :-1], idv[1:, 1:], idv[:-1, 1:]], axis=-1).reshape(-1, 4)
+
+
+def _collapse(F) -> np.ndarray:
+    """Faces without repeated vertices (a pole's cells become triangles), padded with -1;
+    cells with fewer than three distinct vertices are dropped."""
+    out = []
+    for f in F:
+        keep = [int(v) for k, v in enumerate(f) if v != f[k - 1]]
+        if len(keep) >= 3:
+            out.append(keep)
+    return pad_faces(out)
+
+
+def orient_faces(F) -> tuple:
+    """Flip faces so that every shared edge is used in opposite directions.
+
+    Breadth-first over the face adjacency from face 0 of each connected part.
+
+    Returns
+    -------
+    F : (m, k) oriented faces, flipped : (m,) bool
+    """
+    F = np.array(F)
+    m = len(F)
+    halves = {}
+    for f in range(m):
+        loop = [int(v) for v in F[f] if v >= 0]
+        for a, b in zip(loop, loop[1:] + loop[:1]):
+            halves.setdefault((min(a, b), max(a, b)), []).append((f, a < b))
+    flipped = np.zeros(m, bool)
+    seen = np.zeros(m, bool)
+    nbrs = [[] for _ in range(m)]
+    for uses in halves.values():
+        if len(uses) == 2:
+            (f, da), (g, db) = uses
+            nbrs[f].append((g, da == db))
+            nbrs[g].append((f, da == db))
+    for start in range(m):
+        if seen[start]:
+            continue
+        seen[start] = True
+        stack = [start]
+        while stack:
+            f = stack.pop()
+            for g, same in nbrs[f]:
+                if not seen[g]:
+                    seen[g] = True
+                    flipped[g] = flipped[f] ^ same
+                    stack.append(g)
+    out = F.copy()
+    for f in np.flatnonzero(flipped):
+        loop = [int(v) for v in F[f] if v >= 0][::-1]
+        out[f, :len(loop)] = loop
+    return out, flipped
+
+
+# ----------------------------------------------------------------------------------------
+# the layout
+# ----------------------------------------------------------------------------------------
+def _grids(cs, sides, counts, mult):
+    """Coons grids of the faces at ``mult`` times the crude counts; faces whose grid folds."""
+    grids, uvs, bad = {}, {}, []
+    for f, ss in sides.items():
+        ns, nt = counts[(f, 0)] * mult, counts[(f, 1)] * mult
+        uv = coons_uv(ss, ns, nt)
+        if not _grid_ok(cs.faces[f], uv):
+            bad.append(f)
+            continue
+        P = cs.faces[f].points(uv.reshape(-1, 2)).reshape(ns + 1, nt + 1, 3)
+        grids[f], uvs[f] = (ns, nt, P), uv
+    return grids, uvs, bad
+
+
+def _assemble(cs, sides, pairs, grids, uvs):
+    """The welded, consistently oriented mesh of the face grids.
+
+    Returns ``V (n, 3)``, ``F (m, k)``, ``fuv (n, 3)`` face parameters, ``owner (m,)`` the
+    face of each mesh face and ``orient`` face -> +1 / -1 (its normal against the mesh's)."""
+    from pqcad.mesh import face_normals
+
+    ids, V = _weld(grids, pairs, sides)
+    fuv = np.zeros((len(V), 3))
+    cells, owner = [], []
+    for f in grids:
+        fuv[ids[f].ravel(), 0] = f
+        fuv[ids[f].ravel(), 1:] = uvs[f].reshape(-1, 2)
+        c = _grid_faces(ids[f])
+        cells.append(c)
+        owner.append(np.full(len(c), f))
+    F = np.concatenate(cells)
+    owner = np.concatenate(owner)
+    keep = np.array([len(set(c.tolist())) >= 3 for c in F])
+    F, owner = _collapse(F[keep]), owner[keep]
+    F, _ = orient_faces(F)
+    N = face_normals(V, F)
+    orient = {}
+    for f in grids:
+        sel = np.flatnonzero(owner == f)
+        mid = uvs[f][uvs[f].shape[0] // 2, uvs[f].shape[1] // 2]
+        ref = cs.faces[f].normals(mid[None])[0]
+        orient[f] = 1.0 if np.nansum(N[sel] @ ref) >= 0 else -1.0
+    area = {f: cs.faces[f].area for f in grids}
+    if sum(area[f] * orient[f] for f in grids) < 0:  # most of the area as the file orients it
+        F, orient = _flip_all(F), {f: -o for f, o in orient.items()}
+    return V, F, fuv, owner, orient
+
+
+def _flip_all(F):
+    out = F.copy()
+    for r, f in enumerate(F):
+        loop = [int(v) for v in f if v >= 0][::-1]
+        out[r, :len(loop)] = loop
+    return out
+
+
+def _join_info(cs, a, b, rev, orient, crease_deg) -> dict:
+    """A join's faces, sides, length and the largest angle between the (mesh-oriented)
+    normals of its two faces along it."""
+    fr = np.linspace(0.05, 0.95, 9)
+    na = cs.faces[a.face].normals(a.at(fr)) * orient[a.face]
+    nb = cs.faces[b.face].normals(b.at(1.0 - fr if rev else fr)) * orient[b.face]
+    ang = float(np.degrees(np.nanmax(np.arccos(np.clip(np.sum(na * nb, axis=1), -1.0, 1.0)))))
+    return {"faces": [cs.indices[a.face], cs.indices[b.face]], "sides": [a.k, b.k], "length": a.length,
+            "angle_deg": ang, "crease": ang > crease_deg, "polyline": a.P}
+
+
+def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, tol: float | None = None) -> ShellLayout:
+    """The structured layout of a :class:`~pqcad.cad.compound.CompoundSurface` (module doc).
+
+    Parameters
+    ----------
+    cs : CompoundSurface
+    panel_size : float: target panel edge (model unit)
+    levels : int: subdivision levels (crude edge = panel x 2^levels)
+    crease_deg : float: a join whose normals differ by more is a crease
+    tol : float, optional: sides closer than this coincide (default the compound's ``tol``)
+
+    Raises
+    ------
+    LayoutError
+        No face can be laid (none has four sides, or every grid folds).
+    """
+    from pqcad.topology import crude_edge_length
+    from pqcad.topology.quadmesh import LayoutError
+
+    tol = cs.tol if tol is None else float(tol)
+    sides, left = {}, list(getattr(cs, "skipped", []))
+    for f, s in enumerate(cs.faces):
+        got = face_sides(s, f)
+        if isinstance(got, str):
+            left.append({"face": cs.indices[f], "reason": got})
+        else:
+            sides[f] = got
+    pairs, partial = match_sides(list(sides.values()), tol)
+    for f, why in partial.items():
+        left.append({"face": cs.indices[f], "reason": why})
+        sides.pop(f, None)
+    edge = crude_edge_length(panel_size, levels)
+    while True:
+        pairs = [p for p in pairs if p[0].face in sides and p[1].face in sides]
+        if not sides:
+            raise LayoutError("no face of the shell can be laid out: " +
+                              "; ".join(f"face {x['face']}: {x['reason']}" for x in left), final=True)
+        counts = chain_counts(list(sides.values()), pairs, edge)
+        crude_g, crude_uv, bad = _grids(cs, sides, counts, 1)
+        fine_g, fine_uv, bad2 = _grids(cs, sides, counts, 2 ** int(levels))
+        bad = sorted(set(bad) | set(bad2))
+        if not bad:
+            break
+        for f in bad:
+            left.append({"face": cs.indices[f], "reason": "its grid of the four sides folds in (u, v)"})
+            sides.pop(f)
+    Vc, Fc, fuv_c, _, _ = _assemble(cs, sides, pairs, crude_g, crude_uv)
+    V, F, fuv, owner, orient = _assemble(cs, sides, pairs, fine_g, fine_uv)
+    joins = [_join_info(cs, a, b, rev, orient, crease_deg) for a, b, rev in pairs]
+    info = {"layout": "shell", "ran": "shell grid", "levels": int(levels), "crude_edge": edge,
+            "faces_used": [cs.indices[f] for f in sides], "left_out": left,
+            "why": f"a structured grid on each of {len(sides)} four-sided face(s), counts agreed across "
+                   f"{len(joins)} join(s)"}
+    crude = Mesh(Vc, Fc, fuv_c, dict(info))
+    mesh = Mesh(V, F, fuv, dict(info))
+    return ShellLayout(crude, mesh, owner, joins, left,
+                       {cs.indices[f]: [counts[(f, 0)], counts[(f, 1)]] for f in sides}, orient)
