@@ -15,7 +15,7 @@ import numpy as np
 
 from pqcad.geometry import analytic
 from pqcad.cad import make
-from pqcad.cad.io import write_iges, write_step
+from pqcad.cad.io import make_compound, write_iges, write_step
 from pqcad.cad.surface import _bspline_data
 
 
@@ -60,6 +60,32 @@ def build_all():
     return out
 
 
+def _affine(data, M, shift=(0.0, 0.0, 0.0)):
+    """The B-spline under ``x -> M x + shift`` (exact: poles map, weights stay)."""
+    return replace(data, poles=data.poles @ np.asarray(M, float).T + np.asarray(shift, float))
+
+
+def build_shells():
+    """Several faces in one file (issue: whole shells): name -> (faces, unit, description)."""
+    out = {}
+    P = analytic.ELLIPTIC_PARABOLOID
+    faces = [make.bspline_face(replace(P, x_range=xr, y_range=yr).bspline())
+             for xr in ((-15.0, 5.0), (5.0, 15.0)) for yr in ((-12.0, 0.0), (0.0, 12.0))]
+    out["dome_patches"] = (faces, "m", "the elliptic paraboloid dome split by its designer into 2 x 2 patches "
+                           "(x = 5, y = 0): four faces, tangent-continuous joins, no shell")
+    A = analytic.MongePatch("crease_a", (0.0, 10.0), (0.0, 10.0), degree=2,
+                            **analytic._poly({(0, 1): 0.12, (0, 2): -0.012, (2, 0): 0.005})).bspline()
+    c, s = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))
+    B = _affine(A, [[-c, 0, 0], [0, 1, 0], [s, 0, 1]])  # x -> -x cos 30, z -> z + x sin 30: the edge x = 0 kept
+    out["crease_pair"] = ([make.bspline_face(A), make.bspline_face(B)], "m",
+                          "two 10 m x 10 m anticlastic faces (z = 0.012 y (10 - y) + 0.005 x^2 and its image folded by 30 deg) sharing "
+                          "the curved edge x = 0: a 30 deg crease")
+    D = _affine(A, [[1, 0, 0], [0, 1e-9, 0], [0, 0, 0]], (0.0, 10.0, 0.0))  # squashed onto a segment
+    out["crease_pair_degenerate"] = ([make.bspline_face(A), make.bspline_face(B), make.bspline_face(D)], "m",
+                                     "the crease pair and a third face squashed onto a 10 m segment (zero area)")
+    return out
+
+
 def main(outdir="fixtures"):
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -68,6 +94,10 @@ def main(outdir="fixtures"):
         write_step(outdir / f"{name}.step", face, unit)
         write_iges(outdir / f"{name}.iges", face, unit)
         index[name] = {"unit": unit, "description": desc, "files": [f"{name}.step", f"{name}.iges"]}
+        print(f"{name:24s} {unit:3s} {desc[:70]}")
+    for name, (faces, unit, desc) in build_shells().items():
+        write_step(outdir / f"{name}.step", make_compound(faces), unit)
+        index[name] = {"unit": unit, "description": desc, "files": [f"{name}.step"]}
         print(f"{name:24s} {unit:3s} {desc[:70]}")
     (outdir / "fixtures.json").write_text(json.dumps(index, indent=2) + "\n")
 

@@ -87,7 +87,10 @@ def face_sides(surface, face: int):
         uv = np.concatenate([g.uv[:-1] for g in group] + [group[-1].uv[-1:]])
         P = np.concatenate([g.points[:-1] for g in group] + [group[-1].points[-1:]])
         length = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
-        sides.append(Side(face, j, uv, P, length, all(g.degenerated for g in group)))
+        collapsed = all(g.degenerated for g in group) or length <= 1e-7 * surface.size
+        sides.append(Side(face, j, uv, P, length, collapsed))
+    if (sides[0].degenerate and sides[2].degenerate) or (sides[1].degenerate and sides[3].degenerate):
+        return "it is degenerate: two opposite sides collapse (the face is a curve)"
     return sides
 
 
@@ -412,6 +415,10 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
     tol = cs.tol if tol is None else float(tol)
     sides, left = {}, list(getattr(cs, "skipped", []))
     for f, s in enumerate(cs.faces):
+        if s.area < 1e-3 * panel_size ** 2:
+            left.append({"face": cs.indices[f], "reason": f"it is degenerate: its area {s.area:.3g} {cs.unit}^2 is "
+                                                          f"below a thousandth of a panel"})
+            continue
         got = face_sides(s, f)
         if isinstance(got, str):
             left.append({"face": cs.indices[f], "reason": got})
