@@ -84,3 +84,94 @@ def test_optiwise_hull_lists_its_creases_and_the_cli_prints_them(capsys):
     d = json.loads(capsys.readouterr().out)["shell"]
     assert d["creases"] == len(st.creases) and len(d["joins"]) == len(st.joins)
     assert np.isclose(d["free_length"], st.free_length)
+
+
+# ----------------------------------------------------------------------------------------
+# one panel mesh across the faces (pqcad panelize --face all)
+# ----------------------------------------------------------------------------------------
+from conftest import FIX  # noqa: E402
+from pqcad.mesh import boundary_edges, edges, face_sizes, validate  # noqa: E402
+from pqcad.mesh.io import read_obj  # noqa: E402
+from pqcad.subdivision.controls import closest_on_segments  # noqa: E402
+
+
+def _panelize(tmp_path, path, *extra):
+    out = tmp_path / "out"
+    code = cli.main(["panelize", str(path), "--face", "all", "-q", "-o", str(out), *extra])
+    rep = json.loads((out / "report.json").read_text())
+    name = "planar.obj" if (out / "planar.obj").exists() else "planar.NOT-REACHED.obj"
+    V, F = read_obj(out / name)[:2]
+    return code, rep, V, F
+
+
+def test_crease_pair_one_mesh_folding_on_the_crease(tmp_path):
+    """Two anticlastic faces meeting at 30 deg along a curved edge: one mesh, every point of
+    the crease on mesh edges, the panels of both faces planar."""
+    code, rep, V, F = _panelize(tmp_path, FIX / "crease_pair.step", "--panel-size", "1m")
+    assert code == 0 and rep["status"] == "ok"
+    sh = rep["shell"]
+    assert sh["faces_used"] == [0, 1] and len(sh["creases"]) == 1
+    assert sh["creases"][0]["angle_deg"] == pytest.approx(30.0, abs=1e-6)
+    y = np.linspace(0.0, 10.0, 20001)
+    crease = np.column_stack([np.zeros_like(y), y, 0.12 * y - 0.012 * y ** 2])  # the analytic shared edge
+    d = closest_on_segments(V, crease[:-1], crease[1:])[1]
+    on = d <= 1e-6 * 15.0  # mesh vertices on the crease
+    E = edges(F)
+    ce = E[on[E[:, 0]] & on[E[:, 1]]]
+    # those vertices' edges run along the whole crease, end to end, and nothing else of the mesh
+    # is nearer to it than their chords' sag: h^2 k / 8 (k = 0.024 / m, the parabola's bend)
+    assert np.abs(V[ce[:, 1], 1] - V[ce[:, 0], 1]).sum() == pytest.approx(10.0, abs=1e-9)
+    h = np.linalg.norm(V[ce[:, 1]] - V[ce[:, 0]], axis=1).max()
+    gap = closest_on_segments(crease[::100], V[ce[:, 0]], V[ce[:, 1]])[1]
+    assert gap.max() <= 1.01 * h * h * 0.024 / 8
+    assert all(f["max_rp"] <= 0.01 for f in sh["per_face"]) and len(sh["per_face"]) == 2
+    validate(V, F)
+
+
+def test_dome_patches_one_mesh_without_cracks(tmp_path):
+    """A dome split into 2 x 2 patches: one connected mesh whose only boundary is the dome's
+    outline (no crack along the joins), panel area within 2 % of the faces'."""
+    code, rep, V, F = _panelize(tmp_path, FIX / "dome_patches.step", "--panel-size", "1.5m")
+    assert code == 0
+    sh = rep["shell"]
+    assert sh["faces_used"] == [0, 1, 2, 3] and len(sh["joins"]) == 4 and not sh["creases"]
+    B = boundary_edges(F)
+    mid = 0.5 * (V[B[:, 0]] + V[B[:, 1]])
+    # the outline of the dome is x = -15, 15 or y = -12, 12: every boundary edge lies on it
+    off = np.minimum(np.abs(np.abs(mid[:, 0]) - 15.0), np.abs(np.abs(mid[:, 1]) - 12.0))
+    assert off.max() <= 1e-3
+    area = sum(f["panel_area"] for f in sh["per_face"])
+    assert area == pytest.approx(sum(f["face_area"] for f in sh["per_face"]), rel=0.02)
+    assert rep["planar"]["surface_distance"]["max"] <= 0.05 * 1.5
+    assert rep["rejects"]["count"] == 0
+
+
+def test_a_degenerate_face_is_listed_and_the_others_panelled(tmp_path):
+    code, rep, V, F = _panelize(tmp_path, FIX / "crease_pair_degenerate.step", "--panel-size", "1m")
+    assert code == 0
+    left = rep["shell"]["left_out"]
+    assert [x["face"] for x in left] == [2] and "degenerate" in left[0]["reason"]
+    assert rep["shell"]["faces_used"] == [0, 1]
+    assert any("face 2" in w for w in rep["warnings"])
+
+
+@needs_real
+def test_fuselage_one_closed_panel_mesh(tmp_path):
+    """The fuselage's 8 faces (no shell in the file; poles at the tail): one closed mesh, every
+    join covered from both sides, panel area within 2 % of the faces', every panel valid,
+    within 5 % of the panel of the surface."""
+    panel = 5.0  # ft
+    code, rep, V, F = _panelize(tmp_path, REAL / "occt_bug28366_fuselage.stp", "--panel-size", "5ft")
+    assert code in (0, 3)  # the knife-edge nose is beyond 1 % at this panel size
+    sh = rep["shell"]
+    assert sh["faces_used"] == list(range(8)) and not sh["left_out"] and len(sh["joins"]) == 14
+    validate(V, F)
+    assert len(boundary_edges(F)) == 0  # closed: no crack anywhere
+    tri = F[face_sizes(F) == 3][:, :3]
+    assert len(tri) and np.all(face_sizes(F) >= 3) and np.all(face_sizes(F) <= 4)
+    common = set(tri[0].tolist()).intersection(*[set(t.tolist()) for t in tri])
+    assert len(common) == 1  # the triangles are the tail pole's fan, the rest quads
+    area = sum(f["panel_area"] for f in sh["per_face"])
+    assert area == pytest.approx(sum(f["face_area"] for f in sh["per_face"]), rel=0.02)
+    assert rep["rejects"]["count"] == 0
+    assert rep["planar"]["surface_distance"]["max"] <= 0.05 * panel
