@@ -113,7 +113,7 @@ class CompoundSurface:
                 self._try_faces(P, sel, [k], best, tol, max_iter, uv[sel])
             onb = best[3].copy()
             for k, sel in groups:  # a foot on the face's boundary: the point may have crossed a join
-                self._try_faces(P, sel[onb[sel]], self.neighbours[k], best, tol, max_iter)
+                self._try_faces(P, sel[onb[sel]], self.neighbours[k], best, tol, max_iter, seeded=True)
         else:
             self._try_faces(P, np.arange(n), range(len(self.faces)), best, tol, max_iter)
         fuv, S, d, onb = best
@@ -121,14 +121,16 @@ class CompoundSurface:
         free[onb] = self._near_free(S[onb])
         return ClosestPoint(fuv, S, d, free)
 
-    def _try_faces(self, P, idx, faces, best, tol, max_iter, uv0=None) -> None:
-        """Closest points of ``P[idx]`` on ``faces`` (cold, or from ``uv0``), kept where nearer
-        than ``best`` (``fuv, S, d, onb``, updated; on a tie the face whose foot is inside wins)."""
+    def _try_faces(self, P, idx, faces, best, tol, max_iter, uv0=None, seeded=False) -> None:
+        """Closest points of ``P[idx]`` on ``faces`` (cold, from ``uv0``, or ``seeded`` from each
+        face's nearest parameter sample: one Newton run, for points next to a join), kept where
+        nearer than ``best`` (``fuv, S, d, onb``, updated; on a tie the face whose foot is inside wins)."""
         fuv, S, d, onb = best
         if not len(idx):
             return
         for k in faces:
-            cp = self.faces[k].closest_point(P[idx], uv0=uv0, tol=tol, max_iter=max_iter)
+            start = self.faces[k].seed_uv(P[idx]) if seeded else uv0
+            cp = self.faces[k].closest_point(P[idx], uv0=start, tol=tol, max_iter=max_iter)
             better = (cp.distance < d[idx] - self.tol) | ((cp.distance <= d[idx] + self.tol) & onb[idx]
                                                           & ~cp.on_boundary)
             j = idx[better]
