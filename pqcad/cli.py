@@ -281,7 +281,8 @@ def _add_lpc(sub) -> None:
 def _add_topology(sub) -> None:
     s = sub.add_parser("topology", help="step 2: an automatic topology (crude) mesh")
     s.add_argument("surface", help="design surface (STEP/IGES)")
-    s.add_argument("--face", type=int)
+    s.add_argument("--face", metavar="N|all|N,M,...", help="face of the surface file (default: the largest freeform); "
+                   "'all' or a list: several faces as one shell")
     s.add_argument("--panel-size", required=True, help="target panel edge, e.g. 1.5 or 1500mm")
     s.add_argument("--levels", type=int, default=2, help="subdivision levels to come (default 2)")
     s.add_argument("--layout", choices=["auto", "grid", "lpc"], default="auto",
@@ -295,7 +296,8 @@ def _add_subdivide(sub) -> None:
     s = sub.add_parser("subdivide", help="step 3: constrained Catmull-Clark subdivision onto the surface")
     s.add_argument("mesh", help="crude mesh (OBJ)")
     s.add_argument("--surface", help="design surface: new vertices snap onto it, boundary onto its edges")
-    s.add_argument("--face", type=int)
+    s.add_argument("--face", metavar="N|all|N,M,...", help="face of the surface file (default: the largest freeform); "
+                   "'all' or a list: several faces as one shell")
     s.add_argument("--levels", type=int, default=2)
     s.add_argument("--smooth", type=int, help="'Adv' mode: levels without smoothing, then this many smoothing steps")
     s.add_argument("--naked", choices=["loose", "tight", "fixed", "crease"], default="fixed",
@@ -312,7 +314,8 @@ def _add_planarize(sub) -> None:
     s = sub.add_parser("planarize", help="step 4: make the quads planar (fast solver or the thesis's DR)")
     s.add_argument("mesh", help="quad mesh (OBJ)")
     s.add_argument("--surface", help="design surface: the fast solver keeps the mesh on it")
-    s.add_argument("--face", type=int)
+    s.add_argument("--face", metavar="N|all|N,M,...", help="face of the surface file (default: the largest freeform); "
+                   "'all' or a list: several faces as one shell")
     s.add_argument("--tolerance", required=True, help="1%% (relative, thesis rp) or a length such as 2mm")
     s.add_argument("--measure", choices=["rp", "ap", "diagonal"], help="override the measure of --tolerance")
     s.add_argument("--method", choices=["fast", "dr", "shapeup"], default="fast")

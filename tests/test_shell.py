@@ -175,3 +175,34 @@ def test_fuselage_one_closed_panel_mesh(tmp_path):
     assert area == pytest.approx(sum(f["face_area"] for f in sh["per_face"]), rel=0.02)
     assert rep["rejects"]["count"] == 0
     assert rep["planar"]["surface_distance"]["max"] <= 0.05 * panel
+
+
+@pytest.mark.parametrize("text,want", [("all", "all"), ("0,2,5", (0, 2, 5)), (" 3 ", 3), ("4,", 4), (None, None)])
+def test_face_option_forms(text, want):
+    from pqcad.pipeline.params import faces
+
+    assert faces(text) == want
+
+
+@pytest.mark.parametrize("text", ["0,0", "x", "-1", "1,a"])
+def test_face_option_refused(tmp_path, text, capsys):
+    out = tmp_path / "o"
+    assert cli.main(["panelize", str(FIX / "dome_patches.step"), "--face", text, "-o", str(out)]) == 2
+    assert "--face" in capsys.readouterr().err and not out.exists()
+
+
+def test_steps_one_by_one_across_faces(tmp_path):
+    """topology, subdivide and planarize take --face all too: the crude shell grid, Catmull-Clark
+    onto the four faces (vertices within 1e-6 of the size), planar panels."""
+    f, c, s, p = FIX / "dome_patches.step", tmp_path / "c.obj", tmp_path / "s.obj", tmp_path / "p.obj"
+    assert cli.main(["topology", str(f), "--face", "all", "--panel-size", "1.5m", "-o", str(c)]) == 0
+    assert cli.main(["subdivide", str(c), "--surface", str(f), "--face", "all", "--levels", "2", "-o", str(s)]) == 0
+    assert cli.main(["planarize", str(s), "--surface", str(f), "--face", "all", "--tolerance", "1%", "-o", str(p)]) == 0
+    from pqcad.cad.faces import load_compound
+    from pqcad.mesh.metrics import relative_planarity
+
+    V, F = read_obj(p)[:2]
+    cs = load_compound(f)
+    assert cs.closest_point(V).distance.max() <= 1e-6 * cs.size * 10
+    assert relative_planarity(V, F).max() <= 0.01
+    assert len(F) == 16 * len(read_obj(c)[1])

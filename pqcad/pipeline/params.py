@@ -214,7 +214,7 @@ class TopologyParams:
 
     @classmethod
     def parse(cls, raw) -> "TopologyParams":
-        s = SurfaceRef.parse(raw)
+        s = SurfaceRef.parse(raw, several=True)
         if _get(raw, "layout", "auto") == "bottom-up":
             raise InputError("--layout bottom-up is a panelize method, not a topology layout")
         return cls(s, length(raw.get("panel_size"), "--panel-size", True), output_file(raw.get("output"), [s.path]),
@@ -236,8 +236,8 @@ class MeshInput:
         from pqcad.units import canonical_unit
 
         unit = raw.get("unit")
-        return cls(input_file(raw.get("mesh")), SurfaceRef.parse(raw), canonical_unit(unit) if unit else None,
-                   input_file(raw.get("controls"), "controls file"))
+        return cls(input_file(raw.get("mesh")), SurfaceRef.parse(raw, several=True),
+                   canonical_unit(unit) if unit else None, input_file(raw.get("controls"), "controls file"))
 
     @property
     def inputs(self) -> list:

@@ -194,12 +194,25 @@ def topology(p, log=_quiet) -> TopologyResult:
     t0 = time.perf_counter()
     surf = p.surface.load()
     panel = p.panel_size.to(surf.unit)
-    crude = crude_mesh(surf, panel, p.levels, layout=p.layout)
+    if p.surface.several:  # one shell grid across the faces
+        from pqcad.topology.shell import shell_layout
+
+        lay = shell_layout(surf, panel, p.levels)
+        crude = lay.crude
+        for x in lay.left_out:
+            log(f"warning: face {x['face']} is not laid out: {x['reason']}")
+    else:
+        crude = crude_mesh(surf, panel, p.levels, layout=p.layout)
     write_obj(p.output, crude.V, crude.F, header=[
         f"pqcad topology mesh ({p.layout} layout) of {p.surface.path}, unit {surf.unit}",
         f"panel size {panel:g} {surf.unit}, levels {p.levels}, crude edge {crude.info['crude_edge']:g}"],
         protect=[p.surface.path], unit=surf.unit)
-    if p.png:
+    if p.png and p.surface.several:
+        from pqcad.report import plot_face_values
+
+        plot_face_values(crude.V, crude.F, lay.crude_face.astype(float), p.png, title=f"shell layout by face: {surf.name}",
+                         label="face", cmap="tab10")
+    elif p.png:
         from pqcad.report import plot_sketch
         from pqcad.sketch.lpc import Sketch
 

@@ -65,6 +65,7 @@ class ShellLayout:
     left_out: list = field(default_factory=list)  # dicts: face (file index), reason
     counts: dict = field(default_factory=dict)  # face file index -> [n_s, n_t] crude cells
     orient: dict = field(default_factory=dict)  # compound position -> +1 / -1: face normal against the mesh's
+    crude_face: np.ndarray | None = None  # (mc,) compound position of each crude face's design face
 
 
 def face_sides(surface, face: int):
@@ -443,7 +444,7 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
         for f in bad:
             left.append({"face": cs.indices[f], "reason": "its grid of the four sides folds in (u, v)"})
             sides.pop(f)
-    Vc, Fc, fuv_c, _, _ = _assemble(cs, sides, pairs, crude_g, crude_uv)
+    Vc, Fc, fuv_c, crude_face, _ = _assemble(cs, sides, pairs, crude_g, crude_uv)
     V, F, fuv, owner, orient = _assemble(cs, sides, pairs, fine_g, fine_uv)
     joins = [_join_info(cs, a, b, rev, orient, crease_deg) for a, b, rev in pairs]
     info = {"layout": "shell", "ran": "shell grid", "levels": int(levels), "crude_edge": edge,
@@ -453,4 +454,4 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
     crude = Mesh(Vc, Fc, fuv_c, dict(info))
     mesh = Mesh(V, F, fuv, dict(info))
     return ShellLayout(crude, mesh, owner, joins, left,
-                       {cs.indices[f]: [counts[(f, 0)], counts[(f, 1)]] for f in sides}, orient)
+                       {cs.indices[f]: [counts[(f, 0)], counts[(f, 1)]] for f in sides}, orient, crude_face)
