@@ -386,7 +386,7 @@ def _flip_all(F):
 def _join_info(cs, a, b, rev, orient, crease_deg) -> dict:
     """A join's faces, sides, length and the largest angle between the (mesh-oriented)
     normals of its two faces along it."""
-    fr = np.linspace(0.05, 0.95, 9)
+    fr = np.linspace(0.0, 1.0, 17)
     na = cs.faces[a.face].normals(a.at(fr)) * orient[a.face]
     nb = cs.faces[b.face].normals(b.at(1.0 - fr if rev else fr)) * orient[b.face]
     ang = float(np.degrees(np.nanmax(np.arccos(np.clip(np.sum(na * nb, axis=1), -1.0, 1.0)))))
