@@ -46,12 +46,14 @@ class Side:
     length: float
     degenerate: bool
 
-    def at(self, frac) -> np.ndarray:
-        """``(u, v)`` at arc-length fractions ``frac (q,)`` (uv length on a collapsed side)."""
+    def at(self, frac, space: str = "uv") -> np.ndarray:
+        """``(u, v)`` (or the 3D points, ``space="3d"``) at arc-length fractions ``frac (q,)``
+        (uv length on a collapsed side)."""
         d = np.linalg.norm(np.diff(self.uv if self.degenerate else self.P, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(d)])
         s = s / s[-1] if s[-1] > 0 else np.linspace(0.0, 1.0, len(s))
-        return np.column_stack([np.interp(frac, s, self.uv[:, 0]), np.interp(frac, s, self.uv[:, 1])])
+        X = self.uv if space == "uv" else self.P
+        return np.column_stack([np.interp(frac, s, X[:, i]) for i in range(X.shape[1])])
 
 
 @dataclass
@@ -71,6 +73,9 @@ class ShellLayout:
 def face_sides(surface, face: int):
     """The four sides of a face, or a reason why it has not four.
 
+    A three-sided face gets a collapsed fourth side at its sharpest corner (its cells there
+    become a fan of triangles, like a pole's).
+
     Returns
     -------
     list of :class:`Side` (4), or str
@@ -79,20 +84,43 @@ def face_sides(surface, face: int):
         return f"it has {len(surface.uv_loops) - 1} hole(s)"
     edges = [e for e in surface.boundary_edges if e.wire == 0]
     breaks = [k for k in range(len(edges)) if _corner_before(edges[k - 1], edges[k])]
-    if len(breaks) != 4:
+    if len(breaks) not in (3, 4):
         return f"its outline has {len(breaks)} corner(s), not 4"
     sides = []
-    for j in range(4):
-        a, b = breaks[j], breaks[(j + 1) % 4]
+    for j in range(len(breaks)):
+        a, b = breaks[j], breaks[(j + 1) % len(breaks)]
         group = [edges[i % len(edges)] for i in range(a, b if b > a else b + len(edges))]
         uv = np.concatenate([g.uv[:-1] for g in group] + [group[-1].uv[-1:]])
         P = np.concatenate([g.points[:-1] for g in group] + [group[-1].points[-1:]])
         length = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
         collapsed = all(g.degenerated for g in group) or length <= 1e-7 * surface.size
         sides.append(Side(face, j, uv, P, length, collapsed))
+    if len(sides) == 3:
+        sides = _with_collapsed_corner(sides, [_turn(edges[k - 1], edges[k]) for k in breaks])
     if (sides[0].degenerate and sides[2].degenerate) or (sides[1].degenerate and sides[3].degenerate):
         return "it is degenerate: two opposite sides collapse (the face is a curve)"
     return sides
+
+
+def _with_collapsed_corner(sides, turns) -> list:
+    """Three sides and the turning angle at the start of each: a collapsed side inserted at the
+    sharpest corner (the largest turn), sides renumbered 0..3."""
+    j = int(np.argmax(turns))  # the corner where side j starts
+    prev = sides[j - 1]
+    point = Side(prev.face, 0, np.repeat(prev.uv[-1:], 2, axis=0), np.repeat(prev.P[-1:], 2, axis=0), 0.0, True)
+    out = sides[:j] + [point] + sides[j:] if j > 0 else sides + [point]
+    for k, sd in enumerate(out):
+        sd.k = k
+    return out
+
+
+def _turn(prev, cur) -> float:
+    """Turning angle (radians) of the outline where ``prev`` ends and ``cur`` starts."""
+    if prev.degenerated or cur.degenerated:
+        return 0.0
+    t0 = _unit(prev.points[-1] - prev.points[-2])
+    t1 = _unit(cur.points[1] - cur.points[0])
+    return float(np.arccos(np.clip(np.dot(t0, t1), -1.0, 1.0)))
 
 
 def _corner_before(prev, cur) -> bool:
@@ -188,16 +216,16 @@ def chain_counts(sides, pairs, crude_edge: float) -> dict:
     return out
 
 
-def coons_uv(sides, ns: int, nt: int) -> np.ndarray:
-    """The Coons patch of four sides in ``(u, v)``: ``(ns + 1, nt + 1, 2)`` nodes.
+def coons_uv(sides, ns: int, nt: int, space: str = "uv") -> np.ndarray:
+    """The Coons patch of four sides in ``(u, v)`` (or in 3D): ``(ns + 1, nt + 1, 2 or 3)`` nodes.
 
     Sides in wire order: 0 from corner 0 to 1 (``t = 0``), 1 from 1 to 2 (``s = 1``),
     2 from 2 to 3 (``t = 1``, reversed), 3 from 3 to 0 (``s = 0``, reversed).
     """
     s = np.linspace(0.0, 1.0, ns + 1)
     t = np.linspace(0.0, 1.0, nt + 1)
-    B, R = sides[0].at(s), sides[1].at(t)
-    T, L = sides[2].at(1.0 - s), sides[3].at(1.0 - t)
+    B, R = sides[0].at(s, space), sides[1].at(t, space)
+    T, L = sides[2].at(1.0 - s, space), sides[3].at(1.0 - t, space)
     c0, c1, c2, c3 = B[0], B[-1], T[-1], T[0]
     S, Tt = s[:, None, None], t[None, :, None]
     return ((1 - Tt) * B[:, None] + Tt * T[:, None] + (1 - S) * L[None] + S * R[None]
@@ -217,6 +245,17 @@ def _side_nodes(ns: int, nt: int, k: int) -> tuple:
     if k == 2:
         return ns - q, np.full_like(q, nt)
     return np.zeros_like(q), nt - q
+
+
+def _projected_coons(surface, sides, ns, nt) -> np.ndarray:
+    """The Coons patch of the sides in 3D, its inner nodes projected onto the face: ``(u, v)``
+    of ``(ns + 1, nt + 1)`` nodes (the side nodes as in ``(u, v)``)."""
+    uv = coons_uv(sides, ns, nt)
+    X = coons_uv(sides, ns, nt, space="3d")
+    if ns > 1 and nt > 1:
+        inner = X[1:-1, 1:-1].reshape(-1, 3)
+        uv[1:-1, 1:-1] = surface.closest_point(inner).uv.reshape(ns - 1, nt - 1, 2)
+    return uv
 
 
 def _grid_ok(surface, uv) -> bool:
@@ -333,9 +372,11 @@ def _grids(cs, sides, counts, mult):
     for f, ss in sides.items():
         ns, nt = counts[(f, 0)] * mult, counts[(f, 1)] * mult
         uv = coons_uv(ss, ns, nt)
-        if not _grid_ok(cs.faces[f], uv):
-            bad.append(f)
-            continue
+        if not _grid_ok(cs.faces[f], uv):  # sides curved in (u, v): the 3D patch, projected
+            uv = _projected_coons(cs.faces[f], ss, ns, nt)
+            if not _grid_ok(cs.faces[f], uv):
+                bad.append(f)
+                continue
         P = cs.faces[f].points(uv.reshape(-1, 2)).reshape(ns + 1, nt + 1, 3)
         grids[f], uvs[f] = (ns, nt, P), uv
     return grids, uvs, bad
