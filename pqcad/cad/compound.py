@@ -26,6 +26,7 @@ class FreeEdge:
 
     face: int  # position in the compound
     points: np.ndarray  # (k, 3) samples along it
+    uv: np.ndarray  # (k, 2) their face parameters
 
 
 class CompoundSurface:
@@ -139,9 +140,10 @@ class CompoundSurface:
 
     def _near_free(self, S) -> np.ndarray:
         """Points within ``tol`` of a free edge (on the compound's own boundary)."""
-        if not self.free_edges:
+        if not self.free_edges or not len(S):
             return np.zeros(len(S), bool)
-        return self.closest_boundary_point(S)[2] <= max(self.tol, 1e-9 * self.size)
+        tree, gap = self._free_tree
+        return tree.query(S)[0] <= max(self.tol, 1e-9 * self.size) + gap
 
     # ------------------------------------------------------------------ boundary
     @cached_property
@@ -162,8 +164,13 @@ class CompoundSurface:
     @cached_property
     def free_edges(self) -> list:
         """The boundary edges no other face touches (sampled), as :class:`FreeEdge`."""
-        return [FreeEdge(k, e.points) for k, rows in enumerate(self._edge_contacts)
-                for e, contacts in rows if sum(contacts.values()) < 0.5]
+        out = []
+        for k, rows in enumerate(self._edge_contacts):
+            for e, contacts in rows:
+                if sum(contacts.values()) < 0.5:
+                    keep = np.unique(np.linspace(0, len(e.points) - 1, min(len(e.points), 513)).round().astype(int))
+                    out.append(FreeEdge(k, e.points[keep], e.uv[keep]))
+        return out
 
     @cached_property
     def neighbours(self) -> list:
@@ -181,10 +188,19 @@ class CompoundSurface:
 
     @cached_property
     def _free_segments(self):
-        A = np.concatenate([e.points[:-1] for e in self.free_edges])
-        B = np.concatenate([e.points[1:] for e in self.free_edges])
-        owner = np.concatenate([np.full(len(e.points) - 1, e.face) for e in self.free_edges])
-        return A, B, owner
+        """Segment ends ``A, B (s, 3)``, their face parameters ``uA, uB (s, 2)`` and faces ``(s,)``."""
+        fe = self.free_edges
+        cat = np.concatenate
+        return (cat([e.points[:-1] for e in fe]), cat([e.points[1:] for e in fe]), cat([e.uv[:-1] for e in fe]),
+                cat([e.uv[1:] for e in fe]), cat([np.full(len(e.points) - 1, e.face) for e in fe]))
+
+    @cached_property
+    def _free_tree(self):
+        """A KD-tree of the free edges' samples and the longest gap between two of them."""
+        from scipy.spatial import cKDTree
+
+        A, B = self._free_segments[:2]
+        return cKDTree(np.concatenate([A, B])), float(np.linalg.norm(B - A, axis=1).max())
 
     def closest_boundary_point(self, P):
         """Closest points on the free edges: ``points (N, 3), face parameters (N, 3), distance (N,)``
@@ -194,13 +210,9 @@ class CompoundSurface:
         P = np.asarray(P, float).reshape(-1, 3)
         if not self.free_edges:
             return np.full_like(P, np.nan), np.full((len(P), 3), np.nan), np.full(len(P), np.inf)
-        A, B, owner = self._free_segments
-        Q, d, seg, _ = closest_on_segments(P, A, B)
-        fuv = np.zeros((len(P), 3))
-        for k in np.unique(owner[seg]):
-            sel = owner[seg] == k
-            fuv[sel, 0] = k
-            fuv[sel, 1:] = self.faces[k].closest_point(Q[sel]).uv
+        A, B, uA, uB, owner = self._free_segments
+        Q, d, seg, t = closest_on_segments(P, A, B)
+        fuv = np.column_stack([owner[seg], uA[seg] + t[:, None] * (uB[seg] - uA[seg])])
         return Q, fuv, d
 
     def face_of(self, P) -> np.ndarray:

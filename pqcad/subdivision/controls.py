@@ -306,6 +306,13 @@ class PolylineControl(Control):
         self.A, self.B = np.vstack(A), np.vstack(B)
 
     def closest(self, P, state=None):
+        P = np.asarray(P, float).reshape(-1, 3)
+        m = self.applies_to
+        if isinstance(m, np.ndarray) and m.shape == (len(P),) and not m.all():  # only the vertices it may move
+            Q, d = np.full_like(P, np.nan), np.full(len(P), np.nan)
+            if m.any():
+                Q[m], d[m] = closest_on_segments(P[m], self.A, self.B)[:2]
+            return Q, d, None
         Q, d, _, _ = closest_on_segments(P, self.A, self.B)
         return Q, d, None
 

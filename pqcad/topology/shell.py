@@ -432,7 +432,7 @@ def _join_info(cs, a, b, rev, orient, crease_deg) -> dict:
     nb = cs.faces[b.face].normals(b.at(1.0 - fr if rev else fr)) * orient[b.face]
     ang = float(np.degrees(np.nanmax(np.arccos(np.clip(np.sum(na * nb, axis=1), -1.0, 1.0)))))
     return {"faces": [cs.indices[a.face], cs.indices[b.face]], "sides": [a.k, b.k], "length": a.length,
-            "angle_deg": ang, "crease": ang > crease_deg, "polyline": a.P}
+            "angle_deg": ang, "crease": ang > crease_deg, "polyline": a.at(np.linspace(0.0, 1.0, 1025), "3d")}
 
 
 def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, tol: float | None = None) -> ShellLayout:
