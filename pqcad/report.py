@@ -103,6 +103,37 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None) -> Path:
     return save_png(fig, path)
 
 
+def plot_sketch_3d(sketch, path, mesh=None, boundary=(), title=None) -> Path:
+    """The LPC sketch of several faces in the axonometric view: lines by family, umbilics by
+    type, the crude mesh (``(V, F)``) and the outline polylines ``boundary`` in grey."""
+    plt, fig = _figure()
+    ax = fig.add_subplot(1, 1, 1)
+    for P in boundary:
+        x, y = _view_axes(np.asarray(P))
+        ax.plot(x, y, color="0.3", lw=1.0)
+    if mesh is not None:
+        from pqcad.mesh import edges
+
+        for a, b in edges(mesh[1]):
+            x, y = _view_axes(mesh[0][[a, b]])
+            ax.plot(x, y, color="0.25", lw=1.1)
+    for ln in sketch.lines:
+        x, y = _view_axes(ln.points)
+        ax.plot(x, y, color=FAMILY_COLOURS[ln.family], lw=0.7)
+    for u in sketch.umbilics:
+        marker, col = UMBILIC_MARKERS.get(getattr(u, "kind", "unknown"), UMBILIC_MARKERS["unknown"])
+        x, y = _view_axes(np.asarray(u.point).reshape(1, 3))
+        ax.plot(x, y, marker=marker, color=col, ms=10, ls="", mec="black")
+    ax.plot([], [], color=FAMILY_COLOURS["max"], label=f"max LPC ({len(sketch.family('max'))})")
+    ax.plot([], [], color=FAMILY_COLOURS["min"], label=f"min LPC ({len(sketch.family('min'))})")
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    ax.set_title(f"3D view ({sketch.unit})")
+    fig.suptitle(title or "LPC sketch")
+    return save_png(fig, path)
+
+
 def plot_face_values(V, F, values, path, title="", label="", vmax=None, cmap="RdYlGn_r") -> Path:
     """A colour map of one value per face on the mesh, in the axonometric view."""
     from matplotlib.collections import PolyCollection

@@ -206,3 +206,29 @@ def test_steps_one_by_one_across_faces(tmp_path):
     assert cs.closest_point(V).distance.max() <= 1e-6 * cs.size * 10
     assert relative_planarity(V, F).max() <= 0.01
     assert len(F) == 16 * len(read_obj(c)[1])
+
+
+def test_curvature_lines_continue_across_smooth_joins_and_stop_at_creases():
+    """The dome's lines of curvature cross its patch joins: each continuation starts where a
+    line of the neighbour face ended, in its direction (the field is continuous across a
+    tangent-continuous join); at the 30 deg crease no line continues."""
+    from pqcad.cad.faces import load_compound
+    from pqcad.sketch.shell import shell_sketch
+    from pqcad.topology.shell import shell_layout
+
+    for name, want in (("dome_patches", True), ("crease_pair", False)):
+        cs = load_compound(FIX / f"{name}.step")
+        for f, o in shell_layout(cs, 1.5, 2).orient.items():
+            cs.orient[f] = o
+        sk = shell_sketch(cs, 3.0)
+        cont = [ln for ln in sk.lines if ln.stops[0] == "join"]
+        assert (len(cont) > 0) == want and sk.params["continued"] == len(cont)
+        ends = [(ln.face, ln.points[i], ln.points[i] - ln.points[j]) for ln in sk.lines
+                for i, j in ((0, 1), (-1, -2))]
+        for ln in cont:
+            d0 = ln.points[1] - ln.points[0]
+            best = min(ends, key=lambda e: np.linalg.norm(e[1] - ln.points[0]) if e[0] != ln.face else np.inf)
+            assert np.linalg.norm(best[1] - ln.points[0]) <= 1e-12 * cs.size
+            d0 = ln.points[2] - ln.points[1]
+            cosang = np.dot(d0, best[2]) / np.linalg.norm(d0) / np.linalg.norm(best[2])
+            assert cosang > np.cos(np.radians(3.0))

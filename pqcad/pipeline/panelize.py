@@ -185,46 +185,63 @@ class OnFace:
 
 
 def _sketch_shell(run, spacing) -> None:
-    """Step 1 on several faces: the umbilics and umbilic regions of every face, with their face.
-    (No LPC sketch: tracing across the joins is not built yet.)"""
+    """Step 1 on several faces: the umbilics and umbilic regions of every face, with their face,
+    and the LPC sketch across the faces (:func:`pqcad.sketch.shell.shell_sketch`: lines continue
+    over smooth joins, stop at creases). The shell layout is made first: it orients the faces'
+    normals alike, which tells a smooth join from a fold."""
+    from pqcad.cad.curves import write_sketch_step
     from pqcad.errors import UmbilicEverywhere
     from pqcad.io_util import write_json
-    from pqcad.sketch.lpc import Sketch
+    from pqcad.sketch.shell import shell_sketch
     from pqcad.sketch.umbilics import find_all
 
     s = run.s
-    umb, regions = [], []
-    for face, index in zip(s.faces, s.indices):
+    _shell_layout(run)
+    umb, regions, by_face = [], [], {}
+    for f, (face, index) in enumerate(zip(s.faces, s.indices)):
         try:
             search = find_all(face)
+            by_face[f] = search.points
             umb += [OnFace(u, index) for u in search.points]
             regions += [{**g.to_dict(), "face": index} for g in search.regions]
         except UmbilicEverywhere as e:  # a plane or sphere patch
             regions.append({"kind": "whole face", "area": float(face.area), "note": str(e), "face": index})
     write_json(run.out / "umbilics.json", {"surface": str(run.p.surface.path), "unit": run.unit, "faces": s.indices,
                                            "umbilics": [x.to_dict() for x in umb], "regions": regions})
-    sk = Sketch(lines=[], unit=run.unit, surface=str(run.p.surface.path), params={"spacing": spacing})
-    run.log(f"      {len(umb)} umbilic(s) and {len(regions)} umbilic region(s) on {len(s.faces)} faces "
-            f"(no LPC sketch across faces)")
+    sk = shell_sketch(s, spacing, by_face, crease_deg=run.p.crease_deg)
+    sk.umbilics = umb
+    if sk.lines:
+        write_sketch_step(run.out / "lpc.step", sk, protect=[run.p.surface.path])
+    run.log(f"      {len(umb)} umbilic(s) and {len(regions)} umbilic region(s) on {len(s.faces)} faces, "
+            f"{len(sk.family('max'))} max + {len(sk.family('min'))} min lines ({sk.params['continued']} continued "
+            f"across joins)")
     run.data.update(umbilics=umb, sketch=sk, spacing=spacing)
+
+
+def _shell_layout(run):
+    """The shell grid (:func:`pqcad.topology.shell.shell_layout`), made once; the faces' normals
+    oriented like the mesh."""
+    from pqcad.topology.shell import shell_layout
+
+    if "shell" not in run.data:
+        s = run.s
+        lay = shell_layout(s, run.panel, run.levels, crease_deg=run.p.crease_deg)
+        for f, o in lay.orient.items():
+            s.orient[f] = o
+        run.data["shell"] = lay
+    return run.data["shell"]
 
 
 def _topology_shell(run):
     """Step 2 on several faces: the shell grid (:func:`pqcad.topology.shell.shell_layout`); the
     faces' normals are oriented like the mesh."""
-    from pqcad.topology.shell import shell_layout
-
-    s = run.s
-    lay = shell_layout(s, run.panel, run.levels, crease_deg=run.p.crease_deg)
-    for f, o in lay.orient.items():
-        s.orient[f] = o
+    lay = _shell_layout(run)
     for x in lay.left_out:
         msg = f"face {x['face']} is not panelled: {x['reason']}"
         run.warnings.append(msg)
         run.log(f"      warning: {msg}")
     creases = [j for j in lay.joins if j["crease"]]
     run.log(f"      {len(lay.counts)} face(s), {len(lay.joins)} join(s), {len(creases)} crease(s)")
-    run.data["shell"] = lay
     return lay.crude, lay.mesh
 
 
@@ -375,9 +392,10 @@ def _pictures(run) -> None:
     rp_sub = metrics.relative_planarity(mesh.V, mesh.F)
     rp_pl = metrics.relative_planarity(res.V, res.F)
     vmax = max(float(rp_sub.max()), run.tol if run.kind == "relative" else 0.0)
-    if "shell" in d:  # several faces: the panels coloured by their design face
-        rep.plot_face_values(mesh.V, mesh.F, d["shell"].panel_face.astype(float), out / "lpc.png",
-                             title=f"shell layout by face: {s.name}", label="face", cmap="tab10")
+    if "shell" in d:  # several faces: the sketch across them, the crude shell grid, the free edges
+        rep.plot_sketch_3d(d["sketch"], out / "lpc.png", mesh=(crude.V, crude.F),
+                           boundary=[e.points for e in s.free_edges],
+                           title=f"LPC sketch and shell layout: {s.name}")
     else:
         rep.plot_sketch(d["sketch"], s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
                         title=f"LPC sketch and topology mesh: {s.name}")

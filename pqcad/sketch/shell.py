@@ -1,0 +1,111 @@
+"""The LPC sketch of a shell: lines of curvature that cross from face to face (issue: whole shells).
+
+Each face gets its spine sketch (:func:`pqcad.sketch.lpc.spine_sketch`). A line that ends on
+a join where the two faces meet with tangent continuity (normals within the crease angle)
+is continued into the neighbour face: from the end point, along the neighbour's principal
+direction nearest to the line's last direction, away from the join, until it stops (the
+boundary, an umbilic, the step limit); the continuations continue in turn. At a crease a
+line stops. Every line keeps the compound position of its face in ``line.face``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pqcad.errors import InputError, UmbilicEverywhere
+from pqcad.sketch.lpc import FAMILIES, Line, Sketch, network_step, spine_sketch, trace
+
+
+def shell_sketch(cs, spacing: float, umbilics=None, crease_deg: float = 5.0, rounds: int = 3) -> Sketch:
+    """Spine sketches of every face of ``cs`` and their continuations across smooth joins.
+
+    Parameters
+    ----------
+    cs : :class:`~pqcad.cad.compound.CompoundSurface` (its ``orient`` set: normals agree across joins)
+    spacing : float: distance between lines of one family (model unit)
+    umbilics : dict face position -> list of umbilics, optional (lines stop at them)
+    crease_deg : float: joins meeting at a larger angle stop the lines
+    rounds : int: how many times continuations are continued
+
+    Returns
+    -------
+    Sketch; ``params["continued"]`` counts the lines continued across joins.
+    """
+    umbilics = umbilics or {}
+    lines, steps = [], {}
+    for f, face in enumerate(cs.faces):
+        try:
+            steps[f] = network_step(face, spacing)
+            sk = spine_sketch(face, spacing, steps[f], umbilics.get(f, []), rounds=0)
+        except (UmbilicEverywhere, InputError):  # a plane or sphere patch: no lines of its own
+            continue
+        for ln in sk.lines:
+            ln.face = f
+        lines += sk.lines
+    todo, continued = list(lines), 0
+    for _ in range(rounds):
+        new = _continue(cs, todo, steps, spacing, crease_deg)
+        continued += len(new)
+        lines += new
+        todo = new
+        if not new:
+            break
+    params = {"spacing": spacing, "method": "spines per face, continued across smooth joins", "continued": continued}
+    return Sketch(lines, [u for us in umbilics.values() for u in us], params, cs.unit, cs.name)
+
+
+def _ends(lines) -> list:
+    """``(face, point, direction, family)`` of each line end stopped by its face's boundary."""
+    out = []
+    for ln in lines:
+        if ln.closed or len(ln.points) < 2:
+            continue
+        for k, (a, b) in enumerate(((1, 0), (-2, -1))):
+            if ln.stops[k] == "boundary":
+                d = ln.points[b] - ln.points[a]
+                n = np.linalg.norm(d)
+                if n > 0:
+                    out.append((ln.face, ln.points[b], d / n, FAMILIES.index(ln.family)))
+    return out
+
+
+def _continue(cs, lines, steps, spacing, crease_deg) -> list:
+    """The continuations of the line ends of ``lines`` that lie on a smooth join."""
+    seeds = {}
+    for f, P, t, _fam in _ends(lines):
+        g, uv = _across(cs, f, P, crease_deg)
+        if g is not None and g in steps:
+            seeds.setdefault(g, []).append((uv, t, P))
+    out = []
+    for g, items in seeds.items():
+        face = cs.faces[g]
+        uv = np.array([u for u, _, _ in items])
+        t = np.array([d for _, d, _ in items])
+        c = face.curvature(uv)
+        dots = np.stack([np.sum(c.d1 * t, axis=1), np.sum(c.d2 * t, axis=1)], axis=1)
+        fam = np.argmax(np.abs(dots), axis=1)
+        sign = np.sign(dots[np.arange(len(fam)), fam])
+        step = steps[g]
+        br = trace(face, uv, fam, np.where(sign == 0, 1.0, sign), step, int(math.ceil(2.0 * face.size / step)))
+        for b, fm, (_, _, P) in zip(br, fam, items):
+            if len(b["uv"]) > 2:  # from the end point of the line it continues (the tracer stops a hair inside)
+                ln = Line(FAMILIES[fm], np.vstack([b["uv"][:1], b["uv"]]), np.vstack([P, face.points(b["uv"])]), 0,
+                          ("join", b["stop"]))
+                ln.face = g
+                out.append(ln)
+    return out
+
+
+def _across(cs, f, P, crease_deg):
+    """The neighbour face of face ``f`` at its boundary point ``P`` and the parameters there,
+    when the two meet there within ``crease_deg`` (mesh-oriented normals); else ``(None, None)``."""
+    n_f = cs.normals(np.concatenate([[f], cs.faces[f].closest_point(P[None]).uv[0]])[None])[0]
+    for g in cs.neighbours[f]:
+        cp = cs.faces[g].closest_point(P[None])
+        if cp.distance[0] > cs.tol:
+            continue
+        n_g = cs.normals(np.concatenate([[g], cp.uv[0]])[None])[0]
+        ang = math.degrees(math.acos(float(np.clip(np.dot(n_f, n_g), -1.0, 1.0))))
+        return (g, cp.uv[0]) if ang <= crease_deg else (None, None)
+    return None, None
