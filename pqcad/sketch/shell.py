@@ -4,8 +4,9 @@ Each face gets its spine sketch (:func:`pqcad.sketch.lpc.spine_sketch`). A line 
 a join where the two faces meet with tangent continuity (normals within the crease angle)
 is continued into the neighbour face: from the end point, along the neighbour's principal
 direction nearest to the line's last direction, away from the join, until it stops (the
-boundary, an umbilic, the step limit); the continuations continue in turn. At a crease a
-line stops. Every line keeps the compound position of its face in ``line.face``.
+boundary, an umbilic, the step limit); over ``rounds`` joins (one by default: every face
+has lines of its own, and on a closed ring of faces the continuations would go round). At
+a crease a line stops. Every line keeps the compound position of its face in ``line.face``.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from pqcad.errors import InputError, UmbilicEverywhere
 from pqcad.sketch.lpc import FAMILIES, Line, Sketch, network_step, spine_sketch, trace
 
 
-def shell_sketch(cs, spacing: float, umbilics=None, crease_deg: float = 5.0, rounds: int = 3) -> Sketch:
+def shell_sketch(cs, spacing: float, umbilics=None, crease_deg: float = 5.0, rounds: int = 1) -> Sketch:
     """Spine sketches of every face of ``cs`` and their continuations across smooth joins.
 
     Parameters
@@ -26,7 +27,7 @@ def shell_sketch(cs, spacing: float, umbilics=None, crease_deg: float = 5.0, rou
     spacing : float: distance between lines of one family (model unit)
     umbilics : dict face position -> list of umbilics, optional (lines stop at them)
     crease_deg : float: joins meeting at a larger angle stop the lines
-    rounds : int: how many times continuations are continued
+    rounds : int: how many joins a line is continued over (each face has its own lines too)
 
     Returns
     -------
@@ -87,7 +88,7 @@ def _continue(cs, lines, steps, spacing, crease_deg) -> list:
         fam = np.argmax(np.abs(dots), axis=1)
         sign = np.sign(dots[np.arange(len(fam)), fam])
         step = steps[g]
-        br = trace(face, uv, fam, np.where(sign == 0, 1.0, sign), step, int(math.ceil(2.0 * face.size / step)))
+        br = trace(face, uv, fam, np.where(sign == 0, 1.0, sign), step, int(math.ceil(1.5 * face.size / step)))
         for b, fm, (_, _, P) in zip(br, fam, items):
             if len(b["uv"]) > 2:  # from the end point of the line it continues (the tracer stops a hair inside)
                 ln = Line(FAMILIES[fm], np.vstack([b["uv"][:1], b["uv"]]), np.vstack([P, face.points(b["uv"])]), 0,

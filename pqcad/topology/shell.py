@@ -45,13 +45,19 @@ class Side:
     P: np.ndarray  # (m, 3)
     length: float
     degenerate: bool
+    param: np.ndarray | None = None  # (m,) Coons coordinate of each sample (a patch's side: uniform)
+    axis: int = 0  # the Coons coordinate that varies along it: 0 s, 1 t
 
     def at(self, frac, space: str = "uv") -> np.ndarray:
-        """``(u, v)`` (or the 3D points, ``space="3d"``) at arc-length fractions ``frac (q,)``
-        (uv length on a collapsed side)."""
-        d = np.linalg.norm(np.diff(self.uv if self.degenerate else self.P, axis=0), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(d)])
-        s = s / s[-1] if s[-1] > 0 else np.linspace(0.0, 1.0, len(s))
+        """``(u, v)`` (or the 3D points, ``space="3d"``) at fractions ``frac (q,)``: of the arc
+        length on a face's side (uv length on a collapsed one), of the Coons coordinate on a
+        patch's side."""
+        if self.param is not None:
+            s = np.linspace(0.0, 1.0, len(self.uv))
+        else:
+            d = np.linalg.norm(np.diff(self.uv if self.degenerate else self.P, axis=0), axis=1)
+            s = np.concatenate([[0.0], np.cumsum(d)])
+            s = s / s[-1] if s[-1] > 0 else np.linspace(0.0, 1.0, len(s))
         X = self.uv if space == "uv" else self.P
         return np.column_stack([np.interp(frac, s, X[:, i]) for i in range(X.shape[1])])
 
@@ -138,22 +144,24 @@ def _unit(x):
 
 
 def match_sides(sides, tol: float):
-    """Joins between sides of different faces.
+    """Joins between sides of different patches, and where partly met sides must be cut.
 
     Parameters
     ----------
-    sides : list of list of :class:`Side` (one list per face)
+    sides : list of list of :class:`Side` (one list per patch)
     tol : float: distance under which two sides coincide
 
     Returns
     -------
     pairs : list of ``(Side, Side, reversed)``
-    partial : dict face -> reason (a side met by another face in part only)
+    partial : dict patch -> reason (a side met by another in part only)
+    cuts : list of ``(Side, coordinate)``: an end of another side lies inside this side, at
+        this Coons coordinate of its patch (a T-junction to propagate)
     """
     from pqcad.subdivision.controls import closest_on_segments
 
     flat = [s for ss in sides for s in ss if not s.degenerate]
-    pairs, partial = [], {}
+    pairs, partial, cuts = [], {}, []
     for i, a in enumerate(flat):
         pa = a.P[np.unique(np.linspace(0, len(a.P) - 1, 17).round().astype(int))]
         for b in flat[i + 1:]:
@@ -172,7 +180,24 @@ def match_sides(sides, tol: float):
                 small = a if a.length < b.length else b
                 partial[small.face] = (f"its side {small.k} meets another face along part of its length only "
                                        f"(a T-junction of the face layout)")
-    return pairs, partial
+                cuts += _t_points(a, b, tol) + _t_points(b, a, tol)
+    return pairs, partial, cuts
+
+
+def _t_points(a, b, tol) -> list:
+    """The ends of side ``b`` that lie inside side ``a`` (not at its ends): ``(a, coordinate)``."""
+    from pqcad.subdivision.controls import closest_on_segments
+
+    if a.param is None:
+        return []
+    out = []
+    for q in (b.P[0], b.P[-1]):
+        if min(np.linalg.norm(q - a.P[0]), np.linalg.norm(q - a.P[-1])) <= tol:
+            continue
+        _, d, seg, t = closest_on_segments(q[None], a.P[:-1], a.P[1:])
+        if d[0] <= tol:
+            out.append((a, float(a.param[seg[0]] + t[0] * (a.param[seg[0] + 1] - a.param[seg[0]]))))
+    return out
 
 
 class _UnionFind:
@@ -217,24 +242,28 @@ def chain_counts(sides, pairs, crude_edge: float) -> dict:
 
 
 def coons_uv(sides, ns: int, nt: int, space: str = "uv") -> np.ndarray:
-    """The Coons patch of four sides in ``(u, v)`` (or in 3D): ``(ns + 1, nt + 1, 2 or 3)`` nodes.
+    """The Coons patch of four sides in ``(u, v)`` (or in 3D): ``(ns + 1, nt + 1, 2 or 3)`` nodes
+    at uniform coordinates ``s, t`` in ``[0, 1]`` (:func:`coons_grid`)."""
+    return coons_grid(sides, np.linspace(0.0, 1.0, ns + 1), np.linspace(0.0, 1.0, nt + 1), space)
+
+
+def coons_grid(sides, s, t, space: str = "uv") -> np.ndarray:
+    """The Coons patch of four sides at the coordinates ``s (a,)`` x ``t (b,)``: ``(a, b, 2 or 3)``.
 
     Sides in wire order: 0 from corner 0 to 1 (``t = 0``), 1 from 1 to 2 (``s = 1``),
-    2 from 2 to 3 (``t = 1``, reversed), 3 from 3 to 0 (``s = 0``, reversed).
+    2 from 2 to 3 (``t = 1``, reversed), 3 from 3 to 0 (``s = 0``, reversed); ``s`` and ``t``
+    are arc-length fractions along them.
     """
-    s = np.linspace(0.0, 1.0, ns + 1)
-    t = np.linspace(0.0, 1.0, nt + 1)
+    s, t = np.asarray(s, float), np.asarray(t, float)
     B, R = sides[0].at(s, space), sides[1].at(t, space)
     T, L = sides[2].at(1.0 - s, space), sides[3].at(1.0 - t, space)
-    c0, c1, c2, c3 = B[0], B[-1], T[-1], T[0]
+    c0, c1 = sides[0].at(np.array([0.0, 1.0]), space)
+    c3, c2 = sides[2].at(np.array([1.0, 0.0]), space)
     S, Tt = s[:, None, None], t[None, :, None]
     return ((1 - Tt) * B[:, None] + Tt * T[:, None] + (1 - S) * L[None] + S * R[None]
             - ((1 - S) * (1 - Tt) * c0 + S * (1 - Tt) * c1 + S * Tt * c2 + (1 - S) * Tt * c3))
 
 
-# ----------------------------------------------------------------------------------------
-# the grids and the weld
-# ----------------------------------------------------------------------------------------
 def _side_nodes(ns: int, nt: int, k: int) -> tuple:
     """Grid indices ``(i, j)`` of the nodes of side ``k`` in wire order."""
     q = np.arange((ns if k % 2 == 0 else nt) + 1)
@@ -247,14 +276,14 @@ def _side_nodes(ns: int, nt: int, k: int) -> tuple:
     return np.zeros_like(q), nt - q
 
 
-def _projected_coons(surface, sides, ns, nt) -> np.ndarray:
-    """The Coons patch of the sides in 3D, its inner nodes projected onto the face: ``(u, v)``
-    of ``(ns + 1, nt + 1)`` nodes (the side nodes as in ``(u, v)``)."""
-    uv = coons_uv(sides, ns, nt)
-    X = coons_uv(sides, ns, nt, space="3d")
-    if ns > 1 and nt > 1:
+def _projected_coons(surface, sides, s, t) -> np.ndarray:
+    """The Coons patch of the sides in 3D at ``s x t``, its inner nodes projected onto the
+    face: ``(u, v)`` of the ``(len(s), len(t))`` nodes (the outer ones as in ``(u, v)``)."""
+    uv = coons_grid(sides, s, t)
+    X = coons_grid(sides, s, t, space="3d")
+    if len(s) > 2 and len(t) > 2:
         inner = X[1:-1, 1:-1].reshape(-1, 3)
-        uv[1:-1, 1:-1] = surface.closest_point(inner).uv.reshape(ns - 1, nt - 1, 2)
+        uv[1:-1, 1:-1] = surface.closest_point(inner).uv.reshape(len(s) - 2, len(t) - 2, 2)
     return uv
 
 
@@ -364,26 +393,88 @@ def orient_faces(F) -> tuple:
 
 
 # ----------------------------------------------------------------------------------------
+# patches: a face cut along Coons lines where a neighbour's corner meets its side
+# ----------------------------------------------------------------------------------------
+@dataclass
+class Patch:
+    """A rectangle ``s x t`` of a face's Coons coordinates (the whole face: ``(0, 1) x (0, 1)``)."""
+
+    face: int  # compound position
+    s: tuple
+    t: tuple
+    outline: list  # the face's four :class:`Side`
+
+
+def _patches(outlines, cuts) -> dict:
+    """Patch id -> :class:`Patch`: each face cut at its sorted ``s`` and ``t`` coordinates."""
+    out = {}
+    for f, sides in outlines.items():
+        cs_, ct = sorted(cuts[f][0]), sorted(cuts[f][1])
+        for i in range(len(cs_) - 1):
+            for j in range(len(ct) - 1):
+                out[len(out)] = Patch(f, (cs_[i], cs_[i + 1]), (ct[j], ct[j + 1]), sides)
+    return out
+
+
+def _patch_sides(cs, pid, p, n: int = 257) -> list:
+    """The four sides of patch ``pid`` in wire order, sampled at ``n`` uniform coordinates."""
+    s0, s1 = p.s
+    t0, t1 = p.t
+    lin = np.linspace(0.0, 1.0, n)
+    runs = [(s0 + (s1 - s0) * lin, np.full(n, t0), 0), (np.full(n, s1), t0 + (t1 - t0) * lin, 1),
+            (s1 + (s0 - s1) * lin, np.full(n, t1), 0), (np.full(n, s0), t1 + (t0 - t1) * lin, 1)]
+    face = cs.faces[p.face]
+    out = []
+    for k, (ss, tt, axis) in enumerate(runs):
+        uv = _coons_points(p.outline, ss, tt)
+        P = face.points(uv)
+        length = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+        collapsed = length <= 1e-7 * face.size
+        out.append(Side(pid, k, uv, P, length, collapsed, param=ss if axis == 0 else tt, axis=axis))
+    return out
+
+
+def _coons_points(outline, s, t) -> np.ndarray:
+    """Coons ``(u, v)`` at the coordinate pairs ``(s[i], t[i])`` (a run along one coordinate)."""
+    if np.ptp(t) == 0:
+        return coons_grid(outline, s, t[:1])[:, 0]
+    return coons_grid(outline, s[:1], t)[0]
+
+
+def _add_cuts(cuts, tcuts, patches, eps: float = 1e-6) -> bool:
+    """Add the T-junction coordinates to the faces' cuts; whether one is new."""
+    new = False
+    for side, value in tcuts:
+        f = patches[side.face].face
+        have = cuts[f][side.axis]
+        if eps < value < 1.0 - eps and min(abs(value - c) for c in have) > eps:
+            have.add(value)
+            new = True
+    return new
+
+
+# ----------------------------------------------------------------------------------------
 # the layout
 # ----------------------------------------------------------------------------------------
-def _grids(cs, sides, counts, mult):
-    """Coons grids of the faces at ``mult`` times the crude counts; faces whose grid folds."""
+def _grids(cs, patches, counts, mult):
+    """Coons grids of the patches at ``mult`` times the crude counts; the faces whose grid folds."""
     grids, uvs, bad = {}, {}, []
-    for f, ss in sides.items():
-        ns, nt = counts[(f, 0)] * mult, counts[(f, 1)] * mult
-        uv = coons_uv(ss, ns, nt)
-        if not _grid_ok(cs.faces[f], uv):  # sides curved in (u, v): the 3D patch, projected
-            uv = _projected_coons(cs.faces[f], ss, ns, nt)
-            if not _grid_ok(cs.faces[f], uv):
-                bad.append(f)
+    for pid, p in patches.items():
+        ns, nt = counts[(pid, 0)] * mult, counts[(pid, 1)] * mult
+        face = cs.faces[p.face]
+        s, t = np.linspace(*p.s, ns + 1), np.linspace(*p.t, nt + 1)
+        uv = coons_grid(p.outline, s, t)
+        if not _grid_ok(face, uv):  # sides curved in (u, v): the 3D patch, projected
+            uv = _projected_coons(face, p.outline, s, t)
+            if not _grid_ok(face, uv):
+                bad.append(p.face)
                 continue
-        P = cs.faces[f].points(uv.reshape(-1, 2)).reshape(ns + 1, nt + 1, 3)
-        grids[f], uvs[f] = (ns, nt, P), uv
-    return grids, uvs, bad
+        grids[pid], uvs[pid] = (ns, nt, face.points(uv.reshape(-1, 2)).reshape(ns + 1, nt + 1, 3)), uv
+    return grids, uvs, sorted(set(bad))
 
 
-def _assemble(cs, sides, pairs, grids, uvs):
-    """The welded, consistently oriented mesh of the face grids.
+def _assemble(cs, patches, sides, pairs, grids, uvs):
+    """The welded, consistently oriented mesh of the patch grids.
 
     Returns ``V (n, 3)``, ``F (m, k)``, ``fuv (n, 3)`` face parameters, ``owner (m,)`` the
     face of each mesh face and ``orient`` face -> +1 / -1 (its normal against the mesh's)."""
@@ -392,26 +483,27 @@ def _assemble(cs, sides, pairs, grids, uvs):
     ids, V = _weld(grids, pairs, sides)
     fuv = np.zeros((len(V), 3))
     cells, owner = [], []
-    for f in grids:
-        fuv[ids[f].ravel(), 0] = f
-        fuv[ids[f].ravel(), 1:] = uvs[f].reshape(-1, 2)
-        c = _grid_faces(ids[f])
+    for pid in grids:
+        fuv[ids[pid].ravel(), 0] = patches[pid].face
+        fuv[ids[pid].ravel(), 1:] = uvs[pid].reshape(-1, 2)
+        c = _grid_faces(ids[pid])
         cells.append(c)
-        owner.append(np.full(len(c), f))
+        owner.append(np.full(len(c), patches[pid].face))
     F = np.concatenate(cells)
     owner = np.concatenate(owner)
     keep = np.array([len(set(c.tolist())) >= 3 for c in F])
     F, owner = _collapse(F[keep]), owner[keep]
     F, _ = orient_faces(F)
     N = face_normals(V, F)
+    faces = sorted({p.face for p in patches.values()})
     orient = {}
-    for f in grids:
+    for f in faces:
         sel = np.flatnonzero(owner == f)
-        mid = uvs[f][uvs[f].shape[0] // 2, uvs[f].shape[1] // 2]
-        ref = cs.faces[f].normals(mid[None])[0]
+        pid = next(q for q in grids if patches[q].face == f)
+        mid = uvs[pid][uvs[pid].shape[0] // 2, uvs[pid].shape[1] // 2]
+        ref = cs.faces[f].normals(mid[None])[0]  # the file's orientation of the face
         orient[f] = 1.0 if np.nansum(N[sel] @ ref) >= 0 else -1.0
-    area = {f: cs.faces[f].area for f in grids}
-    if sum(area[f] * orient[f] for f in grids) < 0:  # most of the area as the file orients it
+    if sum(cs.faces[f].area * orient[f] for f in faces) < 0:  # most of the area as the file orients it
         F, orient = _flip_all(F), {f: -o for f, o in orient.items()}
     return V, F, fuv, owner, orient
 
@@ -424,15 +516,51 @@ def _flip_all(F):
     return out
 
 
-def _join_info(cs, a, b, rev, orient, crease_deg) -> dict:
+def _join_info(cs, patches, a, b, rev, orient, crease_deg) -> dict:
     """A join's faces, sides, length and the largest angle between the (mesh-oriented)
     normals of its two faces along it."""
+    fa, fb = patches[a.face].face, patches[b.face].face
     fr = np.linspace(0.0, 1.0, 17)
-    na = cs.faces[a.face].normals(a.at(fr)) * orient[a.face]
-    nb = cs.faces[b.face].normals(b.at(1.0 - fr if rev else fr)) * orient[b.face]
+    na = cs.faces[fa].normals(a.at(fr)) * orient[fa]
+    nb = cs.faces[fb].normals(b.at(1.0 - fr if rev else fr)) * orient[fb]
     ang = float(np.degrees(np.nanmax(np.arccos(np.clip(np.sum(na * nb, axis=1), -1.0, 1.0)))))
-    return {"faces": [cs.indices[a.face], cs.indices[b.face]], "sides": [a.k, b.k], "length": a.length,
+    return {"faces": [cs.indices[fa], cs.indices[fb]], "sides": [a.k, b.k], "length": a.length,
             "angle_deg": ang, "crease": ang > crease_deg, "polyline": a.at(np.linspace(0.0, 1.0, 1025), "3d")}
+
+
+def _outlines(cs, panel_size, left) -> dict:
+    """Face -> its four outline sides, for the faces that have them (the others noted in ``left``)."""
+    out = {}
+    for f, s in enumerate(cs.faces):
+        if s.area < 1e-3 * panel_size ** 2:
+            left.append({"face": cs.indices[f], "reason": f"it is degenerate: its area {s.area:.3g} {cs.unit}^2 is "
+                                                          f"below a thousandth of a panel"})
+            continue
+        got = face_sides(s, f)
+        if isinstance(got, str):
+            left.append({"face": cs.indices[f], "reason": got})
+        else:
+            out[f] = got
+    return out
+
+
+def _conforming_patches(cs, outlines, tol, left, rounds: int = 12):
+    """Patches whose sides meet whole: faces cut along Coons lines through every T-junction
+    (propagated face to face); faces still met in part after ``rounds`` are left out."""
+    cuts = {f: ({0.0, 1.0}, {0.0, 1.0}) for f in outlines}
+    for _ in range(rounds):
+        patches = _patches(outlines, cuts)
+        sides = {pid: _patch_sides(cs, pid, p) for pid, p in patches.items()}
+        pairs, partial, tcuts = match_sides(list(sides.values()), tol)
+        if not partial or not _add_cuts(cuts, tcuts, patches):
+            break
+    drop = {patches[pid].face for pid in partial}
+    for f in sorted(drop):
+        left.append({"face": cs.indices[f], "reason": "one of its sides meets another face along part of its "
+                                                      "length only (a T-junction that does not resolve)"})
+    keep = {pid for pid, p in patches.items() if p.face not in drop}
+    return ({pid: patches[pid] for pid in keep}, {pid: sides[pid] for pid in keep},
+            [x for x in pairs if x[0].face in keep and x[1].face in keep])
 
 
 def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, tol: float | None = None) -> ShellLayout:
@@ -455,44 +583,37 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
     from pqcad.topology.quadmesh import LayoutError
 
     tol = cs.tol if tol is None else float(tol)
-    sides, left = {}, list(getattr(cs, "skipped", []))
-    for f, s in enumerate(cs.faces):
-        if s.area < 1e-3 * panel_size ** 2:
-            left.append({"face": cs.indices[f], "reason": f"it is degenerate: its area {s.area:.3g} {cs.unit}^2 is "
-                                                          f"below a thousandth of a panel"})
-            continue
-        got = face_sides(s, f)
-        if isinstance(got, str):
-            left.append({"face": cs.indices[f], "reason": got})
-        else:
-            sides[f] = got
-    pairs, partial = match_sides(list(sides.values()), tol)
-    for f, why in partial.items():
-        left.append({"face": cs.indices[f], "reason": why})
-        sides.pop(f, None)
+    left = list(getattr(cs, "skipped", []))
+    outlines = _outlines(cs, panel_size, left)
     edge = crude_edge_length(panel_size, levels)
     while True:
-        pairs = [p for p in pairs if p[0].face in sides and p[1].face in sides]
-        if not sides:
+        if not outlines:
             raise LayoutError("no face of the shell can be laid out: " +
                               "; ".join(f"face {x['face']}: {x['reason']}" for x in left), final=True)
+        patches, sides, pairs = _conforming_patches(cs, outlines, tol, left)
+        outlines = {f: o for f, o in outlines.items() if any(p.face == f for p in patches.values())}
+        if not patches:
+            continue
         counts = chain_counts(list(sides.values()), pairs, edge)
-        crude_g, crude_uv, bad = _grids(cs, sides, counts, 1)
-        fine_g, fine_uv, bad2 = _grids(cs, sides, counts, 2 ** int(levels))
+        crude_g, crude_uv, bad = _grids(cs, patches, counts, 1)
+        fine_g, fine_uv, bad2 = _grids(cs, patches, counts, 2 ** int(levels))
         bad = sorted(set(bad) | set(bad2))
         if not bad:
             break
         for f in bad:
             left.append({"face": cs.indices[f], "reason": "its grid of the four sides folds in (u, v)"})
-            sides.pop(f)
-    Vc, Fc, fuv_c, crude_face, _ = _assemble(cs, sides, pairs, crude_g, crude_uv)
-    V, F, fuv, owner, orient = _assemble(cs, sides, pairs, fine_g, fine_uv)
-    joins = [_join_info(cs, a, b, rev, orient, crease_deg) for a, b, rev in pairs]
+            outlines.pop(f)
+    Vc, Fc, fuv_c, crude_face, _ = _assemble(cs, patches, sides, pairs, crude_g, crude_uv)
+    V, F, fuv, owner, orient = _assemble(cs, patches, sides, pairs, fine_g, fine_uv)
+    joins = [_join_info(cs, patches, a, b, rev, orient, crease_deg) for a, b, rev in pairs
+             if patches[a.face].face != patches[b.face].face]
+    used = sorted({p.face for p in patches.values()})
     info = {"layout": "shell", "ran": "shell grid", "levels": int(levels), "crude_edge": edge,
-            "faces_used": [cs.indices[f] for f in sides], "left_out": left,
-            "why": f"a structured grid on each of {len(sides)} four-sided face(s), counts agreed across "
-                   f"{len(joins)} join(s)"}
-    crude = Mesh(Vc, Fc, fuv_c, dict(info))
-    mesh = Mesh(V, F, fuv, dict(info))
-    return ShellLayout(crude, mesh, owner, joins, left,
-                       {cs.indices[f]: [counts[(f, 0)], counts[(f, 1)]] for f in sides}, orient, crude_face)
+            "faces_used": [cs.indices[f] for f in used], "left_out": left, "patches": len(patches),
+            "why": f"a structured grid on each of {len(patches)} four-sided patch(es) of {len(used)} face(s), "
+                   f"counts agreed across {len(joins)} join(s)"}
+    per_face = {}
+    for pid, p in patches.items():
+        per_face.setdefault(cs.indices[p.face], []).append([counts[(pid, 0)], counts[(pid, 1)]])
+    return ShellLayout(Mesh(Vc, Fc, fuv_c, dict(info)), Mesh(V, F, fuv, dict(info)), owner, joins, left,
+                       per_face, orient, crude_face)
