@@ -73,6 +73,10 @@ def build_shells():
              for xr in ((-15.0, 5.0), (5.0, 15.0)) for yr in ((-12.0, 0.0), (0.0, 12.0))]
     out["dome_patches"] = (faces, "m", "the elliptic paraboloid dome split by its designer into 2 x 2 patches "
                            "(x = 5, y = 0): four faces, tangent-continuous joins, no shell")
+    faces = [make.bspline_face(replace(P, x_range=xr, y_range=yr).bspline())
+             for xr, yr in (((-15.0, 5.0), (-12.0, 12.0)), ((5.0, 15.0), (-12.0, 3.0)), ((5.0, 15.0), (3.0, 12.0)))]
+    out["dome_t_patches"] = (faces, "m", "the elliptic paraboloid dome in three patches: x < 5 whole, x > 5 split at "
+                             "y = 3, so the big patch's side x = 5 meets two faces (a T-junction at (5, 3))")
     A = analytic.MongePatch("crease_a", (0.0, 10.0), (0.0, 10.0), degree=2,
                             **analytic._poly({(0, 1): 0.12, (0, 2): -0.012, (2, 0): 0.005})).bspline()
     c, s = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))

@@ -232,3 +232,22 @@ def test_curvature_lines_continue_across_smooth_joins_and_stop_at_creases():
             d0 = ln.points[2] - ln.points[1]
             cosang = np.dot(d0, best[2]) / np.linalg.norm(d0) / np.linalg.norm(best[2])
             assert cosang > np.cos(np.radians(3.0))
+
+
+def test_t_junction_of_the_face_layout_is_propagated(tmp_path):
+    """A dome in three patches whose big patch's side meets two faces (a T-junction at (5, 3)):
+    the big face is cut through the T-junction, every face is used, and the mesh's only
+    boundary is the dome's outline (no crack along the joins)."""
+    code, rep, V, F = _panelize(tmp_path, FIX / "dome_t_patches.step", "--panel-size", "1.5m")
+    assert code == 0
+    sh = rep["shell"]
+    assert sh["faces_used"] == [0, 1, 2] and not sh["left_out"]
+    assert rep["crude"]["layout"]["patches"] == 4
+    assert len(sh["per_face"][0]["crude_cells"]) == 2  # the big face in two patches
+    validate(V, F)
+    B = boundary_edges(F)
+    mid = 0.5 * (V[B[:, 0]] + V[B[:, 1]])
+    off = np.minimum(np.abs(np.abs(mid[:, 0]) - 15.0), np.abs(np.abs(mid[:, 1]) - 12.0))
+    assert off.max() <= 1e-3
+    # a vertex of the mesh at the T-junction point itself
+    assert np.min(np.linalg.norm(V[:, :2] - [5.0, 3.0], axis=1)) <= 1e-6 * 39.0  # the cut found on a 257-point side
