@@ -37,7 +37,8 @@ def crude_mesh(surface, panel_size: float, levels: int, layout: str = "auto", um
     info = {"layout": layout, "panel_size": panel_size, "levels": levels,
             "crude_edge": topo.crude_edge_length(panel_size, levels)}
     if layout in ("auto", "grid"):
-        return _lattice_topology(s, panel_size, levels, layout, info)
+        return _lattice_topology(s, panel_size, levels, layout, info,
+                                 umbilics=None if isinstance(umbilics, str) else umbilics)
     if layout == "lpc":
         if isinstance(umbilics, str) and umbilics == "auto":
             from pqcad.sketch.umbilics import find
@@ -114,10 +115,32 @@ def _structured(s, panel_size, levels, reasons):
     return None
 
 
-def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
+def _star(s, panel_size, levels, umbilics, reasons):
+    """The star sectors (:func:`pqcad.topology.star.star_layout`) on a face with one interior
+    star umbilic, or None (the reason noted unless the face simply has no star)."""
+    from pqcad.topology.quadmesh import LayoutError
+    from pqcad.topology.star import star_layout
+
+    if s.trimmed or not _plain_grid_valid(s):
+        return None
+    if umbilics is None:
+        from pqcad.sketch.umbilics import find
+
+        umbilics = find(s)
+    if not any(u.kind == "star" for u in umbilics):
+        return None
+    try:
+        return star_layout(s, panel_size, levels, umbilics=umbilics)
+    except LayoutError as e:
+        reasons.append(f"star sectors: {e}")
+        return None
+
+
+def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mesh:
     """The auto / grid layouts.
 
-    ``auto`` tries the curvature-aligned lattice at ``levels``, then (a face too narrow for
+    ``auto`` first tries the star sectors on an untrimmed face with a single interior star
+    umbilic (:func:`pqcad.topology.star.star_layout`, ``ran = "star sectors"``), then the curvature-aligned lattice at ``levels``, then (a face too narrow for
     the crude edge) one level finer and so on down to one level (the ring's triangles and
     pentagons become quads at the first subdivision), with one subdivision level less each
     time (``info["levels"]``); then, on an untrimmed face without collapsed edges (the
@@ -141,6 +164,9 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     # a lattice's boundary ring has triangles and pentagons: quads only after one subdivision
     lowest = min(1, levels)
     if layout == "auto":
+        got = _star(s, panel_size, levels, umbilics, reasons)
+        if got is not None:
+            return done(*got[:3], levels, "star sectors", got[3])
         for lev in range(levels, lowest - 1, -1):
             try:
                 V, F, uv, extra = topo.aligned_layout(s, panel_size, lev)
@@ -189,7 +215,7 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     return done(V, F, uv, lev, "iso-grid", extra)
 
 
-def auto_topology(surface, panel_size: float, levels: int, callback=None):
+def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None):
     """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
 
     Both crude meshes are valid by construction; each is subdivided onto the surface and the
@@ -208,9 +234,9 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
     from pqcad.subdivision import onto_surface
 
     s = _surface(surface)
-    cands = [crude_mesh(s, panel_size, levels, layout="auto")]
+    cands = [crude_mesh(s, panel_size, levels, layout="auto", umbilics="auto" if umbilics is None else umbilics)]
     ran = cands[0].info.get("ran")
-    if ran == "curvature-aligned":
+    if ran in ("curvature-aligned", "star sectors"):
         cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
     elif ran == "curvature grid":  # a narrow face: the grid at the same level, so the same panels
         cands.append(crude_mesh(s, panel_size, int(cands[0].info["levels"]), layout="grid"))
