@@ -58,8 +58,9 @@ def assert_valid_layout(mesh, panel):
     assert min(rep[:, 1]) >= 0.3 - 1e-9, f"shortest edge {min(rep[:, 1]):.3g} L"
 
 
+# the monkey saddle (one interior star) runs the star sectors: tests/test_star.py
 @pytest.mark.parametrize("name,panel", [("court_roof", 2.0), ("wave_roof", 1.5), ("half_ellipsoid", 2.0),
-                                        ("monkey_saddle", 0.6), ("trimmed_freeform", 1.0)])
+                                        ("trimmed_freeform", 1.0)])
 def test_auto_layout_valid_cells(name, panel):
     s = pqcad.load(FIX / f"{name}.step")
     m = api.topology(s, panel, 2, layout="auto")

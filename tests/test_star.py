@@ -1,0 +1,89 @@
+"""The star sectors (issue 10): the crude star of thesis 4.3.4 on the monkey saddle.
+
+``z = (x^3 - 3 x y^2) / 400`` on ``[-10, 10]^2`` has one star umbilic at the origin; its
+principal directions sit at ``-t/2`` (``t`` the polar angle), so the six separatrices are
+the rays ``t = 0, 60, ..., 300`` deg, alternating in family. Checked here independently of
+the layout code: the crude cells (simple in (u, v), angle >= 20 deg, edge >= 0.3 crude
+edges, mirror-symmetric in ``y``), the umbilic vertex (valence 6, at the origin), the
+separatrix nodes on those rays, and ``pqcad panelize`` end to end at the default layout.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pqcad
+from pqcad import api
+from pqcad.mesh.io import read_obj
+from pqcad.mesh.metrics import relative_planarity
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_layout import _faces_simple_in_plane, _mirror_distance, assert_valid_layout  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SADDLE = ROOT / "fixtures" / "monkey_saddle.step"
+PANEL = 0.6
+
+
+@pytest.fixture(scope="module")
+def layout():
+    s = pqcad.load(SADDLE)
+    return s, api.topology(s, PANEL, 2, layout="auto")
+
+
+def test_star_sectors_cells_valid_and_symmetric(layout):
+    s, m = layout
+    assert m.info["ran"] == "star sectors", m.info["why"]
+    assert m.F.shape[1] == 4 and (m.F >= 0).all()
+    assert_valid_layout(m, PANEL)
+    assert _mirror_distance(m.V, 1) <= 0.1 * PANEL  # the face is symmetric about y = 0
+    # a manifold with one boundary loop: every edge in one or two cells
+    E = np.sort(np.stack([m.F, np.roll(m.F, -1, axis=1)], axis=-1).reshape(-1, 2), axis=1)
+    _, n = np.unique(E, axis=0, return_counts=True)
+    assert n.max() == 2
+
+
+def test_star_umbilic_vertex_valence_six(layout):
+    s, m = layout
+    counts = np.bincount(m.F.ravel(), minlength=len(m.V))
+    six = np.flatnonzero(counts == 6)
+    assert len(six) == 1
+    assert np.linalg.norm(m.V[six[0]] - [0.0, 0.0, 0.0]) <= 1e-6 * s.size
+    # its six neighbours lie on the rays t = 0, 60, ..., 300 deg
+    nb = np.unique([f[(list(f).index(six[0]) + d) % 4] for f in m.F if six[0] in f for d in (1, 3)])
+    assert len(nb) == 6
+    t = np.degrees(np.arctan2(m.V[nb, 1], m.V[nb, 0])) % 60.0
+    assert np.all(np.minimum(t, 60.0 - t) < 0.5), t
+
+
+def test_star_sectors_subdivide_without_fold(layout):
+    from pqcad.subdivision import onto_surface
+
+    s, m = layout
+    sub = onto_surface(m, s, levels=2)
+    assert _faces_simple_in_plane(sub.V, sub.F)
+    rp = relative_planarity(sub.V, sub.F)
+    assert rp.max() < 1 / 3
+
+
+def test_monkey_saddle_panelize_default_layout(tmp_path):
+    out = tmp_path / "saddle"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(SADDLE), "-o", str(out),
+                        "--panel-size", "0.6m", "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr + r.stdout
+    rep = json.loads((out / "report.json").read_text())
+    lay = rep["crude"]["layout"]
+    assert lay["ran"] == "star sectors", lay["why"]
+    assert {c["ran"] for c in lay["compared"]} == {"star sectors", "grid"}
+    assert rep.get("rejects", {}).get("count", 0) == 0
+    V, F = read_obj(out / "planar.obj")
+    assert len(F) == 16 * rep["crude"]["n_faces"]
+    assert relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    assert _faces_simple_in_plane(V, F)
+    s = pqcad.load(SADDLE)
+    assert s.closest_point(V).distance.max() <= 0.05 * PANEL
