@@ -1,7 +1,8 @@
 """Step 2 front: the crude mesh for a panel size, by layout (``auto``, ``grid``, ``lpc``).
 
 :func:`crude_mesh` builds one layout; :func:`auto_topology` (``--layout auto``) builds the
-curvature-aligned lattice and the grid, subdivides both onto the surface and keeps the flatter.
+curvature-aligned lattice (or, on a face with one interior star umbilic, the star sectors of
+:mod:`pqcad.topology.star`) and the grid, subdivides both onto the surface and keeps the flatter.
 """
 from __future__ import annotations
 
@@ -218,7 +219,10 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
 def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None):
     """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
 
-    Both crude meshes are valid by construction; each is subdivided onto the surface and the
+    On an untrimmed face with one interior star umbilic the star sectors
+    (:func:`pqcad.topology.star.star_layout`) take the curvature-aligned layout's place.
+    ``umbilics``: the face's isolated umbilics when already found (step 1), else they are
+    searched for here. Both crude meshes are valid by construction; each is subdivided onto the surface and the
     one whose subdivided mesh is flatter (no quad with rp above 1/3, then the 95th
     percentile of the thesis's rp, then the max) is kept: following the curvature lines is the point, and where a lattice cannot follow
     them well (lemons and stars bend it, a narrow face leaves it one level coarse) the grid

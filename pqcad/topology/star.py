@@ -450,10 +450,10 @@ def relax_along_field(surface, sectors, seps, n_nodes, rounds: int = 8, smooth: 
         I = sc.ids
         cells.append(np.stack([I[:-1, :-1], I[1:, :-1], I[1:, 1:], I[:-1, 1:]], axis=-1).reshape(-1, 4))
         fi, fj = fam_of[k], fam_of[(k + 1) % 6]
-        for a, b in zip(I[:-1, 1:].ravel(), I[1:, 1:].ravel()):
-            edges.append((a, b)), efam.append(fi)
-        for a, b in zip(I[1:, :-1].ravel(), I[1:, 1:].ravel()):
-            edges.append((a, b)), efam.append(fj)
+        ei = list(zip(I[:-1, 1:].ravel(), I[1:, 1:].ravel()))  # i edges off separatrix k
+        ej = list(zip(I[1:, :-1].ravel(), I[1:, 1:].ravel()))  # j edges off separatrix k + 1
+        edges += ei + ej
+        efam += [fi] * len(ei) + [fj] * len(ej)
         triples += list(zip(I[:-2, 1:-1].ravel(), I[1:-1, 1:-1].ravel(), I[2:, 1:-1].ravel()))
         triples += list(zip(I[1:-1, :-2].ravel(), I[1:-1, 1:-1].ravel(), I[1:-1, 2:].ravel()))
         triples += list(zip(I[-1, :-2], I[-1, 1:-1], I[-1, 2:])) + list(zip(I[:-2, -1], I[1:-1, -1], I[2:, -1]))
