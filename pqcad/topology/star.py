@@ -588,7 +588,7 @@ def _relaxed(surface, sectors, seps, n_nodes, uv0, F, edge, options):
         tries.append(relax_along_field(surface, sectors, seps, n_nodes, **{**opt, "conjugate": 0.0, "align": 1.0}))
     tries.append(uv0)
     for k in range(len(tries) - 1):
-        for lam in (1.0, 0.75, 0.5, 0.25):
+        for lam in (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.25):
             uv = tries[k + 1] + lam * (tries[k] - tries[k + 1])
             _corner_room(surface, sectors, uv)
             angle, short = cell_quality(surface.points(uv), F, edge)
