@@ -39,23 +39,28 @@ def layout():
 def test_star_sectors_cells_valid_and_symmetric(layout):
     s, m = layout
     assert m.info["ran"] == "star sectors", m.info["why"]
-    assert m.F.shape[1] == 4 and (m.F >= 0).all()
+    # quads, and a triangle where a sector's fourth corner lies on a straight side (the two
+    # sectors whose separatrices both end on the side y = +-10)
+    tri = (m.F < 0).any(axis=1)
+    assert m.F.shape[1] == 4 and tri.sum() == 2 and (m.F[tri, 3] == -1).all() and (m.F[tri, :3] >= 0).all()
     assert_valid_layout(m, PANEL)
     assert _mirror_distance(m.V, 1) <= 0.1 * PANEL  # the face is symmetric about y = 0
-    # a manifold with one boundary loop: every edge in one or two cells
-    E = np.sort(np.stack([m.F, np.roll(m.F, -1, axis=1)], axis=-1).reshape(-1, 2), axis=1)
+    # an edge-manifold: every edge in one or two cells
+    E = np.sort(np.array([(f[i], f[(i + 1) % len(f)]) for f in (g[g >= 0] for g in m.F) for i in range(len(f))]),
+                axis=1)
     _, n = np.unique(E, axis=0, return_counts=True)
     assert n.max() == 2
 
 
 def test_star_umbilic_vertex_valence_six(layout):
     s, m = layout
-    counts = np.bincount(m.F.ravel(), minlength=len(m.V))
+    counts = np.bincount(m.F[m.F >= 0], minlength=len(m.V))
     six = np.flatnonzero(counts == 6)
     assert len(six) == 1
     assert np.linalg.norm(m.V[six[0]] - [0.0, 0.0, 0.0]) <= 1e-6 * s.size
     # its six neighbours lie on the rays t = 0, 60, ..., 300 deg
-    nb = np.unique([f[(list(f).index(six[0]) + d) % 4] for f in m.F if six[0] in f for d in (1, 3)])
+    cells = [f[f >= 0] for f in m.F if six[0] in f]
+    nb = np.unique([f[(list(f).index(six[0]) + d) % len(f)] for f in cells for d in (1, -1)])
     assert len(nb) == 6
     t = np.degrees(np.arctan2(m.V[nb, 1], m.V[nb, 0])) % 60.0
     assert np.all(np.minimum(t, 60.0 - t) < 0.5), t
@@ -82,7 +87,9 @@ def test_monkey_saddle_panelize_default_layout(tmp_path):
     assert {c["ran"] for c in lay["compared"]} == {"star sectors", "grid"}
     assert rep.get("rejects", {}).get("count", 0) == 0
     V, F = read_obj(out / "planar.obj")
-    assert len(F) == 16 * rep["crude"]["n_faces"]
+    _, F0 = read_obj(out / "crude.obj")
+    sides = (np.asarray(F0) >= 0).sum(axis=1)
+    assert len(F) == 16 * int((sides == 4).sum()) + 12 * int((sides == 3).sum())
     assert relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
     assert _faces_simple_in_plane(V, F)
     s = pqcad.load(SADDLE)

@@ -240,8 +240,9 @@ def choose_counts(seps, arcs, edge: float):
 
     Sector ``k`` (between separatrices ``k`` and ``k + 1``) has the sides ``sep k``
     (``n_k`` cells), ``sep k+1`` (``n_{k+1}``) and on its arc ``E_k -> X_k`` (``n_{k+1}``)
-    and ``X_k -> E_{k+1}`` (``n_k``). The counts minimise the largest ``|log(cell / edge)|``
-    over all those sides, then the sum of squares, over ``round(L / edge) +- 1``.
+    and ``X_k -> E_{k+1}`` (``n_k``). The counts keep the separatrices' cells within a factor 1.5
+    (+50 %, -33 %) of ``edge`` where they can, then minimise the largest ``|log(cell / edge)|`` over all
+    those sides, then the sum of squares, over ``floor(L / edge) - 1 .. + 2``.
 
     Returns
     -------
@@ -260,7 +261,9 @@ def choose_counts(seps, arcs, edge: float):
             else:
                 r += [arc.length() / ((a + b) * edge)] * 2
         lg = np.abs(np.log(r))
-        key = (round(float(lg.max()), 9), round(float(np.sum(lg ** 2)), 9))
+        # the separatrices first (their cells run across the face): within +50 % / -33 % if they can be
+        over = max(0.0, float(lg[:6].max()) - np.log(1.5))
+        key = (round(over, 9), round(float(lg.max()), 9), round(float(np.sum(lg ** 2)), 9))
         if best is None or key < best[0]:
             best = (key, list(n), (float(min(r)), float(max(r))))
     return best[1], best[2]
@@ -295,6 +298,7 @@ class Sector:
 
     ids: np.ndarray
     uv: np.ndarray
+    flat: bool = False  # the fourth corner is not a corner of the face: its cell is a triangle
 
 
 def _sectors(surface, seps, counts, loop):
@@ -328,23 +332,58 @@ def _sectors(surface, seps, counts, loop):
         ids[1:n, 1:m] = np.arange(nxt, nxt + inner).reshape(n - 1, m - 1) if inner > 0 else ids[1:n, 1:m]
         nxt += max(inner, 0)
         uv = coons(sep_uv[k], auv[m:][::-1], sep_uv[k1], auv[:m + 1])
-        out.append(Sector(ids, uv))
+        out.append(Sector(ids, uv, not arc.corners))
     return out, nxt
 
 
 def _assemble(sectors, n_nodes, sign):
-    """One mesh of the sector grids: ``uv (n_nodes, 2)`` and quads ``F (m, 4)``
-    counter-clockwise in (u, v) (reversed for ``sign < 0``)."""
+    """One mesh of the sector grids: ``uv (n_nodes, 2)`` and cells ``F (m, 4)``
+    counter-clockwise in (u, v) (reversed for ``sign < 0``). A flat sector's fourth corner
+    ``X`` (a 180 deg corner on a side of the face, where Catmull-Clark would keep a
+    degenerate quad) is left out: its cell is the triangle of the other three nodes
+    (padded with -1), ``X`` an unused node (:func:`_compact` drops it)."""
     uv = np.full((n_nodes, 2), np.nan)
     F = []
     for sc in sectors:
         uv[sc.ids.ravel()] = sc.uv.reshape(-1, 2)
         I = sc.ids
-        F.append(np.stack([I[:-1, :-1], I[1:, :-1], I[1:, 1:], I[:-1, 1:]], axis=-1).reshape(-1, 4))
+        Q = np.stack([I[:-1, :-1], I[1:, :-1], I[1:, 1:], I[:-1, 1:]], axis=-1).reshape(-1, 4)
+        if sc.flat:
+            Q[-1] = (I[-2, -2], I[-1, -2], I[-2, -1], -1)
+        F.append(Q)
     F = np.concatenate(F)
     if sign < 0:
-        F = F[:, ::-1]
+        tri = F[:, 3] < 0
+        F[~tri] = F[~tri, ::-1]
+        F[tri, :3] = F[tri, 2::-1]
     return uv, F
+
+
+def _compact(uv, F):
+    """Drop the unused nodes: ``uv (n', 2)``, ``F`` renumbered (-1 kept)."""
+    used = np.zeros(len(uv), bool)
+    used[F[F >= 0]] = True
+    new = -np.ones(len(uv) + 1, int)
+    new[:-1][used] = np.arange(int(used.sum()))
+    return uv[used], np.where(F >= 0, new[F], -1)
+
+
+def _cells_report(V, uv, F, L):
+    """Smallest 3D corner angle (deg), shortest edge over ``L`` and whether every cell of
+    ``F`` (quads and triangles padded with -1) is a simple polygon in (u, v)."""
+    from pqcad.topology.quadmesh import _simple
+
+    angle, short, simple = 180.0, np.inf, True
+    for f in F:
+        f = f[f >= 0]
+        P = V[f]
+        e = np.roll(P, -1, axis=0) - P
+        ln = np.linalg.norm(e, axis=1)
+        c = np.einsum("ij,ij->i", -np.roll(e, 1, axis=0), e) / np.maximum(np.roll(ln, 1) * ln, 1e-300)
+        angle = min(angle, float(np.degrees(np.arccos(np.clip(c, -1, 1))).min()))
+        short = min(short, float(ln.min() / L))
+        simple = simple and _simple(uv[f])
+    return angle, short, simple
 
 
 def star_layout(surface, panel_size: float, levels: int, umbilics=None, relax=None):
@@ -366,9 +405,6 @@ def star_layout(surface, panel_size: float, levels: int, umbilics=None, relax=No
     LayoutError where the face has no single interior star or the cells are not valid.
     """
     from pqcad.topology import crude_edge_length, has_collapsed_edge
-    from pqcad.topology.auto import cell_quality
-    from pqcad.topology.quadmesh import _simple
-
     if surface.trimmed or has_collapsed_edge(surface):
         raise LayoutError("the star sectors need an untrimmed four-sided face", final=True)
     edge = crude_edge_length(panel_size, levels)
@@ -389,11 +425,11 @@ def star_layout(surface, panel_size: float, levels: int, umbilics=None, relax=No
     uv = uv0 if relax is False else _relaxed(surface, sectors, seps, n_nodes, uv0, F, edge, relax or {})
     if not np.isfinite(uv).all():
         raise LayoutError("a node of the star sectors was not placed")
-    bad = [f for f in F if not _simple(uv[f])]
-    if bad:
-        raise LayoutError(f"{len(bad)} cell(s) of the star sectors are not simple in (u, v)")
+    uv, F = _compact(uv, F)
     V = surface.points(uv)
-    angle, short = cell_quality(V, F, edge)
+    angle, short, simple = _cells_report(V, uv, F, edge)
+    if not simple:
+        raise LayoutError("a cell of the star sectors is not simple in (u, v)")
     if angle < 20.0 or short < 0.3:
         raise LayoutError(f"the star sectors have slivers (smallest angle {angle:.3g} deg, shortest edge "
                           f"{short:.2g} of the crude edge)")
@@ -458,6 +494,10 @@ def relax_along_field(surface, sectors, seps, n_nodes, rounds: int = 8, smooth: 
         triples += list(zip(I[1:-1, :-2].ravel(), I[1:-1, 1:-1].ravel(), I[1:-1, 2:].ravel()))
         triples += list(zip(I[-1, :-2], I[-1, 1:-1], I[-1, 2:])) + list(zip(I[:-2, -1], I[1:-1, -1], I[2:, -1]))
     edges, efam, triples, cells = np.array(edges), np.array(efam), np.array(triples), np.concatenate(cells)
+    flat = np.array([sc.ids[-1, -1] for sc in sectors if sc.flat], int)  # no cell there: a triangle
+    keep = ~np.isin(edges, flat).any(axis=1)
+    edges, efam = edges[keep], efam[keep]
+    cells = cells[~np.isin(cells, flat).any(axis=1)]
     for _ in range(rounds):
         mid = 0.5 * (uv[edges[:, 0]] + uv[edges[:, 1]])
         c = surface.curvature(mid)
@@ -548,15 +588,14 @@ def _keep_order(uv, side, basis, gap: float = 0.6):
 
 def _corner_room(surface, sectors, uv, min_angle_deg: float = 25.0):
     """Where a sector's fourth corner ``X`` is not a face corner (a 180 deg corner on a side),
-    its cell is a triangle: the inner node facing ``X`` is moved away from the boundary so
-    that the cell's base angles are at least ``min_angle_deg`` (in place)."""
-    u0, u1, v0, v1 = surface.bounds
+    its cell is the triangle of ``X``'s neighbours and the inner node facing it: that node is
+    moved away from the boundary so that the triangle's base angles are at least
+    ``min_angle_deg`` (in place)."""
     for sc in sectors:
         x, a, b, p = sc.ids[-1, -1], sc.ids[-1, -2], sc.ids[-2, -1], sc.ids[-2, -2]
-        X = uv[x]
-        if (np.isclose(X[0], u0) or np.isclose(X[0], u1)) and (np.isclose(X[1], v0) or np.isclose(X[1], v1)):
+        if not sc.flat:
             continue
-        J = surface.evaluate(X[None, :], 1)
+        J = surface.evaluate(uv[x][None, :], 1)
         G = np.array([[J["Su"][0] @ J["Su"][0], J["Su"][0] @ J["Sv"][0]], [J["Su"][0] @ J["Sv"][0], J["Sv"][0] @ J["Sv"][0]]])
         t = uv[b] - uv[a]
         nrm = np.array([-t[1], t[0]])
@@ -579,9 +618,6 @@ def _relaxed(surface, sectors, seps, n_nodes, uv0, F, edge, options):
     """The relaxed nodes (:func:`relax_along_field` with ``options`` over :data:`_RELAX`),
     blended back towards the field-aligned ones (no conjugacy) and then towards the
     transfinite ones until every cell is simple and no sliver."""
-    from pqcad.topology.auto import cell_quality
-    from pqcad.topology.quadmesh import _simple
-
     opt = {**_RELAX, **options}
     tries = [relax_along_field(surface, sectors, seps, n_nodes, **opt)]
     if opt.get("conjugate", 0) > 0:
@@ -591,8 +627,8 @@ def _relaxed(surface, sectors, seps, n_nodes, uv0, F, edge, options):
         for lam in (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.25):
             uv = tries[k + 1] + lam * (tries[k] - tries[k + 1])
             _corner_room(surface, sectors, uv)
-            angle, short = cell_quality(surface.points(uv), F, edge)
-            if angle >= 20.0 and short >= 0.3 and all(_simple(uv[f]) for f in F):
+            angle, short, simple = _cells_report(surface.points(uv), uv, F, edge)
+            if angle >= 20.0 and short >= 0.3 and simple:
                 return uv
     uv = uv0.copy()
     _corner_room(surface, sectors, uv)
