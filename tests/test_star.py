@@ -94,3 +94,36 @@ def test_monkey_saddle_panelize_default_layout(tmp_path):
     assert _faces_simple_in_plane(V, F)
     s = pqcad.load(SADDLE)
     assert s.closest_point(V).distance.max() <= 0.05 * PANEL
+
+
+def _tilted_star(path):
+    """``z = (x^3 - 3 x y^2) / 400 + x^2 / 60 + x y / 100`` on ``[-10, 12] x [-9, 11]``: the
+    quadratic terms move the star off the centre (the trace-free Hessian vanishes near
+    ``(-10/9, 2/3)``) and bend its separatrices; no symmetry."""
+    from pqcad.cad import make
+    from pqcad.cad.io import write_step
+    from pqcad.geometry import analytic
+
+    p = analytic.MongePatch("tilted_star", (-10.0, 12.0), (-9.0, 11.0), degree=3,
+                            **analytic._poly({(3, 0): 1 / 400, (1, 2): -3 / 400, (2, 0): 1 / 60, (1, 1): 1 / 100}))
+    write_step(path, make.bspline_face(p.bspline()), "m")
+    return pqcad.load(path)
+
+
+def test_star_sectors_off_centre_star(tmp_path):
+    from pqcad.sketch.umbilics import find
+    from pqcad.subdivision import onto_surface
+
+    s = _tilted_star(tmp_path / "tilted.step")
+    (u,) = find(s)
+    assert u.kind == "star"
+    assert np.linalg.norm(np.asarray(u.point)[:2] - [-10 / 9, 2 / 3]) < 0.1  # first-order estimate
+    m = api.topology(s, PANEL, 2, layout="auto")
+    assert m.info["ran"] == "star sectors", m.info["why"]
+    assert_valid_layout(m, PANEL)
+    counts = np.bincount(m.F[m.F >= 0], minlength=len(m.V))
+    six = np.flatnonzero(counts == 6)
+    assert len(six) == 1 and np.linalg.norm(m.V[six[0]] - u.point) <= 1e-6 * s.size
+    sub = onto_surface(m, s, levels=2)
+    assert _faces_simple_in_plane(sub.V, sub.F)
+    assert relative_planarity(sub.V, sub.F).max() < 1 / 3
