@@ -440,10 +440,12 @@ def star_layout(surface, panel_size: float, levels: int, umbilics=None, relax=No
 
 
 # ----------------------------------------------------------------------------- relaxation
-def _unknowns(surface, sectors, seps, n_nodes):
+def _unknowns(surface, sectors, n_nodes):
     """Which nodes move: the patches' inner nodes freely in (u, v), the arc nodes along their
     side of the parameter rectangle; the separatrix nodes, their ends, the split points and
-    the face's corners stay. Returns ``(col (n_nodes,), basis (n_nodes, 2, 2), n_unknowns)``:
+    the face's corners stay. Returns ``col (n_nodes,)``, ``kind (n_nodes,)`` (0 fixed, 1
+    slides, 2 free: the number of unknowns of the node), ``basis (n_nodes, 2, 2)``, the
+    number of unknowns and the start ``uv (n_nodes, 2)``:
     ``uv_p = uv0_p + basis_p[:, :k] x[col_p : col_p + k]``."""
     kind = np.zeros(n_nodes, int)  # 0 fixed, 1 slides, 2 free
     basis = np.zeros((n_nodes, 2, 2))
@@ -477,27 +479,10 @@ def relax_along_field(surface, sectors, seps, n_nodes, rounds: int = 8, smooth: 
     -------
     uv : (n_nodes, 2)
     """
-    col, kind, basis, nx, uv = _unknowns(surface, sectors, seps, n_nodes)
+    col, kind, basis, nx, uv = _unknowns(surface, sectors, n_nodes)
     if nx == 0:
         return uv
-    fam_of = [s.family for s in seps]
-    edges, efam, triples, cells = [], [], [], []
-    for k, sc in enumerate(sectors):
-        I = sc.ids
-        cells.append(np.stack([I[:-1, :-1], I[1:, :-1], I[1:, 1:], I[:-1, 1:]], axis=-1).reshape(-1, 4))
-        fi, fj = fam_of[k], fam_of[(k + 1) % 6]
-        ei = list(zip(I[:-1, 1:].ravel(), I[1:, 1:].ravel()))  # i edges off separatrix k
-        ej = list(zip(I[1:, :-1].ravel(), I[1:, 1:].ravel()))  # j edges off separatrix k + 1
-        edges += ei + ej
-        efam += [fi] * len(ei) + [fj] * len(ej)
-        triples += list(zip(I[:-2, 1:-1].ravel(), I[1:-1, 1:-1].ravel(), I[2:, 1:-1].ravel()))
-        triples += list(zip(I[1:-1, :-2].ravel(), I[1:-1, 1:-1].ravel(), I[1:-1, 2:].ravel()))
-        triples += list(zip(I[-1, :-2], I[-1, 1:-1], I[-1, 2:])) + list(zip(I[:-2, -1], I[1:-1, -1], I[2:, -1]))
-    edges, efam, triples, cells = np.array(edges), np.array(efam), np.array(triples), np.concatenate(cells)
-    flat = np.array([sc.ids[-1, -1] for sc in sectors if sc.flat], int)  # no cell there: a triangle
-    keep = ~np.isin(edges, flat).any(axis=1)
-    edges, efam = edges[keep], efam[keep]
-    cells = cells[~np.isin(cells, flat).any(axis=1)]
+    edges, efam, triples, cells = _stencils(sectors, seps)
     for _ in range(rounds):
         mid = 0.5 * (uv[edges[:, 0]] + uv[edges[:, 1]])
         c = surface.curvature(mid)
@@ -545,6 +530,31 @@ def relax_along_field(surface, sectors, seps, n_nodes, rounds: int = 8, smooth: 
         if np.abs(step).max() < 1e-9:
             break
     return uv
+
+
+def _stencils(sectors, seps):
+    """The terms of :func:`relax_along_field`: ``edges (e, 2)`` with the family they follow
+    ``efam (e,)``, node ``triples (t, 3)`` along the rows (second differences) and the
+    quad ``cells (c, 4)``; none through a flat sector's unused fourth corner."""
+    fam_of = [s.family for s in seps]
+    edges, efam, triples, cells = [], [], [], []
+    for k, sc in enumerate(sectors):
+        I = sc.ids
+        cells.append(np.stack([I[:-1, :-1], I[1:, :-1], I[1:, 1:], I[:-1, 1:]], axis=-1).reshape(-1, 4))
+        fi, fj = fam_of[k], fam_of[(k + 1) % 6]
+        ei = list(zip(I[:-1, 1:].ravel(), I[1:, 1:].ravel()))  # i edges off separatrix k
+        ej = list(zip(I[1:, :-1].ravel(), I[1:, 1:].ravel()))  # j edges off separatrix k + 1
+        edges += ei + ej
+        efam += [fi] * len(ei) + [fj] * len(ej)
+        triples += list(zip(I[:-2, 1:-1].ravel(), I[1:-1, 1:-1].ravel(), I[2:, 1:-1].ravel()))
+        triples += list(zip(I[1:-1, :-2].ravel(), I[1:-1, 1:-1].ravel(), I[1:-1, 2:].ravel()))
+        triples += list(zip(I[-1, :-2], I[-1, 1:-1], I[-1, 2:])) + list(zip(I[:-2, -1], I[1:-1, -1], I[2:, -1]))
+    edges, efam, triples, cells = np.array(edges), np.array(efam), np.array(triples), np.concatenate(cells)
+    flat = np.array([sc.ids[-1, -1] for sc in sectors if sc.flat], int)  # no cell there: a triangle
+    keep = ~np.isin(edges, flat).any(axis=1)
+    edges, efam = edges[keep], efam[keep]
+    cells = cells[~np.isin(cells, flat).any(axis=1)]
+    return edges, efam, triples, cells
 
 
 def _conjugacy_rows(surface, uv, cells, A, r, base, weight, put):
