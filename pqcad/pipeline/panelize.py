@@ -173,7 +173,7 @@ def _topology(run) -> None:
     if run.user_crude is not None:
         crude = _user_crude(run)
     elif p.layout == "auto":  # curvature-aligned against the grid, judged after subdivision
-        crude, mesh = auto_topology(s, run.panel, run.levels, umbilics=run.data["umbilics"])
+        crude, mesh = auto_topology(s, run.panel, run.levels, umbilics=run.data.get("umbilics"))
     else:
         crude = crude_mesh(s, run.panel, run.levels, layout="grid" if p.layout == "bottom-up" else p.layout,
                            umbilics=run.data["umbilics"], lines=run.data["sketch"].lines if p.layout == "lpc" else None)
