@@ -41,12 +41,28 @@ CASES = [
     ("wave roof", FIX / "wave_roof.step", None, "1.5m"),
     ("half-ellipsoid", FIX / "half_ellipsoid.step", None, "2m"),
     ("monkey saddle", FIX / "monkey_saddle.step", None, "0.6m"),
+    ("off-centre star", None, None, "0.6m"),  # written on the fly: :func:`off_centre_star`
     ("trimmed freeform", FIX / "trimmed_freeform.step", None, "1m"),
     ("hullmod hull", REAL / "hullmod_rhino_hull.igs", None, None),
     ("OptiWISE face 3", REAL / "neumannkelvin_optiwise_hull.step", 3, None),
     ("BladeX blade", REAL / "bladex_blade_upper.iges", None, None),
     ("Wigley hull", REAL / "dealii_wigley.step", None, None),
 ]
+
+
+def off_centre_star() -> Path:
+    """The monkey saddle plus ``x^2 / 60 + x y / 100`` on ``[-10, 12] x [-9, 11]`` (a STEP in a
+    temporary folder): its star sits off the centre near ``(-1.1, 0.67)``, the separatrices
+    bend, no symmetry (as in tests/test_star.py)."""
+    from pqcad.cad import make
+    from pqcad.cad.io import write_step
+    from pqcad.geometry import analytic
+
+    p = analytic.MongePatch("off_centre_star", (-10.0, 12.0), (-9.0, 11.0), degree=3,
+                            **analytic._poly({(3, 0): 1 / 400, (1, 2): -3 / 400, (2, 0): 1 / 60, (1, 1): 1 / 100}))
+    path = Path(tempfile.mkdtemp(prefix="pqcad-star-")) / "off_centre_star.step"
+    write_step(path, make.bspline_face(p.bspline()), "m")
+    return path
 
 
 def curvature_reach(s, panel):
@@ -107,6 +123,7 @@ def main():
     for name, path, face, panel in CASES:
         if args.only and not any(o.lower() in name.lower() for o in args.only):
             continue
+        path = off_centre_star() if path is None else path
         if not path.exists():
             print(f"| {name} | - | {path} absent |")
             continue
