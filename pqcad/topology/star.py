@@ -11,10 +11,15 @@ separatrix to opposite side, so that the division count of a separatrix is share
 two sectors on either side of it (no T-junction), the nodes on it are one vertex set, and
 the umbilic is one vertex of valence 6 (cross-field index ``(4 - 6) / 4 = -1/2``).
 
-Inside a patch the nodes are the iso-lines of two coordinates fitted along the principal
-directions with the patch's sides held (:func:`pqcad.topology.structured.fit_conforming`
-on the sub-domain of the patch): the lines leave the separatrices along the curvature
-lines and bend only where the patch's boundary side forces them to.
+Inside a patch the nodes start as the transfinite (Coons) interpolation of its four sides
+in (u, v) and are then relaxed (:func:`relax_along_field`, a re-linearised least squares):
+each edge is asked to follow the principal direction of its family, each cell to have
+conjugate mean edges (``II(a, b) = 0``: the condition for a planar quad, which lets the
+cells shear where the boundary cuts the curvature lines), the node rows to stay even; the
+boundary nodes slide along their side. Where that makes a sliver, the result is blended
+back towards the field-aligned one and the transfinite one (:func:`_relaxed`). Where a
+sector's fourth corner lies on a straight side (both separatrices end on that side) its
+cell is a triangle, not a quad with a 180 deg corner (which Catmull-Clark keeps degenerate).
 
 Entry: :func:`star_layout`.
 """
@@ -397,8 +402,10 @@ def star_layout(surface, panel_size: float, levels: int, umbilics=None, relax=No
 
     Returns
     -------
-    V : (n, 3), F : (m, 4), uv : (n, 2), info dict (``umbilic_uv``, ``umbilic_vertex``,
-    ``separatrix_counts``, ``side_cells`` (min, max) of a side's cell over the crude edge)
+    V : (n, 3), F : (m, 4) quads counter-clockwise in (u, v) for ``sign > 0`` (a triangle,
+    padded with -1, at each flat sector corner), uv : (n, 2), info dict (``umbilic_uv``,
+    ``umbilic_vertex`` (0), ``separatrix_counts``, ``side_cells`` (min, max) of a patch
+    side's cell over the crude edge, ``smallest_angle_deg``, ``shortest_edge``)
 
     Raises
     ------
@@ -472,8 +479,10 @@ def relax_along_field(surface, sectors, seps, n_nodes, rounds: int = 8, smooth: 
 
     Least squares, re-linearised ``rounds`` times: each edge of a patch running along the
     family of separatrix ``k`` (``i`` edges) is asked to have no component along the other
-    principal direction (weighted by the anisotropy), and ``smooth`` times the second
-    differences of the node rows (3D, through the local Jacobian) keep the rows even.
+    principal direction (weighted by the anisotropy) with weight ``align``; ``conjugate``
+    times each cell's ``II(a, b)`` (:func:`_conjugacy_rows`) asks for conjugate mean edges;
+    ``smooth`` times the second differences of the node rows (3D, through the local
+    Jacobian) keep the rows even; ``damping`` (Levenberg, in uv) shortens the steps.
 
     Returns
     -------
