@@ -1,7 +1,8 @@
 """Step 2 front: the crude mesh for a panel size, by layout (``auto``, ``grid``, ``lpc``).
 
 :func:`crude_mesh` builds one layout; :func:`auto_topology` (``--layout auto``) builds the
-curvature-aligned lattice and the grid, subdivides both onto the surface and keeps the flatter.
+curvature-aligned lattice (or, on a face with one interior star umbilic, the star sectors of
+:mod:`pqcad.topology.star`) and the grid, subdivides both onto the surface and keeps the flatter.
 """
 from __future__ import annotations
 
@@ -37,7 +38,8 @@ def crude_mesh(surface, panel_size: float, levels: int, layout: str = "auto", um
     info = {"layout": layout, "panel_size": panel_size, "levels": levels,
             "crude_edge": topo.crude_edge_length(panel_size, levels)}
     if layout in ("auto", "grid"):
-        return _lattice_topology(s, panel_size, levels, layout, info)
+        return _lattice_topology(s, panel_size, levels, layout, info,
+                                 umbilics=None if isinstance(umbilics, str) else umbilics)
     if layout == "lpc":
         if isinstance(umbilics, str) and umbilics == "auto":
             from pqcad.sketch.umbilics import find
@@ -114,10 +116,32 @@ def _structured(s, panel_size, levels, reasons):
     return None
 
 
-def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
+def _star(s, panel_size, levels, umbilics, reasons):
+    """The star sectors (:func:`pqcad.topology.star.star_layout`) on a face with one interior
+    star umbilic, or None (the reason noted unless the face simply has no star)."""
+    from pqcad.topology.quadmesh import LayoutError
+    from pqcad.topology.star import star_layout
+
+    if s.trimmed or not _plain_grid_valid(s):
+        return None
+    if umbilics is None:
+        from pqcad.sketch.umbilics import find
+
+        umbilics = find(s)
+    if not any(u.kind == "star" for u in umbilics):
+        return None
+    try:
+        return star_layout(s, panel_size, levels, umbilics=umbilics)
+    except LayoutError as e:
+        reasons.append(f"star sectors: {e}")
+        return None
+
+
+def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mesh:
     """The auto / grid layouts.
 
-    ``auto`` tries the curvature-aligned lattice at ``levels``, then (a face too narrow for
+    ``auto`` first tries the star sectors on an untrimmed face with a single interior star
+    umbilic (:func:`pqcad.topology.star.star_layout`, ``ran = "star sectors"``), then the curvature-aligned lattice at ``levels``, then (a face too narrow for
     the crude edge) one level finer and so on down to one level (the ring's triangles and
     pentagons become quads at the first subdivision), with one subdivision level less each
     time (``info["levels"]``); then, on an untrimmed face without collapsed edges (the
@@ -141,6 +165,9 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     # a lattice's boundary ring has triangles and pentagons: quads only after one subdivision
     lowest = min(1, levels)
     if layout == "auto":
+        got = _star(s, panel_size, levels, umbilics, reasons)
+        if got is not None:
+            return done(*got[:3], levels, "star sectors", got[3])
         for lev in range(levels, lowest - 1, -1):
             try:
                 V, F, uv, extra = topo.aligned_layout(s, panel_size, lev)
@@ -189,10 +216,13 @@ def _lattice_topology(s, panel_size, levels, layout, info) -> Mesh:
     return done(V, F, uv, lev, "iso-grid", extra)
 
 
-def auto_topology(surface, panel_size: float, levels: int, callback=None):
+def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None):
     """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
 
-    Both crude meshes are valid by construction; each is subdivided onto the surface and the
+    On an untrimmed face with one interior star umbilic the star sectors
+    (:func:`pqcad.topology.star.star_layout`) take the curvature-aligned layout's place.
+    ``umbilics``: the face's isolated umbilics when already found (step 1), else they are
+    searched for here. Both crude meshes are valid by construction; each is subdivided onto the surface and the
     one whose subdivided mesh is flatter (no quad with rp above 1/3, then the 95th
     percentile of the thesis's rp, then the max) is kept: following the curvature lines is the point, and where a lattice cannot follow
     them well (lemons and stars bend it, a narrow face leaves it one level coarse) the grid
@@ -208,9 +238,9 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None):
     from pqcad.subdivision import onto_surface
 
     s = _surface(surface)
-    cands = [crude_mesh(s, panel_size, levels, layout="auto")]
+    cands = [crude_mesh(s, panel_size, levels, layout="auto", umbilics="auto" if umbilics is None else umbilics)]
     ran = cands[0].info.get("ran")
-    if ran == "curvature-aligned":
+    if ran in ("curvature-aligned", "star sectors"):
         cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
     elif ran == "curvature grid":  # a narrow face: the grid at the same level, so the same panels
         cands.append(crude_mesh(s, panel_size, int(cands[0].info["levels"]), layout="grid"))
