@@ -90,9 +90,7 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None) -> Path:
         ax_uv.plot(uv[0], uv[1], marker=marker, color=col, ms=10, ls="", label=label, mec="black")
         x, y = _view_axes(np.asarray(u.point).reshape(1, 3))
         ax_3d.plot(x, y, marker=marker, color=col, ms=10, ls="", mec="black")
-    ax_uv.plot([], [], color=FAMILY_COLOURS["max"], label=f"max LPC ({len(sketch.family('max'))})")
-    ax_uv.plot([], [], color=FAMILY_COLOURS["min"], label=f"min LPC ({len(sketch.family('min'))})")
-    ax_uv.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    _family_legend(ax_uv, sketch)
     ax_uv.set_title("parameter domain (u, v)")
     ax_uv.set_xlabel("u")
     ax_uv.set_ylabel("v")
@@ -101,6 +99,13 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None) -> Path:
     ax_3d.axis("off")
     fig.suptitle(title or f"LPC sketch: {surface.name}")
     return save_png(fig, path)
+
+
+def _family_legend(ax, sketch) -> None:
+    """The legend: both families with their line counts (and the labelled umbilics)."""
+    ax.plot([], [], color=FAMILY_COLOURS["max"], label=f"max LPC ({len(sketch.family('max'))})")
+    ax.plot([], [], color=FAMILY_COLOURS["min"], label=f"min LPC ({len(sketch.family('min'))})")
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
 
 
 def plot_sketch_3d(sketch, path, mesh=None, boundary=(), title=None) -> Path:
@@ -124,9 +129,7 @@ def plot_sketch_3d(sketch, path, mesh=None, boundary=(), title=None) -> Path:
         marker, col = UMBILIC_MARKERS.get(getattr(u, "kind", "unknown"), UMBILIC_MARKERS["unknown"])
         x, y = _view_axes(np.asarray(u.point).reshape(1, 3))
         ax.plot(x, y, marker=marker, color=col, ms=10, ls="", mec="black")
-    ax.plot([], [], color=FAMILY_COLOURS["max"], label=f"max LPC ({len(sketch.family('max'))})")
-    ax.plot([], [], color=FAMILY_COLOURS["min"], label=f"min LPC ({len(sketch.family('min'))})")
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    _family_legend(ax, sketch)
     ax.set_aspect("equal")
     ax.axis("off")
     ax.set_title(f"3D view ({sketch.unit})")
