@@ -161,10 +161,13 @@ def match_sides(sides, tol: float):
     from pqcad.subdivision.controls import closest_on_segments
 
     flat = [s for ss in sides for s in ss if not s.degenerate]
+    lo = np.array([s.P.min(axis=0) for s in flat]).reshape(-1, 3) - tol
+    hi = np.array([s.P.max(axis=0) for s in flat]).reshape(-1, 3) + tol
     pairs, partial, cuts = [], {}, []
     for i, a in enumerate(flat):
         pa = a.P[np.unique(np.linspace(0, len(a.P) - 1, 17).round().astype(int))]
-        for b in flat[i + 1:]:
+        meet = np.flatnonzero(np.all((lo[i + 1:] <= hi[i]) & (hi[i + 1:] >= lo[i]), axis=1)) + i + 1
+        for b in (flat[j] for j in meet):  # the sides whose boxes meet a's
             if b.face == a.face:
                 continue
             d_ab = closest_on_segments(pa, b.P[:-1], b.P[1:])[1]
