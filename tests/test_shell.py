@@ -251,3 +251,12 @@ def test_t_junction_of_the_face_layout_is_propagated(tmp_path):
     assert off.max() <= 1e-3
     # a vertex of the mesh at the T-junction point itself
     assert np.min(np.linalg.norm(V[:, :2] - [5.0, 3.0], axis=1)) <= 1e-6 * 39.0  # the cut found on a 257-point side
+
+
+def test_face_all_on_a_one_face_file_is_the_one_face_job(tmp_path):
+    out_a, out_b = tmp_path / "a", tmp_path / "b"
+    for out, extra in ((out_a, ["--face", "all"]), (out_b, [])):
+        assert cli.main(["panelize", str(FIX / "wave_roof.step"), "--panel-size", "3m", "-q", "-o", str(out), *extra]) == 0
+    a, b = (json.loads((o / "report.json").read_text()) for o in (out_a, out_b))
+    assert "shell" not in a and a["crude"]["layout"]["ran"] == b["crude"]["layout"]["ran"]
+    assert a["panels"]["count"] == b["panels"]["count"]

@@ -60,6 +60,7 @@ class _Run:
     tol: float = 0.0
     max_dev: float | None = None
     levels: int = 2
+    several: bool = False  # several faces joined into one design surface (a shell)
     warnings: list = field(default_factory=list)
     user_crude: tuple | None = None
     data: dict = field(default_factory=dict)  # the steps' results by name
@@ -122,6 +123,9 @@ def _load(run) -> None:
         for x in s.skipped:
             run.warnings.append(f"face {x['face']} is not used: {x['reason']}")
             run.log(f"      warning: face {x['face']} is not used: {x['reason']}")
+        run.several = len(s.faces) > 1
+        if not run.several:  # one usable face: the one-face job, with its curvature layouts
+            run.s = s = s.faces[0]
     run.unit = u = s.unit
     run.panel, run.thickness, run.gap = p.panel_size.to(u), p.panel.thickness.to(u), p.panel.gap.to(u)
     run.kind, run.tol = p.tolerance.kind, p.tolerance.value(u)
@@ -148,7 +152,7 @@ def _sketch(run) -> None:
 
     s, path = run.s, run.p.surface.path
     spacing = crude_edge_length(run.panel, run.levels)
-    if run.p.surface.several:
+    if run.several:
         return _sketch_shell(run, spacing)
     try:
         search = find_all(s)
@@ -252,7 +256,7 @@ def _topology(run) -> None:
 
     p, s = run.p, run.s
     mesh = None  # the subdivided mesh, when step 2 already made it
-    if p.surface.several:
+    if run.several:
         crude, mesh = _topology_shell(run)
     elif run.user_crude is not None:
         crude = _user_crude(run)
@@ -294,7 +298,7 @@ def _subdivide(run) -> None:
     from pqcad.subdivision import onto_surface
 
     mesh = run.data["mesh"]
-    if run.p.surface.several:
+    if run.several:
         run.log(f"      {len(mesh.F)} faces: each face's grid at {2 ** run.levels} x its crude cells, in its "
                 f"parameters (every vertex on its face, join vertices shared)")
     elif mesh is None:
