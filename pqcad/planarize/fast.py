@@ -129,8 +129,10 @@ __all__ = ["planarize", "prepare", "solve", "Problem", "FastResult", "FastOption
 
 KINDS = ("relative", "absolute", "diagonal")
 _MARGIN = 0.8  # planarity dead zone as a fraction of the tolerance
-_JACOBI_SOFT = 0.3  # soft weight above which a step is preconditioned block-Jacobi (no factorisation)
+_JACOBI_SOFT = 0.05  # soft weight above which a step is preconditioned block-Jacobi (no factorisation)
 _JACOBI_CG = 30  # CG iterations a block-Jacobi step may take before the exact preconditioner is used
+_STALE_CG = 12  # CG iterations with the last factorisation before the face system is factorised again
+_STALE_RATIO = 5.0  # largest change of the soft weight over which a factorisation is reused
 _SOFT_MIN = 1e-8  # smallest weight of the soft terms relative to planarity
 _LM_TRIES = 8  # step attempts (damping x 10 each) before giving up
 _REF_ANCHOR = 0.1  # without a surface: pull to the input positions, relative to closeness
@@ -460,13 +462,18 @@ class _FacePattern:
             self.groups.append((verts, blk))
             f = blk // 4
             keys.append((f[:, None, :] * mq + f[:, :, None]).ravel())  # column f2, row f1
-        inc = sp.csr_matrix((np.ones(4 * mq), (np.repeat(np.arange(mq), 4), vc)), shape=(mq, n))
-        C = (inc @ inc.T).tocsc()  # the pattern: quads sharing a vertex
-        C.sort_indices()
-        col = np.repeat(np.arange(mq, dtype=np.int64), np.diff(C.indptr))
-        uniq = col * mq + C.indices  # sorted: column-major, rows ascending
-        self.pos = np.searchsorted(uniq, np.concatenate(keys))
-        self.indices, self.indptr = C.indices.astype(np.int32), C.indptr.astype(np.int32)
+        # the pattern and every pair's slot from one sort of the pair keys (quads sharing an
+        # edge meet at two vertices: their pair occurs twice and its values add up)
+        keys = np.concatenate(keys)
+        by_key = np.argsort(keys)
+        sk = keys[by_key]
+        new = np.concatenate([[True], sk[1:] != sk[:-1]])
+        self.pos = np.empty(len(keys), np.int64)
+        self.pos[by_key] = np.cumsum(new, dtype=np.int64) - 1  # (a bool cumsum is 10x slower)
+        uniq = sk[new]  # sorted: column-major, rows ascending
+        col = uniq // mq
+        self.indices = (uniq - col * mq).astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=mq))]).astype(np.int32)
         self.diag = np.searchsorted(uniq, np.arange(mq, dtype=np.int64) * (mq + 1))
         self.mq, self.nnz = mq, len(uniq)
 
@@ -485,22 +492,33 @@ class _FacePattern:
 
 class _Woodbury:
     """Exact inverse of ``M = K + J^T J``: ``K`` block diagonal (3 x 3 per vertex, inverse
-    ``Kinv``, zero rows for fixed vertices), ``J`` the quad rows ``G`` (mq, 4, 3).
+    ``Kinv``, zero rows for fixed vertices), ``J`` the quad rows ``G`` (mq, 4, 3) (``Jm``:
+    the same as a sparse ``(mq, 3n)`` matrix, :meth:`Problem.jacobian`).
 
     ``M^-1 = K^-1 - K^-1 J^T S^-1 J K^-1``, ``S = I + J K^-1 J^T``: scalar, one row per quad,
     the sparsity of quads sharing a vertex (:class:`_FacePattern`); factorised once per
     step, used by every CG iteration.
     """
 
-    def __init__(self, Kinv, G, pb):
-        self.Kinv, self.G, self.pb = Kinv, G, pb
+    def __init__(self, Kinv, G, Jm, pb):
+        self.Kinv, self.Jm = Kinv, Jm
         self.fac = _Factor()
         self.fac.factor(pb.pattern.matrix(G, Kinv))
 
     def apply(self, R):
-        y = np.einsum("nij,nj->ni", self.Kinv, R)
-        z = self.fac.solve(np.einsum("fki,fki->f", self.G, y[self.pb.Fq]))
-        return y - np.einsum("nij,nj->ni", self.Kinv, self.pb.JT(z, self.G))
+        y = _blockmul(self.Kinv, R)
+        z = self.fac.solve(self.Jm @ y.ravel())
+        return y - _blockmul(self.Kinv, (self.Jm.T @ z).reshape(-1, 3))
+
+
+def _add_diag(B, d):
+    """``B_i += d_i I`` in place for blocks ``B`` (n, 3, 3) and ``d`` (n,) (or a scalar)."""
+    np.einsum("nii->ni", B)[...] += np.asarray(d, float).reshape(-1, 1)  # a view of the diagonals
+
+
+def _blockmul(B, Y):
+    """``B_i Y_i`` per vertex for 3 x 3 blocks ``B`` (n, 3, 3) and ``Y`` (n, 3)."""
+    return np.einsum("nij,nj->ni", B, Y)
 
 
 class _BlockJacobi:
@@ -585,6 +603,7 @@ class Problem:
         self.surface, self.boundary = surface, boundary
         self.n = n = len(self.V)
         self.Fq = self.F[self.quads, :4].copy()
+        self.FqT = np.ascontiguousarray(self.Fq.T)
         self.E, self.kindv, self.bnb = _boundary_topology(self.F, n)
         self.h = float(np.mean(np.linalg.norm(self.V[self.E[:, 1]] - self.V[self.E[:, 0]], axis=1)))
         if not self.h > 0:
@@ -604,7 +623,10 @@ class Problem:
         self.dL = self.LtL.diagonal()
         mq = len(Fq)
         self.Bq = sp.csr_matrix((np.ones(4 * mq), (Fq.ravel(), np.arange(4 * mq))), shape=(n, 4 * mq))
-        self.pattern = _FacePattern(Fq, n)
+        # the quad Jacobian's CSR structure: row f holds the 12 coordinates of its corners
+        self._jcols = (3 * Fq[:, :, None] + np.arange(3)).ravel().astype(np.int32)
+        self._jptr = np.arange(0, 12 * mq + 1, 12, dtype=np.int32)
+        self._pattern = None
         self.bverts = np.flatnonzero(self.kindv >= 1) if self.boundary is not None else np.zeros(0, np.int64)
         if len(self.bverts):
             pos_in_b = np.full(n, -1, np.int64)
@@ -625,6 +647,17 @@ class Problem:
         out = self.V + (Xs - self.X0) * self.h
         out[self.fixed] = self.V[self.fixed]
         return out
+
+    @property
+    def pattern(self) -> _FacePattern:
+        """The face-system pattern, built the first time a step needs the exact preconditioner."""
+        if self._pattern is None:
+            self._pattern = _FacePattern(self.Fq, self.n)
+        return self._pattern
+
+    def jacobian(self, G):
+        """The quad rows ``G`` (mq, 4, 3) as a sparse ``(mq, 3n)`` CSR matrix."""
+        return sp.csr_matrix((G.ravel(), self._jcols, self._jptr), shape=(len(self.Fq), 3 * self.n))
 
     def JT(self, z, G):
         """``J^T z`` as ``(n, 3)`` for per-quad values ``z`` (mq,) and gradients ``G``."""
@@ -736,21 +769,22 @@ class Problem:
         """Signed residual per quad (``|r|`` = the measure of ``kind`` at ``Xs``, scaled
         units), its gradient ``(mq, 4, 3)`` with the scale frozen, and whether ``|r|`` is
         the measure exactly (False where a degenerate quad's scale was floored)."""
-        P = Xs[self.Fq]
-        p0, p1, p2, p3 = P[:, 0], P[:, 1], P[:, 2], P[:, 3]
-        e1, e2, e3 = p1 - p0, p2 - p0, p3 - p0
-        g1, g2, g3 = _cross(e2, e3), _cross(e3, e1), _cross(e1, e2)
-        D = _dot(e1, g1)
-        d1, d2 = e2, p3 - p1
-        L1, L2 = _norm(d1), _norm(d2)
+        # coordinates kept apart: tuples of three (mq,) arrays (no strided (mq, 4, 3) temporaries)
+        C = [Xs[:, k][self.FqT] for k in range(3)]  # (4, mq) each
+        p0, p1, p2, p3 = (tuple(c[i] for c in C) for i in range(4))
+        e1, e2, e3 = _sub(p1, p0), _sub(p2, p0), _sub(p3, p0)
+        g1, g2, g3 = _cross3(e2, e3), _cross3(e3, e1), _cross3(e1, e2)
+        D = _dot3(e1, g1)
+        d1, d2 = e2, _sub(p3, p1)
+        L1, L2 = np.sqrt(_dot3(d1, d1)), np.sqrt(_dot3(d2, d2))
         if self.kind == "diagonal":
-            sc = _norm(_cross(d1, d2)) * (0.5 * (L1 + L2))
+            sc = _norm3(_cross3(d1, d2)) * (0.5 * (L1 + L2))
         else:
             # distance of corner i to the plane of the other three = |D| / c_i
-            ca = _norm(_cross(p2 - p1, p3 - p1))
-            cb = _norm(_cross(p3 - p2, p0 - p2))
-            cc = _norm(_cross(p0 - p3, p1 - p3))
-            cd = _norm(g3)
+            ca = _norm3(_cross3(_sub(p2, p1), _sub(p3, p1)))
+            cb = _norm3(_cross3(_sub(p3, p2), _sub(p0, p2)))
+            cc = _norm3(_cross3(_sub(p0, p3), _sub(p1, p3)))
+            cd = _norm3(g3)
             if self.kind == "relative":
                 ca, cb, cc, cd = ca * L1, cb * L2, cc * L1, cd * L2
             sc = np.minimum(np.minimum(ca, cb), np.minimum(cc, cd))
@@ -758,8 +792,12 @@ class Problem:
         floor = 1e-9 * size ** (2 if self.kind == "absolute" else 3)
         exact = bool(np.all(sc > floor))
         sc = np.maximum(sc, 1e-3 * floor)
-        G = np.stack([-(g1 + g2 + g3), g1, g2, g3], axis=1) / sc[:, None, None]
-        return D / sc, G, exact
+        inv = 1.0 / sc
+        G = np.empty((len(sc), 4, 3))
+        for k in range(3):
+            G[:, 1, k], G[:, 2, k], G[:, 3, k] = g1[k] * inv, g2[k] * inv, g3[k] * inv
+            G[:, 0, k] = -(G[:, 1, k] + G[:, 2, k] + G[:, 3, k])
+        return D * inv, G, exact
 
     def measure(self, Xs, r, exact):
         """Per-quad planarity of ``kind`` (model units for ``"absolute"``): from the
@@ -783,6 +821,24 @@ def _norm(a):
     return np.sqrt(_dot(a, a))
 
 
+def _sub(a, b):
+    """``a - b`` of points as tuples of coordinate arrays."""
+    return a[0] - b[0], a[1] - b[1], a[2] - b[2]
+
+
+def _cross3(a, b):
+    """Cross product of vectors as tuples of coordinate arrays."""
+    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+
+
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _norm3(a):
+    return np.sqrt(_dot3(a, a))
+
+
 # ----------------------------------------------------------------------------------------
 # one run: continuation, Levenberg-Marquardt steps, line search back from folds
 # ----------------------------------------------------------------------------------------
@@ -790,7 +846,8 @@ class _Step(NamedTuple):
     """The linear system of one iteration (scaled units): right-hand side and operators."""
 
     b: np.ndarray  # (n, 3) gradient of the objective
-    Kb: np.ndarray  # (n, 3, 3) vertex blocks of the non-planarity terms
+    Kb: np.ndarray  # (n, 3, 3) vertex blocks of the normal and boundary terms
+    Kx: np.ndarray | None  # (n, 3, 3) vertex-diagonal blocks of the guard rows (None: no row)
     cwd: np.ndarray  # (n,) weight of the normal (closeness + deviation) term
     w_f: float  # fairness weight
     Jx: object  # guard rows (sparse) or None
@@ -814,6 +871,7 @@ class _Run:
         self.notes = list(pb.notes)
         self.st = {}
         self.soft, self.lm = o.soft_start, 1.0  # soft-term weight (continuation), LM damping multiplier
+        self.wood, self.wood_soft = None, 0.0  # the last factorisation of the face system, its soft weight
 
     # ------------------------------------------------------------------ state
     def _set(self, X, g, model, checked=None, rows=None):
@@ -889,40 +947,48 @@ class _Run:
         if Jx is not None:
             b += (Jx.T @ rx).reshape(n, 3)
         b *= pb.freef[:, None]
-        # 3 x 3 blocks of the non-planarity terms (fairness, guard rows: their diagonal only)
-        Kb = (cwd[:, None, None] * nu[:, :, None] * nu[:, None, :]
-              + beta[:, None, None] * (np.eye(3) - btan[:, :, None] * btan[:, None, :]))
-        if self.rows:
-            Kb += _rows_blocks(self.rows, n)
-        return _Step(b, Kb, cwd, w_f, Jx)
+        # 3 x 3 blocks of the normal and boundary terms; the guard rows' diagonal blocks
+        Kb = (cwd[:, None] * nu)[:, :, None] * nu[:, None, :]
+        Kb -= (beta[:, None] * btan)[:, :, None] * btan[:, None, :]
+        _add_diag(Kb, beta)
+        return _Step(b, Kb, _rows_blocks(self.rows, n) if self.rows else None, cwd, w_f, Jx)
 
     def _direction(self, sy):
         """The Gauss-Newton step for the current damping: PCG preconditioned with the exact
         inverse of the block-diagonal + planarity part (:class:`_Woodbury`)."""
         pb, g, o, G = self.pb, self.g, self.o, self.G
         diag = g["kap"] * self.soft + o.damping * self.soft * self.lm
-        K = sy.Kb + (diag + sy.w_f * pb.dL)[:, None, None] * np.eye(3)
-        K += (1e-12 * np.trace(K, axis1=1, axis2=2) + 1e-300)[:, None, None] * np.eye(3)
+        # Kd: the vertex blocks of the normal, boundary, control and damping terms (exact, for
+        # the products); K: with the guard rows' and the fairness term's diagonal blocks
+        Kd = sy.Kb.copy()
+        _add_diag(Kd, diag)
+        K = Kd + sy.Kx if sy.Kx is not None else Kd.copy()
+        _add_diag(K, sy.w_f * pb.dL)
+        _add_diag(K, 1e-12 * np.trace(K, axis1=1, axis2=2) + 1e-300)
         exact = self.soft < _JACOBI_SOFT
-        pre = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, pb) if exact else _BlockJacobi(K, G, pb)
-        nu, beta, btan = g["nu"], g["beta"] * self.soft, g["btan"]
+        Jm = pb.jacobian(G)
+        n, free, w_f, Jx, LtL = pb.n, pb.freef[:, None], sy.w_f, sy.Jx, pb.LtL
 
         def matvec(Y):
-            out = pb.JT(np.einsum("fki,fki->f", G, Y[pb.Fq]), G)
-            out += nu * (sy.cwd * _dot(nu, Y))[:, None]
-            out += beta[:, None] * (Y - btan * _dot(btan, Y)[:, None])
-            out += diag[:, None] * Y
-            if sy.w_f > 0:
-                out += sy.w_f * (pb.LtL @ Y)
-            if sy.Jx is not None:
-                out += (sy.Jx.T @ (sy.Jx @ Y.ravel())).reshape(pb.n, 3)
-            out *= pb.freef[:, None]
+            out = (Jm.T @ (Jm @ Y.ravel())).reshape(n, 3)
+            out += _blockmul(Kd, Y)
+            if w_f > 0:
+                out += w_f * (LtL @ Y)
+            if Jx is not None:
+                out += (Jx.T @ (Jx @ Y.ravel())).reshape(n, 3)
+            out *= free
             return out
 
-        delta, ncg, done = _pcg(matvec, -sy.b, pre.apply, o.cg_tol, o.cg_max_iter if exact else _JACOBI_CG)
-        if not (exact or done):  # not enough: the exact preconditioner after all
-            pre = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, pb)
-            delta, k, _ = _pcg(matvec, -sy.b, pre.apply, o.cg_tol, o.cg_max_iter)
+        ncg, delta, done = 0, None, False
+        if not exact:
+            delta, ncg, done = _pcg(matvec, -sy.b, _BlockJacobi(K, G, pb).apply, o.cg_tol, _JACOBI_CG)
+        elif self.wood is not None and self.soft * _STALE_RATIO >= self.wood_soft:
+            # factor once, update: the last factorisation (a few weights ago, at an earlier
+            # iterate) preconditions this step unless CG needs too many iterations with it
+            delta, ncg, done = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, _STALE_CG, give_up=True)
+        if not done:
+            self.wood, self.wood_soft = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, Jm, pb), self.soft
+            delta, k, _ = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, o.cg_max_iter, delta)
             ncg += k
         step = float(np.sqrt(np.max(_dot(delta, delta))))
         if step > _MAX_STEP:  # trust region: the linear models are local
@@ -1213,30 +1279,45 @@ def _merit_parts(X, g, r, tau, Lf):
     return e, soft, float(np.sum(LX * LX))
 
 
-def _pcg(matvec, b, precond, rtol, maxit):
-    """Preconditioned conjugate gradients on ``(n, 3)`` arrays from zero; returns ``(x, its,
-    converged)`` (``converged``: the relative residual reached ``rtol``)."""
-    x = np.zeros_like(b)
-    r = b.copy()
-    bn = math.sqrt(float(np.sum(b * b)))
+def _pcg(matvec, b, precond, rtol, maxit, x0=None, give_up=False):
+    """Preconditioned conjugate gradients on ``(n, 3)`` arrays from ``x0`` (default zero);
+    returns ``(x, its, converged)`` (``converged``: the relative residual reached ``rtol``).
+    ``give_up``: stop early (not converged) once the residual's rate of decrease over the
+    first iterations says that ``maxit`` will not be enough."""
+    bn = math.sqrt(_vdot(b, b))
     if bn == 0:
-        return x, 0, True
+        return np.zeros_like(b), 0, True
+    if x0 is None:
+        x, r = np.zeros_like(b), b.copy()
+    else:
+        x = x0.copy()
+        r = b - matvec(x)
+        if math.sqrt(_vdot(r, r)) <= rtol * bn:
+            return x, 0, True
     z = precond(r)
     p = z.copy()
-    rz = float(np.sum(r * z))
+    rz = _vdot(r, z)
     k = 0
     for k in range(1, maxit + 1):
         Ap = matvec(p)
-        pAp = float(np.sum(p * Ap))
+        pAp = _vdot(p, Ap)
         if not pAp > 0:
             return x, k, False
         alpha = rz / pAp
         x += alpha * p
         r -= alpha * Ap
-        if math.sqrt(float(np.sum(r * r))) <= rtol * bn:
+        rel = math.sqrt(_vdot(r, r)) / bn
+        if rel <= rtol:
             return x, k, True
+        if give_up and k >= 3 and (rel >= 1.0 or k * math.log(rtol) / math.log(rel) > 1.5 * maxit):
+            return x, k, False
         z = precond(r)
-        rz_new = float(np.sum(r * z))
+        rz_new = _vdot(r, z)
         p = z + (rz_new / rz) * p
         rz = rz_new
     return x, k, False
+
+
+def _vdot(a, b):
+    """``sum(a * b)`` of two arrays of one shape (not BLAS: its threads wait for a busy core)."""
+    return float(np.sum(a * b))
