@@ -76,21 +76,28 @@ sparse quad Jacobian, 12 entries per row, and the fairness operator). ``K`` (clo
 boundary, controls, damping and the diagonal of the fairness term) is block diagonal with
 3 x 3 blocks, so the preconditioner ``(K + J^T J)^-1`` is applied *exactly* with the
 Woodbury identity ``K^-1 - K^-1 J^T S^-1 J K^-1``: ``S = I + J K^-1 J^T`` is a scalar sparse
-SPD matrix with one row per quad (the pattern of quads sharing a vertex), factorised once
-per step by SuperLU (minimum-degree ordering, diagonal pivots) and reused by every CG
-iteration of that step. The CG then only has to resolve the off-diagonal fairness
-coupling: 1-50 iterations per step. (A direct factorisation of the coupled ``3n`` system
-costs ~50 s at 100,000 faces, the face system ~0.5 s.) While the soft weight is still
-large (the first step, ``s >= 0.3``) the system is well conditioned and the vertex blocks
-of ``K + J^T J`` (block Jacobi) precondition it for less than a factorisation; a step whose
-CG does not converge within 30 iterations that way falls back to the exact preconditioner.
+SPD matrix with one row per quad (the pattern of quads sharing a vertex), factorised by
+SuperLU (minimum-degree ordering, diagonal pivots) and reused by every CG iteration of
+that step. The CG then only has to resolve the off-diagonal fairness coupling: 1-50
+iterations per step. (A direct factorisation of the coupled ``3n`` system costs ~50 s at
+100,000 faces, the face system ~0.5 s.) Factor once, update: a later step whose soft
+weight is within 5x of the factorised one is preconditioned with that (stale)
+factorisation first, up to 12 CG iterations (given up as soon as the residual's rate
+says they will not do); only then is the face system factorised again at the current
+iterate (the CG goes on from where the stale one stopped). While the soft weight is
+still large (``s >= 0.05``: the first two steps of the continuation) the system is well
+conditioned and the vertex blocks of ``K + J^T J`` (block Jacobi) precondition it for
+less than a factorisation; a step whose CG does not converge within 30 iterations that
+way falls back to the exact preconditioner. The products use the quad Jacobian as a
+sparse ``(mq, 3n)`` matrix (its structure fixed at set-up, the values the gradients).
 
 Set-up is done once per mesh and reused by every iteration and every retry
 (:func:`prepare` returns a :class:`Problem`; :func:`solve` runs on it): the scaling, the
 vertex kinds and boundary neighbours (one edge map), the fairness operator (vectorised over
 quad corners), the incidence matrix, the guard's start values, the projections at the
-start positions, and the sparsity of ``S`` with the slot of every corner pair in its CSC
-arrays, so each step only computes values (batched ``d x d`` products per vertex of degree
+start positions, and (the first time a step needs it) the sparsity of ``S`` with the slot
+of every corner pair in its CSC arrays (one sort of the pair keys), so each step only
+computes values (batched ``d x d`` products per vertex of degree
 ``d`` and one ``bincount``). The planarity values of the iterates come from the residuals
 (``|r_f|`` is the measure by construction); the reported values and the stop are confirmed
 with :mod:`pqcad.mesh.metrics`.
