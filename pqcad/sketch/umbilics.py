@@ -380,6 +380,33 @@ def _cells(surface, lo, hi, s):
     return uv, f, (np.abs(H) + np.abs(F)).reshape(len(lo), s, s)
 
 
+def _children(surface, lo, hi, uv, f, s):
+    """The four sub-cells of each cell ``[lo, hi]`` (in :func:`_split`'s order) sampled ``s x s``,
+    reusing the cell's own samples ``uv (M, p, p, 2)``, ``f (M, p, p)`` where they fall on the
+    sub-cells' grids (the sub-cells share the ``(2 s - 1)^2`` grid over the cell, on which
+    every second sample of a ``p = s`` cell lies, and every sample of a ``p = 2 s - 1`` one):
+    only the new samples are evaluated. Returns ``lo, hi, uv (4M, s, s, 2), f (4M, s, s)``."""
+    m, p, n = len(lo), f.shape[1], 2 * s - 1
+    t = np.linspace(0.0, 1.0, n)
+    U = lo[:, 0, None, None] + (hi - lo)[:, 0, None, None] * t[None, :, None]
+    V = lo[:, 1, None, None] + (hi - lo)[:, 1, None, None] * t[None, None, :]
+    G = np.stack(np.broadcast_arrays(U, V), axis=-1)  # (M, n, n, 2)
+    fg = np.empty((m, n, n), complex)
+    new = np.ones((n, n), bool)
+    if p > 1 and (n - 1) % (p - 1) == 0:
+        r = (n - 1) // (p - 1)
+        G[:, ::r, ::r], fg[:, ::r, ::r] = uv, f
+        new[::r, ::r] = False
+    F, _, sc = umbilic_function(surface, G[:, new].reshape(-1, 2))
+    with np.errstate(invalid="ignore"):
+        fg[:, new] = (F / sc).reshape(m, -1)
+    a, b = slice(0, s), slice(s - 1, n)
+    blocks = [(a, a), (b, a), (a, b), (b, b)]  # (u, v) halves, as _split orders the sub-cells
+    clo, chi = _split(lo, hi)
+    return (clo, chi, np.concatenate([G[:, i, j] for i, j in blocks]),
+            np.concatenate([fg[:, i, j] for i, j in blocks]))
+
+
 def _cell_tests(f, s):
     """Per cell: min |f|, the Lipschitz threshold, the winding number of f on the boundary."""
     af = np.abs(f)
@@ -581,9 +608,8 @@ def _search(surface, grid, depth, tol, flat_tol, sphere_tol, periodic=(False, Fa
             idx = idx[np.argsort(fmin[idx])[:_MAX_CELLS]]
         if _level == depth or idx.size == 0:
             break
-        lo, hi = _split(lo[idx], hi[idx])
         sk = s if _level < _FINE_LEVEL else _FINE_SAMPLES  # deep cells are small: f is nearly linear on them
-        uv, f, _ = _cells(surface, lo, hi, sk)
+        lo, hi, uv, f = _children(surface, lo[idx], hi[idx], uv[idx], f[idx], sk)
         fmin, thr, wind, af = _cell_tests(f, sk)
         # sub-cells away from the face, or (from level _POLE_LEVEL on) along a collapsed edge
         ci = _cell_index(0.5 * (lo + hi), grid_lo, step_uv, grid)
