@@ -148,8 +148,8 @@ def _sketch(run) -> None:
         umb, regions = search.points, [g.to_dict() for g in search.regions]
         if run.p.layout == "lpc":  # the layout is made of the traced lines: the evenly spaced network
             sk = sketch(s, spacing=spacing, umbilics=umb, step=network_step(s, spacing))
-        else:  # a sketch to look at and export, in a few batches
-            sk = spine_sketch(s, spacing, network_step(s, spacing), umb)
+        else:  # a sketch to look at and export, in a few batches: a step of a quarter of the spacing does
+            sk = spine_sketch(s, spacing, network_step(s, spacing, fraction=0.25), umb)
     except UmbilicEverywhere as e:  # a sphere or plane patch: no curvature lines, any layout will do
         run.log(f"      {e}: going on with the grid")
         umb, regions = [], [{"kind": "whole face", "area": float(s.area), "note": str(e)}]

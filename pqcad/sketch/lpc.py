@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from pqcad.errors import InputError, UmbilicEverywhere
+from pqcad.geometry.bspline import collocation_matrix
 from pqcad.units import METRES_PER_UNIT
 
 FAMILIES = ("max", "min")
@@ -100,16 +102,17 @@ def default_step(surface, samples: int = 25) -> float:
     return float(f"{step:.2g}")
 
 
-def network_step(surface, spacing: float, samples: int = 25) -> float:
+def network_step(surface, spacing: float, samples: int = 25, fraction: float = 0.125) -> float:
     """The step of a network traced ``spacing`` apart: as fine as :func:`default_step` needs
-    for the surface's curvature (a tenth of the radius), but no finer than an eighth of the
-    spacing when the surface allows it (the network only has to be as dense as the layout).
-    The tracer still halves its step where a line turns faster."""
+    for the surface's curvature (a tenth of the radius), but no finer than ``fraction`` (an
+    eighth) of the spacing when the surface allows it (the network only has to be as dense
+    as the layout; a sketch only looked at and exported does with a quarter). The tracer
+    still halves its step where a line turns faster."""
     c = _sample_curvature(surface, samples)
     k = np.maximum(np.abs(c.k1), np.abs(c.k2))
     k = k[np.isfinite(k)]
     k95 = float(np.percentile(k, 95)) if k.size else 0.0
-    coarse = spacing / 8.0 if k95 <= 0 else min(spacing / 8.0, 0.1 / k95)
+    coarse = spacing * fraction if k95 <= 0 else min(spacing * fraction, 0.1 / k95)
     return float(f"{max(default_step(surface, samples), coarse):.2g}")
 
 
@@ -192,7 +195,7 @@ def _leave_face(surface, out, a, b, state, nodes, count) -> None:
     h, fam, ref, lo, hi = state
     ho, fo, ro = h[out], fam[out], ref[out]
     tlo, thi = np.zeros(out.size), np.ones(out.size)
-    for _ in range(20):  # the crossing to 1e-6 of a step
+    for _ in range(14):  # the crossing to 1e-4 of a step
         tm = 0.5 * (tlo + thi)
         pm = a + tm[:, None] * (b - a)
         ins = np.all((pm >= lo) & (pm <= hi), axis=1)
@@ -753,13 +756,37 @@ class CurveFit:
     deviation: float
 
 
+class _Spline(NamedTuple):
+    """An interpolating B-spline curve: degree ``k``, full knot vector ``t``, poles ``c (m, 3)``."""
+
+    k: int
+    t: np.ndarray
+    c: np.ndarray
+
+    def __call__(self, x):
+        return collocation_matrix(self.t, self.k, x) @ self.c
+
+
+def _interp_knots(x, k):
+    """The knots of the interpolating spline of degree ``k`` through parameters ``x`` (as
+    scipy's ``make_interp_spline`` without boundary conditions: not-a-knot for odd ``k``,
+    the midpoints without the second and second-to-last for ``k = 2``)."""
+    if k == 2:
+        inner = (0.5 * (x[1:] + x[:-1]))[1:-1]
+    else:
+        m = (k - 1) // 2
+        inner = x[m + 1:len(x) - m - 1]
+    return np.concatenate([np.full(k + 1, x[0]), inner, np.full(k + 1, x[-1])])
+
+
 def _interp(P, keep, s):
     """Cubic (or lower) interpolating B-spline through ``P[keep]`` at the arc lengths ``s[keep]``
-    and its distance to every node, each placed at its arc length between its kept neighbours."""
-    from scipy.interpolate import make_interp_spline
-
+    and its distance to every node, each placed at its arc length between its kept neighbours.
+    (A small dense collocation solve: a few dozen poles, no scipy.interpolate to import.)"""
     k = min(3, len(keep) - 1)
-    spl = make_interp_spline(s[keep], P[keep], k=k)
+    x = s[keep]
+    t = _interp_knots(x, k)
+    spl = _Spline(k, t, np.linalg.solve(collocation_matrix(t, k, x), P[keep]))
     dev = np.linalg.norm(spl(s) - P, axis=1)
     return spl, dev
 

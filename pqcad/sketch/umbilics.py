@@ -737,7 +737,10 @@ def _start_cells(surface, lo, hi, s):
     V = lo[:, 1, None, None] + (hi - lo)[:, 1, None, None] * t[None, None, :]
     uv = np.stack(np.broadcast_arrays(U, V), axis=-1)
     flat_uv = uv.reshape(-1, 2)
-    fr = _frame(surface, flat_uv)
+    # neighbouring cells share their edge samples: evaluate each grid point once
+    _, first, inv = np.unique(_grid_index(lo, hi, s), return_index=True, return_inverse=True)
+    fr = {k: v[inv] for k, v in _frame(surface, flat_uv[first]).items()}
+    inside = np.asarray(surface.contains(flat_uv[first]), bool)[inv]
     F = 0.5 * (fr["a"] - fr["c"]) + 1j * fr["b"]
     H = 0.5 * (fr["a"] + fr["c"])
     with np.errstate(invalid="ignore"):
@@ -748,9 +751,21 @@ def _start_cells(surface, lo, hi, s):
     cell = np.prod(hi - lo, axis=1)
     with np.errstate(invalid="ignore"):
         dA = np.abs(fr["p"] * fr["r"]) * (cell[:, None] * wt[None, :]).ravel()
-    samp = {"inside": np.asarray(surface.contains(flat_uv), bool), "kmax": np.abs(H) + np.abs(F),
+    samp = {"inside": inside, "kmax": np.abs(H) + np.abs(F),
             "H": H, "dA": np.nan_to_num(dA), "S": fr["S"]}
     return uv, f, samp
+
+
+def _grid_index(lo, hi, s):
+    """``(M s s,)`` index of each sample of the cells ``[lo, hi]`` (a regular grid of equal
+    cells) on the grid of all cells' samples: neighbours' edge samples get one index."""
+    step = hi[0] - lo[0]
+    ij = np.rint((lo - lo.min(axis=0)) / step).astype(np.int64) * (s - 1)  # (M, 2) first sample
+    n = int(ij[:, 1].max()) + s
+    a = np.arange(s)
+    gi = ij[:, 0, None, None] + a[None, :, None]
+    gj = ij[:, 1, None, None] + a[None, None, :]
+    return (gi * n + gj).reshape(-1)
 
 
 def curvature_scale(kmax, size: float) -> float:
