@@ -189,16 +189,29 @@ def basis_from_polynomials(poly, degree, span, t, nd):
     p = int(degree)
     ih = inv_h[span]
     x = (np.asarray(t, float) - centre[span]) * ih
-    m = np.arange(p + 1)
+    K = min(nd, p) + 1
+    # X[:, k, m] = d^k/dx^k x^m = m!/(m-k)! x^(m-k): the powers once, times the falling factorials
+    xp = np.ones((len(x), p + 1))
+    for m in range(1, p + 1):
+        xp[:, m] = xp[:, m - 1] * x
+    X = np.zeros((len(x), K, p + 1))
+    for k in range(K):
+        X[:, k, k:] = xp[:, :p + 1 - k] * _falling(p, k)[k:]
     ders = np.zeros((len(x), nd + 1, p + 1))
-    Cs = C[span]  # (N, p+1 functions, p+1 powers)
-    coef = np.ones(p + 1)
-    for k in range(min(nd, p) + 1):
-        e = np.maximum(m - k, 0)
-        X = np.where(m >= k, coef * x[:, None] ** e, 0.0)  # d^k/dx^k of x^m
-        ders[:, k, :] = np.einsum("nm,njm->nj", X, Cs) * (ih ** k)[:, None]
-        coef = coef * np.maximum(m - k, 0)
+    ders[:, :K, :] = np.einsum("nkm,njm->nkj", X, C[span]) * (ih[:, None] ** np.arange(K))[:, :, None]
     return ders
+
+
+def _falling(p, k):
+    """``m! / (m - k)!`` for ``m = 0..p`` (0 where ``m < k``)."""
+    m = np.arange(p + 1)
+    out = np.ones(p + 1)
+    for i in range(k):
+        out = out * np.maximum(m - i, 0)
+    return out
+
+
+_FEW = 64  # up to this many points, :func:`evaluate` contracts all derivative orders in one go
 
 
 def evaluate(data: BSplineSurfaceData, u, v, nd: int = 0):
@@ -246,12 +259,17 @@ def evaluate(data: BSplineSurfaceData, u, v, nd: int = 0):
         orders += [(1, 0), (0, 1)]
     if nd >= 2:
         orders += [(2, 0), (1, 1), (0, 2)]
-    rows = {}  # contraction over v first, shared by every u-derivative order
-    A = {}
-    for k, l in orders:
-        if l not in rows:
-            rows[l] = np.einsum("nj,nijd->nid", Nv[:, l, :], C)
-        A[(k, l)] = np.einsum("ni,nid->nd", Nu[:, k, :], rows[l])
+    if len(u) <= _FEW:  # a few points (a tracer's step): two contractions for every order at once
+        R = np.einsum("nlj,nijd->nlid", Nv, C)
+        Ak = np.einsum("nki,nlid->nkld", Nu, R)
+        A = {(k, l): Ak[:, k, l] for k, l in orders}
+    else:
+        rows = {}  # contraction over v first, shared by every u-derivative order
+        A = {}
+        for k, l in orders:
+            if l not in rows:
+                rows[l] = np.einsum("nj,nijd->nid", Nv[:, l, :], C)
+            A[(k, l)] = np.einsum("ni,nid->nd", Nu[:, k, :], rows[l])
     names = {(0, 0): "S", (1, 0): "Su", (0, 1): "Sv", (2, 0): "Suu", (1, 1): "Suv", (0, 2): "Svv"}
     if not rational:
         out = {names[kl]: val for kl, val in A.items()}

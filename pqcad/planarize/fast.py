@@ -824,10 +824,6 @@ def prepare(V, F, tolerance, kind="relative", surface=None, boundary=None, fixed
     return Problem(V, F, tolerance, kind, surface, boundary, fixed, controls)
 
 
-def _norm(a):
-    return np.sqrt(_dot(a, a))
-
-
 def _sub(a, b):
     """``a - b`` of points as tuples of coordinate arrays."""
     return a[0] - b[0], a[1] - b[1], a[2] - b[2]
