@@ -629,7 +629,8 @@ class Problem:
         self.LtL = (self.Lf.T @ self.Lf).tocsr()
         self.dL = self.LtL.diagonal()
         mq = len(Fq)
-        self.Bq = sp.csr_matrix((np.ones(4 * mq), (Fq.ravel(), np.arange(4 * mq))), shape=(n, 4 * mq))
+        # vertex-quad incidence (n, mq): a vertex's sum over its quads
+        self.Bvf = sp.csr_matrix((np.ones(4 * mq), (Fq.ravel(), np.repeat(np.arange(mq), 4))), shape=(n, mq))
         # the quad Jacobian's CSR structure: row f holds the 12 coordinates of its corners
         self._jcols = (3 * Fq[:, :, None] + np.arange(3)).ravel().astype(np.int32)
         self._jptr = np.arange(0, 12 * mq + 1, 12, dtype=np.int32)
@@ -666,14 +667,10 @@ class Problem:
         """The quad rows ``G`` (mq, 4, 3) as a sparse ``(mq, 3n)`` CSR matrix."""
         return sp.csr_matrix((G.ravel(), self._jcols, self._jptr), shape=(len(self.Fq), 3 * self.n))
 
-    def JT(self, z, G):
-        """``J^T z`` as ``(n, 3)`` for per-quad values ``z`` (mq,) and gradients ``G``."""
-        return self.Bq @ (np.repeat(z, 4)[:, None] * G.reshape(-1, 3))
-
     def vertex_normals(self, Xs):
         P = Xs[self.Fq]
         A = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
-        N = _unit(self.Bq @ np.repeat(A, 4, axis=0))
+        N = _unit(self.Bvf @ A)
         N[np.linalg.norm(N, axis=1) == 0] = (0.0, 0.0, 1.0)
         return N
 
@@ -854,6 +851,7 @@ class _Step(NamedTuple):
     cwd: np.ndarray  # (n,) weight of the normal (closeness + deviation) term
     w_f: float  # fairness weight
     Jx: object  # guard rows (sparse) or None
+    Jm: object  # the quad rows as a sparse (mq, 3n) matrix
 
 
 class _Run:
@@ -935,7 +933,8 @@ class _Run:
         nu, cw = g["nu"], g["c"] * soft
         beta, btan = g["beta"] * soft, g["btan"]
         Jx, rx = _rows_matrix(self.rows, n)
-        b = pb.JT(_hinge(self.r, pb.tau), self.G)
+        Jm = pb.jacobian(self.G)
+        b = (Jm.T @ _hinge(self.r, pb.tau)).reshape(n, 3)
         b += nu * (cw * _dot(nu, X - g["q"]))[:, None]
         bd = X - g["by"]
         b += beta[:, None] * (bd - btan * _dot(btan, bd)[:, None])
@@ -954,7 +953,7 @@ class _Run:
         Kb = (cwd[:, None] * nu)[:, :, None] * nu[:, None, :]
         Kb -= (beta[:, None] * btan)[:, :, None] * btan[:, None, :]
         _add_diag(Kb, beta)
-        return _Step(b, Kb, _rows_blocks(self.rows, n) if self.rows else None, cwd, w_f, Jx)
+        return _Step(b, Kb, _rows_blocks(self.rows, n) if self.rows else None, cwd, w_f, Jx, Jm)
 
     def _direction(self, sy):
         """The Gauss-Newton step for the current damping: PCG preconditioned with the exact
@@ -969,8 +968,7 @@ class _Run:
         _add_diag(K, sy.w_f * pb.dL)
         _add_diag(K, 1e-12 * np.trace(K, axis1=1, axis2=2) + 1e-300)
         exact = self.soft < _JACOBI_SOFT
-        Jm = pb.jacobian(G)
-        n, free, w_f, Jx, LtL = pb.n, pb.freef[:, None], sy.w_f, sy.Jx, pb.LtL
+        n, free, w_f, Jx, LtL, Jm = pb.n, pb.freef[:, None], sy.w_f, sy.Jx, pb.LtL, sy.Jm
 
         def matvec(Y):
             out = (Jm.T @ (Jm @ Y.ravel())).reshape(n, 3)
