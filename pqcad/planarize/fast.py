@@ -1310,7 +1310,7 @@ def _pcg(matvec, b, precond, rtol, maxit, x0=None, give_up=False):
         rel = math.sqrt(_vdot(r, r)) / bn
         if rel <= rtol:
             return x, k, True
-        if give_up and k >= 2 and (rel >= 1.0 or k * math.log(rtol) / math.log(rel) > maxit):
+        if give_up and k >= 3 and (rel >= 1.0 or k * math.log(rtol) / math.log(rel) > 1.5 * maxit):
             return x, k, False
         z = precond(r)
         rz_new = _vdot(r, z)
