@@ -9,6 +9,12 @@
 >>> result = api.planarize(mesh, "1%", s)
 >>> panels, step, check = api.write_panels(result, "panels.step", "24mm", s)
 
+Several faces as one design surface (a shell):
+
+>>> shell = api.load_shell("fixtures/dome_patches.step")          # every face, or faces=[0, 2]
+>>> lay = api.shell_layout(shell, panel_size=1.5, levels=2)       # lay.crude, lay.mesh, lay.joins
+>>> result = api.planarize(lay.mesh, "1%", shell)
+
 Each one lives with its step: :func:`pqcad.sketch.lpc.sketch`,
 :func:`pqcad.topology.auto.crude_mesh`, :func:`pqcad.subdivision.onto_surface`,
 :func:`pqcad.planarize.planarize`, :func:`pqcad.fabricate.write_panels`. The subcommands of
@@ -17,10 +23,27 @@ Each one lives with its step: :func:`pqcad.sketch.lpc.sketch`,
 from __future__ import annotations
 
 from pqcad.cad import as_surface
+from pqcad.cad.faces import load_compound as _load_compound
 from pqcad.fabricate import write_panels  # noqa: F401
 from pqcad.mesh import Mesh  # noqa: F401
 from pqcad.subdivision import default_controls, onto_surface as subdivide  # noqa: F401
 from pqcad.topology.auto import auto_topology, crude_mesh as topology  # noqa: F401
+
+
+def load_shell(path, faces="all"):
+    """Several faces of a STEP/IGES file as one :class:`~pqcad.cad.compound.CompoundSurface`."""
+    return _load_compound(path, faces)
+
+
+def shell_layout(shell, panel_size: float, levels: int = 2, crease_deg: float = 5.0):
+    """Step 2 (and 3) on a shell: :func:`pqcad.topology.shell.shell_layout`; the shell's
+    normals are oriented like the mesh (for the planariser's closeness and the panels)."""
+    from pqcad.topology.shell import shell_layout as _layout
+
+    lay = _layout(shell, panel_size, levels, crease_deg=crease_deg)
+    for f, o in lay.orient.items():
+        shell.orient[f] = o
+    return lay
 
 
 def lpc(surface, **kw):

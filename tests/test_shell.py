@@ -260,3 +260,15 @@ def test_face_all_on_a_one_face_file_is_the_one_face_job(tmp_path):
     a, b = (json.loads((o / "report.json").read_text()) for o in (out_a, out_b))
     assert "shell" not in a and a["crude"]["layout"]["ran"] == b["crude"]["layout"]["ran"]
     assert a["panels"]["count"] == b["panels"]["count"]
+
+
+def test_python_api_on_a_shell():
+    from pqcad import api
+    from pqcad.mesh.metrics import relative_planarity
+
+    shell = api.load_shell(FIX / "dome_patches.step")
+    lay = api.shell_layout(shell, panel_size=1.5, levels=2)
+    res = api.planarize(lay.mesh, "1%", shell)
+    assert res.converged and relative_planarity(res.V, res.F).max() <= 0.01
+    assert shell.closest_point(res.V).distance.max() <= 0.05 * 1.5
+    assert len(lay.joins) == 4 and len(lay.panel_face) == len(lay.mesh.F)
