@@ -250,7 +250,8 @@ def _add_check(sub) -> None:
     s = sub.add_parser("check", help="quality metrics of a mesh (planarity, continuity, ...)")
     s.add_argument("mesh", help="OBJ mesh")
     s.add_argument("--surface", help="design surface (STEP/IGES): adds the distance to it")
-    s.add_argument("--face", type=int, help="face of the surface file (default: the largest freeform)")
+    s.add_argument("--face", metavar="N|all|N,M,...", help="face of the surface file (default: the largest freeform); "
+                   "'all' or a list: several faces as one shell")
     s.add_argument("--reference", help="OBJ with the same vertices before a change: adds displacement")
     s.add_argument("--json", action="store_true", help="print JSON")
     s.set_defaults(func=cmd_check)

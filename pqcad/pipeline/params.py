@@ -160,7 +160,7 @@ class CheckParams:
 
     @classmethod
     def parse(cls, raw) -> "CheckParams":
-        return cls(input_file(raw.get("mesh")), SurfaceRef.parse(raw), input_file(raw.get("reference")))
+        return cls(input_file(raw.get("mesh")), SurfaceRef.parse(raw, several=True), input_file(raw.get("reference")))
 
 
 @dataclass(frozen=True)
