@@ -308,6 +308,24 @@ def test_wigley_hull_default_layout_end_to_end(tmp_path):
     assert len(items) == len(F)
 
 
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_hard_hull_returns_a_flatter_mesh_near_the_surface(tmp_path):
+    """hullmod at 1/30 of its size (panel x max|k| ~ 11: 1 % is out of reach): the planar mesh
+    is still much flatter than the subdivided one and within the solver's deviation target
+    (2.5 % of the mean edge) of the surface. (A first run whose every flatter iterate strayed
+    beyond the target is retried with a ten times stronger deviation term.)"""
+    path = REAL / "hullmod_rhino_hull.igs"
+    s = pqcad.load(path)
+    out = tmp_path / "hull"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
+                        repr(s.size / 30.0), "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 3, r.stderr + r.stdout
+    rep = json.loads((out / "report.json").read_text())
+    sub, pl = rep["subdivided"]["relative_planarity"]["max"], rep["planar"]["relative_planarity"]["max"]
+    assert pl <= 0.5 * sub
+    assert rep["planar"]["surface_distance"]["max"] <= rep["planarize"]["max_deviation"] * (1 + 1e-6)
+
+
 def test_trimmed_freeform_default_layout_end_to_end(tmp_path):
     """The trimmed freeform at 1 m panels: the curvature-aligned layout is kept and reaches
     1 % (the grid stops at about 3 %, scripts/bench_layouts.py), every panel valid, within

@@ -129,6 +129,14 @@ class FastStrategy(Strategy):
                     retry.reason = f"{retry.reason} (fairness {fair:g} after stagnation)"
                     res = retry
                     break
+        if not res.converged and req.surface_term is not None and res.max_planarity >= res.history[0].planarity:
+            # no iterate flatter than the input stayed within the deviation (a hard, strongly
+            # curved face: hullmod at 1/30 of its size): once more with the deviation term ten
+            # times stronger from the start, kept if flatter (still within the deviation)
+            retry = fast.solve(pb, replace(opts, deviation_weight=10.0 * opts.deviation_weight), req.progress)
+            if retry.max_planarity < res.max_planarity and (retry.deviation_reached or not res.deviation_reached):
+                retry.reason = f"{retry.reason} (deviation weight x10: no flatter iterate stayed near the surface)"
+                res = retry
         return self.result(res, req)
 
     @staticmethod
