@@ -175,6 +175,12 @@ def test_fuselage_one_closed_panel_mesh(tmp_path):
     assert area == pytest.approx(sum(f["face_area"] for f in sh["per_face"]), rel=0.02)
     assert rep["rejects"]["count"] == 0
     assert rep["planar"]["surface_distance"]["max"] <= 0.05 * panel
+    if code == 3:  # the missed target flags just the faces beyond the job's 1 %, not every face
+        from pqcad.mesh.metrics import relative_planarity
+
+        n_over = int((relative_planarity(V, F) > 0.01 + 1e-12).sum())
+        assert any(w.startswith(f"{n_over} face(s) beyond the planarity tolerance (relative planarity 0.01")
+                   for w in rep["warnings"]), rep["warnings"]
 
 
 @pytest.mark.parametrize("text,want", [("all", "all"), ("0,2,5", (0, 2, 5)), (" 3 ", 3), ("4,", 4), (None, None)])

@@ -374,8 +374,9 @@ def _panels(run) -> None:
 
     p, res, reached, out = run.p, run.data["res"], run.data["reached"], run.out
     name = "panels.step" if reached else "panels.NOT-REACHED.step"
+    # the job's tolerance either way: a missed target flattens and flags only the faces beyond it
     opts = PanelOptions(side=p.panel.side, edges=p.panel.edges, gap=run.gap, allow_nonplanar=not reached,
-                        tolerance=(run.kind, run.tol) if reached else None)
+                        tolerance=(run.kind, run.tol))
     files = PanelOutputs(out / name, out / "schedule.csv", out / "schedule.json", out / "flat.dxf", out / "rejects.obj")
     P, info, check, ptimes = run_panels(None, res.V, res.F, files, run.thickness, run.unit, opts, surface=run.s,
                                         surface_path=str(p.surface.path))
