@@ -18,6 +18,7 @@ from functools import cached_property
 import numpy as np
 
 from pqcad.cad.surface import ClosestPoint
+from pqcad.geometry import spread
 
 
 @dataclass
@@ -156,8 +157,7 @@ class CompoundSurface:
             for e in f.boundary_edges:
                 if e.degenerated:
                     continue
-                pts = e.points[np.unique(np.linspace(0, len(e.points) - 1, 33).round().astype(int))]
-                rows.append((e, {j: share for j, share in self._touched(pts, k).items() if share > 0}))
+                rows.append((e, {j: share for j, share in self._touched(spread(e.points, 33), k).items() if share > 0}))
             out.append(rows)
         return out
 
@@ -168,8 +168,7 @@ class CompoundSurface:
         for k, rows in enumerate(self._edge_contacts):
             for e, contacts in rows:
                 if sum(contacts.values()) < 0.5:
-                    keep = np.unique(np.linspace(0, len(e.points) - 1, min(len(e.points), 513)).round().astype(int))
-                    out.append(FreeEdge(k, e.points[keep], e.uv[keep]))
+                    out.append(FreeEdge(k, spread(e.points, 513), spread(e.uv, 513)))
         return out
 
     @cached_property

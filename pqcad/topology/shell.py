@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pqcad.geometry import spread
+from pqcad.topology.coons import transfinite
 from pqcad.mesh import Mesh, pad_faces
 
 CORNER_DEG = 20.0
@@ -131,11 +133,7 @@ def _turn(prev, cur) -> float:
 
 def _corner_before(prev, cur) -> bool:
     """A corner where ``prev`` ends and ``cur`` starts: a collapsed edge, or a sharp turn."""
-    if prev.degenerated or cur.degenerated:
-        return True
-    t0 = _unit(prev.points[-1] - prev.points[-2])
-    t1 = _unit(cur.points[1] - cur.points[0])
-    return float(np.dot(t0, t1)) < math.cos(math.radians(CORNER_DEG))
+    return prev.degenerated or cur.degenerated or _turn(prev, cur) > math.radians(CORNER_DEG)
 
 
 def _unit(x):
@@ -165,7 +163,7 @@ def match_sides(sides, tol: float):
     hi = np.array([s.P.max(axis=0) for s in flat]).reshape(-1, 3) + tol
     pairs, partial, cuts = [], {}, []
     for i, a in enumerate(flat):
-        pa = a.P[np.unique(np.linspace(0, len(a.P) - 1, 17).round().astype(int))]
+        pa = spread(a.P, 17)
         meet = np.flatnonzero(np.all((lo[i + 1:] <= hi[i]) & (hi[i + 1:] >= lo[i]), axis=1)) + i + 1
         for b in (flat[j] for j in meet):  # the sides whose boxes meet a's
             if b.face == a.face:
@@ -174,7 +172,7 @@ def match_sides(sides, tol: float):
             near = d_ab <= tol
             if not near.any():
                 continue
-            pb = b.P[np.unique(np.linspace(0, len(b.P) - 1, 17).round().astype(int))]
+            pb = spread(b.P, 17)
             d_ba = closest_on_segments(pb, a.P[:-1], a.P[1:])[1]
             if near.all() and np.all(d_ba <= tol):
                 rev = np.linalg.norm(a.P[0] - b.P[-1]) < np.linalg.norm(a.P[0] - b.P[0])
@@ -244,12 +242,6 @@ def chain_counts(sides, pairs, crude_edge: float) -> dict:
     return out
 
 
-def coons_uv(sides, ns: int, nt: int, space: str = "uv") -> np.ndarray:
-    """The Coons patch of four sides in ``(u, v)`` (or in 3D): ``(ns + 1, nt + 1, 2 or 3)`` nodes
-    at uniform coordinates ``s, t`` in ``[0, 1]`` (:func:`coons_grid`)."""
-    return coons_grid(sides, np.linspace(0.0, 1.0, ns + 1), np.linspace(0.0, 1.0, nt + 1), space)
-
-
 def coons_grid(sides, s, t, space: str = "uv") -> np.ndarray:
     """The Coons patch of four sides at the coordinates ``s (a,)`` x ``t (b,)``: ``(a, b, 2 or 3)``.
 
@@ -262,9 +254,7 @@ def coons_grid(sides, s, t, space: str = "uv") -> np.ndarray:
     T, L = sides[2].at(1.0 - s, space), sides[3].at(1.0 - t, space)
     c0, c1 = sides[0].at(np.array([0.0, 1.0]), space)
     c3, c2 = sides[2].at(np.array([1.0, 0.0]), space)
-    S, Tt = s[:, None, None], t[None, :, None]
-    return ((1 - Tt) * B[:, None] + Tt * T[:, None] + (1 - S) * L[None] + S * R[None]
-            - ((1 - S) * (1 - Tt) * c0 + S * (1 - Tt) * c1 + S * Tt * c2 + (1 - S) * Tt * c3))
+    return transfinite(B, T, L, R, s, t, (c0, c1, c2, c3))
 
 
 def _side_nodes(ns: int, nt: int, k: int) -> tuple:
@@ -388,11 +378,16 @@ def orient_faces(F) -> tuple:
                     seen[g] = True
                     flipped[g] = flipped[f] ^ same
                     stack.append(g)
+    return _reversed(F, np.flatnonzero(flipped)), flipped
+
+
+def _reversed(F, rows) -> np.ndarray:
+    """``F`` with the faces ``rows`` traversed backwards (the -1 padding stays at the end)."""
     out = F.copy()
-    for f in np.flatnonzero(flipped):
-        loop = [int(v) for v in F[f] if v >= 0][::-1]
-        out[f, :len(loop)] = loop
-    return out, flipped
+    for r in rows:
+        loop = [int(v) for v in F[r] if v >= 0][::-1]
+        out[r, :len(loop)] = loop
+    return out
 
 
 # ----------------------------------------------------------------------------------------
@@ -507,16 +502,8 @@ def _assemble(cs, patches, sides, pairs, grids, uvs):
         ref = cs.faces[f].normals(mid[None])[0]  # the file's orientation of the face
         orient[f] = 1.0 if np.nansum(N[sel] @ ref) >= 0 else -1.0
     if sum(cs.faces[f].area * orient[f] for f in faces) < 0:  # most of the area as the file orients it
-        F, orient = _flip_all(F), {f: -o for f, o in orient.items()}
+        F, orient = _reversed(F, range(len(F))), {f: -o for f, o in orient.items()}
     return V, F, fuv, owner, orient
-
-
-def _flip_all(F):
-    out = F.copy()
-    for r, f in enumerate(F):
-        loop = [int(v) for v in f if v >= 0][::-1]
-        out[r, :len(loop)] = loop
-    return out
 
 
 def _join_info(cs, patches, a, b, rev, orient, crease_deg) -> dict:

@@ -287,11 +287,10 @@ def coons(B, T, L, R):
     -------
     (n + 1, m + 1, 2)
     """
-    n, m = len(B) - 1, len(L) - 1
-    a = np.linspace(0.0, 1.0, n + 1)[:, None, None]
-    b = np.linspace(0.0, 1.0, m + 1)[None, :, None]
-    X = (1 - a) * L[None] + a * R[None] + (1 - b) * B[:, None] + b * T[:, None]
-    X -= (1 - a) * (1 - b) * B[0] + a * (1 - b) * B[-1] + (1 - a) * b * T[0] + a * b * T[-1]
+    from pqcad.topology.coons import transfinite
+
+    a, b = np.linspace(0.0, 1.0, len(B)), np.linspace(0.0, 1.0, len(L))
+    X = transfinite(B, T, L, R, a, b, (B[0], B[-1], T[-1], T[0]))
     X[:, 0], X[:, -1], X[0, :], X[-1, :] = B, T, L, R
     return X
 
