@@ -128,6 +128,7 @@ import scipy.sparse.linalg as spl
 
 from pqcad import mesh as _mesh
 from pqcad.errors import InputError
+from pqcad.geometry.differential import cross
 from pqcad.mesh.metrics import absolute_planarity, diagonal_planarity, relative_planarity
 from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome, corner_sines
 
@@ -336,13 +337,6 @@ def _fixed_mask(fixed, n):
 def _unit(X):
     L = np.linalg.norm(X, axis=-1, keepdims=True)
     return np.divide(X, L, out=np.zeros_like(X), where=L > 0)
-
-
-def _cross(a, b):
-    """np.cross for (..., 3) arrays without its overhead."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
 def _dot(a, b):
@@ -669,7 +663,7 @@ class Problem:
 
     def vertex_normals(self, Xs):
         P = Xs[self.Fq]
-        A = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
+        A = cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
         N = _unit(self.Bvf @ A)
         N[np.linalg.norm(N, axis=1) == 0] = (0.0, 0.0, 1.0)
         return N

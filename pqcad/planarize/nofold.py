@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.geometry.differential import cross
 
 __all__ = ["FoldGuard", "Guard", "Rows", "corner_sines", "quad_normals", "tangent_normals", "edge_ratio_floor"]
 
@@ -104,17 +105,11 @@ class Rows(NamedTuple):
     grad: np.ndarray
 
 
-def _cross(a, b):
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
-
-
 def quad_normals(X, Fq):
     """Unit normals ``(mq, 3)`` of the quads: the cross product of their diagonals (zero
     when the diagonals are parallel)."""
     P = X[Fq]
-    N = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
+    N = cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])
     L = np.linalg.norm(N, axis=1, keepdims=True)
     return np.divide(N, L, out=np.zeros_like(N), where=L > 0)
 
@@ -124,7 +119,7 @@ def tangent_normals(X, Fq):
     area-weighted vertex normals of the quad's corners (the quad's own diagonal normal
     where that is zero). Smoother than a thin or twisted quad's own normal."""
     P = X[Fq]
-    A = _cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
+    A = cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 1])  # twice the vector area
     n = int(Fq.max()) + 1 if Fq.size else 0
     m = max(n, len(X))
     VN = np.stack([np.bincount(Fq.ravel(), weights=np.repeat(A[:, k], 4), minlength=m) for k in range(3)], axis=1)
@@ -301,8 +296,8 @@ class Guard:
         ww = np.stack([c[f, k] for c in w], axis=-1)
         Lk = Ls[f, k][:, None]
         # exact derivatives of s = n . (u x w) / (|u| |w|)
-        gb = _cross(ww, n) / Lk - sk[:, None] * uu / np.einsum("ij,ij->i", uu, uu)[:, None]  # d s / d p_{i+1}
-        gc = _cross(n, uu) / Lk - sk[:, None] * ww / np.einsum("ij,ij->i", ww, ww)[:, None]  # d s / d p_{i-1}
+        gb = cross(ww, n) / Lk - sk[:, None] * uu / np.einsum("ij,ij->i", uu, uu)[:, None]  # d s / d p_{i+1}
+        gc = cross(n, uu) / Lk - sk[:, None] * ww / np.einsum("ij,ij->i", ww, ww)[:, None]  # d s / d p_{i-1}
         ga = -(gb + gc)
         vid = np.stack([self.Fq[f, k], self.Fq[f, (k + 1) % 4], self.Fq[f, (k - 1) % 4]], axis=1)
         r, dr = _barrier(sk, self.s_act[f, k], self.s_hard[f, k], self.weight)
