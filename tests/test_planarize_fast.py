@@ -184,22 +184,36 @@ def test_thesis_meshes_reach_planar_with_fixed_vertices_unmoved(name):
 @pytest.mark.skipif(tm is None, reason="pqcad.thesis_meshes absent")
 @pytest.mark.parametrize("name", ["5x5", "ellipsoid"])
 def test_thesis_meshes_that_only_fold_to_the_target_are_held(name):
-    # the 5x5 grid (free vertices) and the ellipsoid drape reach rp 0.1 % only by folding
-    # quads: without the guard the solver does just that; with it they stay convex and the
-    # result says the planarity was not reached
+    # on the Gauss-Newton path alone (no projection sweeps) the 5x5 grid (free vertices) and
+    # the ellipsoid drape reach rp 0.1 % only by folding quads: without the guard the solver
+    # does just that; with it they stay convex and the result says the planarity was not reached
     from pqcad.planarize.fast import FastOptions, FoldGuard
 
     V, F, fixed = thesis_cases()[name]()
-    off = planarize(V, F, 1e-3, fixed=fixed, max_iter=100, options=FastOptions(guard=FoldGuard(enabled=False)))
+    off = planarize(V, F, 1e-3, fixed=fixed, max_iter=100, options=FastOptions(guard=FoldGuard(enabled=False), sweeps=0))
     assert off.converged and rp_max(off.V, F) <= 1e-3
     assert tangent_sines(off.V, F).min() < 0  # folded
-    on = planarize(V, F, 1e-3, fixed=fixed, max_iter=100)
+    on = planarize(V, F, 1e-3, fixed=fixed, max_iter=100, sweeps=0)
     assert not on.converged and not on.planarity_reached and rp_max(on.V, F) > 1e-3
     assert "planarity not reached" in on.reason and on.stop in ("stagnation", "max_iter")
     assert tangent_sines(on.V, F).min() > 0 and edge_ratio(V, on.V, F) >= 0.3
     assert rp_max(on.V, F) <= rp_max(V, F)  # never worse than the input (the best iterate)
     assert min(e.min_corner_sine for e in on.history) > 0
     assert np.array_equal(on.V[fixed], V[fixed])
+
+
+@pytest.mark.skipif(tm is None, reason="pqcad.thesis_meshes absent")
+def test_projection_sweeps_flatten_the_5x5_grid_without_folding():
+    # the sweeps (closing each quad's diagonal gap, averaged) start the Gauss-Newton steps
+    # near a convex planar mesh the steps alone do not find (they fold, or stall at rp 81 %)
+    V, F, fixed = thesis_cases()["5x5"]()
+    res = planarize(V, F, 1e-3, fixed=fixed, max_iter=100)
+    assert res.converged and rp_max(res.V, F) <= 1e-3
+    assert tangent_sines(res.V, F).min() > 0 and edge_ratio(V, res.V, F) >= 0.3
+    assert np.array_equal(res.V[fixed], V[fixed])
+    assert any("projection sweep" in n for n in res.notes)
+    alone = planarize(V, F, 1e-3, fixed=fixed, max_iter=100, sweeps=0)
+    assert not alone.converged
 
 
 def _volume(V, F):

@@ -130,6 +130,7 @@ from pqcad import mesh as _mesh
 from pqcad.errors import InputError
 from pqcad.geometry.differential import cross
 from pqcad.mesh.metrics import absolute_planarity, diagonal_planarity, relative_planarity
+from pqcad.planarize.sweep import SweepOptions, presweep
 from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome, corner_sines
 
 __all__ = ["planarize", "prepare", "solve", "Problem", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry",
@@ -147,6 +148,8 @@ _REF_ANCHOR = 0.1  # without a surface: pull to the input positions, relative to
 _MAX_STEP = 0.5  # largest vertex move per step, in mean edge lengths
 _CORNER_DEG = 30.0  # boundary turning angle above which a boundary vertex is a corner
 DEFAULT_DEVIATION = 0.025  # default max distance to the surface, as a fraction of the mean edge
+_SWEEP_FROM = 2.0  # projection sweeps run when the input is farther than this times the tolerance from planar
+_SWEPT_SOFT = 1.0  # after the sweeps the soft terms weigh this times the planarity term left
 _HALVINGS = 30  # step halvings before a step that folds a quad is given up
 _LINE_SEARCH = 1  # step lengths tried (1, 1/4, 1/16, ...) before the damping grows
 
@@ -202,6 +205,10 @@ class FastOptions:
         noisy net that is nearly conjugate, but a net far from conjugate (a grid turned
         against the principal directions) then stalls: it needs the first, strongly
         regularised steps to slide.
+    sweeps : int >= 0
+        Projection sweeps (:mod:`pqcad.planarize.sweep`) before the first Gauss-Newton step,
+        at most this many, when there is no design surface, boundary or control and the input
+        is more than twice the tolerance from planar; 0 = none.
     """
 
     max_deviation: float | None = None
@@ -216,6 +223,7 @@ class FastOptions:
     cg_tol: float = 1e-4
     cg_max_iter: int = 200
     soft_start: float = 1.0
+    sweeps: int = 60
 
     @classmethod
     def merged(cls, options, settings: dict) -> "FastOptions":
@@ -239,10 +247,10 @@ class FastOptions:
                                  ("damping", "damping", False), ("cg_tol", "cg_tol", False),
                                  ("soft_start", "soft_start", False)):
             setattr(out, name, _check_positive(getattr(self, name), what, allow_zero=zero))
-        for name in ("max_iter", "cg_max_iter"):
+        for name, low in (("max_iter", 1), ("cg_max_iter", 1), ("sweeps", 0)):
             val = getattr(self, name)
-            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
-                raise InputError(f"{name} must be an integer >= 1, got {val!r}")
+            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < low:
+                raise InputError(f"{name} must be an integer >= {low}, got {val!r}")
         return out
 
 
@@ -1044,6 +1052,7 @@ class _Run:
         g = pb.start(o, self.st)
         self._set(pb.X0.copy(), g, pb.planarity_model(pb.X0))
         self.mparts = _merit_parts(self.X, g, self.r, pb.tau, pb.Lf)
+        self._presweep()
         self.p0 = self.pmax
         summ = self._summary()
         history = [HistoryEntry(0, self.pmax, self.dmax, time.perf_counter() - self.t_start, 0.0, 0, summ[0], summ[1])]
@@ -1080,6 +1089,35 @@ class _Run:
                 break
             self._continue(off_surface)
         return self._result(reason, it, history, best)
+
+    def _presweep(self):
+        """Projection sweeps from the start (module :mod:`pqcad.planarize.sweep`): only without
+        a design surface, boundary curves or controls (on a surface they would trade its
+        distance for planarity) and far from the target; kept when no quad folds or
+        collapses and the planarity drops."""
+        pb, o = self.pb, self.o
+        if o.sweeps <= 0 or pb.surface is not None or pb.boundary is not None or pb.controls \
+                or self.pmax <= _SWEEP_FROM * pb.tol or pb.kind == "absolute":
+            return
+        target = _MARGIN * pb.tol if pb.kind == "diagonal" else 0.0
+        Y, k, _ = presweep(self.X, pb.Fq, pb.freef, target, SweepOptions(max_sweeps=int(o.sweeps)))
+        if k == 0:
+            return
+        chk, rows = self.guard.assess(Y) if self.guard.enabled else (None, [])
+        if chk is not None and (chk[0].any() or chk[1].any()):
+            self.notes.append(f"projection sweeps folded a quad: started from the input instead")
+            return
+        model = pb.planarity_model(Y)
+        pv = pb.measure(Y, model[0], model[2])
+        if float(np.max(pv)) >= self.pmax:
+            return
+        self._set(Y, pb.refresh(Y, self.st, o), model, chk, rows)
+        self.mparts = _merit_parts(self.X, self.g, self.r, pb.tau, pb.Lf)
+        e, soft_part, _ = self.mparts
+        # the soft terms still hold the input: weigh them so that they do not outweigh the
+        # planarity left (else the first step pulls the swept mesh back)
+        self.soft = min(self.soft, max(_SWEPT_SOFT * e / max(soft_part, 1e-300), _SOFT_MIN))
+        self.notes.append(f"{k} projection sweep(s) before the first step: max planarity {self.pmax:.3g}")
 
     def _continue(self, off_surface):
         """Continuation after an iteration that missed the target."""
