@@ -328,4 +328,28 @@ def test_surface_accepts_cadquery_objects():
     uv = random_uv(s, 50, np.random.default_rng(9), margin=0.1)
     assert np.allclose(np.abs(s.curvature(uv).k1), 0.25, rtol=1e-9)
     s2 = Surface(wp.faces().val(), "mm")
-    assert s2.area == pytest.approx(4 * np.pi * 16, rel=1e-6)
+    assert s2.area == pytest.approx(4 * np.pi * 16, rel=1e-12)  # rational, untrimmed: numpy quadrature
+
+
+def test_patch_area_against_closed_forms_and_opencascade(surfaces):
+    from scipy.integrate import dblquad
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+    from pqcad.cad._ocp import static
+    from pqcad.geometry.bspline import patch_area
+
+    # z = xy/12 over [-8, 8]^2: |S_x x S_y| = sqrt(1 + (x^2 + y^2)/144)
+    s = surfaces["hyperbolic_paraboloid"]
+    ref = dblquad(lambda y, x: np.sqrt(1.0 + (x * x + y * y) / 144.0), -8, 8, -8, 8, epsabs=1e-11, epsrel=1e-13)[0]
+    assert not s.trimmed and s.area == pytest.approx(ref, rel=1e-11)
+    # the monkey saddle, one Bezier span: z = (x^3 - 3xy^2)/400 over [-10, 10]^2
+    m = surfaces["monkey_saddle"]
+    ref = dblquad(lambda y, x: np.sqrt(1.0 + ((3 * x * x - 3 * y * y) ** 2 + (6 * x * y) ** 2) / 400.0 ** 2),
+                  -10, 10, -10, 10, epsabs=1e-11, epsrel=1e-13)[0]
+    assert m.area == pytest.approx(ref, rel=1e-11)
+    for name in ("wave_roof", "torus_patch", "half_ellipsoid"):  # OpenCascade's adaptive rule at 1e-9
+        t = surfaces[name]
+        props = GProp_GProps()
+        static(BRepGProp, "SurfaceProperties")(t.face, props, 1e-9)
+        assert patch_area(t.data, t.bounds) == pytest.approx(props.Mass(), rel=1e-6)
+        assert patch_area(t.data, t.bounds) == pytest.approx(patch_area(t.data, t.bounds, n=30), rel=1e-12)

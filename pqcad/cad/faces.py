@@ -62,7 +62,7 @@ def _choose_default(cad: CadFile) -> int:
         raise InputError(f"no freeform face: the file holds {len(types)} face(s) of type "
                          f"{', '.join(kinds) or 'none'}; pqcad needs a curved (B-spline) face", cad.path)
     free = [i for i in curved if types[i] in FREEFORM_TYPES] or curved
-    return max(free, key=lambda i: face_area(cad.faces[i]))
+    return free[0] if len(free) == 1 else max(free, key=lambda i: face_area(cad.faces[i]))
 
 
 def load_surface(path, face: int | None = None) -> Surface:

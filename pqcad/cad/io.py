@@ -257,15 +257,33 @@ def bounding_box(shape, tight: bool = True):
     return tuple(float(x) for x in box.Get())
 
 
+_AREAS: dict = {}  # face -> area
+_AREA_CACHE = 512
+
+
 def face_area(face) -> float:
-    """Area of a (trimmed) face."""
+    """Area of a (trimmed) face (cached per face: the default face choice, ``Surface`` and
+    ``list_faces`` ask for the same faces).
+
+    OpenCascade's adaptive integration at 1e-9 (the default rule is ~0.3 % off on rational
+    faces). It costs 12 s on a propeller blade of 526 x 13 poles: an untrimmed
+    :class:`~pqcad.cad.surface.Surface` integrates in numpy instead
+    (:func:`pqcad.geometry.bspline.patch_area`).
+    """
+    got = _AREAS.get(face)
+    if got is not None:
+        return got
     props = GProp_GProps()
     try:
-        static(BRepGProp, "SurfaceProperties")(face, props, 1e-9)  # adaptive; the default is ~0.3% off on rational faces
+        static(BRepGProp, "SurfaceProperties")(face, props, 1e-9)
     except Exception:  # noqa: BLE001  (OCCT fails on some degenerate faces: no area)
         return 0.0
     area = float(props.Mass())
-    return area if area == area else 0.0  # NaN on a degenerate face
+    area = area if area == area else 0.0  # NaN on a degenerate face
+    if len(_AREAS) >= _AREA_CACHE:
+        _AREAS.pop(next(iter(_AREAS)))
+    _AREAS[face] = area
+    return area
 
 
 def make_compound(shapes) -> TopoDS_Compound:

@@ -154,7 +154,10 @@ class Surface:
     # ------------------------------------------------------------------ description
     @cached_property
     def area(self) -> float:
-        """Area of the trimmed face."""
+        """Area of the trimmed face: Gauss quadrature in numpy on an untrimmed one (fast and
+        converged), OpenCascade's integration of the trimmed face otherwise."""
+        if not self.trimmed:
+            return bspline.patch_area(self.data, self.bounds)
         return face_area(self.face)
 
     @property

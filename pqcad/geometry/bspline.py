@@ -319,3 +319,61 @@ def clamped_uniform_knots(n_poles, degree, t0=0.0, t1=1.0):
         raise ValueError("need at least degree + 1 poles")
     inner = np.linspace(t0, t1, n_int + 2)
     return np.concatenate([np.full(degree, t0), inner, np.full(degree, t1)])
+
+
+_MIN_NODES = 64  # quadrature nodes along each direction of a patch at least (a single-span patch)
+
+
+def _gauss_nodes(knots, t0: float, t1: float, n: int) -> tuple:
+    """Gauss-Legendre nodes and weights, ``n`` per knot span inside ``[t0, t1]``: ``(x (M,), w (M,))``."""
+    k = np.unique(np.asarray(knots, float))
+    b = np.concatenate([[t0], k[(k > t0) & (k < t1)], [t1]])
+    b = b[np.concatenate([[True], np.diff(b) > 0])]
+    g, gw = np.polynomial.legendre.leggauss(n)
+    a, h = b[:-1], np.diff(b)
+    x = (a[:, None] + 0.5 * h[:, None] * (g[None, :] + 1.0)).ravel()
+    w = (0.5 * h[:, None] * gw[None, :]).ravel()
+    return x, w
+
+
+def patch_area(data: BSplineSurfaceData, bounds, n: int | None = None, chunk: int = 65536) -> float:
+    """Area of the parameter rectangle ``bounds = (u0, u1, v0, v1)`` of a B-spline surface.
+
+    Gauss-Legendre quadrature of ``|S_u x S_v|`` on every knot span (``n`` nodes per span
+    and direction; default degree + 3, 2 degree + 8 on a rational surface, and at least 64
+    along each direction in all): the integrand is smooth on a span, so the rule
+    converges fast (see the kernel tests: against OpenCascade and closed forms; an
+    untrimmed propeller blade of 526 x 13 poles in under a second).
+
+    Parameters
+    ----------
+    data : BSplineSurfaceData
+    bounds : (4,) floats: ``u0, u1, v0, v1``
+    n : int, optional: nodes per span and direction
+    chunk : int: points evaluated at once
+
+    Returns
+    -------
+    float
+    """
+    u0, u1, v0, v1 = (float(x) for x in bounds)
+    def nodes(knots, deg, t0, t1):
+        if n:
+            return n
+        k = np.unique(knots)
+        spans = 1 + int(np.count_nonzero((k > t0) & (k < t1)))
+        return max(2 * deg + 8 if data.rational else deg + 3, -(-_MIN_NODES // spans))
+
+    xu, wu = _gauss_nodes(data.uknots, u0, u1, nodes(data.uknots, data.udeg, u0, u1))
+    xv, wv = _gauss_nodes(data.vknots, v0, v1, nodes(data.vknots, data.vdeg, v0, v1))
+    U = np.repeat(xu, len(xv))
+    V = np.tile(xv, len(xu))
+    W = np.repeat(wu, len(xv)) * np.tile(wv, len(xu))
+    total = 0.0
+    for s in range(0, len(U), chunk):
+        d = evaluate(data, U[s:s + chunk], V[s:s + chunk], 1)
+        a, b = d["Su"], d["Sv"]
+        c = np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                      a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+        total += float(np.sqrt(np.einsum("ij,ij->i", c, c)) @ W[s:s + chunk])
+    return total
