@@ -354,8 +354,10 @@ def test_written_sketch_within_tolerance_of_every_node(roof, roof_sketch, tmp_pa
         assert dist.max() <= tol * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("name,spacing", [("wave_roof", 3.0), ("court_roof", 8.0)])
-def test_spine_sketch_covers_the_face_with_curvature_lines(name, spacing):
+@pytest.mark.parametrize("name,spacing,adaptive", [("wave_roof", 3.0, False), ("court_roof", 8.0, False),
+                                                   ("wave_roof", 3.0, True), ("court_roof", 8.0, True),
+                                                   ("torus_patch", 4000.0, True)])
+def test_spine_sketch_covers_the_face_with_curvature_lines(name, spacing, adaptive):
     """The panelize sketch (spines + grown seeds + gap seeds): every traced segment follows its
     principal direction, and every inside point is within 2.5 spacings of a line of each family
     (the court roof's hole and four stars cut the spines short: the gap seeds fill in)."""
@@ -364,7 +366,11 @@ def test_spine_sketch_covers_the_face_with_curvature_lines(name, spacing):
     from pqcad.sketch.umbilics import find
 
     s = load_surface(FIX / f"{name}.step")
-    sk = lpc.spine_sketch(s, spacing, lpc.network_step(s, spacing), find(s))
+    if adaptive:  # panelize's: steps of spacing / 4, halved where a line turns
+        step, min_step = lpc.sketch_step(s, spacing)
+        sk = lpc.spine_sketch(s, spacing, step, find(s), min_step=min_step)
+    else:
+        sk = lpc.spine_sketch(s, spacing, lpc.network_step(s, spacing), find(s))
     for fam in ("max", "min"):
         lines = sk.family(fam)
         assert lines
@@ -381,3 +387,23 @@ def test_spine_sketch_covers_the_face_with_curvature_lines(name, spacing):
             ok = np.abs(c.k1 - c.k2) > 1e-3 * np.abs(c.k1).max()  # away from umbilics
             cos = np.abs(np.einsum("ij,ij->i", tan, d1))[ok]
             assert cos.size == 0 or np.percentile(cos, 5) > 0.98, (fam, np.percentile(cos, 5))
+
+
+def test_adaptive_sketch_step_costs_steps_only_where_lines_bend(real_dir):
+    """On the BladeX blade (a leading edge of radius ~0.5 mm on a 156 mm blade) the fixed step
+    is the size / 2000 floor everywhere; the adaptive one halves only where a line turns. Its
+    lines still follow the principal directions and reach at least as far."""
+    from pqcad.sketch.umbilics import find
+
+    s = load_surface(real_dir / "bladex_blade_upper.iges")
+    spacing = s.size / 7.5
+    umb = find(s)
+    fixed = lpc.spine_sketch(s, spacing, lpc.network_step(s, spacing, fraction=0.25), umb)
+    step, min_step = lpc.sketch_step(s, spacing)
+    adaptive = lpc.spine_sketch(s, spacing, step, umb, min_step=min_step)
+    nodes = [sum(len(ln.uv) for ln in sk.lines) for sk in (fixed, adaptive)]
+    length = [sum(ln.length for ln in sk.lines) for sk in (fixed, adaptive)]
+    assert nodes[1] < 0.25 * nodes[0] and length[1] >= 0.9 * length[0], (nodes, length)
+    for ln in adaptive.lines:
+        a = node_angles_deg(s, ln)[1:-1]
+        assert a.size == 0 or np.percentile(a, 90) < 3.0, (ln.family, np.percentile(a, 90))

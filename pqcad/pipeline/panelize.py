@@ -146,7 +146,7 @@ def _sketch(run) -> None:
     from pqcad.cad.curves import write_sketch_step
     from pqcad.errors import UmbilicEverywhere
     from pqcad.io_util import write_json
-    from pqcad.sketch.lpc import Sketch, network_step, sketch, spine_sketch
+    from pqcad.sketch.lpc import Sketch, network_step, sketch, sketch_step, spine_sketch
     from pqcad.sketch.umbilics import find_all
     from pqcad.topology import crude_edge_length
 
@@ -159,8 +159,9 @@ def _sketch(run) -> None:
         umb, regions = search.points, [g.to_dict() for g in search.regions]
         if run.p.layout == "lpc":  # the layout is made of the traced lines: the evenly spaced network
             sk = sketch(s, spacing=spacing, umbilics=umb, step=network_step(s, spacing))
-        else:  # a sketch to look at and export, in a few batches: a step of a quarter of the spacing does
-            sk = spine_sketch(s, spacing, network_step(s, spacing, fraction=0.25), umb)
+        else:  # a sketch to look at and export, in a few batches, the step shortened only where lines turn
+            step, min_step = sketch_step(s, spacing)
+            sk = spine_sketch(s, spacing, step, umb, min_step=min_step)
     except UmbilicEverywhere as e:  # a sphere or plane patch: no curvature lines, any layout will do
         run.log(f"      {e}: going on with the grid")
         umb, regions = [], [{"kind": "whole face", "area": float(s.area), "note": str(e)}]

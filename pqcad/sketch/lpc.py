@@ -116,6 +116,15 @@ def network_step(surface, spacing: float, samples: int = 25, fraction: float = 0
     return float(f"{max(default_step(surface, samples), coarse):.2g}")
 
 
+def sketch_step(surface, spacing: float, samples: int = 25) -> tuple:
+    """``(step, min_step)`` of a spine sketch ``spacing`` apart: steps of a quarter of the
+    spacing, halved by the tracer where a line turns (4 degrees a step at most) down to a
+    64th of :func:`default_step` (a tenth of the radius of curvature). A sharply bent
+    surface (a blade's leading edge) then costs steps only where it bends, not everywhere."""
+    fine = default_step(surface, samples)
+    return max(float(f"{0.25 * spacing:.2g}"), fine), fine / 64.0
+
+
 def check_curvature_network(surface, samples: int = 25) -> None:
     """Refuse a surface that is umbilic everywhere (planar or spherical): its lines of
     curvature are undefined."""
@@ -244,6 +253,8 @@ class TraceStops:
     stop_tree : scipy cKDTree or list of them (one per family), optional, of 3D points of
         existing lines; a branch stops when it comes closer than ``stop_distance``
     max_turn_deg : float, largest direction change within one step before it is halved
+    min_step : float, optional: the step is halved down to this (default ``step / 64``); a
+        branch that still turns too fast there stops (an umbilic)
     """
 
     umbilics_uv: object = None
@@ -251,6 +262,7 @@ class TraceStops:
     stop_tree: object = None
     stop_distance: float | None = None
     max_turn_deg: float = 4.0
+    min_step: float | None = None
 
 
 def trace(surface, seeds_uv, families, signs, step: float, steps: int, progress=None, **stops):
@@ -287,7 +299,7 @@ def trace(surface, seeds_uv, families, signs, step: float, steps: int, progress=
     count = np.ones(n, int)
     stop = np.array([""] * n, dtype=object)
     h = np.full(n, float(step))
-    hmin = step / 64.0
+    hmin = step / 64.0 if st.min_step is None else min(float(st.min_step), float(step))
     cos_turn = math.cos(math.radians(max_turn_deg))
     c0, e1, e2 = surface.principal_uv(seeds_uv)
     ref = np.where((fam == 0)[:, None], c0.d1, c0.d2) * sgn[:, None]
@@ -351,7 +363,7 @@ def trace(surface, seeds_uv, families, signs, step: float, steps: int, progress=
             reason[hit & ~ended] = "umbilic"
             ended |= hit
         # closing on itself: back near the seed, heading the same way, after a few steps
-        back = (count[gin] > 4) & (np.linalg.norm(P - seed_pts[gin], axis=1) < 0.6 * step) \
+        back = (count[gin] > 4) & (np.linalg.norm(P - seed_pts[gin], axis=1) < 0.6 * hi_[turn_ok][inside, 0]) \
             & (np.einsum("ij,ij->i", ref[gin], seed_dir[gin]) > 0.5)
         if back.any():
             nodes[gin[back], count[gin[back]]] = seeds_uv[gin[back]]
@@ -496,11 +508,17 @@ def _truncate(line: Line, tree, sep: float) -> Line | None:
 
 
 def _middle_seed(surface):
-    """The inside point of a 9 x 9 seed grid nearest the middle of the parameter box,
-    ``(1, 2)``, or None when no grid point lies inside the face."""
+    """The inside point of a 9 x 9 seed grid nearest the middle of the parameter box where
+    the principal directions are defined (``k1 - k2`` at least a tenth of its 90th
+    percentile over the grid: not in a flat or spherical region, whose directions are noise),
+    ``(1, 2)``; None when no grid point lies inside the face."""
     g = seed_grid(surface, 9)
     if len(g) == 0:
         return None
+    c = surface.curvature(g)
+    gap = np.nan_to_num(np.abs(c.k1 - c.k2))
+    ok = gap >= 0.1 * float(np.percentile(gap, 90))
+    g = g[ok] if ok.any() else g
     u0, u1, v0, v1 = surface.bounds
     return g[[np.argmin(np.linalg.norm(g - [0.5 * (u0 + u1), 0.5 * (v0 + v1)], axis=1))]]
 
@@ -585,7 +603,8 @@ def network(surface, spacing: float, step: float, steps: int, seeds_uv=None, umb
     return out
 
 
-def spine_sketch(surface, spacing: float, step: float, umbilics=(), rounds: int = 2) -> Sketch:
+def spine_sketch(surface, spacing: float, step: float, umbilics=(), rounds: int = 2,
+                 min_step: float | None = None) -> Sketch:
     """A sketch of both families about ``spacing`` apart, in a few batches (thesis "Seed Grow").
 
     The two curvature lines through the inside point nearest the face's middle are the
@@ -595,6 +614,9 @@ def spine_sketch(surface, spacing: float, step: float, umbilics=(), rounds: int 
     traced in up to ``rounds`` more batches. Lines of one family are not kept apart (they may
     crowd near umbilics): a sketch to look at and to export, for layouts that do not trace
     lines; :func:`network` is the evenly spaced network the ``lpc`` layout needs.
+
+    ``step`` is the longest step; where a line turns faster the tracer halves it, down to
+    ``min_step`` (see :class:`TraceStops`). :func:`sketch_step` gives both for a spacing.
 
     Returns
     -------
@@ -606,8 +628,11 @@ def spine_sketch(surface, spacing: float, step: float, umbilics=(), rounds: int 
     mid = _middle_seed(surface)
     if mid is None:
         raise InputError("no seed lies inside the face")
-    steps = int(math.ceil(2.0 * surface.size / step))
-    spines = trace_lines(surface, np.repeat(mid, 2, axis=0), np.array([0, 1]), step, steps, umbilics_uv=umb_uv)
+    # node limit: twice across the surface, with room for the halved steps where lines bend
+    steps = int(math.ceil((2.0 if min_step is None else 8.0) * surface.size / step))
+    # an umbilic stops a line within a fine step of it, not within the longest step
+    kw = dict(umbilics_uv=umb_uv, min_step=min_step, umbilic_radius=None if min_step is None else 16.0 * min_step)
+    spines = trace_lines(surface, np.repeat(mid, 2, axis=0), np.array([0, 1]), step, steps, **kw)
     count = int(math.ceil(surface.size / spacing)) + 1
     seeds = [(grow_seeds(surface, ln, count, spacing), 1 - FAMILIES.index(ln.family)) for ln in spines]
     lines = list(spines)
@@ -616,7 +641,7 @@ def spine_sketch(surface, spacing: float, step: float, umbilics=(), rounds: int 
         if len(S) == 0:
             break
         fam = np.concatenate([np.full(len(s), f) for s, f in seeds])
-        lines.extend(trace_lines(surface, S, fam, step, steps, umbilics_uv=umb_uv))
+        lines.extend(trace_lines(surface, S, fam, step, steps, **kw))
         seeds = _gap_seeds(surface, lines, spacing)
     params = {"step": step, "steps": steps, "spacing": spacing, "method": "spines"}
     return Sketch(lines, umbilics, params, surface.unit, surface.name)
