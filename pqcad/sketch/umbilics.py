@@ -648,12 +648,7 @@ def _classified(surface, ruv, res, step, kappa, flat_tol):
         return [], []
     pts = surface.points(ruv)
     merge = 1e-6 * float(surface.size)
-    order = np.argsort(res)
-    chosen = []
-    for i in order:
-        if all(np.linalg.norm(pts[i] - pts[j]) > merge for j in chosen):
-            chosen.append(i)
-    chosen = np.array(chosen)
+    chosen = np.array(_greedy_apart(pts, np.argsort(res), merge), dtype=np.int64)
     groups = _groups(ruv[chosen], step)
     out, curves = [], []
     for g in groups:
@@ -665,6 +660,21 @@ def _classified(surface, ruv, res, step, kappa, flat_tol):
             if m is not None:
                 out.append(m)
     return out, curves
+
+
+def _greedy_apart(P, order, distance) -> list:
+    """Greedy thinning in ``order``: the indices kept when farther than ``distance`` from every
+    one kept before (a KD-tree's pairs, not all pairs: a curve of candidates has thousands)."""
+    from scipy.spatial import cKDTree
+
+    near = cKDTree(P).query_ball_point(P, distance)
+    taken = np.zeros(len(P), bool)
+    chosen = []
+    for i in order:
+        if not any(taken[j] for j in near[i] if j != i):
+            taken[i] = True
+            chosen.append(int(i))
+    return chosen
 
 
 def _classified_point(surface, uv, point, res):
