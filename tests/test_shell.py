@@ -278,3 +278,48 @@ def test_python_api_on_a_shell():
     assert res.converged and relative_planarity(res.V, res.F).max() <= 0.01
     assert shell.closest_point(res.V).distance.max() <= 0.05 * 1.5
     assert len(lay.joins) == 4 and len(lay.panel_face) == len(lay.mesh.F)
+
+
+def test_a_three_sided_face_becomes_three_quad_regions(tmp_path):
+    """A triangle beside a square (a shell of a three- and a four-sided face): the triangle is
+    three four-sided regions meeting at one centre vertex of valence 3 (no pole, no
+    triangle), the mesh covers both faces' area exactly (planar faces) and the shared edge
+    has one row of vertices (no crack)."""
+    from pqcad.cad.faces import load_compound
+    from pqcad.topology.shell import face_regions, shell_layout
+    from pqcad.mesh.metrics import face_areas
+
+    square = [(0, 0, 0), (4, 0, 0), (4, 4, 0), (0, 4, 0)]
+    tri = [(4, 0, 0), (10, 2, 0), (4, 4, 0)]
+    path = tmp_path / "tri.step"
+    write_step(path, make_compound([_quad(square), _quad(tri)]), unit="m")
+    cs = load_compound(path)
+    regions = face_regions(cs.faces[1], 1)
+    assert len(regions) == 3 and all(len(r) == 4 for r in regions)
+    for r in regions:  # each region's outline is closed, side after side
+        for k in range(4):
+            assert np.allclose(r[k].P[-1], r[(k + 1) % 4].P[0], atol=1e-9)
+    lay = shell_layout(cs, panel_size=0.5, levels=1)
+    V, F = lay.mesh.V, lay.mesh.F
+    assert np.all(face_sizes(F) == 4) and not lay.left_out
+    assert face_areas(V, F).sum() == pytest.approx(16.0 + 12.0, rel=1e-9)
+    val = np.bincount(F[F >= 0].ravel(), minlength=len(V))
+    inner = np.ones(len(V), bool)
+    inner[np.unique(boundary_edges(F))] = False
+    centre = np.flatnonzero(inner & (val == 3))
+    assert len(centre) == 1 and np.allclose(V[centre[0]], np.mean(np.array(tri), axis=0), atol=1e-9)
+    on_join = np.flatnonzero(np.isclose(V[:, 0], 4.0))
+    assert len(on_join) == len(np.unique(np.round(V[on_join, 1], 9)))  # one vertex per node: no crack
+    validate(V, F)
+
+
+@needs_real
+def test_goteborg_bow_face_is_laid_in_quads():
+    """The Goteborg hull's three-sided bow face: quads only, one valence-3 centre on the face."""
+    from pqcad.cad.faces import load_compound
+    from pqcad.topology.shell import shell_layout
+
+    cs = load_compound(REAL / "dealii_goteborg.step")
+    lay = shell_layout(cs, panel_size=0.1, levels=2)
+    assert not lay.left_out and np.all(face_sizes(lay.mesh.F) == 4)
+    validate(lay.mesh.V, lay.mesh.F)

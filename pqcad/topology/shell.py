@@ -1,7 +1,9 @@
 """One panel mesh across the faces of a shell (issue: whole shells).
 
 Each face whose outer wire has four sides (a collapsed edge, a pole, counts as a side; an
-untrimmed face has the four sides of its parameter rectangle) gets a structured grid:
+untrimmed face has the four sides of its parameter rectangle) gets a structured grid; a
+three-sided face is three four-sided regions meeting at a centre vertex of valence 3, and
+an outline with fewer corners is cut into four by arc length (:func:`face_regions`):
 
 1. **Sides.** The outer wire is cut at its corners (the tangent turns by 20 degrees or
    more, or an edge collapses) into four sides, each a dense polyline in ``(u, v)`` and 3D.
@@ -82,18 +84,64 @@ def face_sides(surface, face: int):
     """The four sides of a face, or a reason why it has not four.
 
     A three-sided face gets a collapsed fourth side at its sharpest corner (its cells there
-    become a fan of triangles, like a pole's).
+    become a fan of triangles, like a pole's); :func:`face_regions` splits it into three
+    four-sided regions instead.
 
     Returns
     -------
     list of :class:`Side` (4), or str
     """
+    got = _outline_sides(surface, face)
+    if isinstance(got, str):
+        return got
+    sides, turns = got
+    if len(sides) == 3:
+        sides = _with_collapsed_corner(sides, turns)
+    return _checked_four(sides)
+
+
+def face_regions(surface, face: int):
+    """The four-sided regions of a face, or a reason why it has none.
+
+    * four corners: the face itself;
+    * three corners: three regions meeting at a centre vertex of valence 3, each made of
+      half of two sides and the two lines (straight in ``(u, v)``) from the sides' midpoints
+      to the centre (the mean parameter of the three midpoints; a trimmed face whose centre
+      falls outside gets the collapsed corner of :func:`face_sides`);
+    * fewer corners (a closed smooth outline, a half-disc): the outline cut into four by arc
+      length, existing corners kept.
+
+    Returns
+    -------
+    list of list of :class:`Side` (4 each), or str
+    """
+    got = _outline_sides(surface, face)
+    if isinstance(got, str):
+        return got
+    sides, turns = got
+    if len(sides) == 3 and not any(sd.degenerate for sd in sides):
+        regions = _three_regions(surface, face, sides)
+        if regions is not None:
+            return regions
+    if len(sides) == 3:
+        sides = _with_collapsed_corner(sides, turns)
+    elif len(sides) < 3:
+        sides = _cut_to_four(face, sides)
+    got = _checked_four(sides)
+    return got if isinstance(got, str) else [got]
+
+
+def _outline_sides(surface, face: int):
+    """The outer wire cut at its corners: ``(sides, turns)`` (the turning angle at the start
+    of each side) for 0-4 corners (no corner: the whole wire as one side), or a reason."""
     if len(surface.uv_loops) > 1:
         return f"it has {len(surface.uv_loops) - 1} hole(s)"
     edges = [e for e in surface.boundary_edges if e.wire == 0]
     breaks = [k for k in range(len(edges)) if _corner_before(edges[k - 1], edges[k])]
-    if len(breaks) not in (3, 4):
+    if len(breaks) > 4:
         return f"its outline has {len(breaks)} corner(s), not 4"
+    if not breaks:
+        breaks = [0]
     sides = []
     for j in range(len(breaks)):
         a, b = breaks[j], breaks[(j + 1) % len(breaks)]
@@ -103,11 +151,67 @@ def face_sides(surface, face: int):
         length = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
         collapsed = all(g.degenerated for g in group) or length <= 1e-7 * surface.size
         sides.append(Side(face, j, uv, P, length, collapsed))
-    if len(sides) == 3:
-        sides = _with_collapsed_corner(sides, [_turn(edges[k - 1], edges[k]) for k in breaks])
+    return sides, [_turn(edges[k - 1], edges[k]) for k in breaks]
+
+
+def _checked_four(sides):
+    if len(sides) != 4:
+        return f"its outline has {len(sides)} side(s), not 4"
     if (sides[0].degenerate and sides[2].degenerate) or (sides[1].degenerate and sides[3].degenerate):
         return "it is degenerate: two opposite sides collapse (the face is a curve)"
     return sides
+
+
+def _piece(sd, f0: float, f1: float, k: int, n: int = 129) -> Side:
+    """The part of side ``sd`` between arc-length fractions ``f0`` and ``f1`` as side ``k``."""
+    fr = np.linspace(f0, f1, n)
+    uv, P = sd.at(fr), sd.at(fr, "3d")
+    return Side(sd.face, k, uv, P, float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()), False)
+
+
+def _line(surface, face: int, a, b, k: int, n: int = 129) -> Side:
+    """The straight ``(u, v)`` line from ``a`` to ``b`` on the face as side ``k``."""
+    uv = a[None, :] + np.linspace(0.0, 1.0, n)[:, None] * (b - a)[None, :]
+    P = surface.points(uv)
+    return Side(face, k, uv, P, float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()), False)
+
+
+def _renumbered(sides) -> list:
+    for k, sd in enumerate(sides):
+        sd.k = k
+    return sides
+
+
+def _three_regions(surface, face: int, sides):
+    """Three four-sided regions of a three-sided face (see :func:`face_regions`), or None
+    when the centre falls outside the face."""
+    mids = [sd.at(np.array([0.5]))[0] for sd in sides]
+    centre = np.mean(mids, axis=0)
+    if surface.trimmed and not bool(np.asarray(surface.contains(centre[None]), bool)[0]):
+        return None
+    spokes = [_line(surface, face, m, centre, 0) for m in mids]
+    out = []
+    for j in range(3):
+        nxt = (j + 1) % 3
+        back = spokes[j]
+        rev = Side(face, 3, back.uv[::-1].copy(), back.P[::-1].copy(), back.length, False)
+        out.append(_renumbered([_piece(sides[j], 0.5, 1.0, 0), _piece(sides[nxt], 0.0, 0.5, 1),
+                                _line(surface, face, mids[nxt], centre, 2), rev]))
+    return out
+
+
+def _cut_to_four(face: int, sides) -> list:
+    """Fewer than four sides cut into four by arc length: the longest side is halved (or,
+    a lone side, quartered) until there are four."""
+    sides = list(sides)
+    if len(sides) == 1:
+        sd = sides[0]
+        return _renumbered([_piece(sd, 0.25 * i, 0.25 * (i + 1), i, 257) for i in range(4)])
+    while len(sides) < 4:
+        j = int(np.argmax([sd.length for sd in sides]))
+        sd = sides[j]
+        sides[j:j + 1] = [_piece(sd, 0.0, 0.5, 0, 257), _piece(sd, 0.5, 1.0, 0, 257)]
+    return _renumbered(sides)
 
 
 def _with_collapsed_corner(sides, turns) -> list:
@@ -400,17 +504,18 @@ class Patch:
     face: int  # compound position
     s: tuple
     t: tuple
-    outline: list  # the face's four :class:`Side`
+    outline: list  # the four :class:`Side` of its region (the face, or a region of it)
+    region: int = -1  # key of the region in the outlines
 
 
 def _patches(outlines, cuts) -> dict:
-    """Patch id -> :class:`Patch`: each face cut at its sorted ``s`` and ``t`` coordinates."""
+    """Patch id -> :class:`Patch`: each region cut at its sorted ``s`` and ``t`` coordinates."""
     out = {}
-    for f, sides in outlines.items():
-        cs_, ct = sorted(cuts[f][0]), sorted(cuts[f][1])
+    for r, sides in outlines.items():
+        cs_, ct = sorted(cuts[r][0]), sorted(cuts[r][1])
         for i in range(len(cs_) - 1):
             for j in range(len(ct) - 1):
-                out[len(out)] = Patch(f, (cs_[i], cs_[i + 1]), (ct[j], ct[j + 1]), sides)
+                out[len(out)] = Patch(sides[0].face, (cs_[i], cs_[i + 1]), (ct[j], ct[j + 1]), sides, r)
     return out
 
 
@@ -440,10 +545,10 @@ def _coons_points(outline, s, t) -> np.ndarray:
 
 
 def _add_cuts(cuts, tcuts, patches, eps: float = 1e-6) -> bool:
-    """Add the T-junction coordinates to the faces' cuts; whether one is new."""
+    """Add the T-junction coordinates to the regions' cuts; whether one is new."""
     new = False
     for side, value in tcuts:
-        f = patches[side.face].face
+        f = patches[side.face].region
         have = cuts[f][side.axis]
         if eps < value < 1.0 - eps and min(abs(value - c) for c in have) > eps:
             have.add(value)
@@ -519,25 +624,30 @@ def _join_info(cs, patches, a, b, rev, orient, crease_deg) -> dict:
 
 
 def _outlines(cs, panel_size, left) -> dict:
-    """Face -> its four outline sides, for the faces that have them (the others noted in ``left``)."""
+    """Region key -> its four outline sides (:func:`face_regions`; a face of one region is
+    keyed by its compound position), for the faces that have them (the others noted in ``left``)."""
     out = {}
+    extra = len(cs.faces)
     for f, s in enumerate(cs.faces):
         if s.area < 1e-3 * panel_size ** 2:
             left.append({"face": cs.indices[f], "reason": f"it is degenerate: its area {s.area:.3g} {cs.unit}^2 is "
                                                           f"below a thousandth of a panel"})
             continue
-        got = face_sides(s, f)
+        got = face_regions(s, f)
         if isinstance(got, str):
             left.append({"face": cs.indices[f], "reason": got})
-        else:
-            out[f] = got
+            continue
+        out[f] = got[0]
+        for sides in got[1:]:
+            out[extra] = sides
+            extra += 1
     return out
 
 
 def _conforming_patches(cs, outlines, tol, left, rounds: int = 12):
     """Patches whose sides meet whole: faces cut along Coons lines through every T-junction
     (propagated face to face); faces still met in part after ``rounds`` are left out."""
-    cuts = {f: ({0.0, 1.0}, {0.0, 1.0}) for f in outlines}
+    cuts = {r: ({0.0, 1.0}, {0.0, 1.0}) for r in outlines}
     for _ in range(rounds):
         patches = _patches(outlines, cuts)
         sides = {pid: _patch_sides(cs, pid, p) for pid, p in patches.items()}
@@ -581,7 +691,7 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
             raise LayoutError("no face of the shell can be laid out: " +
                               "; ".join(f"face {x['face']}: {x['reason']}" for x in left), final=True)
         patches, sides, pairs = _conforming_patches(cs, outlines, tol, left)
-        outlines = {f: o for f, o in outlines.items() if any(p.face == f for p in patches.values())}
+        outlines = {r: o for r, o in outlines.items() if any(p.region == r for p in patches.values())}
         if not patches:
             continue
         counts = chain_counts(list(sides.values()), pairs, edge)
@@ -592,7 +702,7 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
             break
         for f in bad:
             left.append({"face": cs.indices[f], "reason": "its grid of the four sides folds in (u, v)"})
-            outlines.pop(f)
+        outlines = {r: o for r, o in outlines.items() if o[0].face not in bad}
     Vc, Fc, fuv_c, crude_face, _ = _assemble(cs, patches, sides, pairs, crude_g, crude_uv)
     V, F, fuv, owner, orient = _assemble(cs, patches, sides, pairs, fine_g, fine_uv)
     joins = [_join_info(cs, patches, a, b, rev, orient, crease_deg) for a, b, rev in pairs
