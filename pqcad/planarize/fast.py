@@ -140,8 +140,7 @@ KINDS = ("relative", "absolute", "diagonal")
 _MARGIN = 0.8  # planarity dead zone as a fraction of the tolerance
 _JACOBI_SOFT = 0.05  # soft weight above which a step is preconditioned block-Jacobi (no factorisation)
 _JACOBI_CG = 30  # CG iterations a block-Jacobi step may take before the exact preconditioner is used
-_STALE_CG = 30  # CG iterations with the last factorisation before the face system is factorised again (a
-# factorisation costs about 16 CG iterations at 100k quads: giving up earlier only pays when the stale one needs 30+)
+_STALE_CG = 12  # CG iterations with the last factorisation before the face system is factorised again
 _STALE_RATIO = 5.0  # largest change of the soft weight over which a factorisation is reused
 _SOFT_MIN = 1e-8  # smallest weight of the soft terms relative to planarity
 _LM_TRIES = 8  # step attempts (damping x 10 each) before giving up
