@@ -267,9 +267,9 @@ def evaluate(data: BSplineSurfaceData, u, v, nd: int = 0):
         rows = {}  # contraction over v first, shared by every u-derivative order
         A = {}
         for k, l in orders:
-            if l not in rows:  # optimize=True: BLAS-backed batched products, twice as fast on many points
-                rows[l] = np.einsum("nj,nijd->nid", Nv[:, l, :], C, optimize=True)
-            A[(k, l)] = np.einsum("ni,nid->nd", Nu[:, k, :], rows[l], optimize=True)
+            if l not in rows:
+                rows[l] = np.einsum("nj,nijd->nid", Nv[:, l, :], C)
+            A[(k, l)] = np.einsum("ni,nid->nd", Nu[:, k, :], rows[l])
     names = {(0, 0): "S", (1, 0): "Su", (0, 1): "Sv", (2, 0): "Suu", (1, 1): "Suv", (0, 2): "Svv"}
     if not rational:
         out = {names[kl]: val for kl, val in A.items()}
