@@ -367,3 +367,40 @@ def test_optiwise_face3_default_layout_no_rejected_panel(tmp_path):
     assert s.closest_point(V).distance.max() <= 0.05 * panel
     items, _ = read_named_step(out / "panels.NOT-REACHED.step")
     assert len(items) == len(F)
+
+
+def test_weld_poles_turns_collapsed_cells_into_triangles():
+    """A 3 x 2 grid whose first row is collapsed to one point (a pole): one vertex there, the
+    three cells next to it triangles, no zero-length edge left."""
+    from pqcad.mesh import face_sizes
+    from pqcad.topology import weld_poles
+
+    x = np.array([0.0, 1.0, 2.0, 3.0])
+    V = np.array([[0.0, 0.0, 0.0]] * 4 + [[xi, 1.0, 0.0] for xi in x] + [[xi, 2.0, 0.1] for xi in x])
+    uv = np.array([[xi, yi] for yi in (0.0, 1.0, 2.0) for xi in x])
+    idx = np.arange(12).reshape(3, 4)
+    F = np.array([[idx[j, i], idx[j, i + 1], idx[j + 1, i + 1], idx[j + 1, i]] for j in range(2) for i in range(3)])
+    W, G, wuv = weld_poles(V, F, uv, 1e-9)
+    assert len(W) == 9 and len(wuv) == 9
+    assert sorted(face_sizes(G).tolist()) == [3, 3, 3, 4, 4, 4]
+    E = np.concatenate([np.stack([f[f >= 0], np.roll(f[f >= 0], -1)], 1) for f in G])
+    assert np.linalg.norm(W[E[:, 0]] - W[E[:, 1]], axis=1).min() > 0.5
+    assert np.isclose(np.abs(np.sum([np.cross(W[f[1]] - W[f[0]], W[f[2]] - W[f[0]])[2] for f in G[:3]])), 3.0)
+
+
+def test_pole_face_iso_grid_has_no_zero_length_edge(tmp_path, real_dir):
+    """The fuselage face whose tail is a pole (the iso-grid last resort): crude and subdivided
+    meshes without coincident vertices, and every panel made (none degenerate)."""
+    from scipy.spatial import cKDTree
+
+    path = real_dir / "occt_bug28366_fuselage.stp"
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
+                        "5.08ft", "-q"], capture_output=True, text=True, timeout=900)
+    assert r.returncode in (0, 3), r.stderr
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["rejects"]["count"] == 0, rep["rejects"]
+    for name in ("crude.obj", "subdivided.obj"):
+        V, F = read_obj(out / name)[:2]
+        size = float(np.linalg.norm(np.ptp(V, axis=0)))
+        assert not cKDTree(V).query_pairs(1e-9 * size), name

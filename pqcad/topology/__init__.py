@@ -189,7 +189,51 @@ def iso_grid_layout(surface, panel_size: float, levels: int):
             _, buv, _ = surface.closest_boundary_point(surface.points(uv[out]))
             uv[out] = buv
     V = surface.points(uv)
+    if has_collapsed_edge(surface):
+        V, F, uv = weld_poles(V, F, uv, 1e-9 * float(surface.size))
     return V, F, uv
+
+
+def weld_poles(V, F, uv, tol: float):
+    """One vertex for the grid nodes that coincide in 3D (a row collapsed to a pole): the
+    cells there lose their repeated corner (a quad with a collapsed edge becomes a
+    triangle; cells with fewer than three distinct corners are dropped), so no crude cell,
+    and no subdivided one, has a zero-length edge.
+
+    Parameters
+    ----------
+    V : (n, 3), F : (m, k) padded with -1, uv : (n, 2)
+    tol : float: distance under which nodes are one
+
+    Returns
+    -------
+    V : (n', 3), F : (m', k') padded with -1, uv : (n', 2): the first node of each group kept
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    from pqcad.mesh import pad_faces
+
+    pairs = cKDTree(V).query_pairs(tol, output_type="ndarray")
+    if len(pairs) == 0:
+        return V, F, uv
+    n = len(V)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, lab = connected_components(graph, directed=False)
+    first = np.full(lab.max() + 1, n)
+    np.minimum.at(first, lab, np.arange(n))
+    rep = first[lab]  # each node -> the first node of its group
+    used = np.unique(rep)
+    remap = np.full(n, -1)
+    remap[used] = np.arange(len(used))
+    cells = []
+    for f in np.asarray(F):
+        loop = [int(remap[rep[v]]) for v in f if v >= 0]
+        loop = [v for i, v in enumerate(loop) if v != loop[i - 1]]
+        if len(set(loop)) >= 3:
+            cells.append(loop)
+    return V[used], pad_faces(cells), uv[used]
 
 
 def translational_net(surface, panel_size: float):
