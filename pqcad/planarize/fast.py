@@ -1105,7 +1105,7 @@ class _Run:
             return
         chk, rows = self.guard.assess(Y) if self.guard.enabled else (None, [])
         if chk is not None and (chk[0].any() or chk[1].any()):
-            self.notes.append(f"projection sweeps folded a quad: started from the input instead")
+            self.notes.append("projection sweeps folded a quad: started from the input instead")
             return
         model = pb.planarity_model(Y)
         pv = pb.measure(Y, model[0], model[2])

@@ -523,12 +523,21 @@ def _middle_seed(surface):
     return g[[np.argmin(np.linalg.norm(g - [0.5 * (u0 + u1), 0.5 * (v0 + v1)], axis=1))]]
 
 
-def _spread(P, order, distance) -> list:
-    """Greedy thinning: the indices of ``order`` (into ``P (n, 3)``), in that order, kept
-    when at least ``distance`` from every one kept before."""
+def greedy_apart(P, order, distance, strict: bool = False) -> list:
+    """Greedy thinning: the indices of ``order`` (into ``P (n, d)``), in that order, kept when
+    at least ``distance`` (``strict``: more than ``distance``) from every one kept before.
+    Neighbours come from a KD-tree, not from all pairs (a curve of umbilic candidates has
+    thousands)."""
+    P = np.asarray(P, float)
+    order = [int(i) for i in order]
+    if not order:
+        return []
+    near = cKDTree(P).query_ball_point(P[order], distance)
+    taken = np.zeros(len(P), bool)
     chosen = []
-    for i in order:
-        if all(np.linalg.norm(P[i] - P[j]) >= distance for j in chosen):
+    for i, nb in zip(order, near):
+        if not any(taken[j] and (strict or np.linalg.norm(P[j] - P[i]) < distance) for j in nb if j != i):
+            taken[i] = True
             chosen.append(i)
     return chosen
 
@@ -581,7 +590,7 @@ def network(surface, spacing: float, step: float, steps: int, seeds_uv=None, umb
                 d, _ = tree.query(P)
                 keep &= d >= seed_fraction * spacing
             # candidates of one round must not duplicate each other
-            chosen = _spread(P, np.flatnonzero(keep), seed_fraction * spacing)
+            chosen = greedy_apart(P, np.flatnonzero(keep), seed_fraction * spacing)
             if not chosen:
                 queue = np.zeros((0, 2))
                 continue
@@ -662,7 +671,7 @@ def _gap_seeds(surface, lines, spacing) -> list:
             continue
         d, _ = cKDTree(np.concatenate(pts)).query(P)
         far = np.flatnonzero(d > 2.0 * spacing)
-        chosen = _spread(P, far[np.argsort(-d[far])], 2.0 * spacing)
+        chosen = greedy_apart(P, far[np.argsort(-d[far])], 2.0 * spacing)
         if chosen:
             out.append((g[chosen], f))
     return out

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pqcad.geometry.differential import shape_operator
+from pqcad.sketch.lpc import greedy_apart
 
 from pqcad.errors import InputError, UmbilicEverywhere
 
@@ -648,7 +649,7 @@ def _classified(surface, ruv, res, step, kappa, flat_tol):
         return [], []
     pts = surface.points(ruv)
     merge = 1e-6 * float(surface.size)
-    chosen = np.array(_greedy_apart(pts, np.argsort(res), merge), dtype=np.int64)
+    chosen = np.array(greedy_apart(pts, np.argsort(res), merge, strict=True), dtype=np.int64)
     groups = _groups(ruv[chosen], step)
     out, curves = [], []
     for g in groups:
@@ -660,21 +661,6 @@ def _classified(surface, ruv, res, step, kappa, flat_tol):
             if m is not None:
                 out.append(m)
     return out, curves
-
-
-def _greedy_apart(P, order, distance) -> list:
-    """Greedy thinning in ``order``: the indices kept when farther than ``distance`` from every
-    one kept before (a KD-tree's pairs, not all pairs: a curve of candidates has thousands)."""
-    from scipy.spatial import cKDTree
-
-    near = cKDTree(P).query_ball_point(P, distance)
-    taken = np.zeros(len(P), bool)
-    chosen = []
-    for i in order:
-        if not any(taken[j] for j in near[i] if j != i):
-            taken[i] = True
-            chosen.append(int(i))
-    return chosen
 
 
 def _classified_point(surface, uv, point, res):

@@ -209,31 +209,12 @@ def weld_poles(V, F, uv, tol: float):
     -------
     V : (n', 3), F : (m', k') padded with -1, uv : (n', 2): the first node of each group kept
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
+    from pqcad.mesh import merge_close_vertices
 
-    from pqcad.mesh import pad_faces
-
-    pairs = cKDTree(V).query_pairs(tol, output_type="ndarray")
-    if len(pairs) == 0:
-        return V, F, uv
-    n = len(V)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, lab = connected_components(graph, directed=False)
-    first = np.full(lab.max() + 1, n)
-    np.minimum.at(first, lab, np.arange(n))
-    rep = first[lab]  # each node -> the first node of its group
-    used = np.unique(rep)
-    remap = np.full(n, -1)
-    remap[used] = np.arange(len(used))
-    cells = []
-    for f in np.asarray(F):
-        loop = [int(remap[rep[v]]) for v in f if v >= 0]
-        loop = [v for i, v in enumerate(loop) if v != loop[i - 1]]
-        if len(set(loop)) >= 3:
-            cells.append(loop)
-    return V[used], pad_faces(cells), uv[used]
+    W, G, new = merge_close_vertices(V, F, tol)
+    first = np.full(len(W), len(V))
+    np.minimum.at(first, new, np.arange(len(V)))  # the node each vertex keeps (the group's first)
+    return W, G, np.asarray(uv)[first]
 
 
 def translational_net(surface, panel_size: float):
