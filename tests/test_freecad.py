@@ -14,9 +14,9 @@ solids on the roof (in mm: FreeCAD's unit); on a clash with an earlier run the l
 pqcad's rejects as red outlines at the centres report.json gives; a lone face of a STEP
 (CAx-IF trj7); errors (no face, pqcad missing, panel size 0: not remembered) in one line.
 In the GUI (Xvfb): the Task panel, colours of the view objects against pqcad's ramp of the
-schedule's planarity (computed here), one undo step, and on the 1,280 panels of the roof at
-1.5 m: the macro's own time <= 30 s and no event-loop stall over 1 s. PQOpenPanels.py, the
-way to open panels.step in FreeCAD 0.20, is checked on its own.
+schedule's planarity (computed here), one undo step. The 1,280 panels of the roof at 1.5 m
+(the macro's own time, event-loop stalls) are measured by ``scripts/bench_freecad.py``, not
+here. PQOpenPanels.py, the way to open panels.step in FreeCAD 0.20, is checked on its own.
 
 The tests skip, saying why, only where FreeCAD is not installed (``freecadcmd`` not on PATH):
 ``apt-get install -y --no-install-recommends freecad xvfb xauth``.
@@ -616,52 +616,6 @@ def test_gui_small_cases(tmp_path):
     assert res["undo_after"] == res["undo_before"] + 1 and res["after_undo"] == ["Roof"]
     assert res["lone"]["code"] in (0, 3) and res["lone_group"]["panels"], res["lone"]
     print(f"GUI small cases: {secs:.1f} s")
-
-
-def test_gui_default_roof_fast(tmp_path):
-    """The default roof at the default 1.5 m (about 1,280 panels) in the GUI: the macro's own
-    time (total minus pqcad) <= 30 s, FreeCAD's event loop never blocked more than 1 s,
-    every panel a named solid coloured by its planarity (view objects), one undo step."""
-    outdir = tmp_path / "out"
-    res, out, err, secs = run_gui(tmp_path, f"""
-        res = {{}}
-
-        def step1():
-            doc = roof_doc()
-            res["doc"] = doc.Name
-            res["undo_before"] = doc.UndoCount
-            FreeCADGui.Selection.addSelection(doc.Name, "Roof", "Face1")
-            run_gui_macro({{"PQCAD_OUTDIR": {str(outdir)!r}, "PQCAD_LAYOUT": "grid"}}, step2)
-
-        def step2(r):
-            res["run"] = r
-            doc = FreeCAD.getDocument(res["doc"])
-            g = [o for o in doc.Objects if o.Label == "PQ panels"][0]
-            res["names"] = [o.Label for o in g.Group]
-            res["solids"] = sum(len(o.Shape.Solids) == 1 for o in g.Group)
-            res["colours"] = colours(doc, "PQ panels")
-            res["undo_after"] = doc.UndoCount
-            doc.undo()
-            res["after_undo"] = [o.Label for o in doc.Objects]
-            finish(res)
-
-        QtCore.QTimer.singleShot(0, step1)
-        """, timeout=420)
-    run = res["run"]
-    t = run["times_s"]
-    print(f"GUI 1.5 m roof: macro total {t['total']:.1f} s, pqcad {t['pqcad']:.1f} s, reading panels "
-          f"{t['read']:.1f} s, adding them {t['objects']:.1f} s, longest event-loop stall {run['stall']:.2f} s")
-    assert run["code"] == 0, run
-    assert t["total"] - t["pqcad"] <= 30.0, t
-    assert run["stall"] <= 1.0, run["stall"]
-    report = json.loads((outdir / "report.json").read_text())
-    n = report["panels"]["count"]
-    assert n == 1280 and res["solids"] == n
-    assert res["names"] == step_names(outdir / "panels.step") == [f"P-{i:04d}" for i in range(1, n + 1)]
-    want = expected_colours(outdir)
-    for name, c in res["colours"].items():
-        assert max(abs(a - b) for a, b in zip(c, want[name])) < 1.5 / 255, (name, c, want[name])
-    assert res["undo_after"] == res["undo_before"] + 1 and res["after_undo"] == ["Roof"]
 
 
 def test_macro_header():

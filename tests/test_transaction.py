@@ -158,7 +158,10 @@ def test_not_reached_replaces_the_whole_run(good, tmp_path):
 
 def test_second_run_on_the_same_folder_is_refused(good, tmp_path):
     out = copy_of(good, tmp_path)
-    first = subprocess.Popen(cmd(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
+    # the first run is a longer job (1 m panels, tens of seconds) than the small one, so that it
+    # is still running (holding the lock) when the second has started and been refused
+    long_job = [sys.executable, "-m", "pqcad.cli", "panelize", JOB[0], "--panel-size", "1m", "-o", str(out)]
+    first = subprocess.Popen(long_job, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
     try:
         for line in first.stderr:
             if line.startswith("[1/6]"):  # the first run holds the lock

@@ -66,7 +66,7 @@ def find_span(knots, degree, t):
     knots = np.asarray(knots, float)
     n = len(knots) - degree - 1  # number of basis functions
     span = np.searchsorted(knots, t, side="right") - 1
-    return np.clip(span, degree, n - 1)
+    return np.minimum(np.maximum(span, degree), n - 1)  # np.clip costs ~20 us a call in overhead
 
 
 def basis_derivatives(knots, degree, span, t, nd):
@@ -190,16 +190,31 @@ def basis_from_polynomials(poly, degree, span, t, nd):
     ih = inv_h[span]
     x = (np.asarray(t, float) - centre[span]) * ih
     K = min(nd, p) + 1
-    # X[:, k, m] = d^k/dx^k x^m = m!/(m-k)! x^(m-k): the powers once, times the falling factorials
-    xp = np.ones((len(x), p + 1))
-    for m in range(1, p + 1):
-        xp[:, m] = xp[:, m - 1] * x
-    X = np.zeros((len(x), K, p + 1))
-    for k in range(K):
-        X[:, k, k:] = xp[:, :p + 1 - k] * _falling(p, k)[k:]
+    # X[:, k, m] = d^k/dx^k x^m = m!/(m-k)! x^(m-k): the powers once (a running product, as
+    # x * x * ...), gathered per order and times the falling factorials (zero where m < k)
+    xp = np.empty((len(x), p + 1))
+    xp[:, 0] = 1.0
+    xp[:, 1:] = np.cumprod(np.broadcast_to(x[:, None], (len(x), p)), axis=1)
+    idx, fac = _power_table(p, K)
+    X = xp[:, idx] * fac  # (N, K, p+1)
     ders = np.zeros((len(x), nd + 1, p + 1))
     ders[:, :K, :] = np.einsum("nkm,njm->nkj", X, C[span]) * (ih[:, None] ** np.arange(K))[:, :, None]
     return ders
+
+
+_POWER_TABLES: dict = {}
+
+
+def _power_table(p, K):
+    """``(idx, fac)`` ``(K, p + 1)``: column ``m - k`` of the powers and ``m!/(m-k)!`` (0 where
+    ``m < k``), cached per degree and order count."""
+    key = (p, K)
+    if key not in _POWER_TABLES:
+        m = np.arange(p + 1)
+        idx = np.maximum(m[None, :] - np.arange(K)[:, None], 0)
+        fac = np.stack([_falling(p, k) for k in range(K)])
+        _POWER_TABLES[key] = (idx, fac)
+    return _POWER_TABLES[key]
 
 
 def _falling(p, k):
@@ -232,8 +247,8 @@ def evaluate(data: BSplineSurfaceData, u, v, nd: int = 0):
     u = np.atleast_1d(np.asarray(u, float)).ravel()
     v = np.atleast_1d(np.asarray(v, float)).ravel()
     u0, u1, v0, v1 = data.domain
-    u = np.clip(u, u0, u1)
-    v = np.clip(v, v0, v1)
+    u = np.minimum(np.maximum(u, u0), u1)  # as np.clip, without its per-call overhead
+    v = np.minimum(np.maximum(v, v0), v1)
     p, q = data.udeg, data.vdeg
     su = find_span(data.uknots, p, u)
     sv = find_span(data.vknots, q, v)
