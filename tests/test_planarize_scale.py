@@ -162,3 +162,19 @@ def test_public_entry_positional_keywords_and_strategies():
         got = metrics.diagonal_planarity(res.V, F)[0].max()
         assert res.converged and res.method == method and res.max_planarity == pytest.approx(got)
         assert np.array_equal(res.V[fixed], V[fixed])
+
+
+def test_large_mesh_reuses_its_factorisation(monkeypatch):
+    """From ``fast._LARGE`` quads a stale factorisation preconditions up to ``_STALE_CG_LARGE``
+    CG iterations (a new one costs about 20 there): the second Gauss-Newton step of a noisy
+    150 x 150 grid (22,500 quads) to 1e-3 reuses the first step's, and reaches the target."""
+    V, F = hypar_grid(150)
+    assert len(F) >= fast._LARGE
+    calls = []
+    real = fast._Factor.factor
+    monkeypatch.setattr(fast._Factor, "factor", lambda self, M: (calls.append(M.shape), real(self, M))[1])
+    res = fast.planarize(V, F, 1e-3, kind="diagonal")
+    assert res.converged and metrics.diagonal_planarity(res.V, F)[0].max() <= 1e-3
+    steps = [h for h in res.history[1:] if h.cg_iterations]
+    assert len(steps) >= 2 and len(calls) < len(steps), (len(calls), [h.cg_iterations for h in steps])
+    assert max(h.cg_iterations for h in steps) > fast._STALE_CG  # beyond the small-mesh limit

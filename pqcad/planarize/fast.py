@@ -141,6 +141,8 @@ _MARGIN = 0.8  # planarity dead zone as a fraction of the tolerance
 _JACOBI_SOFT = 0.05  # soft weight above which a step is preconditioned block-Jacobi (no factorisation)
 _JACOBI_CG = 30  # CG iterations a block-Jacobi step may take before the exact preconditioner is used
 _STALE_CG = 12  # CG iterations with the last factorisation before the face system is factorised again
+_STALE_CG_LARGE = 30  # the same from _LARGE quads up, where a factorisation costs ~20 CG iterations
+_LARGE = 20000  # quads
 _STALE_RATIO = 5.0  # largest change of the soft weight over which a factorisation is reused
 _SOFT_MIN = 1e-8  # smallest weight of the soft terms relative to planarity
 _LM_TRIES = 8  # step attempts (damping x 10 each) before giving up
@@ -988,7 +990,8 @@ class _Run:
         elif self.wood is not None and self.soft * _STALE_RATIO >= self.wood_soft:
             # factor once, update: the last factorisation (a few weights ago, at an earlier
             # iterate) preconditions this step unless CG needs too many iterations with it
-            delta, ncg, done = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, _STALE_CG, give_up=True)
+            limit = _STALE_CG_LARGE if len(pb.Fq) >= _LARGE else _STALE_CG
+            delta, ncg, done = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, limit, give_up=True)
         if not done:
             self.wood, self.wood_soft = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, Jm, pb), self.soft
             delta, k, _ = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, o.cg_max_iter, delta)
