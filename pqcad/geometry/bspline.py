@@ -190,31 +190,16 @@ def basis_from_polynomials(poly, degree, span, t, nd):
     ih = inv_h[span]
     x = (np.asarray(t, float) - centre[span]) * ih
     K = min(nd, p) + 1
-    # X[:, k, m] = d^k/dx^k x^m = m!/(m-k)! x^(m-k): the powers once (a running product, as
-    # x * x * ...), gathered per order and times the falling factorials (zero where m < k)
-    xp = np.empty((len(x), p + 1))
-    xp[:, 0] = 1.0
-    xp[:, 1:] = np.cumprod(np.broadcast_to(x[:, None], (len(x), p)), axis=1)
-    idx, fac = _power_table(p, K)
-    X = xp[:, idx] * fac  # (N, K, p+1)
+    # X[:, k, m] = d^k/dx^k x^m = m!/(m-k)! x^(m-k): the powers once, times the falling factorials
+    xp = np.ones((len(x), p + 1))
+    for m in range(1, p + 1):
+        xp[:, m] = xp[:, m - 1] * x
+    X = np.zeros((len(x), K, p + 1))
+    for k in range(K):
+        X[:, k, k:] = xp[:, :p + 1 - k] * _falling(p, k)[k:]
     ders = np.zeros((len(x), nd + 1, p + 1))
     ders[:, :K, :] = np.einsum("nkm,njm->nkj", X, C[span]) * (ih[:, None] ** np.arange(K))[:, :, None]
     return ders
-
-
-_POWER_TABLES: dict = {}
-
-
-def _power_table(p, K):
-    """``(idx, fac)`` ``(K, p + 1)``: column ``m - k`` of the powers and ``m!/(m-k)!`` (0 where
-    ``m < k``), cached per degree and order count."""
-    key = (p, K)
-    if key not in _POWER_TABLES:
-        m = np.arange(p + 1)
-        idx = np.maximum(m[None, :] - np.arange(K)[:, None], 0)
-        fac = np.stack([_falling(p, k) for k in range(K)])
-        _POWER_TABLES[key] = (idx, fac)
-    return _POWER_TABLES[key]
 
 
 def _falling(p, k):

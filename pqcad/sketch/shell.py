@@ -73,11 +73,16 @@ def _ends(lines) -> list:
 
 def _continue(cs, lines, steps, spacing, crease_deg) -> list:
     """The continuations of the line ends of ``lines`` that lie on a smooth join."""
+    ends = _ends(lines)
+    where = [None] * len(ends)
+    for f in sorted({e[0] for e in ends}):  # one closest-point call per face pair, not per end
+        mine = [i for i, e in enumerate(ends) if e[0] == f]
+        for i, gu in zip(mine, _across(cs, f, np.array([ends[i][1] for i in mine]), crease_deg)):
+            where[i] = gu
     seeds = {}
-    for f, P, t, _fam in _ends(lines):
-        g, uv = _across(cs, f, P, crease_deg)
+    for (g, uv), (_, p, t, _fam) in zip(where, ends):
         if g is not None and g in steps:
-            seeds.setdefault(g, []).append((uv, t, P))
+            seeds.setdefault(g, []).append((uv, t, p))
     out = []
     for g, items in seeds.items():
         face = cs.faces[g]
@@ -98,15 +103,29 @@ def _continue(cs, lines, steps, spacing, crease_deg) -> list:
     return out
 
 
-def _across(cs, f, P, crease_deg):
-    """The neighbour face of face ``f`` at its boundary point ``P`` and the parameters there,
-    when the two meet there within ``crease_deg`` (mesh-oriented normals); else ``(None, None)``."""
-    n_f = cs.normals(np.concatenate([[f], cs.faces[f].closest_point(P[None]).uv[0]])[None])[0]
+def _across(cs, f, P, crease_deg) -> list:
+    """For boundary points ``P (m, 3)`` of face ``f``: the neighbour face each lies on and its
+    parameters there, ``(g, uv)``, when the two faces meet there within ``crease_deg``
+    (mesh-oriented normals), else ``(None, None)``; the first neighbour (in ``cs.neighbours``
+    order) within the compound's tolerance decides."""
+    P = np.asarray(P, float).reshape(-1, 3)
+    m = len(P)
+    own = cs.faces[f].closest_point(P).uv
+    n_f = cs.normals(np.column_stack([np.full(m, f), own]))
+    out = [(None, None)] * m
+    left = np.ones(m, bool)  # points whose neighbour is still to be found
     for g in cs.neighbours[f]:
-        cp = cs.faces[g].closest_point(P[None])
-        if cp.distance[0] > cs.tol:
+        idx = np.flatnonzero(left)
+        if not len(idx):
+            break
+        cp = cs.faces[g].closest_point(P[idx])
+        on = cp.distance <= cs.tol
+        if not on.any():
             continue
-        n_g = cs.normals(np.concatenate([[g], cp.uv[0]])[None])[0]
-        ang = math.degrees(math.acos(float(np.clip(np.dot(n_f, n_g), -1.0, 1.0))))
-        return (g, cp.uv[0]) if ang <= crease_deg else (None, None)
-    return None, None
+        j, uv = idx[on], cp.uv[on]
+        n_g = cs.normals(np.column_stack([np.full(len(j), g), uv]))
+        ang = np.degrees(np.arccos(np.clip(np.sum(n_f[j] * n_g, axis=1), -1.0, 1.0)))
+        for k, a, w in zip(j, ang, uv):
+            out[k] = (g, w) if a <= crease_deg else (None, None)
+        left[j] = False
+    return out
