@@ -203,16 +203,8 @@ def _leave_face(surface, out, a, b, state, nodes, count) -> None:
     """
     h, fam, ref, lo, hi = state
     ho, fo, ro = h[out], fam[out], ref[out]
-    tlo, thi = np.zeros(out.size), np.ones(out.size)
-    for _ in range(14):  # the crossing to 1e-4 of a step
-        tm = 0.5 * (tlo + thi)
-        pm = a + tm[:, None] * (b - a)
-        ins = np.all((pm >= lo) & (pm <= hi), axis=1)
-        ins[ins] = surface.contains(pm[ins])
-        tlo = np.where(ins, tm, tlo)
-        thi = np.where(ins, thi, tm)
+    tc = _crossing(surface, a, b, lo, hi)
     last = a.copy()
-    tc = tlo.copy()
     pending = np.ones(out.size, bool)
     tlo = np.zeros(out.size)
     for shrink in (0.0, 1e-4, 1e-3, 1e-2, 0.05, 0.2, 0.5):
@@ -229,6 +221,27 @@ def _leave_face(surface, out, a, b, state, nodes, count) -> None:
     moved = tlo * ho > 1e-9 * surface.size
     nodes[out[moved], count[out[moved]]] = last[moved]
     count[out[moved]] += 1
+
+
+def _crossing(surface, a, b, lo, hi, rounds=(7, 7)) -> np.ndarray:
+    """``(n,)``: where the uv chords ``a -> b`` (``a`` inside the face, ``b`` outside) leave the
+    face, to ``2^-sum(rounds)`` of the chord (1e-4 of a step): the last inside sample of the
+    dyadic grid ``t = m / 2^14`` before the first one outside. Each round samples its bracket at
+    ``2^bits`` points in one containment call (what a bisection does in ``bits`` calls, on the
+    same points: the same result where the chord crosses the boundary once, the first crossing
+    where it crosses more often)."""
+    tlo, width = np.zeros(len(a)), 1.0
+    for bits in rounds:
+        k = 2 ** bits
+        width /= k
+        T = tlo[:, None] + width * np.arange(1, k)[None, :]  # (n, k - 1): tlo + width * k is outside
+        pm = (a[:, None, :] + T[..., None] * (b - a)[:, None, :]).reshape(-1, 2)
+        ins = np.all((pm >= lo) & (pm <= hi), axis=1)
+        ins[ins] = surface.contains(pm[ins])
+        outside = ~ins.reshape(len(a), k - 1)
+        first = np.where(outside.any(axis=1), np.argmax(outside, axis=1), k - 1)
+        tlo = tlo + width * first
+    return tlo
 
 
 def _near_lines(P, fam, ended, trees, distance) -> np.ndarray:
