@@ -407,3 +407,37 @@ def test_adaptive_sketch_step_costs_steps_only_where_lines_bend(real_dir):
     for ln in adaptive.lines:
         a = node_angles_deg(s, ln)[1:-1]
         assert a.size == 0 or np.percentile(a, 90) < 3.0, (ln.family, np.percentile(a, 90))
+
+
+def test_boundary_crossing_is_the_bisections_on_a_trimmed_face():
+    """The tracer's boundary crossing (two rounds of 128 samples, :func:`lpc._crossing`) equals a
+    14-step bisection of the chord where the chord leaves the face once (the court roof: an outer
+    trim and a round hole); each crossing is inside the face and 2^-14 of the chord before a
+    point outside it."""
+    s = load_surface(FIX / "court_roof.step")
+    u0, u1, v0, v1 = s.bounds
+    lo, hi = np.array([u0, v0]), np.array([u1, v1])
+    rng = np.random.default_rng(3)
+    a = rng.uniform(lo, hi, (400, 2))
+    a = a[s.contains(a)][:200]
+    ang = rng.uniform(0, 2 * np.pi, len(a))
+    b = a + 0.4 * (hi - lo) * np.column_stack([np.cos(ang), np.sin(ang)])
+
+    def inside(p):
+        ok = np.all((p >= lo) & (p <= hi), axis=1)
+        ok[ok] = s.contains(p[ok])
+        return ok
+
+    t = np.linspace(0, 1, 2001)[1:]
+    samples = inside((a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2)).reshape(len(a), -1)
+    keep = ~samples[:, -1] & (np.abs(np.diff(samples.astype(int), axis=1)).sum(axis=1) == 1)  # leaves once, ends out
+    a, b = a[keep], b[keep]
+    assert len(a) >= 20
+    tlo, thi = np.zeros(len(a)), np.ones(len(a))
+    for _ in range(14):
+        tm = 0.5 * (tlo + thi)
+        ins = inside(a + tm[:, None] * (b - a))
+        tlo, thi = np.where(ins, tm, tlo), np.where(ins, thi, tm)
+    tc = lpc._crossing(s, a, b, lo, hi)
+    assert np.array_equal(tc, tlo)
+    assert inside(a + tc[:, None] * (b - a)).all() and not inside(a + (tc + 2.0 ** -14)[:, None] * (b - a)).any()
