@@ -153,12 +153,9 @@ class CompoundSurface:
         samples on that face})``."""
         out = []
         for k, f in enumerate(self.faces):
-            rows = []
-            for e in f.boundary_edges:
-                if e.degenerated:
-                    continue
-                rows.append((e, {j: share for j, share in self._touched(spread(e.points, 33), k).items() if share > 0}))
-            out.append(rows)
+            edges = [e for e in f.boundary_edges if not e.degenerated]
+            shares = self._touched([spread(e.points, 33) for e in edges], k)
+            out.append([(e, {j: sh for j, sh in share.items() if sh > 0}) for e, share in zip(edges, shares)])
         return out
 
     @cached_property
@@ -176,13 +173,21 @@ class CompoundSurface:
         """Per face, the faces that touch its boundary (sorted positions)."""
         return [sorted({j for _, c in rows for j in c}) for rows in self._edge_contacts]
 
-    def _touched(self, pts, k) -> dict:
-        """The share of the points ``(m, 3)`` of face ``k`` that lie on each other face (within ``tol``)."""
-        out = {}
+    def _touched(self, samples, k) -> list:
+        """Per array of points ``(m, 3)`` in ``samples`` (the edges of face ``k``): the share of
+        its points that lie on each other face (within ``tol``), ``{face: share}``. One
+        closest-point call per other face, for all the edges whose points its box meets."""
+        out = [{} for _ in samples]
         for j, g in enumerate(self.faces):
-            if j == k or not _boxes_meet(g.bbox, pts, self.tol):
+            if j == k:
                 continue
-            out[j] = float(np.mean(g.closest_point(pts).distance <= self.tol))
+            hit = [i for i, pts in enumerate(samples) if _boxes_meet(g.bbox, pts, self.tol)]
+            if not hit:
+                continue
+            d = g.closest_point(np.concatenate([samples[i] for i in hit])).distance
+            ends = np.cumsum([len(samples[i]) for i in hit])
+            for i, di in zip(hit, np.split(d, ends[:-1])):
+                out[i][j] = float(np.mean(di <= self.tol))
         return out
 
     @cached_property
