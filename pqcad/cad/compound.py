@@ -125,13 +125,13 @@ class CompoundSurface:
 
     def _try_faces(self, P, idx, faces, best, tol, max_iter, uv0=None, seeded=False) -> None:
         """Closest points of ``P[idx]`` on ``faces`` (cold, from ``uv0``, or ``seeded`` from each
-        face's nearest parameter sample: one Newton run, for points next to a join), kept where
+        face's nearest grid or boundary sample: one Newton run, for points next to a join), kept where
         nearer than ``best`` (``fuv, S, d, onb``, updated; on a tie the face whose foot is inside wins)."""
         fuv, S, d, onb = best
         if not len(idx):
             return
         for k in faces:
-            start = self.faces[k].seed_uv(P[idx]) if seeded else uv0
+            start = self.faces[k].seed_uv_near_boundary(P[idx]) if seeded else uv0
             cp = self.faces[k].closest_point(P[idx], uv0=start, tol=tol, max_iter=max_iter)
             better = (cp.distance < d[idx] - self.tol) | ((cp.distance <= d[idx] + self.tol) & onb[idx]
                                                           & ~cp.on_boundary)

@@ -457,6 +457,21 @@ class Surface:
         _, idx = tree.query(np.asarray(P, float).reshape(-1, 3), k=k)
         return uv[idx]
 
+    @cached_property
+    def _boundary_uv(self) -> np.ndarray:
+        """The parameters ``(b, 2)`` of the :attr:`_boundary_tree` samples, in its order."""
+        return np.concatenate([e.uv for e in self._boundary_tree[1]])
+
+    def seed_uv_near_boundary(self, P) -> np.ndarray:
+        """Cold-start parameters ``(N, 2)`` for points next to the face's boundary (a join of a
+        shell): the nearest of the grid samples and the boundary samples (their pcurve
+        parameters), so that Newton starts on the boundary instead of a grid cell away."""
+        P = np.asarray(P, float).reshape(-1, 3)
+        tree, uv = self._seed_tree
+        dg, ig = tree.query(P)
+        db, ib = self._boundary_tree[0].query(P)
+        return np.where((db < dg)[:, None], self._boundary_uv[ib], uv[ig])
+
     def closest_point(self, P, uv0=None, tol: float | None = None, max_iter: int = 40) -> ClosestPoint:
         """Closest points on the trimmed face for an array of 3D points.
 
