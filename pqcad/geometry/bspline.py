@@ -13,6 +13,7 @@ Conventions: ``poles`` is ``(nu, nv, 3)``, ``weights`` ``(nu, nv)`` or ``None`` 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -202,12 +203,15 @@ def basis_from_polynomials(poly, degree, span, t, nd):
     return ders
 
 
+@lru_cache(maxsize=None)
 def _falling(p, k):
-    """``m! / (m - k)!`` for ``m = 0..p`` (0 where ``m < k``)."""
+    """``m! / (m - k)!`` for ``m = 0..p`` (0 where ``m < k``), cached (read-only: exact small
+    integers, computed once per degree and order instead of at every evaluation)."""
     m = np.arange(p + 1)
     out = np.ones(p + 1)
     for i in range(k):
         out = out * np.maximum(m - i, 0)
+    out.flags.writeable = False
     return out
 
 
