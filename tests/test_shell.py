@@ -323,3 +323,40 @@ def test_goteborg_bow_face_is_laid_in_quads():
     lay = shell_layout(cs, panel_size=0.1, levels=2)
     assert not lay.left_out and np.all(face_sizes(lay.mesh.F) == 4)
     validate(lay.mesh.V, lay.mesh.F)
+
+
+def test_points_beside_a_join_project_onto_the_nearer_face():
+    """Points just off the dome's joins, warm-started on the wrong face (at a corner of its
+    domain): the compound's closest points (the neighbours tried from their nearest grid or
+    boundary sample, :meth:`Surface.seed_uv_near_boundary`) match the best cold projection onto
+    each face on its own, and the boundary seed starts within a boundary-sample spacing of the
+    foot."""
+    from pqcad import api
+
+    cs = api.load_shell(FIX / "dome_patches.step")
+    rng = np.random.default_rng(5)
+    P, wrong = [], []
+    for k, rows in enumerate(cs._edge_contacts):
+        for e, contacts in rows:
+            for j in contacts:
+                pts = e.points[rng.choice(len(e.points), 6, replace=False)]
+                n = cs.faces[k].normals(cs.faces[k].closest_point(pts).uv)
+                P.append(pts + 1e-3 * cs.size * (0.2 * rng.standard_normal((6, 3)) + 0.1 * n))
+                wrong.append(np.full(6, j))
+    P, wrong = np.concatenate(P), np.concatenate(wrong)
+    corner = np.array([cs.faces[w].bounds[::2] for w in wrong])  # (u0, v0) of the wrong face
+    warm = cs.closest_point(P, uv0=np.column_stack([wrong, corner]))
+    cold = np.min([f.closest_point(P).distance for f in cs.faces], axis=0)
+    assert len(P) >= 24
+    assert np.abs(warm.distance - cold).max() <= 1e-9 * cs.size
+    checked = 0
+    for f in cs.faces:
+        on = f.closest_point(P)
+        near = on.on_boundary & (on.distance <= 2e-3 * cs.size)
+        if near.any():
+            seed = f.points(f.seed_uv_near_boundary(P[near]))
+            gap = np.linalg.norm(seed - on.points[near], axis=1)
+            spacing = np.max(np.linalg.norm(np.diff(f._boundary_tree[0].data, axis=0), axis=1))
+            assert gap.max() <= spacing
+            checked += int(near.sum())
+    assert checked >= 24
