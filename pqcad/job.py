@@ -31,6 +31,7 @@ import os
 import shutil
 import signal
 import stat
+import sys
 from pathlib import Path
 
 from pqcad.errors import InputError
@@ -48,11 +49,26 @@ class Interrupted(KeyboardInterrupt):
         self.exit_code = 128 + signum
 
 
+_PENDING: list = []  # signals whose Interrupted was raised, while handle_signals is active
+
+
 @contextlib.contextmanager
 def handle_signals():
-    """SIGINT and SIGTERM raise :class:`Interrupted` inside the block (main thread only)."""
+    """SIGINT and SIGTERM raise :class:`Interrupted` inside the block (main thread only).
+
+    A signal that lands inside a weakref callback or a ``__del__`` (an import's module lock,
+    a collected OpenCascade handle) raises where Python can only print the exception and go
+    on; such a swallowed :class:`Interrupted` is kept (no traceback printed) and raised again
+    by :func:`check_interrupted`: at the next step, and before a job's outputs land."""
     def raise_interrupted(signum, frame):
+        _PENDING.append(signum)
         raise Interrupted(signum)
+
+    default_hook = sys.unraisablehook
+
+    def unraisable(u):
+        if not isinstance(u.exc_value, Interrupted):
+            default_hook(u)
 
     old = {}
     try:
@@ -60,11 +76,23 @@ def handle_signals():
             old[sig] = signal.signal(sig, raise_interrupted)
     except ValueError:  # not the main thread: leave the handlers alone
         pass
+    if old:
+        sys.unraisablehook = unraisable
     try:
         yield
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
+        if old:
+            sys.unraisablehook = default_hook
+            _PENDING.clear()
+
+
+def check_interrupted() -> None:
+    """Raise :class:`Interrupted` for a SIGINT / SIGTERM that arrived and was swallowed (see
+    :func:`handle_signals`); nothing otherwise."""
+    if _PENDING:
+        raise Interrupted(_PENDING[0])
 
 
 @contextlib.contextmanager
@@ -244,6 +272,10 @@ class Job:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None and _PENDING:  # interrupted where the exception was swallowed: nothing lands
+            with _signals_held():
+                self._cleanup()
+            check_interrupted()
         with _signals_held():
             if exc_type is None:
                 try:

@@ -329,3 +329,35 @@ def test_a_swap_cut_between_its_renames_is_put_back(tmp_path):
         man = job.manifest()
     assert man == [{"name": "b.txt", "size": 7, "sha256": hashlib.sha256(b"new run").hexdigest()}]
     assert sorted(os.listdir(tmp_path)) == ["out"] and os.listdir(tmp_path / "out") == ["b.txt"]
+
+
+def test_a_signal_swallowed_in_a_destructor_still_stops_the_job(tmp_path, capfd):
+    """SIGTERM landing inside a ``__del__`` (as inside an import's lock callback: Python prints
+    such an exception and goes on): no traceback, the next step raises it again, and a job
+    that got past its last step without noticing writes nothing (the old run stays)."""
+    from pqcad.job import Interrupted, Job, check_interrupted, handle_signals
+    from pqcad.pipeline.record import StepClock
+
+    class Dropper:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):  # bytecodes inside __del__, where the handler runs
+                pass
+
+    old = tmp_path / "out"
+    with Job(old) as job:
+        write_text(job.path / "a.txt", "old run")
+        write_text(job.path / "report.json", json.dumps({"versions": {"pqcad": "x"}, "outputs": ["a.txt"]}))
+    with pytest.raises(Interrupted) as caught:
+        with handle_signals():
+            d = Dropper()
+            del d  # the handler's Interrupted is raised in __del__ and swallowed
+            with pytest.raises(Interrupted):
+                with StepClock().step("lpc"):
+                    pass
+            with Job(old) as job:  # a job past its last step: nothing may land
+                write_text(job.path / "b.txt", "new run")
+    assert caught.value.exit_code == 143
+    assert sorted(os.listdir(tmp_path)) == ["out"] and sorted(os.listdir(old)) == ["a.txt", "report.json"]
+    assert "Traceback" not in capfd.readouterr().err
+    check_interrupted()  # outside handle_signals: nothing pending any more

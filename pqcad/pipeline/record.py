@@ -52,6 +52,9 @@ class StepClock:
 
     @contextlib.contextmanager
     def step(self, name: str, title: str | None = None, number: str | None = None):
+        from pqcad.job import check_interrupted
+
+        check_interrupted()  # a signal swallowed in the step before: stop here
         if self.log and title:
             self.log(f"[{number}] {title}" if number else title)
         _reset_peak()
