@@ -515,6 +515,28 @@ def test_faceted_step_compact_shared_and_stable(tmp_path, curved):
     assert rep["ok"] and rep["occt_checked"] == 5 and rep["count"] == p.count
 
 
+@pytest.mark.parametrize("unit,name,mm", [("ft", "FOOT", 304.8), ("in", "INCH", 25.4)])
+def test_faceted_step_in_feet_and_inches(tmp_path, curved, unit, name, mm):
+    """Imperial panels take the compact faceted file too (a CONVERSION_BASED_UNIT of mm, as
+    OpenCascade writes one): OpenCascade reads the unit back, the names, and the coordinates as
+    written (volumes to 1e-9), and the verification passes."""
+    from pqcad.fabricate.panels import PanelOptions
+
+    V, F, rc = curved
+    p = build_panels(V, F, T, PanelOptions(tolerance=0.002), ids=rc)
+    path = tmp_path / f"panels_{unit}.step"
+    info = write_panels_step(path, p, unit)
+    assert info["format"] == "faceted" and info["bytes"] / p.count < 4000
+    text = path.read_text()
+    assert f"CONVERSION_BASED_UNIT('{name}'" in text and f"LENGTH_MEASURE({mm})" in text
+    items, file_unit = read_named_step(path)
+    assert file_unit == unit and [it.name for it in items] == p.ids
+    for it, v in zip(items, p.volume):
+        assert volume(it.shape) == pytest.approx(v, rel=1e-9)  # in the file's unit: not rescaled
+    rep = verify_step(path, p, unit=unit, sample=5)
+    assert rep["ok"] and rep["unit"] == unit and rep["count"] == p.count
+
+
 def test_faceted_verification_fails_on_a_damaged_file(tmp_path):
     import re
 

@@ -55,7 +55,7 @@ from OCP.TopTools import TopTools_IndexedMapOfShape
 
 from pqcad.errors import InputError
 from pqcad.fabricate.panels import Panels, planarity_rgb
-from pqcad.fabricate.step_text import SI_UNITS, faceted_step_text, is_faceted_panels, parse_panels
+from pqcad.fabricate.step_text import FACETED_UNITS, faceted_step_text, is_faceted_panels, parse_panels
 from pqcad.io_util import open_atomic
 from pqcad.units import canonical_unit
 from pqcad.cad._ocp import static
@@ -183,7 +183,7 @@ def _surface_step_text(surface, unit) -> str:
 def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protect=()) -> dict:
     """Write one named, planarity-coloured solid (or face, for ``t = 0``) per panel to STEP.
 
-    Solids in an SI unit with ASCII names are written as compact faceted B-rep
+    Solids in an SI unit, inches or feet, with ASCII names, are written as compact faceted B-rep
     (:func:`pqcad.fabricate.step_text.faceted_step_text`, ~3.4 KB a quad panel; the design
     surface, written by OpenCascade, appended); faces, other units or other names go through OpenCascade's XCAF writer
     (:func:`pqcad.cad.xcaf.write_named_step`, ~10 KB a panel).
@@ -213,7 +213,7 @@ def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protec
     surface = _as_shape(surface_face)
     t0 = time.perf_counter()
     colors = planarity_rgb(panels)
-    if panels.solid and u in SI_UNITS and all(n.isascii() for n in panels.ids):
+    if panels.solid and u in FACETED_UNITS and all(n.isascii() for n in panels.ids):
         fmt = "faceted"
         extra = None if surface is None else _surface_step_text(surface, u)
         text = faceted_step_text(panels, u, colors, PANEL_LAYER, extra=extra)

@@ -28,6 +28,9 @@ from pqcad.errors import InputError
 MARKER = "pqcad faceted panels"
 _SI_PREFIX = {"um": ".MICRO.", "mm": ".MILLI.", "cm": ".CENTI.", "dm": ".DECI.", "m": "$", "km": ".KILO."}
 SI_UNITS = tuple(_SI_PREFIX)
+#: imperial units as AP214 writes them (as OpenCascade does): a CONVERSION_BASED_UNIT of mm
+_CONVERTED = {"in": ("INCH", 25.4), "ft": ("FOOT", 304.8)}
+FACETED_UNITS = SI_UNITS + tuple(_CONVERTED)
 _E_ = "''"  # the empty STEP string
 
 
@@ -74,7 +77,14 @@ def _context(L: _Lines, unit: str):
     L.add(f"APPLICATION_PROTOCOL_DEFINITION('international standard','automotive_design',2000,#{apc})")
     pc = L.add(f"PRODUCT_CONTEXT('',#{apc},'mechanical')")
     pdc = L.add(f"PRODUCT_DEFINITION_CONTEXT('part definition',#{apc},'design')")
-    lu = L.add(f"( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT({_SI_PREFIX[unit]},.METRE.) )")
+    if unit in _SI_PREFIX:
+        lu = L.add(f"( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT({_SI_PREFIX[unit]},.METRE.) )")
+    else:
+        name, mm = _CONVERTED[unit]
+        base = L.add("( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT(.MILLI.,.METRE.) )")
+        measure = L.add(f"LENGTH_MEASURE_WITH_UNIT(LENGTH_MEASURE({_real(mm, 15)}),#{base})")
+        dims = L.add("DIMENSIONAL_EXPONENTS(1.,0.,0.,0.,0.,0.,0.)")
+        lu = L.add(f"( CONVERSION_BASED_UNIT('{name}',#{measure}) LENGTH_UNIT() NAMED_UNIT(#{dims}) )")
     au = L.add("( NAMED_UNIT(*) PLANE_ANGLE_UNIT() SI_UNIT($,.RADIAN.) )")
     su = L.add("( NAMED_UNIT(*) SI_UNIT($,.STERADIAN.) SOLID_ANGLE_UNIT() )")
     un = L.add(f"UNCERTAINTY_MEASURE_WITH_UNIT(LENGTH_MEASURE(1.E-07),#{lu},'distance_accuracy_value',"
@@ -152,18 +162,18 @@ def _append_step(L: _Lines, step_text: str) -> None:
 
 
 def faceted_step_text(panels, unit: str, colors, layer: str = "panels", extra: str | None = None) -> str:
-    """The whole STEP file of ``panels`` (solids) as text, in ``unit`` (an SI length unit).
+    """The whole STEP file of ``panels`` (solids) as text, in ``unit`` (an SI length unit, inch or foot).
 
     Parameters
     ----------
     panels : :class:`pqcad.fabricate.panels.Panels` with ``solid`` True
-    unit : one of :data:`SI_UNITS` (coordinates are written as they are)
+    unit : one of :data:`FACETED_UNITS` (SI units, inch and foot; coordinates are written as they are)
     colors : (m, 3) sRGB 0..1, one per panel
     extra : text of another STEP file (same unit) whose entities are appended after the
         panels (the design surface, written by OpenCascade)
     """
-    if unit not in _SI_PREFIX:
-        raise InputError(f"the compact STEP writer takes SI length units only, got {unit!r}")
+    if unit not in FACETED_UNITS:
+        raise InputError(f"the compact STEP writer takes {', '.join(FACETED_UNITS)} only, got {unit!r}")
     L = _Lines()
     pc, pdc, ctx, ax = _context(L, unit)
     styles = {}
