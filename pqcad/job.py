@@ -272,18 +272,16 @@ class Job:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is None and _PENDING:  # interrupted where the exception was swallowed: nothing lands
-            with _signals_held():
-                self._cleanup()
-            check_interrupted()
         with _signals_held():
-            if exc_type is None:
+            if exc_type is None and not _PENDING:  # (pending: an interruption swallowed, nothing lands)
                 try:
                     self._swap()
                 except OSError as e:
                     self._cleanup()
                     raise InputError(f"cannot replace the output folder: {e.strerror or e}", self.final) from None
             self._cleanup()
+        if exc_type is None:
+            check_interrupted()
         return False
 
     def _swap(self) -> None:

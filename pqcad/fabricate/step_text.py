@@ -24,12 +24,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.units import METRES_PER_UNIT
 
 MARKER = "pqcad faceted panels"
 _SI_PREFIX = {"um": ".MICRO.", "mm": ".MILLI.", "cm": ".CENTI.", "dm": ".DECI.", "m": "$", "km": ".KILO."}
 SI_UNITS = tuple(_SI_PREFIX)
-#: imperial units as AP214 writes them (as OpenCascade does): a CONVERSION_BASED_UNIT of mm
-_CONVERTED = {"in": ("INCH", 25.4), "ft": ("FOOT", 304.8)}
+#: imperial units as AP214 writes them (as OpenCascade does): a CONVERSION_BASED_UNIT of mm, named
+_CONVERTED = {"in": "INCH", "ft": "FOOT"}
 FACETED_UNITS = SI_UNITS + tuple(_CONVERTED)
 _E_ = "''"  # the empty STEP string
 
@@ -80,11 +81,11 @@ def _context(L: _Lines, unit: str):
     if unit in _SI_PREFIX:
         lu = L.add(f"( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT({_SI_PREFIX[unit]},.METRE.) )")
     else:
-        name, mm = _CONVERTED[unit]
         base = L.add("( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT(.MILLI.,.METRE.) )")
+        mm = 1000.0 * METRES_PER_UNIT[unit]
         measure = L.add(f"LENGTH_MEASURE_WITH_UNIT(LENGTH_MEASURE({_real(mm, 15)}),#{base})")
         dims = L.add("DIMENSIONAL_EXPONENTS(1.,0.,0.,0.,0.,0.,0.)")
-        lu = L.add(f"( CONVERSION_BASED_UNIT('{name}',#{measure}) LENGTH_UNIT() NAMED_UNIT(#{dims}) )")
+        lu = L.add(f"( CONVERSION_BASED_UNIT('{_CONVERTED[unit]}',#{measure}) LENGTH_UNIT() NAMED_UNIT(#{dims}) )")
     au = L.add("( NAMED_UNIT(*) PLANE_ANGLE_UNIT() SI_UNIT($,.RADIAN.) )")
     su = L.add("( NAMED_UNIT(*) SI_UNIT($,.STERADIAN.) SOLID_ANGLE_UNIT() )")
     un = L.add(f"UNCERTAINTY_MEASURE_WITH_UNIT(LENGTH_MEASURE(1.E-07),#{lu},'distance_accuracy_value',"

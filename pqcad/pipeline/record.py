@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pqcad import __version__
+from pqcad.job import check_interrupted
 
 
 def _peak_rss_bytes() -> int:
@@ -52,8 +53,6 @@ class StepClock:
 
     @contextlib.contextmanager
     def step(self, name: str, title: str | None = None, number: str | None = None):
-        from pqcad.job import check_interrupted
-
         check_interrupted()  # a signal swallowed in the step before: stop here
         if self.log and title:
             self.log(f"[{number}] {title}" if number else title)
