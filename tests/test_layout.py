@@ -265,43 +265,52 @@ def test_structured_curvature_grid_on_a_narrow_hull():
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
 def test_auto_on_a_narrow_face_keeps_the_flatter_at_the_same_panels():
-    """auto on a narrow untrimmed face: the curvature grid and the grid at the same level
-    (the same panel count), the kept one the flatter after subdivision."""
+    """auto on a narrow untrimmed face (the Wigley hull at 1/30 of its size, about three
+    crude edges deep at 2 levels): the curvature-aligned lattice at the panels themselves
+    and the grid at the same level (the same panel size), the kept one the flatter."""
     from pqcad.topology.auto import auto_topology
 
     s = pqcad.load(REAL / "dealii_wigley.iges")
     crude, mesh = auto_topology(s, s.size / 30.0, 2)
     cmp = crude.info["compared"]
-    assert [c["ran"] for c in cmp][0] == "curvature grid" and len(cmp) == 2
-    assert cmp[0]["levels"] == cmp[1]["levels"] == 0 and cmp[0]["crude_faces"] == cmp[1]["crude_faces"]
+    assert [c["ran"] for c in cmp][:2] == ["curvature-aligned", "grid"], cmp
+    assert cmp[0]["levels"] == cmp[1]["levels"] == 0  # and the grid at the levels asked for, if any
+    assert abs(cmp[0]["crude_faces"] - cmp[1]["crude_faces"]) <= 0.25 * cmp[1]["crude_faces"]
     rp = relative_planarity(mesh.V, mesh.F)
     assert np.isclose(np.percentile(rp, 95), min(c["p95_rp_subdivided"] for c in cmp))
-    assert_valid_layout(crude, s.size / 30.0)
+    assert crude.info["ran"] == "curvature-aligned" and "cell_warning" not in crude.info
+    assert set((crude.F >= 0).sum(axis=1)) <= {3, 4}  # the ring's cells cut into panels
+    # valid by construction, triangles (the pentagons' halves) measured as triangles
+    from pqcad.topology.auto import cell_quality_mixed
+
+    angle, edge = cell_quality_mixed(crude.V, crude.F, s.size / 30.0)
+    assert angle >= 20.0 - 1e-9 and edge >= 0.3 - 1e-9, (angle, edge)
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
 def test_wigley_hull_default_layout_end_to_end(tmp_path):
-    """``pqcad panelize`` with the default layout on the Wigley hull at 1/30 of its size.
+    """``pqcad panelize`` with the default layout on the Wigley hull at 1/30 of its size, 1 %.
 
-    At this panel the reachable planarity is about 6 %, whichever layout: at the keel-stem
-    corners the keel and the stem lie in the centre plane and the hull is a hyperbolic
-    paraboloid whose rulings they are (``y ~ 2B (1 - xi)(1 - zeta)``), so a corner panel has
-    three vertices in that plane and the fourth ``~ 2B dxi dzeta`` off it: its rp falls only
-    linearly with the panel. The test asks for that tolerance (7 %), exit 0, every panel
-    valid and the mesh within 5 % of the panel of the surface.
+    Near the keel-stem corners the keel and the stem lie in the centre plane and the hull is
+    a hyperbolic paraboloid whose rulings they are (``y ~ 2B (1 - xi)(1 - zeta)``): a grid
+    quad there has three vertices in that plane and the fourth off it, so its rp falls only
+    linearly with the panel (5.9 % here, 3.5 % at 1/60). The lines of curvature cross the
+    keel and the stem at 45 deg; the curvature-aligned lattice at the panels follows them
+    and its boundary ring closes the corners with triangles: exit 0 at 1 %, every panel
+    valid and within 5 % of the panel of the surface.
     """
     path = REAL / "dealii_wigley.iges"
     s = pqcad.load(path)
     panel = s.size / 30.0
     out = tmp_path / "wigley"
     r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
-                        repr(panel), "--tolerance", "7%", "-q"], capture_output=True, text=True, timeout=600)
+                        repr(panel), "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "report.json").read_text())
-    assert rep["crude"]["layout"]["ran"] in ("curvature grid", "grid", "iso-grid")
+    assert rep["crude"]["layout"]["ran"] == "curvature-aligned"
     assert rep.get("rejects", {}).get("count", 0) == 0
     V, F = read_obj(out / "planar.obj")
-    assert len(F) >= 100 and relative_planarity(V, F).max() <= 0.07 * (1 + 1e-9)
+    assert len(F) >= 100 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
     assert _faces_simple_in_plane(V, F)
     assert s.closest_point(V).distance.max() <= 0.05 * panel
     items, _ = read_named_step(out / "panels.step")
@@ -326,22 +335,24 @@ def test_hard_hull_returns_a_flatter_mesh_near_the_surface(tmp_path):
     assert rep["planar"]["surface_distance"]["max"] <= rep["planarize"]["max_deviation"] * (1 + 1e-6)
 
 
-def test_trimmed_freeform_default_layout_end_to_end(tmp_path):
-    """The trimmed freeform at 1 m panels: the curvature-aligned layout is kept and reaches
-    1 % (the grid stops at about 3 %, scripts/bench_layouts.py), every panel valid, within
-    5 % of the panel of the surface."""
+@pytest.mark.parametrize("panel", ["1m", None])
+def test_trimmed_freeform_default_layout_end_to_end(tmp_path, panel):
+    """The trimmed freeform at 1 m panels and at the default 1.5 m: the curvature-aligned
+    layout is kept and reaches 1 % (the grid stops at about 3 %, the iso-grid at 4.5 % at
+    1.5 m, scripts/bench_layouts.py), every panel valid, within 5 % of the panel of the
+    surface. At 1.5 m the face's strip beside its opening is under two crude edges wide at
+    1 and 2 levels: the lattice is laid at the panels (0 levels)."""
     path = FIX / "trimmed_freeform.step"
     out = tmp_path / "tf"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size", "1m",
-                        "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
+    r, rep = _panelize(path, out, "--tolerance", "1%", *(["--panel-size", panel] if panel else []))
     assert r.returncode == 0, r.stderr + r.stdout
-    rep = json.loads((out / "report.json").read_text())
     assert rep["crude"]["layout"]["ran"] == "curvature-aligned", rep["crude"]["layout"]
     assert rep.get("rejects", {}).get("count", 0) == 0
+    size = 1.0 if panel else 1.5
     V, F = read_obj(out / "planar.obj")
-    assert len(F) >= 500 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    assert len(F) >= (500 if panel else 250) and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
     assert _faces_simple_in_plane(V, F)
-    assert pqcad.load(path).closest_point(V).distance.max() <= 0.05 * 1.0
+    assert pqcad.load(path).closest_point(V).distance.max() <= 0.05 * size
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
@@ -404,3 +415,114 @@ def test_pole_face_iso_grid_has_no_zero_length_edge(tmp_path, real_dir):
         V, F = read_obj(out / name)[:2]
         size = float(np.linalg.norm(np.ptp(V, axis=0)))
         assert not cKDTree(V).query_pairs(1e-9 * size), name
+
+
+# ----------------------------------------------------------------------------- small and narrow faces
+def _panelize(path, out, *args):
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "-q", *args],
+                       capture_output=True, text=True, timeout=600)
+    return r, (json.loads((out / "report.json").read_text()) if (out / "report.json").is_file() else None)
+
+
+def _angle_to_hypar_lines(V, F, c=12.0):
+    """Angles (deg) between the edges of ``F``'s quads that do not touch the boundary and the
+    nearest line of curvature of ``z = x y / c``, from its closed form: with ``L = N = 0``
+    the lines of curvature solve ``E dx^2 = G dy^2``, ``E = 1 + (y/c)^2``, ``G = 1 + (x/c)^2``."""
+    from pqcad.mesh import _edge_map
+
+    E, inv, H, _, _ = _edge_map(F)
+    bnd = np.zeros(len(V), bool)
+    bnd[H[np.bincount(inv, minlength=len(E))[inv] == 1].ravel()] = True
+    edges = set()
+    for f in F[(F >= 0).sum(axis=1) == 4]:
+        if not bnd[f].any():
+            edges.update(tuple(sorted((f[i], f[(i + 1) % 4]))) for i in range(4))
+    e = np.array(sorted(edges))
+    M, D = 0.5 * (V[e[:, 0]] + V[e[:, 1]]), V[e[:, 1]] - V[e[:, 0]]
+    slope = np.sqrt((1 + (M[:, 1] / c) ** 2) / (1 + (M[:, 0] / c) ** 2))
+    angles = []
+    for sign in (1.0, -1.0):
+        d = np.column_stack([np.ones(len(M)), sign * slope])
+        cos = np.abs(np.einsum("ij,ij->i", D[:, :2], d)) / (np.linalg.norm(D[:, :2], axis=1) * np.linalg.norm(d, axis=1))
+        angles.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return np.minimum(*angles)
+
+
+def test_hypar_default_run_follows_its_curvature_lines(tmp_path):
+    """``pqcad panelize`` on the hypar with every default (1.5 m panels, 1 %). Its parameter
+    lines are its rulings, 45 deg to its lines of curvature, and the face is about four
+    crude edges across at 2 levels: the curvature-aligned lattice runs at fewer levels and,
+    at the panels themselves, follows the lines of curvature of the closed form to a few
+    degrees; exit 0, every panel valid and on the surface (the grid stops at 7.8 %)."""
+    path = FIX / "hyperbolic_paraboloid.step"
+    r, rep = _panelize(path, tmp_path / "hp")
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert rep["crude"]["layout"]["ran"] == "curvature-aligned", rep["crude"]["layout"]["why"]
+    V, F = read_obj(tmp_path / "hp" / "planar.obj")
+    assert len(F) >= 120 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    assert _faces_simple_in_plane(V, F)
+    assert np.abs(V[:, 2] - V[:, 0] * V[:, 1] / 12.0).max() <= 0.05 * 1.5  # z = x y / 12
+    ang = _angle_to_hypar_lines(V, F)
+    assert len(ang) >= 100 and np.median(ang) <= 1.0 and ang.max() <= 4.0, (np.median(ang), ang.max())
+    items, _ = read_named_step(tmp_path / "hp" / "panels.step")
+    assert len(items) == len(F)
+
+
+def test_combed_field_does_not_wrap_round_the_hypar():
+    """The vector field started at each cell's branch nearest to the u direction: on the
+    hypar, whose principal directions run at 45 deg to u, the choice is a toss-up from cell
+    to cell and the field winds round the face; its coordinates keep their orientation on
+    every cell (the local check passes) yet cover the face twice, which
+    :func:`covers_once` sees. Combed from the most anisotropic cell, the field stays within
+    a degree of the principal directions and the map covers the face once."""
+    from pqcad.topology import field as fd
+    from pqcad.topology.quadmesh import StMap
+
+    s = pqcad.load(FIX / "hyperbolic_paraboloid.step")
+    for edge in (3.0, 6.0):
+        g = fd.sample_grid(s, edge / 3.0)
+        theta, weight, _ = fd.principal_directions(s, g)
+        got = {}
+        for start in ("parameter", "combed"):
+            phi, mag = fd.aligned_vector_field(g, theta, weight, 0.15 * edge, start=start)
+            trust = weight * np.clip(mag, 0.0, 1.0)
+            S, T = fd.fit_coordinate(g, phi, trust, 1.0), fd.fit_coordinate(g, phi + np.pi / 2, trust, 1.0)
+            st = StMap(g.us, g.vs, S, T, g.active)
+            dev = np.abs(np.degrees(np.angle(np.exp(4j * (phi - theta)))) / 4)
+            got[start] = (fd.jacobian_ok(g, S, T)[0], fd.covers_once(g, S, T, [st.to_st(lp) for lp in s.uv_loops]),
+                          float(dev.max()))
+        assert got["parameter"][:2] == (True, False) and got["parameter"][2] > 10.0, got
+        assert got["combed"][:2] == (True, True) and got["combed"][2] <= 1.0, got
+
+
+def _polygon_area(P):
+    """Area of a planar polygon ``P (k, 3)`` (Newell normal)."""
+    n = np.sum(np.cross(P, np.roll(P, -1, axis=0)), axis=0)
+    return 0.5 * np.linalg.norm(n)
+
+
+@pytest.mark.parametrize("k,want", [(5, (1, 1)), (6, (2, 0)), (7, (2, 1)), (8, (3, 0))])
+def test_split_ring_polygons_into_quads_and_triangles(k, want):
+    """A pentagon -> a quad and a triangle, a hexagon -> two quads, larger -> quads and at
+    most one triangle; the pieces tile the polygon (same area, every side used once, every
+    diagonal twice), a lattice quad is kept as it is."""
+    from pqcad.topology.auto import split_ring_polygons
+
+    t = np.linspace(0, 2 * np.pi, k, endpoint=False) + 0.3
+    V = np.column_stack([3 * np.cos(t), 2 * np.sin(t), np.zeros(k)])
+    V = np.vstack([V, [[10, 0, 0], [11, 0, 0], [11, 1, 0], [10, 1, 0]]])
+    F = np.full((2, k), -1)
+    F[0] = np.arange(k)
+    F[1, :4] = np.arange(k, k + 4)
+    G = split_ring_polygons(V, F)
+    sizes = (G >= 0).sum(axis=1)
+    assert G.shape[1] == 4 and list(G[-1]) == list(range(k, k + 4))
+    pieces = G[:-1]
+    assert ((sizes[:-1] == 4).sum(), (sizes[:-1] == 3).sum()) == want
+    assert np.isclose(sum(_polygon_area(V[f[f >= 0]]) for f in pieces), _polygon_area(V[:k]), rtol=1e-12)
+    from collections import Counter
+
+    use = Counter(tuple(sorted((int(f[f >= 0][i]), int(f[f >= 0][(i + 1) % len(f[f >= 0])]))))
+                  for f in pieces for i in range(len(f[f >= 0])))
+    sides = {tuple(sorted((i, (i + 1) % k))) for i in range(k)}
+    assert all(use[e] == 1 for e in sides) and all(c == 2 for e, c in use.items() if e not in sides)

@@ -573,3 +573,23 @@ def test_build_panels_options_object_equals_keywords():
     assert a.edges == "mitre" and a.side == "mid" and a.levels == (-T / 2, T / 2)
     with pytest.raises(TypeError, match="unexpected keyword"):
         build_panels(V, F, T, edge="mitre")
+
+
+def test_default_sheet_holds_a_long_panel_lying_diagonally():
+    """The default DXF sheet grows to the largest panel: a long parallelogram whose first
+    edge runs at 45 deg to its length lies diagonally in its flat pattern's axes, and the
+    nesting turns it lengthwise (about 20.7 m), longer than its extent along either axis
+    (about 14.9 m); the sheet sized by that extent refused it (a hull's long boundary
+    panel, exit 2 from a default ``pqcad panelize``)."""
+    from pqcad.fabricate import _default_sheet
+    from pqcad.fabricate.flat import nest
+
+    V = np.array([[0.0, 0, 0], [1, 1, 0], [21, 1, 0], [20, 0, 0], [0, 5, 0], [3, 5, 0], [3, 8, 0], [0, 8, 0]])
+    F = np.array([[0, 1, 2, 3], [4, 5, 6, 7]])
+    p = build_panels(V, F, 0.024, tolerance=1e-6)
+    O2 = p.coords2d("outline")[0, :4]
+    assert np.ptp(O2, axis=0).max() < 16.0  # diagonal in its own pattern axes
+    sheet = _default_sheet(p, "m")
+    placements, W, H, _, _ = nest(p, "m", sheet=sheet)
+    assert len(placements) == 2 and max(pl["width"] for pl in placements) > 20.5
+    assert all(pl["width"] <= W and pl["height"] <= H for pl in placements)

@@ -52,12 +52,18 @@ def _split_legacy(outputs, options, legacy):
 
 
 def _default_sheet(P, unit):
-    """A standard 3.21 x 6 m glass sheet (metres, what ``nest()`` takes), larger when a panel needs it."""
+    """A standard 3.21 x 6 m glass sheet (metres, what ``nest()`` takes), larger when a panel needs it.
+
+    Sized by the largest panel's diameter (its longest corner-to-corner distance): the
+    nesting turns each panel to its own orientation, whose bounding box can be longer than
+    the panel's extent along the pattern's axes (a long panel lying diagonally), never
+    longer than its diameter."""
     from pqcad.units import METRES_PER_UNIT
 
     m = METRES_PER_UNIT[unit]
     O2 = P.coords2d("outline")
-    big = max(float(np.nanmax(np.ptp(O2[i, :int(P.sizes[i])], axis=0))) for i in range(P.count))
+    big = max(float(np.max(np.linalg.norm(Q[:, None] - Q[None], axis=2)))
+              for Q in (O2[i, :int(P.sizes[i])] for i in range(P.count)))
     side = 1.05 * big + 0.05 / m
     return (max(3.21 / m, side) * m, max(6.0 / m, side) * m)
 

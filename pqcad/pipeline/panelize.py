@@ -262,18 +262,26 @@ def _topology(run) -> None:
     elif run.user_crude is not None:
         crude = _user_crude(run)
     elif p.layout == "auto":  # curvature-aligned against the grid, judged after subdivision
-        crude, mesh = auto_topology(s, run.panel, run.levels, umbilics=run.data.get("umbilics"))
+        run.data["alternates"] = []  # the other candidates, planarised when the kept one misses
+        crude, mesh = auto_topology(s, run.panel, run.levels, umbilics=run.data.get("umbilics"),
+                                    alternates=run.data["alternates"])
     else:
         crude = crude_mesh(s, run.panel, run.levels, layout="grid" if p.layout == "bottom-up" else p.layout,
                            umbilics=run.data["umbilics"], lines=run.data["sketch"].lines if p.layout == "lpc" else None)
-    write_obj(run.out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {p.surface.path}"],
-              protect=[p.surface.path, p.topology], unit=run.unit)
+    _write_crude(run, crude)
     info = crude.info or {}
     run.log(f"      {len(crude.F)} crude faces, layout {info.get('ran', p.layout)}: {info.get('why', '')}")
     if info.get("cell_warning"):
         run.warnings.append(info["cell_warning"])
         run.log(f"      warning: {info['cell_warning']}")
     run.data.update(crude=crude, mesh=mesh)
+
+
+def _write_crude(run, crude) -> None:
+    from pqcad.mesh.io import write_obj
+
+    write_obj(run.out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {run.p.surface.path}"],
+              protect=[run.p.surface.path, run.p.topology], unit=run.unit)
 
 
 def _user_crude(run):
@@ -317,7 +325,6 @@ def _planarize(run) -> None:
     """Step 4: planarity to the target, on the surface; the bottom-up method on request."""
     from pqcad.mesh import Mesh, metrics
     from pqcad.mesh.io import write_obj
-    from pqcad.planarize import planarize
 
     p, s, mesh = run.p, run.s, run.data["mesh"]
     if p.layout == "bottom-up":
@@ -326,10 +333,9 @@ def _planarize(run) -> None:
 
         Vb, Fb, run.data["bu_hist"] = bottom_up(s, run.panel, run.tol, kind=run.kind, method=p.method, log=run.log)
         mesh = run.data["mesh"] = Mesh(Vb, Fb, None, {"layout": "bottom-up"})
-    res = planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=p.method, surface=s, max_iter=p.max_iter,
-                    controls=_crease_controls(run, mesh),
-                    progress=lambda it, *a: (it % 10 == 0 and run.log(f"      iteration {it}")) or True,
-                    log=run.out / "convergence.csv", max_deviation=run.max_dev)
+    res = _solve(run, mesh, run.out / "convergence.csv")
+    if not res.converged and run.data.get("alternates"):
+        res, mesh = _alternates(run, res, mesh)
     reached = bool(res.converged)
     write_obj(run.out / ("planar.obj" if reached else "planar.NOT-REACHED.obj"), res.V, res.F, header=[
         f"pqcad planar mesh ({p.method}), {run.kind} tolerance {run.tol:g}: " + ("reached" if reached else "NOT reached")],
@@ -340,6 +346,61 @@ def _planarize(run) -> None:
             f"max rp {100 * m_pl['metrics']['relative_planarity']['max']:.3g}%, max distance to surface "
             f"{d_pl.max():.3g} {run.unit}")
     run.data.update(res=res, reached=reached, d_pl=d_pl, m_pl=m_pl)
+
+
+def _solve(run, mesh, log_path):
+    """Step 4's solve of ``mesh`` (the run's method, tolerance, surface and deviation)."""
+    from pqcad.planarize import planarize
+
+    p = run.p
+    return planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=p.method, surface=run.s, max_iter=p.max_iter,
+                     controls=_crease_controls(run, mesh),
+                     progress=lambda it, *a: (it % 10 == 0 and run.log(f"      iteration {it}")) or True,
+                     log=log_path, max_deviation=run.max_dev)
+
+
+#: auto's other layouts tried in step 4 when the kept one misses the target, at most
+MAX_ALTERNATES = 2
+
+
+def _alternates(run, res, mesh):
+    """auto's other candidate layouts, best ranked first, planarised when the kept one
+    misses the target: the flatter start after subdivision is not always the one that
+    planarises (the monkey saddle at 1.5 m: star sectors at 2 levels stop at rp 1.9 %, at 1
+    level they reach 1 %). The first that reaches the target replaces it (crude.obj,
+    subdivided.obj, convergence.csv and the report say so); if none does the kept one stays.
+
+    Returns
+    -------
+    res, mesh : the planarisation and the subdivided mesh to go on with
+    """
+    import os
+
+    tmp = run.out / "convergence.alternate.csv"
+    first = run.data["crude"].info or {}
+    for crude, alt in run.data["alternates"][:MAX_ALTERNATES]:
+        info = crude.info or {}
+        label = f"{info.get('ran')} at {info.get('levels')} level(s)"
+        run.log(f"      not reached from {first.get('ran')} (rp {100 * res.max_planarity:.3g}%): trying {label}")
+        r = _solve(run, alt, tmp)
+        if r.converged:
+            os.replace(tmp, run.out / "convergence.csv")
+            info["compared"] = first.get("compared", info.get("compared"))
+            info["why"] = (f"{info.get('why', '')}; the flatter start ({first.get('ran')} at {first.get('levels')} "
+                           f"level(s)) stopped at rp {100 * res.max_planarity:.3g} %, this one reached the target")
+            info["replaced"] = {"ran": first.get("ran"), "levels": first.get("levels"),
+                                "max_rp_planar": float(res.max_planarity)}
+            run.levels = int(info.get("levels", run.levels))
+            if first.get("cell_warning") in run.warnings:
+                run.warnings.remove(first["cell_warning"])
+            if info.get("cell_warning"):
+                run.warnings.append(info["cell_warning"])
+            _write_crude(run, crude)
+            run.data.update(crude=crude, mesh=alt)
+            _subdivide(run)
+            return r, run.data["mesh"]
+    tmp.unlink(missing_ok=True)
+    return res, mesh
 
 
 def _crease_controls(run, mesh) -> list:

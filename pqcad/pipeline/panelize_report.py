@@ -10,7 +10,7 @@ import numpy as np
 from pqcad.pipeline.record import collect_timings, rejects_section, summary, versions
 
 LAYOUT_KEYS = ("layout", "ran", "why", "smoothing", "alignment_deg", "grid_alignment_deg", "levels", "cells",
-               "cell_warning", "compared", "patches", "faces_used")
+               "cell_warning", "compared", "replaced", "patches", "faces_used")
 
 
 def _status(run) -> str:

@@ -101,7 +101,8 @@ def _guard_size(surface, edge):
         raise InputError(f"about {est:.3g} crude cells: too fine, raise the panel size or the levels")
 
 
-def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.25, 0.5, 1.0), scale_weight=1.0):
+def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.25, 0.5, 1.0), scale_weight=1.0,
+                   ring=None):
     """A crude mesh whose edges follow the lines of principal curvature, valid by construction.
 
     Two coordinates ``(s, t)`` whose iso-lines follow the principal directions
@@ -116,10 +117,11 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     -------
     V, F, uv as :func:`grid_layout`, and a dict (``smoothing``, ``alignment_deg``: the
     anisotropy-weighted mean angle between the lattice lines and the principal directions,
-    ``grid_alignment_deg``: the same for the parameter lines)
+    ``grid_alignment_deg``: the same for the parameter lines). ``ring``: the
+    :class:`pqcad.topology.quadmesh.RingOptions` of the boundary ring (default rules)
     """
     from pqcad.topology import field as fd
-    from pqcad.topology.quadmesh import LayoutError, StMap, lattice_mesh
+    from pqcad.topology.quadmesh import LayoutError
 
     edge = crude_edge_length(panel_size, levels)
     _guard_size(surface, edge)
@@ -128,8 +130,32 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     if not weight.any():
         raise LayoutError("the face has no curvature direction worth following (flat or spherical)", final=True)
     why = "no smoothing gives an injective map"
+    loops_uv = surface.uv_loops
     for lf in smoothing:
-        phi, mag = fd.aligned_vector_field(g, theta, weight, lf * edge)
+        got, narrow = _aligned_try(surface, g, theta, weight, lf * edge, scale_weight, edge, loops_uv, ring)
+        if isinstance(got, str):
+            if narrow is not None:
+                raise narrow
+            why = got
+            continue
+        V, F, uv, S = got
+        info = {"smoothing": lf, **fd.alignment_report(g, S, theta, weight)}
+        return V, F, uv, info
+    raise LayoutError(why)
+
+
+def _aligned_try(surface, g, theta, weight, length, scale_weight, edge, loops_uv, ring=None):
+    """One smoothing of :func:`aligned_layout`: the lattice from the field started at the
+    parameter directions, else from the combed branches
+    (:func:`pqcad.topology.field.comb_branches`; a face whose principal directions run near
+    45 deg to its parameter lines). Returns ``((V, F, uv, S), None)``, or ``(why, narrow)``
+    with ``narrow`` the lattice's narrow-face error when both starts end in one."""
+    from pqcad.topology import field as fd
+    from pqcad.topology.quadmesh import LayoutError, StMap, lattice_mesh
+
+    why, narrow = "", None
+    for start in ("parameter", "combed"):
+        phi, mag = fd.aligned_vector_field(g, theta, weight, length, start=start)
         trust = weight * np.clip(mag, 0.0, 1.0)
         S = fd.fit_coordinate(g, phi, trust, scale_weight)
         T = fd.fit_coordinate(g, phi + np.pi / 2, trust, scale_weight)
@@ -137,16 +163,19 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
         if not ok:
             why = f"the curvature-aligned map folds in {int(bad.sum())} cell(s)"
             continue
+        stmap = StMap(g.us, g.vs, S, T, g.active)
+        if not fd.covers_once(g, S, T, [stmap.to_st(lp) for lp in loops_uv]):
+            why = "the curvature-aligned map wraps round (covers part of the face twice)"
+            continue
         try:
-            V, F, uv = lattice_mesh(surface, StMap(g.us, g.vs, S, T, g.active), edge)
+            V, F, uv = lattice_mesh(surface, stmap, edge, ring)
         except LayoutError as e:
-            if e.narrow:
-                raise
+            if e.narrow and narrow is None:
+                narrow = e
             why = str(e)
             continue
-        info = {"smoothing": lf, **fd.alignment_report(g, S, theta, weight)}
-        return V, F, uv, info
-    raise LayoutError(why)
+        return (V, F, uv, S), None
+    return why, narrow
 
 
 def iso_grid_layout(surface, panel_size: float, levels: int):

@@ -89,6 +89,112 @@ def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
     return angle >= min_angle_deg and edge >= min_edge
 
 
+def _corner_angles(P):
+    """Smallest corner angle (degrees) of one polygon ``P (k, 3)``."""
+    e = np.roll(P, -1, axis=0) - P
+    n = np.linalg.norm(e, axis=1)
+    c = np.einsum("ki,ki->k", -np.roll(e, 1, axis=0), e) / np.maximum(np.roll(n, 1) * n, 1e-300)
+    return float(np.degrees(np.arccos(np.clip(c, -1, 1))).min())
+
+
+def _split_polygon(V, f):
+    """Quads (and one triangle for an odd count) of one polygon ``f`` (vertex list): cut
+    off, along the diagonal whose two pieces have the largest smallest corner angle, a
+    quad (six corners and more; a hexagon gives two quads) or, from a pentagon, a quad and
+    a triangle."""
+    k = len(f)
+    if k <= 4:
+        return [f]
+    best, pieces = -1.0, None
+    for i in range(k):
+        g = f[i:] + f[:i]
+        cut, rest = g[:4], g[3:] + g[:1]  # a quad, and the remaining k - 2 corners
+        worst = min(_corner_angles(V[cut]), _corner_angles(V[rest]))
+        if worst > best:
+            best, pieces = worst, (cut, rest)
+    return [pieces[0]] + _split_polygon(V, pieces[1])
+
+
+def split_ring_polygons(V, F):
+    """Quads and triangles only: each pentagon becomes a quad and a triangle, each hexagon
+    two quads, a larger polygon quads and at most one triangle, cut along the diagonals
+    whose pieces have the largest smallest corner angle.
+
+    A lattice laid at 0 levels is the panel mesh itself: its boundary ring's pentagons and
+    hexagons (quads only after a subdivision) are cut so every panel is a quad or a
+    triangle; the lattice's quads are kept as they are.
+
+    Parameters
+    ----------
+    V : (n, 3), F : (m, k) padded with -1
+
+    Returns
+    -------
+    F2 : (m2, 4) padded with -1 (triangles end in -1)
+    """
+    from pqcad.mesh import pad_faces
+
+    out = []
+    for f in F:
+        out.extend(_split_polygon(V, [int(x) for x in f if x >= 0]))
+    return pad_faces(out)
+
+
+def aligned_panels(s, panel_size, ring=None):
+    """The curvature-aligned lattice laid at the panel size itself (0 levels): its cells are
+    the panels, the boundary ring's pentagons and hexagons cut into quads and triangles
+    (:func:`split_ring_polygons`). For a face too small or narrow for a coarser lattice
+    (a few crude edges across), where the ring's cells would be most of the mesh after
+    subdivision. ``ring``: :class:`pqcad.topology.quadmesh.RingOptions` (default rules).
+
+    Returns
+    -------
+    V (n, 3), F (m, 4) padded with -1, uv (n, 2), info dict as
+    :func:`pqcad.topology.aligned_layout`
+    """
+    from pqcad import topology as topo
+
+    V, F, uv, extra = topo.aligned_layout(s, panel_size, 0, ring=ring)
+    return V, split_ring_polygons(V, F), uv, extra
+
+
+#: the boundary ring's rules for the lattice at the panels when the default ones leave no
+#: ring (a hull's pointed ends): thinner cells, reported (``cell_warning``), are still far
+#: flatter than the iso-grid's cut cells, the last resort after it
+_RELAXED_PANEL_RING = dict(min_angle_deg=10.0, min_edge=0.15, max_sides=8)
+
+
+def _aligned_panels_tries(s, panel_size, reasons):
+    """:func:`aligned_panels` with the default ring rules, then the relaxed ones (its cells
+    measured and a ``cell_warning`` added where they break the sliver rules); None when
+    neither gives a mesh (the reasons noted)."""
+    from pqcad.topology.quadmesh import LayoutError, RingOptions
+
+    for ring, label in ((None, ""), (RingOptions(**_RELAXED_PANEL_RING), " (relaxed ring)")):
+        try:
+            V, F, uv, extra = aligned_panels(s, panel_size, ring)
+        except LayoutError as e:
+            reasons.append(f"curvature-aligned at 0 levels{label}: {e}")
+            continue
+        if ring is not None:
+            angle, edge = cell_quality_mixed(V, F, panel_size)
+            if angle < 20.0 or edge < 0.3:
+                extra["cell_warning"] = (f"the curvature-aligned panels' boundary cells break the sliver rules "
+                                         f"(smallest angle {angle:.3g} deg, shortest edge {edge:.2g} of the panel; "
+                                         f"rules 20 deg, 0.3): the default ring rules left no valid ring")
+        return V, F, uv, extra
+    return None
+
+
+def cell_quality_mixed(V, F, L) -> tuple:
+    """:func:`cell_quality` over quads and triangles ``F (m, 4)`` padded with -1."""
+    k = (F >= 0).sum(axis=1)
+    out = [cell_quality(V, F[k == 4][:, :4], L)] if (k == 4).any() else []
+    if (k == 3).any():
+        out.append(cell_quality(V, F[k == 3][:, :3], L))
+    return min(a for a, _ in out), min(e for _, e in out)
+
+
 def structured_levels(s, panel_size, levels, across: int = 3):
     """Subdivision levels to try for the structured curvature grid, coarsest first: from the
     most that leaves ``across`` crude cells across the face's narrow direction down to 0."""
@@ -158,6 +264,8 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
     reasons = []
 
     def done(V, F, uv, lev, ran, extra=None):
+        if lev == 0:  # no subdivision to turn a ring's pentagons and hexagons into quads
+            F = split_ring_polygons(V, F)
         info.update(extra or {}, levels=lev, crude_edge=topo.crude_edge_length(panel_size, lev), ran=ran,
                     why="; ".join(reasons + [f"{ran} layout at {lev} level(s)"]))
         return Mesh(V, F, uv, info)
@@ -168,6 +276,7 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
         got = _star(s, panel_size, levels, umbilics, reasons)
         if got is not None:
             return done(*got[:3], levels, "star sectors", got[3])
+        final = False
         for lev in range(levels, lowest - 1, -1):
             try:
                 V, F, uv, extra = topo.aligned_layout(s, panel_size, lev)
@@ -175,7 +284,12 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
             except LayoutError as e:
                 reasons.append(f"curvature-aligned at {lev} level(s): {e}")
                 if e.final:
+                    final = True
                     break
+        if levels > 0 and not final:
+            got = _aligned_panels_tries(s, panel_size, reasons)
+            if got is not None:
+                return done(*got[:3], 0, "curvature-aligned", got[3])
         if _plain_grid_valid(s):
             got = _structured(s, panel_size, levels, reasons)
             if got is not None:
@@ -216,7 +330,41 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
     return done(V, F, uv, lev, "iso-grid", extra)
 
 
-def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None):
+#: a curvature-aligned crude mesh with fewer cells is mostly boundary ring: auto also tries
+#: the lattice at the panels themselves (0 levels)
+_FEW_CELLS = 64
+
+
+def _aligned_panels_mesh(s, panel_size, base_info):
+    """:func:`aligned_panels` as a Mesh with ``base_info``'s keys (levels 0), or None."""
+    from pqcad.topology.quadmesh import LayoutError
+
+    try:
+        V, F, uv, extra = aligned_panels(s, panel_size)
+    except LayoutError:
+        return None
+    info = {**{k: v for k, v in base_info.items() if k not in ("smoothing", "alignment_deg", "grid_alignment_deg")},
+            **extra, "levels": 0, "crude_edge": panel_size, "ran": "curvature-aligned",
+            "why": base_info.get("why", "") + "; curvature-aligned at 0 levels (the panels) as well"}
+    return Mesh(V, F, uv, info)
+
+
+def _star_mesh(s, panel_size, levels, base_info, umbilics=None):
+    """The star sectors at ``levels`` as a Mesh with ``base_info``'s keys, or None."""
+    from pqcad import topology as topo
+    from pqcad.topology.quadmesh import LayoutError
+    from pqcad.topology.star import star_layout
+
+    try:
+        V, F, uv, extra = star_layout(s, panel_size, levels, umbilics=umbilics)
+    except LayoutError:
+        return None
+    info = {**base_info, **extra, "levels": levels, "crude_edge": topo.crude_edge_length(panel_size, levels),
+            "ran": "star sectors", "why": f"star sectors layout at {levels} level(s)"}
+    return Mesh(V, F, uv, info)
+
+
+def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None, alternates=None):
     """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
 
     On an untrimmed face with one interior star umbilic the star sectors
@@ -226,9 +374,16 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     one whose subdivided mesh is flatter (no quad with rp above 1/3, then the 95th
     percentile of the thesis's rp, then the max) is kept: following the curvature lines is the point, and where a lattice cannot follow
     them well (lemons and stars bend it, a narrow face leaves it one level coarse) the grid
-    may be the better start. On a narrow face (the curvature grid ran, at fewer levels) the
-    grid is built at the same level, so both have the same panels. ``info["compared"]``
-    holds both figures.
+    may be the better start. Where the curvature layout ran at fewer levels (a narrow or
+    small face) the grid is built at the same level, so both have the same panels. Where
+    the curvature-aligned lattice is mostly boundary ring (it dropped a level, or has fewer
+    than ``_FEW_CELLS`` cells) the lattice at the panels themselves
+    (:func:`aligned_panels`, 0 levels) is a third candidate; it is not subdivided, so the
+    broken-quad rule does not apply to it. Star sectors are also tried one level coarser
+    (a crude cell twice the size, four times fewer panels per cell). ``info["compared"]``
+    holds every candidate's figures. ``alternates``: a list that receives the other
+    candidates as ``(crude, mesh)`` pairs, best ranked first (``pqcad panelize``
+    planarises them in turn when the kept one misses the target).
 
     Returns
     -------
@@ -240,19 +395,36 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     s = _surface(surface)
     cands = [crude_mesh(s, panel_size, levels, layout="auto", umbilics="auto" if umbilics is None else umbilics)]
     ran = cands[0].info.get("ran")
-    if ran in ("curvature-aligned", "star sectors"):
+    lev0 = int(cands[0].info.get("levels", levels))
+    if ran == "curvature-aligned" and lev0 > 0 and (lev0 < max(levels, 2) or len(cands[0].F) < _FEW_CELLS):
+        # a face a few crude edges across: the lattice at the panels themselves too (its
+        # ring's cells, most of the mesh after a subdivision, stay single panels)
+        cands.append(_aligned_panels_mesh(s, panel_size, cands[0].info))
+    if ran == "star sectors":
+        if levels >= 2:
+            cands.append(_star_mesh(s, panel_size, levels - 1, cands[0].info, umbilics))
         cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
-    elif ran == "curvature grid":  # a narrow face: the grid at the same level, so the same panels
-        cands.append(crude_mesh(s, panel_size, int(cands[0].info["levels"]), layout="grid"))
+    elif ran in ("curvature-aligned", "curvature grid"):
+        # at the level the curvature layout ran (fewer on a narrow face): the same panels;
+        # and at the levels asked for, where the grid may fit when the lattice did not
+        cands.append(crude_mesh(s, panel_size, lev0, layout="grid"))
+        if lev0 < levels and ran == "curvature-aligned":
+            cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
+    cands = [c for c in cands if c is not None]
     scored = []
     for c in cands:
         m = onto_surface(c, s, levels=int(c.info.get("levels", levels)), callback=callback)
         rp = relative_planarity(m.V, m.F)
         rp = rp[np.isfinite(rp)]
         scored.append((float(np.percentile(rp, 95)) if len(rp) else 0.0, float(rp.max()) if len(rp) else 0.0, c, m))
-    # a quad bent by a third of its diagonal is broken (folded at subdivision): never prefer it
-    best = min(scored, key=lambda r: (r[1] > 1 / 3, round(r[0], 6), r[1]))
+    # a quad bent by a third of its diagonal is broken (folded at subdivision): never prefer
+    # it; a lattice at 0 levels is not subdivided, its cells valid by construction
+    best = min(scored, key=lambda r: (r[1] > 1 / 3 and int(r[2].info.get("levels", levels)) > 0, round(r[0], 6), r[1]))
     crude, mesh = best[2], best[3]
+    if alternates is not None:
+        ranked = sorted((r for r in scored if r is not best),
+                        key=lambda r: (r[1] > 1 / 3 and int(r[2].info.get("levels", levels)) > 0, round(r[0], 6), r[1]))
+        alternates.extend((r[2], r[3]) for r in ranked)
     compared = [{"ran": c.info.get("ran"), "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
                  "p95_rp_subdivided": p95, "max_rp_subdivided": mx} for p95, mx, c, _ in scored]
     crude.info["compared"] = compared

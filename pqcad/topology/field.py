@@ -285,10 +285,65 @@ def _nearest_branch(psi, phi):
     return psi + k * np.pi / 2
 
 
-def aligned_vector_field(grid: DomainGrid, theta, weight, length: float, rounds: int = 6):
+def comb_branches(grid: DomainGrid, psi, weight):
+    """One branch of the cross field ``psi`` per cell, continuous from cell to cell.
+
+    Grown from the most anisotropic cell (its branch the one nearest to the parameter
+    direction ``f1``) over the cell adjacency, most anisotropic cells first (Prim's order):
+    each cell takes the branch nearest to its neighbour's, carried across by the frame
+    connection, so the branch can only jump where the fronts meet in weak cells (around
+    umbilics). Choosing each cell's branch nearest to ``f1`` instead breaks a face whose
+    principal directions run at 45 deg to its parameter lines (a hyperbolic paraboloid over
+    its rulings) into patches of both branches, and the field then winds round the face.
+
+    Parameters
+    ----------
+    psi : (nc,) one direction of the cross per cell (cell frame), :func:`cross_field`
+    weight : (nc,) anisotropy weight
+
+    Returns
+    -------
+    phi : (nc,) ``psi + k pi / 2`` per cell (inactive cells keep ``psi``)
+    """
+    import heapq
+
+    E, _ = _cell_adjacency(grid)
+    rho = _connection(grid, E)
+    nc = len(psi)
+    # both directions of each pair: (cell, neighbour, angle offset from cell to neighbour)
+    src = np.concatenate([E[:, 0], E[:, 1]])
+    dst = np.concatenate([E[:, 1], E[:, 0]])
+    off = np.concatenate([-rho, rho])
+    order = np.argsort(src, kind="stable")
+    src, dst, off = src[order], dst[order], off[order]
+    start = np.searchsorted(src, np.arange(nc + 1))
+    phi = np.array(psi, float)
+    done = ~grid.active.ravel().copy()
+    w = np.nan_to_num(np.asarray(weight, float))
+    for root in np.argsort(-w, kind="stable"):
+        if done[root]:
+            continue
+        phi[root] = _nearest_branch(psi[root], 0.0)
+        heap = [(0.0, int(root), float(phi[root]))]
+        while heap:
+            _, c, want = heapq.heappop(heap)
+            if done[c]:
+                continue
+            done[c] = True
+            phi[c] = _nearest_branch(psi[c], want)
+            for k in range(start[c], start[c + 1]):
+                if not done[dst[k]]:
+                    heapq.heappush(heap, (-w[dst[k]], int(dst[k]), phi[c] + off[k]))
+    return phi
+
+
+def aligned_vector_field(grid: DomainGrid, theta, weight, length: float, rounds: int = 6, start: str = "parameter"):
     """A smooth vector field following, in each cell, the nearest branch of the cross field.
 
-    Starts from the branch nearest to the parameter direction ``f1`` and alternates
+    Starts from the branch nearest to the parameter direction ``f1`` in each cell
+    (``start="parameter"``) or from the combed branches (``start="combed"``,
+    :func:`comb_branches`: for principal directions near 45 deg to the parameter lines,
+    where the nearest branch is a toss-up from cell to cell), and alternates
     :func:`smooth_vector_field` against the chosen branches with re-choosing them, so that
     the field turns from one principal direction to the other where it must (around
     umbilics) in the cells where that costs least.
@@ -298,7 +353,7 @@ def aligned_vector_field(grid: DomainGrid, theta, weight, length: float, rounds:
     phi, mag : as :func:`smooth_vector_field`
     """
     psi = cross_field(grid, theta, weight, length)
-    phi = np.zeros_like(psi)
+    phi = comb_branches(grid, psi, weight) if start == "combed" else np.zeros_like(psi)
     mag = np.ones_like(psi)
     for _ in range(rounds):
         d = _nearest_branch(psi, phi)
@@ -396,6 +451,39 @@ def jacobian_ok(grid: DomainGrid, S, T, min_ratio: float = 0.02):
     sign = 1.0 if med >= 0 else -1.0
     bad = act & (det * sign < min_ratio * abs(med))
     return (not bad.any()) and med != 0.0, sign, bad
+
+
+def covers_once(grid: DomainGrid, S, T, loops_st, max_ratio: float = 1.5) -> bool:
+    """Whether ``(u, v) -> (s, t)`` covers its image once, not twice or more.
+
+    A map can keep its orientation on every cell and still wrap round (a field that turns
+    by a right angle across the face gives ``(s, t) ~ (x y, x^2 - y^2)``, a double cover).
+    Each trim loop's image must turn once (turning number +-1: a double cover runs round
+    twice), and the area swept by the cells inside the face, ``sum |det| du dv``, must not
+    exceed the area enclosed by the loops' images.
+
+    Parameters
+    ----------
+    S, T : (nu + 1, nv + 1) node values
+    loops_st : list of (k, 2) the trim loops' images in (s, t)
+    max_ratio : swept over enclosed area above which the map covers some region twice
+    """
+    Du, Dv = _gradient_operators(grid)
+    s, t = S.ravel(), T.ravel()
+    det = (Du @ s) * (Dv @ t) - (Dv @ s) * (Du @ t)
+    cell = np.outer(np.diff(grid.us), np.diff(grid.vs)).ravel()
+    inside = grid.inside.ravel()
+    for P in loops_st:
+        d = np.diff(np.vstack([P, P[:1]]), axis=0)
+        d = d[np.hypot(d[:, 0], d[:, 1]) > 0]
+        a = np.arctan2(d[:, 1], d[:, 0])
+        turn = np.angle(np.exp(1j * np.diff(np.append(a, a[0])))).sum() / (2 * np.pi)
+        if abs(round(turn)) != 1:
+            return False
+    swept = float(np.sum(np.abs(det[inside]) * cell[inside]))
+    enclosed = abs(sum(0.5 * float(np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1]))
+                       for P in loops_st))
+    return swept <= max_ratio * enclosed
 
 
 def alignment_report(grid: DomainGrid, S, theta, weight) -> dict:
