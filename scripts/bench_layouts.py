@@ -41,8 +41,11 @@ CASES = [
     ("wave roof", FIX / "wave_roof.step", None, "1.5m"),
     ("half-ellipsoid", FIX / "half_ellipsoid.step", None, "2m"),
     ("monkey saddle", FIX / "monkey_saddle.step", None, "0.6m"),
+    ("monkey saddle 1.5 m", FIX / "monkey_saddle.step", None, "1.5m"),
+    ("hypar", FIX / "hyperbolic_paraboloid.step", None, "1.5m"),
     ("off-centre star", None, None, "0.6m"),  # written on the fly: :func:`off_centre_star`
     ("trimmed freeform", FIX / "trimmed_freeform.step", None, "1m"),
+    ("trimmed freeform 1.5 m", FIX / "trimmed_freeform.step", None, "1.5m"),
     ("hullmod hull", REAL / "hullmod_rhino_hull.igs", None, None),
     ("OptiWISE face 3", REAL / "neumannkelvin_optiwise_hull.step", 3, None),
     ("BladeX blade", REAL / "bladex_blade_upper.iges", None, None),

@@ -57,7 +57,7 @@ def test_panelize_real_wigley_hull(tmp_path):
     # a corner sine of -0.17, an edge at 0.11 of its length, 7.9 mm off the hull); now it
     # keeps them convex and within 2.5 % of the panel size, and says the planarity was missed
     p = panelize(REAL / "dealii_wigley.step", "-o", out, "--panel-size", "0.08m", "--tolerance", "0.5%",
-                 "--thickness", "6mm")
+                 "--thickness", "6mm", "--layout", "grid")
     assert p.returncode == 3, p.stderr
     rep = json.loads((out / "report.json").read_text())
     pl = rep["planarize"]
@@ -69,11 +69,20 @@ def test_panelize_real_wigley_hull(tmp_path):
     # the thesis's DR reaches the target without folding too, but leaves the hull further
     out_dr = tmp_path / "wigley-dr"
     p = panelize(REAL / "dealii_wigley.step", "-o", out_dr, "--panel-size", "0.08m", "--tolerance", "0.5%",
-                 "--thickness", "6mm", "--method", "dr")
+                 "--thickness", "6mm", "--method", "dr", "--layout", "grid")
     assert p.returncode == 0, p.stderr
     rep_dr = check_outputs(out_dr, 0.005, "m")
     assert rep_dr["planarize"]["min_corner_sine"] > 0
     assert rep["planar"]["surface_distance"]["max"] < rep_dr["planar"]["surface_distance"]["max"]
+    # the default layout follows the lines of curvature, which cross the keel and the stem
+    # at 45 deg: its panels reach the target, near the hull
+    out_auto = tmp_path / "wigley-auto"
+    p = panelize(REAL / "dealii_wigley.step", "-o", out_auto, "--panel-size", "0.08m", "--tolerance", "0.5%",
+                 "--thickness", "6mm")
+    assert p.returncode == 0, p.stderr
+    rep_auto = check_outputs(out_auto, 0.005, "m")
+    assert rep_auto["crude"]["layout"]["ran"] == "curvature-aligned"
+    assert rep_auto["planar"]["surface_distance"]["max"] <= 0.05 * 0.08
 
 
 def test_panelize_default_surface_runs_from_anywhere(tmp_path):
