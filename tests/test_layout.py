@@ -318,21 +318,29 @@ def test_wigley_hull_default_layout_end_to_end(tmp_path):
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
-def test_hard_hull_returns_a_flatter_mesh_near_the_surface(tmp_path):
-    """hullmod at 1/30 of its size (panel x max|k| ~ 11: 1 % is out of reach): the planar mesh
-    is still much flatter than the subdivided one and within the solver's deviation target
-    (2.5 % of the mean edge) of the surface. (A first run whose every flatter iterate strayed
-    beyond the target is retried with a ten times stronger deviation term.)"""
+def test_hard_hull_default_layout_end_to_end(tmp_path):
+    """hullmod at 1/30 of its size with every other default (1 %): no lattice fits at 1 or 2
+    levels and the default ring rules leave its pointed ends without a ring, so the
+    curvature-aligned lattice is laid at the panels with the relaxed ring (its thin cells
+    reported); within the solver's default deviation (2.5 % of the mean edge) it stops at
+    about 3 %, and the run allows 4.5 % of the panel: exit 0, rp <= 1 %, every panel
+    simple in its plane, within 5 % of the panel of the surface (the iso-grid: 13 %)."""
     path = REAL / "hullmod_rhino_hull.igs"
     s = pqcad.load(path)
+    panel = s.size / 30.0
     out = tmp_path / "hull"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
-                        repr(s.size / 30.0), "-q"], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 3, r.stderr + r.stdout
-    rep = json.loads((out / "report.json").read_text())
-    sub, pl = rep["subdivided"]["relative_planarity"]["max"], rep["planar"]["relative_planarity"]["max"]
-    assert pl <= 0.5 * sub
-    assert rep["planar"]["surface_distance"]["max"] <= rep["planarize"]["max_deviation"] * (1 + 1e-6)
+    r, rep = _panelize(path, out, "--panel-size", repr(panel))
+    assert r.returncode == 0, r.stderr + r.stdout
+    lay = rep["crude"]["layout"]
+    assert lay["ran"] == "curvature-aligned" and lay["levels"] == 0 and "sliver rules" in lay["cell_warning"]
+    assert "4.5 % of the panel" in rep["planarize"]["reason"]
+    assert rep.get("rejects", {}).get("count", 0) == 0
+    V, F = read_obj(out / "planar.obj")
+    assert len(F) >= 100 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    assert _faces_simple_in_plane(V, F)
+    assert s.closest_point(V).distance.max() <= 0.05 * panel
+    items, _ = read_named_step(out / "panels.step")
+    assert len(items) == len(F)
 
 
 @pytest.mark.parametrize("panel", ["1m", None])

@@ -336,6 +336,8 @@ def _planarize(run) -> None:
     res = _solve(run, mesh, run.out / "convergence.csv")
     if not res.converged and run.data.get("alternates"):
         res, mesh = _alternates(run, res, mesh)
+    if not res.converged and run.max_dev is None and not run.several and p.layout != "bottom-up":
+        res = _widened(run, res, mesh)
     reached = bool(res.converged)
     write_obj(run.out / ("planar.obj" if reached else "planar.NOT-REACHED.obj"), res.V, res.F, header=[
         f"pqcad planar mesh ({p.method}), {run.kind} tolerance {run.tol:g}: " + ("reached" if reached else "NOT reached")],
@@ -348,7 +350,7 @@ def _planarize(run) -> None:
     run.data.update(res=res, reached=reached, d_pl=d_pl, m_pl=m_pl)
 
 
-def _solve(run, mesh, log_path):
+def _solve(run, mesh, log_path, max_dev=None):
     """Step 4's solve of ``mesh`` (the run's method, tolerance, surface and deviation)."""
     from pqcad.planarize import planarize
 
@@ -356,7 +358,39 @@ def _solve(run, mesh, log_path):
     return planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=p.method, surface=run.s, max_iter=p.max_iter,
                      controls=_crease_controls(run, mesh),
                      progress=lambda it, *a: (it % 10 == 0 and run.log(f"      iteration {it}")) or True,
-                     log=log_path, max_deviation=run.max_dev)
+                     log=log_path, max_deviation=run.max_dev if max_dev is None else max_dev)
+
+
+#: the distance to the surface a run may take, as a share of the panel size, when the
+#: planarity target is missed within the solver's default (2.5 % of the mean edge) and
+#: no --max-deviation was given: under the 5 % of the panel that a panel may stand off
+WIDE_DEVIATION = 0.045
+
+
+def _widened(run, res, mesh):
+    """Once more with the distance to the surface allowed up to ``WIDE_DEVIATION`` of the
+    panel size, when the target was missed within the default deviation: a flat panel a
+    little farther off (hullmod at 1/30 of its size: rp 3 % at 2.2 % of the panel, 0.86 %
+    at 4.5 %) is worth more than a bent one close by. Kept only if it reaches the target;
+    its reason says so."""
+    import os
+
+    if res.planarity_reached or getattr(res, "max_deviation", None) is None:
+        return res
+    wide = WIDE_DEVIATION * run.panel
+    if not np.isfinite(res.max_deviation) or wide <= res.max_deviation:
+        return res
+    tmp = run.out / "convergence.alternate.csv"
+    run.log(f"      not reached within {res.max_deviation:.3g} {run.unit} of the surface: trying "
+            f"{wide:.3g} {run.unit} ({100 * WIDE_DEVIATION:.3g} % of the panel)")
+    r = _solve(run, mesh, tmp, max_dev=wide)
+    if r.converged:
+        os.replace(tmp, run.out / "convergence.csv")
+        r.reason = (f"{r.reason} (within {100 * WIDE_DEVIATION:.3g} % of the panel of the surface: the target was "
+                    f"missed within {res.max_deviation:.3g} {run.unit}, rp {100 * res.max_planarity:.3g} %)")
+        return r
+    tmp.unlink(missing_ok=True)
+    return res
 
 
 #: auto's other layouts tried in step 4 when the kept one misses the target, at most

@@ -90,35 +90,56 @@ def _cells_ok(V, F, L, min_angle_deg=20.0, min_edge=0.3) -> bool:
 
 
 def _corner_angles(P):
-    """Smallest corner angle (degrees) of one polygon ``P (k, 3)``."""
+    """Corner angles (degrees) of one polygon ``P (k, 3)``."""
     e = np.roll(P, -1, axis=0) - P
     n = np.linalg.norm(e, axis=1)
     c = np.einsum("ki,ki->k", -np.roll(e, 1, axis=0), e) / np.maximum(np.roll(n, 1) * n, 1e-300)
-    return float(np.degrees(np.arccos(np.clip(c, -1, 1))).min())
+    return np.degrees(np.arccos(np.clip(c, -1, 1)))
+
+
+def _sharpness(P):
+    """How far the worst corner of ``P (k, 3)`` is from both 0 and 180 deg (a corner near
+    180 deg makes a quad a triangle in disguise, which a planariser's fold guard reads as a
+    fold)."""
+    a = _corner_angles(P)
+    return float(np.minimum(a, 180.0 - a).min())
+
+
+#: a corner straighter than this is no corner: a quad with one is cut into two triangles
+_STRAIGHT_DEG = 170.0
 
 
 def _split_polygon(V, f):
-    """Quads (and one triangle for an odd count) of one polygon ``f`` (vertex list): cut
-    off, along the diagonal whose two pieces have the largest smallest corner angle, a
-    quad (six corners and more; a hexagon gives two quads) or, from a pentagon, a quad and
-    a triangle."""
+    """Quads and triangles of one polygon ``f`` (vertex list): cut off, along the diagonal
+    whose two pieces keep every corner farthest from 0 and 180 deg, a quad (six corners and
+    more; a hexagon gives two quads) or, from a pentagon, a quad and a triangle. A quad with
+    a straight corner (a ring cell with a vertex on a straight stretch of the boundary)
+    becomes two triangles, cut from that corner."""
     k = len(f)
-    if k <= 4:
+    if k < 4:
         return [f]
-    best, pieces = -1.0, None
+    if k == 4:
+        a = _corner_angles(V[f])
+        i = int(np.argmax(a))
+        if a[i] <= _STRAIGHT_DEG:
+            return [f]
+        g = f[i:] + f[:i]
+        return [g[:3], [g[0], g[2], g[3]]]
+    best, pieces = -np.inf, None
     for i in range(k):
         g = f[i:] + f[:i]
         cut, rest = g[:4], g[3:] + g[:1]  # a quad, and the remaining k - 2 corners
-        worst = min(_corner_angles(V[cut]), _corner_angles(V[rest]))
+        worst = min(_sharpness(V[cut]), _sharpness(V[rest]))
         if worst > best:
             best, pieces = worst, (cut, rest)
-    return [pieces[0]] + _split_polygon(V, pieces[1])
+    return _split_polygon(V, pieces[0]) + _split_polygon(V, pieces[1])
 
 
 def split_ring_polygons(V, F):
     """Quads and triangles only: each pentagon becomes a quad and a triangle, each hexagon
     two quads, a larger polygon quads and at most one triangle, cut along the diagonals
-    whose pieces have the largest smallest corner angle.
+    whose pieces keep their corners farthest from 0 and 180 deg; a quad with a straight
+    corner (above ``_STRAIGHT_DEG``) becomes two triangles.
 
     A lattice laid at 0 levels is the panel mesh itself: its boundary ring's pentagons and
     hexagons (quads only after a subdivision) are cut so every panel is a quad or a
