@@ -472,6 +472,12 @@ def test_hypar_default_run_follows_its_curvature_lines(tmp_path):
     assert np.abs(V[:, 2] - V[:, 0] * V[:, 1] / 12.0).max() <= 0.05 * 1.5  # z = x y / 12
     ang = _angle_to_hypar_lines(V, F)
     assert len(ang) >= 100 and np.median(ang) <= 1.0 and ang.max() <= 4.0, (np.median(ang), ang.max())
+    # the hypar's symmetries (a half turn; x -> -x with z -> -z; x <-> y) hold for the layout
+    from scipy.spatial import cKDTree
+
+    C, _ = read_obj(tmp_path / "hp" / "crude.obj")
+    for T in (np.diag([-1.0, -1, 1]), np.diag([-1.0, 1, -1]), np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, 1]])):
+        assert cKDTree(C).query(C @ T.T)[0].max() <= 0.1 * 1.5
     items, _ = read_named_step(tmp_path / "hp" / "panels.step")
     assert len(items) == len(F)
 
@@ -534,3 +540,28 @@ def test_split_ring_polygons_into_quads_and_triangles(k, want):
                   for f in pieces for i in range(len(f[f >= 0])))
     sides = {tuple(sorted((i, (i + 1) % k))) for i in range(k)}
     assert all(use[e] == 1 for e in sides) and all(c == 2 for e, c in use.items() if e not in sides)
+
+
+def test_split_ring_polygons_cuts_inside_a_concave_cell():
+    """A concave pentagon (a notch at (2, 1)) and a quad with a straight corner: the cuts run
+    inside, every piece turns the polygon's way, the areas add up, no bow-tie; the quad
+    becomes two triangles from its straight corner."""
+    from pqcad.topology.auto import split_ring_polygons
+
+    V = np.array([[0.0, 0, 0], [4, 0, 0], [4, 4, 0], [2, 1, 0], [0, 4, 0],
+                  [10, 0, 0], [12, 0, 0], [14, 0, 0], [12, 3, 0]])
+    F = np.array([[0, 1, 2, 3, 4], [5, 6, 7, 8, -1]])
+    G = split_ring_polygons(V, F)
+
+    def signed(P):
+        return 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
+
+    pieces = [f[f >= 0] for f in G]
+    assert all(signed(V[p]) > 0 for p in pieces)
+    assert np.isclose(sum(signed(V[p]) for p in pieces if p.max() <= 4), signed(V[:5]), rtol=1e-12)
+    assert np.isclose(sum(signed(V[p]) for p in pieces if p.min() >= 5), signed(V[5:]), rtol=1e-12)
+    for p in pieces:
+        Q, k = V[p][:, :2], len(p)
+        assert not any(_segments_cross(Q[i], Q[(i + 1) % k], Q[j], Q[(j + 1) % k])
+                       for i in range(k) for j in range(i + 2, k) if not (i == 0 and j == k - 1))
+    assert sorted(len(p) for p in pieces if p.min() >= 5) == [3, 3] and any(6 in p and 8 in p for p in pieces)

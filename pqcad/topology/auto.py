@@ -107,14 +107,47 @@ def _sharpness(P):
 
 #: a corner straighter than this is no corner: a quad with one is cut into two triangles
 _STRAIGHT_DEG = 170.0
+#: a cut of a ring polygon keeps its pieces' corners this far from 0 and 180 deg, if it can
+_CLEAR_DEG = 15.0
+
+
+def _plane_coords(P):
+    """``P (k, 3)`` in the polygon's own plane (Newell normal): ``(k, 2)``."""
+    n = np.sum(np.cross(P, np.roll(P, -1, axis=0)), axis=0)
+    n = n / max(float(np.linalg.norm(n)), 1e-300)
+    a = np.eye(3)[int(np.argmin(np.abs(n)))]
+    e1 = np.cross(n, a)
+    e1 /= np.linalg.norm(e1)
+    Q = P - P.mean(axis=0)
+    return np.column_stack([Q @ e1, Q @ np.cross(n, e1)])
+
+
+def _signed_area(Q):
+    return 0.5 * float(np.sum(Q[:, 0] * np.roll(Q[:, 1], -1) - np.roll(Q[:, 0], -1) * Q[:, 1]))
+
+
+def _simple_2d(Q) -> bool:
+    """No two non-adjacent sides of the polygon ``Q (k, 2)`` cross."""
+    from pqcad.topology.quadmesh import _cross_seg
+
+    k = len(Q)
+    return not any(_cross_seg(Q[i], Q[(i + 1) % k], Q[j], Q[(j + 1) % k])
+                   for i in range(k) for j in range(i + 2, k) if not (i == 0 and j == k - 1))
+
+
+def _pieces_ok(Q, pos, pieces) -> bool:
+    """Every piece (indices into ``Q (k, 2)``, the polygon in its plane) simple and turning the
+    polygon's way (``pos``: its signed area is positive): the cut runs inside the polygon."""
+    return all(_simple_2d(Q[p]) and (_signed_area(Q[p]) > 0) == pos for p in pieces)
 
 
 def _split_polygon(V, f):
-    """Quads and triangles of one polygon ``f`` (vertex list): cut off, along the diagonal
-    whose two pieces keep every corner farthest from 0 and 180 deg, a quad (six corners and
-    more; a hexagon gives two quads) or, from a pentagon, a quad and a triangle. A quad with
-    a straight corner (a ring cell with a vertex on a straight stretch of the boundary)
-    becomes two triangles, cut from that corner."""
+    """Quads and triangles of one polygon ``f`` (vertex list): cut off a quad (six corners
+    and more; a hexagon gives two quads) or, from a pentagon, a quad and a triangle, along
+    the diagonal whose quads are flattest (relative planarity) among those whose pieces keep
+    their corners ``_CLEAR_DEG`` from 0 and 180 deg. A quad with a straight corner (a ring
+    cell with a vertex on a straight stretch of the boundary) becomes two triangles, cut
+    from that corner."""
     k = len(f)
     if k < 4:
         return [f]
@@ -125,14 +158,31 @@ def _split_polygon(V, f):
             return [f]
         g = f[i:] + f[:i]
         return [g[:3], [g[0], g[2], g[3]]]
-    best, pieces = -np.inf, None
+    from pqcad.mesh.metrics import relative_planarity
+
+    Q = _plane_coords(V[f])
+    pos = _signed_area(Q) > 0
+    where = {v: j for j, v in enumerate(f)}
+    cands = []
     for i in range(k):
         g = f[i:] + f[:i]
-        cut, rest = g[:4], g[3:] + g[:1]  # a quad, and the remaining k - 2 corners
-        worst = min(_sharpness(V[cut]), _sharpness(V[rest]))
-        if worst > best:
-            best, pieces = worst, (cut, rest)
-    return _split_polygon(V, pieces[0]) + _split_polygon(V, pieces[1])
+        pieces = _split_polygon(V, g[:4]) + _split_polygon(V, g[3:] + g[:1])  # a quad, the other k - 2
+        if not _pieces_ok(Q, pos, [[where[v] for v in q] for q in pieces]):
+            continue  # the cut leaves the polygon (a concave ring cell)
+        sharp = min(_sharpness(V[q]) for q in pieces)
+        flat = max([float(relative_planarity(V, np.array([q]))[0]) for q in pieces if len(q) == 4] + [0.0])
+        cands.append((sharp, flat, pieces))
+    if not cands:  # no cut of four consecutive corners stays inside: clip an ear instead
+        for i in range(k):
+            g = f[i:] + f[:i]
+            pieces = [g[:3]] + _split_polygon(V, g[2:] + g[:1])
+            if _pieces_ok(Q, pos, [[where[v] for v in q] for q in pieces]):
+                return pieces
+        return [f]
+    # the flattest of the cuts whose pieces' corners stay clear of 0 and 180 deg (15 deg, or
+    # the clearest there is)
+    floor = min(_CLEAR_DEG, max(c[0] for c in cands))
+    return min((c for c in cands if c[0] >= floor), key=lambda c: (round(c[1], 12), -c[0]))[2]
 
 
 def split_ring_polygons(V, F):
