@@ -544,8 +544,9 @@ def test_split_ring_polygons_into_quads_and_triangles(k, want):
 
 def test_split_ring_polygons_cuts_inside_a_concave_cell():
     """A concave pentagon (a notch at (2, 1)) and a quad with a straight corner: the cuts run
-    inside, every piece turns the polygon's way, the areas add up, no bow-tie; the quad
-    becomes two triangles from its straight corner."""
+    inside, every piece turns the polygon's way, the areas add up, no bow-tie; the quad (a
+    triangle's outline) is kept, planar (rp 0: the plane of its three collinear corners is
+    no reference)."""
     from pqcad.topology.auto import split_ring_polygons
 
     V = np.array([[0.0, 0, 0], [4, 0, 0], [4, 4, 0], [2, 1, 0], [0, 4, 0],
@@ -564,4 +565,7 @@ def test_split_ring_polygons_cuts_inside_a_concave_cell():
         Q, k = V[p][:, :2], len(p)
         assert not any(_segments_cross(Q[i], Q[(i + 1) % k], Q[j], Q[(j + 1) % k])
                        for i in range(k) for j in range(i + 2, k) if not (i == 0 and j == k - 1))
-    assert sorted(len(p) for p in pieces if p.min() >= 5) == [3, 3] and any(6 in p and 8 in p for p in pieces)
+    assert [list(p) for p in pieces if p.min() >= 5] == [[5, 6, 7, 8]]
+    W = V.copy()
+    W[6] += [0.0, 1e-3, 1e-3]  # a 0.04 deg kink out of plane: rp stays of the kink's size
+    assert relative_planarity(V, G[-1:])[0] == 0.0 and relative_planarity(W, G[-1:])[0] < 1e-3

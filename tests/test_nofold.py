@@ -274,3 +274,28 @@ def test_panelize_max_deviation_counts_as_not_reached(tmp_path):
     assert rep["status"] == "tolerance not reached" and rep["planarize"]["max_deviation"] == pytest.approx(5e-5)
     assert rep["planar"]["surface_distance"]["max"] <= 5e-5 or "max distance" in rep["planarize"]["reason"]
     assert (tmp_path / "tight" / "NOT-REACHED.txt").exists()
+
+
+def test_a_straight_corner_may_bend_a_little_inwards():
+    """A quad with a vertex on a straight side (a boundary cell's): the guard lets that corner
+    turn a few degrees reflex (a slight dart, still a simple polygon), not 15 degrees; a
+    corner that starts convex may not turn reflex at all."""
+    from pqcad.planarize.nofold import STRAIGHT_SLACK_DEG, FoldGuard, Guard
+
+    X0 = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [1, 1.5, 0], [3, 0, 0], [3, 1.5, 0]])
+    Fq = np.array([[0, 1, 2, 3], [2, 4, 5, 3]])  # vertex 1 straight (180 deg) in quad 0
+    E = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [2, 4], [4, 5], [5, 3]])
+    g = Guard(X0, Fq, E, FoldGuard())
+
+    def bent(deg, vertex=1, toward=(0.0, 1.0)):
+        X = X0.copy()
+        X[vertex, :2] += np.tan(np.radians(deg)) * 1.0 * np.array(toward)  # both sides 1 long
+        return X
+
+    assert not g.violations(bent(0.25 * STRAIGHT_SLACK_DEG))[0].any()  # inwards: reflex by half the slack
+    assert g.violations(bent(15.0))[0][0]
+    assert not g.violations(bent(-20.0))[0].any()  # outwards: convex, fine
+    # the convex corner at vertex 2 of quad 1 (90 deg) may not go reflex
+    X = X0.copy()
+    X[2, 0] = 3.6
+    assert g.violations(X)[0][1]

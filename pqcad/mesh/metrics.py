@@ -63,6 +63,10 @@ __all__ = [
 ]
 
 _COLLINEAR = 1e-12  # |a x b| <= _COLLINEAR * |a| |b| counts as collinear / parallel
+#: three corners of a quad whose sides meet within this sine of a straight line (about
+#: 2.9 deg; a ring cell with a vertex on a straight stretch of the boundary) define no
+#: plane to measure the fourth against: a 0.3 deg kink read as rp 59 % on a hull
+_NEAR_STRAIGHT = 0.05
 
 
 def _dot(a, b):
@@ -88,8 +92,9 @@ def _quad_corner_distances(P):
     nrm = np.cross(u, w)
     den = np.linalg.norm(nrm, axis=-1)
     num = np.abs(_dot(P - A, nrm))
-    ok = den > _COLLINEAR * np.linalg.norm(u, axis=-1) * np.linalg.norm(w, axis=-1)
-    # three collinear corners: the four points are coplanar, distance 0
+    ok = den > _NEAR_STRAIGHT * np.linalg.norm(u, axis=-1) * np.linalg.norm(w, axis=-1)
+    # three (nearly) collinear corners: their plane is no reference (it turns freely about
+    # their line); the other corners' distances measure the quad, this one counts 0
     return np.divide(num, den, out=np.zeros_like(num), where=ok & (den > 0))
 
 
@@ -150,7 +155,9 @@ def relative_planarity(V, F):
         5.1-5.4 with the printed ratio ``d/ap`` read as the intended ``ap/d``.
         Triangles: 0. Larger faces: distance of each vertex to the least-squares plane
         over the longest chord from that vertex, maximised. A zero diagonal (whose
-        corner distance is then 0) gives 0.
+        corner distance is then 0) gives 0. A corner whose other three are (nearly)
+        collinear (within ``_NEAR_STRAIGHT``, about 2.9 deg: their plane is no reference)
+        counts 0; the other corners measure the quad.
     """
     V, F = _vertices(V), _faces(F)
     s = face_sizes(F)

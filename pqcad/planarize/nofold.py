@@ -20,7 +20,9 @@ Gauss-Newton solver adds to its least squares system, and a *hard check* of a tr
 position (:meth:`Guard.violations`): a step that takes a quad below its floor is shortened
 or rejected by the solver (the dynamic relaxation holds the vertices of that quad). The
 floors of a quad that starts thin are relative to its start (half its starting sine), so a
-nearly degenerate input quad is held where it is, not forced open.
+nearly degenerate input quad is held where it is, not forced open; a corner that starts
+straight (within ``STRAIGHT_DEG`` of 180 deg, a vertex on a straight side) may turn up to
+``STRAIGHT_SLACK_DEG`` reflex, a slight dart, not a fold.
 """
 from __future__ import annotations
 
@@ -133,6 +135,12 @@ def tangent_normals(X, Fq):
     return N
 
 
+#: a corner within this of 180 deg at the start counts as straight (see :class:`Guard`)
+STRAIGHT_DEG = 5.0
+#: how far a straight corner may turn reflex
+STRAIGHT_SLACK_DEG = 10.0
+
+
 def _corner_parts(X, Fq, N):
     """Per corner ``(mq, 4)``: the edge vectors ``u`` to the next and ``w`` to the previous
     corner (each a tuple of three ``(mq, 4)`` coordinate arrays), ``|u| |w|`` and
@@ -203,6 +211,14 @@ class Guard:
         # starts folded (s0 <= 0) may not get worse
         self.s_act = np.where(s0 > 0, np.minimum(smin, 0.5 * s0), s0)
         self.s_hard = np.where(s0 > 0, 0.5 * self.s_act, s0 - 1e-9)
+        # a corner that starts straight (a vertex on a straight side: a boundary cell's) is no
+        # fold when it bends a little inwards: it may go STRAIGHT_SLACK_DEG reflex (the quad
+        # a slight dart, still simple), else it could not move at all
+        u, w, L, _ = _corner_parts(X0, self.Fq, self.N0)
+        cos0 = np.divide(u[0] * w[0] + u[1] * w[1] + u[2] * w[2], L, out=np.zeros_like(L), where=L > 0)
+        straight = (np.abs(s0) < math.sin(math.radians(STRAIGHT_DEG))) & (cos0 < 0)
+        self.s_act = np.where(straight, -math.sin(math.radians(0.5 * STRAIGHT_SLACK_DEG)), self.s_act)
+        self.s_hard = np.where(straight, -math.sin(math.radians(STRAIGHT_SLACK_DEG)), self.s_hard)
         ok = self.l0 > 0
         self.l_hard = np.where(ok, settings.min_edge_ratio * self.l0, -1.0)
         self.l_act = np.where(ok, edge_ratio_floor(settings) * self.l0, -1.0)

@@ -98,17 +98,19 @@ def _corner_angles(P):
 
 
 def _sharpness(P):
-    """How far the worst corner of ``P (k, 3)`` is from both 0 and 180 deg (a corner near
-    180 deg makes a quad a triangle in disguise, which a planariser's fold guard reads as a
-    fold)."""
+    """The smallest corner angle (deg) of ``P (k, 3)``, straight corners (above
+    ``_STRAIGHT_DEG``: a vertex on a straight stretch of a ring cell's boundary side) aside:
+    a quad with one is planar as it is, its outline a triangle."""
     a = _corner_angles(P)
-    return float(np.minimum(a, 180.0 - a).min())
+    a = a[a <= _STRAIGHT_DEG]
+    return float(a.min()) if len(a) else 0.0
 
 
-#: a corner straighter than this is no corner: a quad with one is cut into two triangles
+#: a corner straighter than this is no corner (see :func:`_sharpness`)
 _STRAIGHT_DEG = 170.0
-#: a cut of a ring polygon keeps its pieces' corners this far from 0 and 180 deg, if it can
-_CLEAR_DEG = 15.0
+#: a cut of a ring polygon keeps its pieces' corners this sharp at least, if it can (the
+#: sliver rule)
+_CLEAR_DEG = 20.0
 
 
 def _plane_coords(P):
@@ -145,19 +147,11 @@ def _split_polygon(V, f):
     """Quads and triangles of one polygon ``f`` (vertex list): cut off a quad (six corners
     and more; a hexagon gives two quads) or, from a pentagon, a quad and a triangle, along
     the diagonal whose quads are flattest (relative planarity) among those whose pieces keep
-    their corners ``_CLEAR_DEG`` from 0 and 180 deg. A quad with a straight corner (a ring
-    cell with a vertex on a straight stretch of the boundary) becomes two triangles, cut
-    from that corner."""
+    their corners (straight ones aside) at ``_CLEAR_DEG`` or more, or the sharpest there
+    are; only cuts that run inside the polygon count."""
     k = len(f)
-    if k < 4:
+    if k <= 4:
         return [f]
-    if k == 4:
-        a = _corner_angles(V[f])
-        i = int(np.argmax(a))
-        if a[i] <= _STRAIGHT_DEG:
-            return [f]
-        g = f[i:] + f[:i]
-        return [g[:3], [g[0], g[2], g[3]]]
     from pqcad.mesh.metrics import relative_planarity
 
     Q = _plane_coords(V[f])
@@ -179,8 +173,7 @@ def _split_polygon(V, f):
             if _pieces_ok(Q, pos, [[where[v] for v in q] for q in pieces]):
                 return pieces
         return [f]
-    # the flattest of the cuts whose pieces' corners stay clear of 0 and 180 deg (15 deg, or
-    # the clearest there is)
+    # the flattest of the cuts whose pieces' corners are 20 deg or more (or the best there is)
     floor = min(_CLEAR_DEG, max(c[0] for c in cands))
     return min((c for c in cands if c[0] >= floor), key=lambda c: (round(c[1], 12), -c[0]))[2]
 
@@ -188,8 +181,7 @@ def _split_polygon(V, f):
 def split_ring_polygons(V, F):
     """Quads and triangles only: each pentagon becomes a quad and a triangle, each hexagon
     two quads, a larger polygon quads and at most one triangle, cut along the diagonals
-    whose pieces keep their corners farthest from 0 and 180 deg; a quad with a straight
-    corner (above ``_STRAIGHT_DEG``) becomes two triangles.
+    whose quads are flattest among those without slivers (:func:`_split_polygon`).
 
     A lattice laid at 0 levels is the panel mesh itself: its boundary ring's pentagons and
     hexagons (quads only after a subdivision) are cut so every panel is a quad or a
@@ -211,10 +203,32 @@ def split_ring_polygons(V, F):
     return pad_faces(out)
 
 
+def panel_cells(V, F, uv):
+    """A lattice's cells as panels (0 levels): every polygon cut into quads and triangles
+    (:func:`split_ring_polygons`), unused vertices removed.
+
+    Parameters
+    ----------
+    V : (n, 3), F : (m, k) padded with -1, uv : (n, 2)
+
+    Returns
+    -------
+    V (n', 3), F (m', 4) padded with -1, uv (n', 2)
+    """
+    from pqcad.mesh import pad_faces
+
+    cells = [[int(x) for x in f if x >= 0] for f in F]
+    F2 = split_ring_polygons(V, pad_faces(cells))
+    used = np.unique(F2[F2 >= 0])
+    new = -np.ones(len(V), np.int64)
+    new[used] = np.arange(len(used))
+    return V[used], np.where(F2 >= 0, new[np.maximum(F2, 0)], -1), np.asarray(uv)[used]
+
+
 def aligned_panels(s, panel_size, ring=None):
     """The curvature-aligned lattice laid at the panel size itself (0 levels): its cells are
     the panels, the boundary ring's pentagons and hexagons cut into quads and triangles
-    (:func:`split_ring_polygons`). For a face too small or narrow for a coarser lattice
+    (:func:`panel_cells`). For a face too small or narrow for a coarser lattice
     (a few crude edges across), where the ring's cells would be most of the mesh after
     subdivision. ``ring``: :class:`pqcad.topology.quadmesh.RingOptions` (default rules).
 
@@ -226,7 +240,7 @@ def aligned_panels(s, panel_size, ring=None):
     from pqcad import topology as topo
 
     V, F, uv, extra = topo.aligned_layout(s, panel_size, 0, ring=ring)
-    return V, split_ring_polygons(V, F), uv, extra
+    return (*panel_cells(V, F, uv), extra)
 
 
 #: the boundary ring's rules for the lattice at the panels when the default ones leave no
@@ -336,7 +350,7 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
 
     def done(V, F, uv, lev, ran, extra=None):
         if lev == 0:  # no subdivision to turn a ring's pentagons and hexagons into quads
-            F = split_ring_polygons(V, F)
+            V, F, uv = panel_cells(V, F, uv)
         info.update(extra or {}, levels=lev, crude_edge=topo.crude_edge_length(panel_size, lev), ran=ran,
                     why="; ".join(reasons + [f"{ran} layout at {lev} level(s)"]))
         return Mesh(V, F, uv, info)
