@@ -308,13 +308,7 @@ def test_wigley_hull_default_layout_end_to_end(tmp_path):
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "report.json").read_text())
     assert rep["crude"]["layout"]["ran"] == "curvature-aligned"
-    assert rep.get("rejects", {}).get("count", 0) == 0
-    V, F = read_obj(out / "planar.obj")
-    assert len(F) >= 100 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
-    assert _faces_simple_in_plane(V, F)
-    assert s.closest_point(V).distance.max() <= 0.05 * panel
-    items, _ = read_named_step(out / "panels.step")
-    assert len(items) == len(F)
+    _assert_panels_ok(out, rep, s, panel)
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
@@ -334,13 +328,7 @@ def test_hard_hull_default_layout_end_to_end(tmp_path):
     lay = rep["crude"]["layout"]
     assert lay["ran"] == "curvature-aligned" and lay["levels"] == 0 and "sliver rules" in lay["cell_warning"]
     assert "4.5 % of the panel" in rep["planarize"]["reason"]
-    assert rep.get("rejects", {}).get("count", 0) == 0
-    V, F = read_obj(out / "planar.obj")
-    assert len(F) >= 100 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
-    assert _faces_simple_in_plane(V, F)
-    assert s.closest_point(V).distance.max() <= 0.05 * panel
-    items, _ = read_named_step(out / "panels.step")
-    assert len(items) == len(F)
+    _assert_panels_ok(out, rep, s, panel)
 
 
 @pytest.mark.parametrize("panel", ["1m", None])
@@ -426,6 +414,18 @@ def test_pole_face_iso_grid_has_no_zero_length_edge(tmp_path, real_dir):
 
 
 # ----------------------------------------------------------------------------- small and narrow faces
+
+def _assert_panels_ok(out, rep, s, panel, fewest=100):
+    """A reached run: no rejected panel, at least ``fewest``, rp <= 1 %, every panel simple in
+    its plane, within 5 % of the panel of the surface ``s``, panels.step read back whole."""
+    assert rep.get("rejects", {}).get("count", 0) == 0
+    V, F = read_obj(out / "planar.obj")
+    assert len(F) >= fewest and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    assert _faces_simple_in_plane(V, F)
+    assert s.closest_point(V).distance.max() <= 0.05 * panel
+    items, _ = read_named_step(out / "panels.step")
+    assert len(items) == len(F)
+
 def _panelize(path, out, *args):
     r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "-q", *args],
                        capture_output=True, text=True, timeout=600)

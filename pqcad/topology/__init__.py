@@ -149,7 +149,7 @@ def _aligned_try(surface, g, theta, weight, length, scale_weight, edge, loops_uv
     parameter directions, else from the combed branches
     (:func:`pqcad.topology.field.comb_branches`; a face whose principal directions run near
     45 deg to its parameter lines). Returns ``((V, F, uv, S), None)``, or ``(why, narrow)``
-    with ``narrow`` the lattice's narrow-face error when both starts end in one."""
+    with ``narrow`` the lattice's narrow-face error of the parameter start, if it had one."""
     from pqcad.topology import field as fd
     from pqcad.topology.quadmesh import LayoutError, StMap, lattice_mesh
 
@@ -170,11 +170,14 @@ def _aligned_try(surface, g, theta, weight, length, scale_weight, edge, loops_uv
         try:
             V, F, uv = lattice_mesh(surface, stmap, edge, ring)
         except LayoutError as e:
-            if e.narrow and narrow is None:
+            if e.narrow and start == "parameter":
                 narrow = e
             why = str(e)
             continue
         return (V, F, uv, S), None
+    # narrow (the caller stops) when the parameter start's lattice found the face too narrow:
+    # a combed field that cannot fit after a parameter field that folded leaves the next
+    # smoothing to try
     return why, narrow
 
 
