@@ -243,6 +243,13 @@ def aligned_panels(s, panel_size, ring=None):
     return (*panel_cells(V, F, uv), extra)
 
 
+#: the lattice at the panels themselves is tried up to this many panels (area / panel^2):
+#: its field is sampled at a third of the panel, and a face too narrow for a coarser
+#: lattice at this many panels is narrow in parts only (hullmod at 1.5 m: about 1,700
+#: panels, 90 s of tries in vain)
+PANEL_LATTICE_MAX = 1000
+
+
 #: the boundary ring's rules for the lattice at the panels when the default ones leave no
 #: ring (a hull's pointed ends): thinner cells, reported (``cell_warning``), are still far
 #: flatter than the iso-grid's cut cells, the last resort after it
@@ -371,7 +378,7 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
                 if e.final:
                     final = True
                     break
-        if levels > 0 and not final:
+        if levels > 0 and not final and s.area / panel_size ** 2 <= PANEL_LATTICE_MAX:
             got = _aligned_panels_tries(s, panel_size, reasons)
             if got is not None:
                 return done(*got[:3], 0, "curvature-aligned", got[3])
@@ -481,7 +488,8 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     cands = [crude_mesh(s, panel_size, levels, layout="auto", umbilics="auto" if umbilics is None else umbilics)]
     ran = cands[0].info.get("ran")
     lev0 = int(cands[0].info.get("levels", levels))
-    if ran == "curvature-aligned" and lev0 > 0 and (lev0 < max(levels, 2) or len(cands[0].F) < _FEW_CELLS):
+    if (ran == "curvature-aligned" and lev0 > 0 and (lev0 < max(levels, 2) or len(cands[0].F) < _FEW_CELLS)
+            and s.area / panel_size ** 2 <= PANEL_LATTICE_MAX):
         # a face a few crude edges across: the lattice at the panels themselves too (its
         # ring's cells, most of the mesh after a subdivision, stay single panels)
         cands.append(_aligned_panels_mesh(s, panel_size, cands[0].info))
