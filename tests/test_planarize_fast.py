@@ -7,6 +7,7 @@ Benchmark (not part of the suite): ``python tests/test_planarize_fast.py --bench
 10,000- and 100,000-face noisy paraboloid grids to diagonal planarity 1e-3.
 """
 import math
+from pathlib import Path
 import time
 
 import numpy as np
@@ -512,3 +513,25 @@ if __name__ == "__main__":  # pragma: no cover
         bench()
     else:
         sys.exit(pytest.main([__file__, "-q"]))
+
+
+@pytest.mark.skipif(not (Path(__file__).resolve().parents[1] / ".." / "shared" / "fixtures-real").is_dir(),
+                    reason="../shared/fixtures-real is absent")
+def test_a_start_beyond_the_deviation_is_not_left_farther_off():
+    """OptiWISE's largest face at 1.5 m, the iso-grid at the panels: its cut cells, snapped to
+    the trims, start beyond the solver's deviation (2.5 % of the mean edge) and the target
+    is out of reach. The iterate returned is the flattest no farther off than the start
+    (here the start itself), not a flatter one five times farther (0.22 m against 0.044 m:
+    rp 4.8 %, the old rule's choice)."""
+    import pqcad
+    from pqcad import topology as topo
+    from pqcad.planarize import planarize
+
+    s = pqcad.load(Path(__file__).resolve().parents[1] / ".." / "shared" / "fixtures-real"
+                   / "neumannkelvin_optiwise_hull.step")
+    V, F, _ = topo.iso_grid_layout(s, 1.5, 0)
+    d0 = s.closest_point(V).distance.max()
+    res = planarize(V, F, 0.01, surface=s)
+    assert not res.converged and d0 > res.max_deviation
+    assert s.closest_point(res.V).distance.max() <= d0 * (1 + 1e-6)
+    assert res.max_planarity <= metrics.relative_planarity(V, F).max() * (1 + 1e-9)

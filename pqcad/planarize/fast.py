@@ -262,7 +262,8 @@ class FastResult(TargetOutcome):
 
     ``V`` are the new vertex positions (model units): the final iterate when the target
     was reached, else the flattest iterate within the max deviation (the input if none;
-    without any, the smallest ``max(planarity / tolerance, distance / max_deviation)``). ``stop`` is one of ``"target reached"``, ``"max_iter"``,
+    where the input is already beyond it, the flattest iterate no farther off than the
+    input; without any, the smallest ``max(planarity / tolerance, distance / max_deviation)``). ``stop`` is one of ``"target reached"``, ``"max_iter"``,
     ``"stagnation"``, ``"stopped by progress"``; ``reason`` is ``stop`` followed by what
     was missed, e.g. ``"stagnation: planarity not reached (0.012 > 0.01)"`` or
     ``"max_iter: max distance to the surface 0.41 > 0.0375"``. ``converged`` iff both the
@@ -907,9 +908,15 @@ class _Run:
         dm, md = self.dmax, self.maxdev
         return max(self.pmax / self.pb.tol, dm / md if math.isfinite(dm) and math.isfinite(md) else 0.0)
 
-    def rank(self):  # the iterate returned: within the deviation first, then the flattest
-        near = not (math.isfinite(self.dmax) and self.dmax > self.maxdev)
-        return (0, self.pmax / self.pb.tol) if near else (1, self.score())
+    def rank(self):
+        """The iterate returned: within the deviation first, then the flattest; else (a start
+        already beyond the deviation: the iso-grid's cut cells snapped to a trim) the
+        flattest no farther off than the start, then the smallest :meth:`score`."""
+        if not (math.isfinite(self.dmax) and self.dmax > self.maxdev):
+            return (0, self.pmax / self.pb.tol)
+        if self.dmax <= getattr(self, "d_start", -math.inf) * (1 + 1e-9):
+            return (1, self.pmax / self.pb.tol)
+        return (2, self.score())
 
     def reached(self):
         """Target met; confirmed with :mod:`pqcad.mesh.metrics` when the residuals say so."""
@@ -1056,7 +1063,7 @@ class _Run:
         self._set(pb.X0.copy(), g, pb.planarity_model(pb.X0))
         self.mparts = _merit_parts(self.X, g, self.r, pb.tau, pb.Lf)
         self._presweep()
-        self.p0 = self.pmax
+        self.p0, self.d_start = self.pmax, self.dmax
         summ = self._summary()
         history = [HistoryEntry(0, self.pmax, self.dmax, time.perf_counter() - self.t_start, 0.0, 0, summ[0], summ[1])]
         best = (self.rank(), self._snapshot())
