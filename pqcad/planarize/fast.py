@@ -914,7 +914,7 @@ class _Run:
         flattest no farther off than the start, then the smallest :meth:`score`."""
         if not (math.isfinite(self.dmax) and self.dmax > self.maxdev):
             return (0, self.pmax / self.pb.tol)
-        if self.dmax <= getattr(self, "d_start", -math.inf) * (1 + 1e-9):
+        if self.dmax <= self.d_start * (1 + 1e-9):
             return (1, self.pmax / self.pb.tol)
         return (2, self.score())
 

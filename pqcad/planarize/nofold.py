@@ -203,9 +203,10 @@ class Guard:
         self.Fq, self.E = np.asarray(Fq), np.asarray(E)
         self.l0 = np.linalg.norm(X0[self.E[:, 1]] - X0[self.E[:, 0]], axis=1)
         self.N0 = tangent_normals(X0, self.Fq)
-        s0 = corner_sines(X0, self.Fq, self.N0)
+        u, w, L, a = _corner_parts(X0, self.Fq, self.N0)
+        s0 = np.divide(a, L, out=np.zeros_like(a), where=L > 0)  # corner_sines at the start
         self.s0 = s0
-        self.corner_area0 = _corner_parts(X0, self.Fq, self.N0)[3]
+        self.corner_area0 = a
         smin = math.sin(math.radians(settings.min_angle))
         # penalty from min(sin(min_angle), s0 / 2), hard floor at half of it; a corner that
         # starts folded (s0 <= 0) may not get worse
@@ -214,7 +215,6 @@ class Guard:
         # a corner that starts straight (a vertex on a straight side: a boundary cell's) is no
         # fold when it bends a little inwards: it may go STRAIGHT_SLACK_DEG reflex (the quad
         # a slight dart, still simple), else it could not move at all
-        u, w, L, _ = _corner_parts(X0, self.Fq, self.N0)
         cos0 = np.divide(u[0] * w[0] + u[1] * w[1] + u[2] * w[2], L, out=np.zeros_like(L), where=L > 0)
         straight = (np.abs(s0) < math.sin(math.radians(STRAIGHT_DEG))) & (cos0 < 0)
         self.s_act = np.where(straight, -math.sin(math.radians(0.5 * STRAIGHT_SLACK_DEG)), self.s_act)

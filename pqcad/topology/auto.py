@@ -128,19 +128,12 @@ def _signed_area(Q):
     return 0.5 * float(np.sum(Q[:, 0] * np.roll(Q[:, 1], -1) - np.roll(Q[:, 0], -1) * Q[:, 1]))
 
 
-def _simple_2d(Q) -> bool:
-    """No two non-adjacent sides of the polygon ``Q (k, 2)`` cross."""
-    from pqcad.topology.quadmesh import _cross_seg
-
-    k = len(Q)
-    return not any(_cross_seg(Q[i], Q[(i + 1) % k], Q[j], Q[(j + 1) % k])
-                   for i in range(k) for j in range(i + 2, k) if not (i == 0 and j == k - 1))
-
-
 def _pieces_ok(Q, pos, pieces) -> bool:
     """Every piece (indices into ``Q (k, 2)``, the polygon in its plane) simple and turning the
     polygon's way (``pos``: its signed area is positive): the cut runs inside the polygon."""
-    return all(_simple_2d(Q[p]) and (_signed_area(Q[p]) > 0) == pos for p in pieces)
+    from pqcad.topology.quadmesh import _simple
+
+    return all(_simple(Q[p]) and (_signed_area(Q[p]) > 0) == pos for p in pieces)
 
 
 def _split_polygon(V, f):
@@ -218,11 +211,10 @@ def panel_cells(V, F, uv):
     from pqcad.mesh import pad_faces
 
     cells = [[int(x) for x in f if x >= 0] for f in F]
-    F2 = split_ring_polygons(V, pad_faces(cells))
-    used = np.unique(F2[F2 >= 0])
-    new = -np.ones(len(V), np.int64)
-    new[used] = np.arange(len(used))
-    return V[used], np.where(F2 >= 0, new[np.maximum(F2, 0)], -1), np.asarray(uv)[used]
+    from pqcad.topology.star import _compact
+
+    keep, F2 = _compact(np.arange(len(V)), split_ring_polygons(V, pad_faces(cells)))
+    return V[keep], F2, np.asarray(uv)[keep]
 
 
 def aligned_panels(s, panel_size, ring=None):
