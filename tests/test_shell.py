@@ -360,3 +360,131 @@ def test_points_beside_a_join_project_onto_the_nearer_face():
             assert gap.max() <= spacing
             checked += int(near.sum())
     assert checked >= 24
+
+
+# ----------------------------------------------------------------------------- cut layouts
+def _polygon_face(P):
+    poly = BRepBuilderAPI_MakePolygon()
+    for p in P:
+        poly.Add(gp_Pnt(*map(float, p)))
+    poly.Close()
+    return BRepBuilderAPI_MakeFace(poly.Wire(), True).Face()
+
+
+def _segments_cross_2d(a, b, c, d) -> bool:
+    def orient(p, q, r):
+        return np.sign((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+    return orient(a, b, c) * orient(a, b, d) < 0 and orient(c, d, a) * orient(c, d, b) < 0
+
+
+def _slit_plate(tmp_path):
+    """A 10 x 6 m plate with a slit 4 cm wide from its top edge down to y = 2.5 at x = 5 (a
+    keel running into a hull face), and a 10 x 3 m plate below it sharing its bottom edge."""
+    plate = [(0, 0, 0), (10, 0, 0), (10, 6, 0), (5.02, 6, 0), (5.02, 2.5, 0), (4.98, 2.5, 0), (4.98, 6, 0), (0, 6, 0)]
+    below = [(0, -3, 0), (10, -3, 0), (10, 0, 0), (0, 0, 0)]
+    path = tmp_path / "slit.step"
+    write_step(path, make_compound([_polygon_face(plate), _polygon_face(below)]), unit="m")
+    return path
+
+
+def test_a_slit_face_is_cut_into_four_sided_regions(tmp_path):
+    """The slit plate (8 corners; the slit's end, its 4 cm cap one tip, turns by -180 deg):
+    the slit continued straight down to the bottom edge (it lands there square, and sooner
+    than a cut across), two four-sided regions (no fan, no valence-3 vertex), no panel
+    across the slit; one mesh with the plate below, no crack on their join, the panels
+    covering the plates but the slit (to the half-cap the tip leaves: 0.07 m^2), corners no
+    sharper than the 20 deg sliver rule."""
+    from pqcad.cad.faces import load_compound
+    from pqcad.mesh.metrics import face_areas
+    from pqcad.topology.shell import face_regions, shell_layout
+
+    cs = load_compound(_slit_plate(tmp_path))
+    regions = face_regions(cs.faces[0], 0, scale=1.0)
+    assert not isinstance(regions, str), regions
+    assert len(regions) == 2 and all(len(r) == 4 for r in regions)
+    for r in regions:  # each has the cut x = 5, 0 <= y <= 2.5 on its outline
+        seg = np.concatenate([np.stack([sd.P[:-1], sd.P[1:]], 1) for sd in r])
+        q = np.array([[5.0, y, 0.0] for y in (0.3, 1.25, 2.2)])
+        assert closest_on_segments(q, seg[:, 0], seg[:, 1])[1].max() < 1e-3
+    for r in regions:  # closed outlines, each side from corner to corner
+        for k in range(4):
+            assert np.allclose(r[k].P[-1], r[(k + 1) % 4].P[0], atol=1e-9)
+    lay = shell_layout(cs, panel_size=0.5, levels=1)
+    V, F = lay.mesh.V, lay.mesh.F
+    assert not lay.left_out and np.all(face_sizes(F) == 4)
+    validate(V, F)
+    assert face_areas(V, F).sum() == pytest.approx(60.0 - 0.04 * 3.5 + 30.0 + 0.07, abs=0.1)
+    # no panel edge crosses the slit, no panel centre inside it
+    E = edges(F)
+    mid = V[:, :2]
+    assert not any(_segments_cross_2d(mid[a], mid[b], (5.0, 6.0), (5.0, 2.55)) for a, b in E)
+    C = np.array([V[f].mean(axis=0) for f in F])
+    assert not np.any((np.abs(C[:, 0] - 5.0) < 0.02) & (C[:, 1] > 2.5))
+    # the join y = 0: one row of shared vertices (boundary edges only on the outline and the slit)
+    B = boundary_edges(F)
+    bm = 0.5 * (V[B[:, 0]] + V[B[:, 1]])
+    assert not np.any(np.abs(bm[:, 1]) < 1e-6), "a crack along the join"
+    on_outline = (np.isclose(bm[:, 0], 0) | np.isclose(bm[:, 0], 10) | np.isclose(bm[:, 1], -3)
+                  | np.isclose(bm[:, 1], 6) | ((np.abs(bm[:, 0] - 5.0) < 0.03) & (bm[:, 1] >= 2.5 - 1e-9)))
+    assert on_outline.all()
+    for f in F:  # no sliver: every corner at least 20 deg (planar plates: angles in the plane)
+        P = V[f]
+        for i in range(4):
+            a, b = P[i - 1] - P[i], P[(i + 1) % 4] - P[i]
+            ang = math.degrees(math.acos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+            assert ang >= 20.0
+
+
+def test_an_l_shaped_face_is_two_regions(tmp_path):
+    """An L (one reflex corner): the trace continues one of its sides to the far side, two
+    rectangles, of 4 x 2 and 2 x 2 m."""
+    from pqcad.cad.faces import load_compound
+    from pqcad.topology.shell import face_regions
+
+    L = [(0, 0, 0), (4, 0, 0), (4, 2, 0), (2, 2, 0), (2, 4, 0), (0, 4, 0)]
+    path = tmp_path / "l.step"
+    write_step(path, make_compound([_polygon_face(L)]), unit="m")
+    s = load_compound(path).faces[0]
+    regions = face_regions(s, 0, scale=0.5)
+    assert not isinstance(regions, str), regions
+    assert len(regions) == 2
+    areas = []
+    for r in regions:
+        Q = np.concatenate([sd.P[:-1, :2] for sd in r])
+        x, y = Q[:, 0], Q[:, 1]
+        areas.append(0.5 * abs(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
+    assert sorted(areas) == pytest.approx([4.0, 8.0], abs=1e-3)
+
+
+@needs_real
+def test_optiwise_hull_faces_with_slits_one_mesh():
+    """The OptiWISE hull's four hull faces and the keel's two sides: the bow and stern faces,
+    into which the keel runs as a slit (8 and 11 edges), are cut into four-sided regions,
+    so all six faces make one connected mesh: nothing left out, quads only, no crack on any
+    join (no mesh boundary edge along one), panel area within 2 % of the faces'."""
+    from pqcad.cad.faces import load_compound
+    from pqcad.mesh.metrics import face_areas
+    from pqcad.topology.shell import shell_layout
+
+    faces = [0, 1, 2, 3, 10, 11]
+    cs = load_compound(REAL / "neumannkelvin_optiwise_hull.step", faces)
+    lay = shell_layout(cs, panel_size=1.5, levels=2)
+    V, F = lay.mesh.V, lay.mesh.F
+    assert not lay.left_out, lay.left_out
+    assert sorted(lay.crude.info["faces_used"]) == faces
+    assert np.all(face_sizes(F) == 4)
+    validate(V, F)
+    assert face_areas(V, F).sum() == pytest.approx(sum(s.area for s in cs.faces), rel=0.02)
+    # one connected mesh
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    E = edges(F)
+    n, _ = connected_components(coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(len(V), len(V))))
+    assert n == 1
+    B = boundary_edges(F)
+    size = float(np.ptp(V, axis=0).max())
+    assert len(lay.joins) >= 9
+    for j in lay.joins:  # no mesh boundary along the middle of a join: no crack
+        q = j["polyline"][200:825:25]
+        d = closest_on_segments(q, V[B[:, 0]], V[B[:, 1]])[1]
+        assert d.min() > 1e-6 * size, f"a crack along the join of faces {j['faces']}"

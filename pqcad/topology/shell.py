@@ -51,6 +51,7 @@ class Side:
     degenerate: bool
     param: np.ndarray | None = None  # (m,) Coons coordinate of each sample (a patch's side: uniform)
     axis: int = 0  # the Coons coordinate that varies along it: 0 s, 1 t
+    tpoints: tuple = ()  # arc-length fractions where the layout has a T-point (a cut's end)
 
     def at(self, frac, space: str = "uv") -> np.ndarray:
         """``(u, v)`` (or the 3D points, ``space="3d"``) at fractions ``frac (q,)``: of the arc
@@ -100,7 +101,7 @@ def face_sides(surface, face: int):
     return _checked_four(sides)
 
 
-def face_regions(surface, face: int):
+def face_regions(surface, face: int, scale: float | None = None):
     """The four-sided regions of a face, or a reason why it has none.
 
     * four corners: the face itself;
@@ -109,7 +110,11 @@ def face_regions(surface, face: int):
       to the centre (the mean parameter of the three midpoints; a trimmed face whose centre
       falls outside gets the collapsed corner of :func:`face_sides`);
     * fewer corners (a closed smooth outline, a half-disc): the outline cut into four by arc
-      length, existing corners kept.
+      length, existing corners kept;
+    * more corners (a slit, a notch, a re-entrant corner): the outline measured at the scale
+      ``scale`` (half the crude edge; default a twentieth of the face) and cut along
+      geodesics from its reflex corners (:mod:`pqcad.topology.cuts`), each loop then a region
+      (four corners) or a fan of regions round its centre (three, five or more).
 
     Returns
     -------
@@ -117,10 +122,12 @@ def face_regions(surface, face: int):
     """
     got = _outline_sides(surface, face)
     if isinstance(got, str):
+        if got.startswith("its outline has"):
+            return _cut_regions(surface, face, scale)
         return got
     sides, turns = got
     if len(sides) == 3 and not any(sd.degenerate for sd in sides):
-        regions = _three_regions(surface, face, sides)
+        regions = _fan_regions(surface, face, sides)
         if regions is not None:
             return regions
     if len(sides) == 3:
@@ -129,6 +136,33 @@ def face_regions(surface, face: int):
         sides = _cut_to_four(face, sides)
     got = _checked_four(sides)
     return got if isinstance(got, str) else [got]
+
+
+def _cut_regions(surface, face: int, scale: float | None):
+    """The regions of a face with more than four corners (:func:`face_regions`), or a reason."""
+    from pqcad.topology import cuts
+
+    w = float(surface.size) / 20.0 if scale is None else float(scale)
+    loops = cuts.cut_loops(surface, w)
+    if isinstance(loops, str):
+        return loops
+    out = []
+    for L, idx in loops:
+        sides = cuts.loop_sides(L, idx, face, float(surface.size))
+        if len(sides) == 4:
+            regions = [sides]
+        elif len(sides) >= 3:
+            regions = _fan_regions(surface, face, sides)
+            if regions is None:
+                return f"a {len(sides)}-sided piece of its outline has its centre outside the face"
+        else:
+            regions = [_cut_to_four(face, sides)]
+        for r in regions:
+            got = _checked_four(_renumbered(r))
+            if isinstance(got, str):
+                return got
+            out.append(got)
+    return out
 
 
 def _outline_sides(surface, face: int):
@@ -163,10 +197,13 @@ def _checked_four(sides):
 
 
 def _piece(sd, f0: float, f1: float, k: int, n: int = 129) -> Side:
-    """The part of side ``sd`` between arc-length fractions ``f0`` and ``f1`` as side ``k``."""
+    """The part of side ``sd`` between arc-length fractions ``f0`` and ``f1`` as side ``k``
+    (its T-points in between kept)."""
     fr = np.linspace(f0, f1, n)
     uv, P = sd.at(fr), sd.at(fr, "3d")
-    return Side(sd.face, k, uv, P, float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()), False)
+    out = Side(sd.face, k, uv, P, float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()), False)
+    out.tpoints = tuple((f - f0) / (f1 - f0) for f in sd.tpoints if f0 + 1e-6 < f < f1 - 1e-6)
+    return out
 
 
 def _line(surface, face: int, a, b, k: int, n: int = 129) -> Side:
@@ -182,17 +219,21 @@ def _renumbered(sides) -> list:
     return sides
 
 
-def _three_regions(surface, face: int, sides):
-    """Three four-sided regions of a three-sided face (see :func:`face_regions`), or None
-    when the centre falls outside the face."""
+def _fan_regions(surface, face: int, sides):
+    """The four-sided regions of an ``n``-sided outline round a centre (see
+    :func:`face_regions`: three sides give three regions meeting at a vertex of valence 3),
+    or None when the centre or a spoke falls outside the face."""
+    n = len(sides)
     mids = [sd.at(np.array([0.5]))[0] for sd in sides]
     centre = np.mean(mids, axis=0)
-    if surface.trimmed and not bool(np.asarray(surface.contains(centre[None]), bool)[0]):
-        return None
     spokes = [_line(surface, face, m, centre, 0) for m in mids]
+    if surface.trimmed:
+        inner = np.concatenate([sp.uv[1:-1] for sp in spokes] + [centre[None]])
+        if not bool(np.all(surface.contains(inner))):
+            return None
     out = []
-    for j in range(3):
-        nxt = (j + 1) % 3
+    for j in range(n):
+        nxt = (j + 1) % n
         back = spokes[j]
         rev = Side(face, 3, back.uv[::-1].copy(), back.P[::-1].copy(), back.length, False)
         out.append(_renumbered([_piece(sides[j], 0.5, 1.0, 0), _piece(sides[nxt], 0.0, 0.5, 1),
@@ -256,7 +297,7 @@ def match_sides(sides, tol: float):
     Returns
     -------
     pairs : list of ``(Side, Side, reversed)``
-    partial : dict patch -> reason (a side met by another in part only)
+    partial : dict patch -> reason (a side met by another in part only, or meeting one so)
     cuts : list of ``(Side, coordinate)``: an end of another side lies inside this side, at
         this Coons coordinate of its patch (a T-junction to propagate)
     """
@@ -281,12 +322,21 @@ def match_sides(sides, tol: float):
             if near.all() and np.all(d_ba <= tol):
                 rev = np.linalg.norm(a.P[0] - b.P[-1]) < np.linalg.norm(a.P[0] - b.P[0])
                 pairs.append((a, b, bool(rev)))
-            elif near.sum() > 2 or np.sum(d_ba <= tol) > 2:  # more than a shared corner
-                small = a if a.length < b.length else b
-                partial[small.face] = (f"its side {small.k} meets another face along part of its length only "
+            elif _beyond_ends(pa, near, a, b, tol) or _beyond_ends(pb, d_ba <= tol, a, b, tol):  # more than a corner
+                for x in (a, b):
+                    partial[x.face] = (f"its side {x.k} meets another face along part of its length only "
                                        f"(a T-junction of the face layout)")
                 cuts += _t_points(a, b, tol) + _t_points(b, a, tol)
     return pairs, partial, cuts
+
+
+def _beyond_ends(p, near, a, b, tol) -> bool:
+    """Whether more than two of the samples ``p`` near the other side lie farther than
+    ``4 tol`` from every end of sides ``a`` and ``b`` (two sides meeting at a corner at a
+    glancing angle, or one far shorter than the other, share only samples near it)."""
+    ends = np.array([a.P[0], a.P[-1], b.P[0], b.P[-1]])
+    far = np.linalg.norm(p[:, None, :] - ends[None], axis=2).min(axis=1) > 4.0 * tol
+    return int(np.sum(near & far)) > 2
 
 
 def _t_points(a, b, tol) -> list:
@@ -322,10 +372,13 @@ class _UnionFind:
             self.parent[max(ra, rb)] = min(ra, rb)
 
 
-def chain_counts(sides, pairs, crude_edge: float) -> dict:
+def chain_counts(sides, pairs, crude_edge: float, panel: float | None = None, mult: int = 1) -> dict:
     """Crude cells per ``(face, direction)``: one count per chain of opposite and joined sides.
 
-    ``direction`` 0 counts along sides 0 and 2, 1 along sides 1 and 3.
+    ``direction`` 0 counts along sides 0 and 2, 1 along sides 1 and 3. With ``panel`` (the
+    panel size) the panels per chain instead: ``mult`` per crude cell, but on a chain shorter
+    than half of that many panels (a strip one crude cell across, such as a keel's side) its
+    length over the panel size (at least one).
     """
     uf = _UnionFind()
     for ss in sides:
@@ -343,6 +396,11 @@ def chain_counts(sides, pairs, crude_edge: float) -> dict:
         for d in (0, 1):
             L = lengths.get(uf.find((ss[0].face, d)), [crude_edge])
             out[(ss[0].face, d)] = max(1, int(round(float(np.mean(L)) / crude_edge)))
+            if panel is not None:  # the panels per chain: 2^levels per crude cell, fewer on a narrow chain
+                fine = out[(ss[0].face, d)] * mult
+                if fine * panel > 2.0 * float(np.mean(L)):  # one crude cell forced on a strip
+                    fine = max(1, int(round(float(np.mean(L)) / panel)))
+                out[(ss[0].face, d)] = fine
     return out
 
 
@@ -623,7 +681,7 @@ def _join_info(cs, patches, a, b, rev, orient, crease_deg) -> dict:
             "angle_deg": ang, "crease": ang > crease_deg, "polyline": a.at(np.linspace(0.0, 1.0, 1025), "3d")}
 
 
-def _outlines(cs, panel_size, left) -> dict:
+def _outlines(cs, panel_size, left, scale: float | None = None) -> dict:
     """Region key -> its four outline sides (:func:`face_regions`; a face of one region is
     keyed by its compound position), for the faces that have them (the others noted in ``left``)."""
     out = {}
@@ -633,7 +691,7 @@ def _outlines(cs, panel_size, left) -> dict:
             left.append({"face": cs.indices[f], "reason": f"it is degenerate: its area {s.area:.3g} {cs.unit}^2 is "
                                                           f"below a thousandth of a panel"})
             continue
-        got = face_regions(s, f)
+        got = face_regions(s, f, scale)
         if isinstance(got, str):
             left.append({"face": cs.indices[f], "reason": got})
             continue
@@ -646,21 +704,30 @@ def _outlines(cs, panel_size, left) -> dict:
 
 def _conforming_patches(cs, outlines, tol, left, rounds: int = 12):
     """Patches whose sides meet whole: faces cut along Coons lines through every T-junction
-    (propagated face to face); faces still met in part after ``rounds`` are left out."""
-    cuts = {r: ({0.0, 1.0}, {0.0, 1.0}) for r in outlines}
-    for _ in range(rounds):
-        patches = _patches(outlines, cuts)
-        sides = {pid: _patch_sides(cs, pid, p) for pid, p in patches.items()}
-        pairs, partial, tcuts = match_sides(list(sides.values()), tol)
-        if not partial or not _add_cuts(cuts, tcuts, patches):
-            break
-    drop = {patches[pid].face for pid in partial}
-    for f in sorted(drop):
+    (propagated face to face); while some are still met in part after ``rounds``, the
+    smallest of those faces is left out and the rest matched again."""
+    while True:
+        cuts = {r: ({0.0, 1.0}, {0.0, 1.0}) for r in outlines}
+        for r, sides in outlines.items():  # the T-points of a face's own cuts (a slit continued)
+            for sd in sides:
+                for f in sd.tpoints:
+                    cuts[r][sd.k % 2].add(f if sd.k < 2 else 1.0 - f)
+        for _ in range(rounds):
+            patches = _patches(outlines, cuts)
+            sides = {pid: _patch_sides(cs, pid, p) for pid, p in patches.items()}
+            pairs, partial, tcuts = match_sides(list(sides.values()), tol)
+            if not partial or not _add_cuts(cuts, tcuts, patches):
+                break
+        if not partial:
+            return patches, sides, pairs
+        # the smallest face met in part is left out (a keel's end cap, not the hull face it
+        # meets), and the others are matched again without it
+        f = min({patches[pid].face for pid in partial}, key=lambda g: cs.faces[g].area)
         left.append({"face": cs.indices[f], "reason": "one of its sides meets another face along part of its "
                                                       "length only (a T-junction that does not resolve)"})
-    keep = {pid for pid, p in patches.items() if p.face not in drop}
-    return ({pid: patches[pid] for pid in keep}, {pid: sides[pid] for pid in keep},
-            [x for x in pairs if x[0].face in keep and x[1].face in keep])
+        outlines = {r: o for r, o in outlines.items() if o[0].face != f}
+        if not outlines:
+            return {}, {}, []
 
 
 def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, tol: float | None = None) -> ShellLayout:
@@ -684,8 +751,8 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
 
     tol = cs.tol if tol is None else float(tol)
     left = list(getattr(cs, "skipped", []))
-    outlines = _outlines(cs, panel_size, left)
     edge = crude_edge_length(panel_size, levels)
+    outlines = _outlines(cs, panel_size, left, 0.5 * edge)
     while True:
         if not outlines:
             raise LayoutError("no face of the shell can be laid out: " +
@@ -696,7 +763,8 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
             continue
         counts = chain_counts(list(sides.values()), pairs, edge)
         crude_g, crude_uv, bad = _grids(cs, patches, counts, 1)
-        fine_g, fine_uv, bad2 = _grids(cs, patches, counts, 2 ** int(levels))
+        fine = chain_counts(list(sides.values()), pairs, edge, panel_size, 2 ** int(levels))
+        fine_g, fine_uv, bad2 = _grids(cs, patches, fine, 1)
         bad = sorted(set(bad) | set(bad2))
         if not bad:
             break
