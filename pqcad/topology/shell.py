@@ -630,8 +630,23 @@ def _grids(cs, patches, counts, mult):
             if not _grid_ok(face, uv):
                 bad.append(p.face)
                 continue
+        uv = _inside_trim(face, uv)
         grids[pid], uvs[pid] = (ns, nt, face.points(uv.reshape(-1, 2)).reshape(ns + 1, nt + 1, 3)), uv
     return grids, uvs, sorted(set(bad))
+
+
+def _inside_trim(face, uv) -> np.ndarray:
+    """The grid ``uv (a, b, 2)`` with every node that falls outside a trimmed face (a patch's
+    side, a Coons line of its region, crossing a curved trim) moved to the face's nearest
+    point (on the trim)."""
+    if not face.trimmed:
+        return uv
+    flat = uv.reshape(-1, 2)
+    out = np.flatnonzero(~np.asarray(face.contains(flat), bool))
+    if len(out):
+        flat = flat.copy()
+        flat[out] = face.closest_point(face.points(flat[out])).uv
+    return flat.reshape(uv.shape)
 
 
 def _assemble(cs, patches, sides, pairs, grids, uvs):
