@@ -457,18 +457,20 @@ def test_an_l_shaped_face_is_two_regions(tmp_path):
 
 
 @needs_real
-def test_optiwise_hull_faces_with_slits_one_mesh():
+@pytest.mark.parametrize("panel", [1.5, 4.0])
+def test_optiwise_hull_faces_with_slits_one_mesh(panel):
     """The OptiWISE hull's four hull faces and the keel's two sides: the bow and stern faces,
     into which the keel runs as a slit (8 and 11 edges), are cut into four-sided regions,
     so all six faces make one connected mesh: nothing left out, quads only, no crack on any
-    join (no mesh boundary edge along one), panel area within 2 % of the faces'."""
+    join (no mesh boundary edge along one), panel area within 2 % of the faces'. At 4 m the
+    cut across a slit is shorter than the crude edge: its two ends stay two corners."""
     from pqcad.cad.faces import load_compound
     from pqcad.mesh.metrics import face_areas
     from pqcad.topology.shell import shell_layout
 
     faces = [0, 1, 2, 3, 10, 11]
     cs = load_compound(REAL / "neumannkelvin_optiwise_hull.step", faces)
-    lay = shell_layout(cs, panel_size=1.5, levels=2)
+    lay = shell_layout(cs, panel_size=panel, levels=2)
     V, F = lay.mesh.V, lay.mesh.F
     assert not lay.left_out, lay.left_out
     assert sorted(lay.crude.info["faces_used"]) == faces

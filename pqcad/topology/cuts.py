@@ -116,17 +116,18 @@ def _normals_uv(surface, uv) -> np.ndarray:
         return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-def signed_turns(surface, L: Loop, idx, w) -> np.ndarray:
+def signed_turns(surface, L: Loop, idx, w, w_after=None) -> np.ndarray:
     """Signed turns (deg, positive to the left: convex) at loop vertices ``idx (k,)``, between
-    the chords from ``w (k,)`` before each to it and from it to ``w`` after, in the mean
-    tangent plane of the three points."""
+    the chords from ``w (k,)`` before each to it and from it to ``w_after`` (default ``w``)
+    after, in the mean tangent plane of the three points."""
     idx = np.asarray(idx, int)
     s, total = _arclength(L)
     w = np.broadcast_to(np.asarray(w, float), idx.shape)
-    a, b = _point_at(L, s[idx] - w, total), _point_at(L, s[idx] + w, total)
+    w2 = w if w_after is None else np.broadcast_to(np.asarray(w_after, float), idx.shape)
+    a, b = _point_at(L, s[idx] - w, total), _point_at(L, s[idx] + w2, total)
     X = L.P[idx]
     # the tangent plane of the three points (a notch's tip may lean far from its sides)
-    n = sum(_normals_uv(surface, _point_at(L, s[idx] + o, total, "uv")) for o in (-w, 0.0, w))
+    n = sum(_normals_uv(surface, _point_at(L, s[idx] + o, total, "uv")) for o in (-w, 0.0, w2))
     with np.errstate(invalid="ignore", divide="ignore"):
         n = n / np.linalg.norm(n, axis=1, keepdims=True)
     t_in, t_out = X - a, b - X
@@ -140,36 +141,45 @@ def corners(surface, L: Loop, w: float, spans: bool = False):
     """The loop's corners at scale ``w``: ``(index (k,), turn (k,) deg)``, in loop order
     (and, with ``spans``, each cluster's first and last vertex ``(k, 2)``).
 
-    Break vertices closer than ``w`` along the loop are one cluster, represented by the
-    vertex nearest its middle and measured with chords reaching ``w`` beyond its ends."""
+    Break vertices closer than ``w`` along the loop are one cluster (two ends of cuts never
+    are: a short cut keeps its corners), represented by the vertex nearest its middle and
+    measured with chords reaching ``w`` beyond its ends, but not past the next cluster."""
     s, total = _arclength(L)
     w = min(float(w), total / 12.0)
     b = np.flatnonzero(L.brk)
     if len(b) == 0:
         return (np.zeros(0, int), np.zeros(0)) + ((np.zeros((0, 2), int),) if spans else ())
     gap = np.diff(np.concatenate([s[b], [s[b[0]] + total]]))
+    join = (gap < w) & ~(L.tee[b] & L.tee[np.roll(b, -1)])  # break k joins break k + 1
     groups, cur = [], [0]
     for k in range(1, len(b)):
-        if gap[k - 1] < w:
+        if join[k - 1]:
             cur.append(k)
         else:
             groups.append(cur)
             cur = [k]
-    if groups and gap[-1] < w:  # the last cluster wraps onto the first
+    if groups and join[-1]:  # the last cluster wraps onto the first
         groups[0] = cur + groups[0]
     else:
         groups.append(cur)
-    reps, width, ends = [], [], []
+    reps, first, last, ends = [], [], [], []
     for g in groups:
         s0 = s[b[g[0]]]
         span = float(np.mod(s[b[g[-1]]] - s0, total))
         mid = np.mod(s0 + 0.5 * span, total)
         reps.append(int(np.argmin(np.abs(np.mod(s - mid + 0.5 * total, total) - 0.5 * total))))
-        width.append(span)
+        first.append(s0)
+        last.append(s0 + span)
         ends.append((int(b[g[0]]), int(b[g[-1]])))
-    reps = np.array(reps)
-    turns = signed_turns(surface, L, reps, w + 0.5 * np.array(width))
-    order = np.argsort(s[reps])
+    reps, first, last = np.array(reps), np.array(first), np.array(last)
+    sr = s[reps]
+    before = np.mod(sr - first, total) + w
+    after = np.mod(last - sr, total) + w
+    if len(reps) > 1:  # not past the neighbouring clusters
+        before = np.minimum(before, np.mod(sr - np.roll(last, 1), total))
+        after = np.minimum(after, np.mod(np.roll(first, -1) - sr, total))
+    turns = signed_turns(surface, L, reps, before, after)
+    order = np.argsort(sr)
     if spans:
         return reps[order], turns[order], np.array(ends, int).reshape(-1, 2)[order]
     return reps[order], turns[order]

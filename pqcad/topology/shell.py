@@ -717,6 +717,10 @@ def _outlines(cs, panel_size, left, scale: float | None = None) -> dict:
     return out
 
 
+#: the cut propagation stops when the regions hold this many grid cells of cuts on average
+MAX_PATCHES_PER_REGION = 40
+
+
 def _conforming_patches(cs, outlines, tol, left, rounds: int = 12):
     """Patches whose sides meet whole: faces cut along Coons lines through every T-junction
     (propagated face to face); while some are still met in part after ``rounds``, the
@@ -733,6 +737,8 @@ def _conforming_patches(cs, outlines, tol, left, rounds: int = 12):
             pairs, partial, tcuts = match_sides(list(sides.values()), tol)
             if not partial or not _add_cuts(cuts, tcuts, patches):
                 break
+            if sum(len(a) * len(b) for a, b in cuts.values()) > MAX_PATCHES_PER_REGION * len(outlines):
+                break  # cut lines that do not close round a cycle of regions: a runaway
         if not partial:
             return patches, sides, pairs
         # the smallest face met in part is left out (a keel's end cap, not the hull face it
