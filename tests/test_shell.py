@@ -21,6 +21,7 @@ from conftest import REAL, needs_real  # noqa: E402  (shared test paths)
 
 
 def _quad(P):
+    """A planar face bounded by the polygon ``P`` (any number of corners)."""
     poly = BRepBuilderAPI_MakePolygon()
     for p in P:
         poly.Add(gp_Pnt(*map(float, p)))
@@ -363,14 +364,6 @@ def test_points_beside_a_join_project_onto_the_nearer_face():
 
 
 # ----------------------------------------------------------------------------- cut layouts
-def _polygon_face(P):
-    poly = BRepBuilderAPI_MakePolygon()
-    for p in P:
-        poly.Add(gp_Pnt(*map(float, p)))
-    poly.Close()
-    return BRepBuilderAPI_MakeFace(poly.Wire(), True).Face()
-
-
 def _segments_cross_2d(a, b, c, d) -> bool:
     def orient(p, q, r):
         return np.sign((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
@@ -383,7 +376,7 @@ def _slit_plate(tmp_path):
     plate = [(0, 0, 0), (10, 0, 0), (10, 6, 0), (5.02, 6, 0), (5.02, 2.5, 0), (4.98, 2.5, 0), (4.98, 6, 0), (0, 6, 0)]
     below = [(0, -3, 0), (10, -3, 0), (10, 0, 0), (0, 0, 0)]
     path = tmp_path / "slit.step"
-    write_step(path, make_compound([_polygon_face(plate), _polygon_face(below)]), unit="m")
+    write_step(path, make_compound([_quad(plate), _quad(below)]), unit="m")
     return path
 
 
@@ -443,7 +436,7 @@ def test_an_l_shaped_face_is_two_regions(tmp_path):
 
     L = [(0, 0, 0), (4, 0, 0), (4, 2, 0), (2, 2, 0), (2, 4, 0), (0, 4, 0)]
     path = tmp_path / "l.step"
-    write_step(path, make_compound([_polygon_face(L)]), unit="m")
+    write_step(path, make_compound([_quad(L)]), unit="m")
     s = load_compound(path).faces[0]
     regions = face_regions(s, 0, scale=0.5)
     assert not isinstance(regions, str), regions
