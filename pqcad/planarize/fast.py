@@ -544,7 +544,11 @@ class _BlockJacobi:
         v = pb.Fq.ravel()
         JJ = np.stack([np.bincount(v, weights=Gc[:, i] * Gc[:, j], minlength=pb.n)
                        for i in range(3) for j in range(3)], axis=1).reshape(-1, 3, 3)
-        self.Binv = _inv3(K + JJ) * pb.freef[:, None, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Binv = _inv3(K + JJ)
+        # a vertex with no equation of its own (held fixed, or in no quad): no block, not 0 * inf
+        Binv[~np.isfinite(Binv).all(axis=(1, 2))] = 0.0
+        self.Binv = Binv * pb.freef[:, None, None]
 
     def apply(self, R):
         return np.einsum("nij,nj->ni", self.Binv, R)
