@@ -535,3 +535,18 @@ def test_a_start_beyond_the_deviation_is_not_left_farther_off():
     assert not res.converged and d0 > res.max_deviation
     assert s.closest_point(res.V).distance.max() <= d0 * (1 + 1e-6)
     assert res.max_planarity <= metrics.relative_planarity(V, F).max() * (1 + 1e-9)
+
+
+def test_block_inverse_of_a_singular_fixed_vertex_is_zero_not_nan():
+    """The solver's vertex-block inverses: a free vertex's block inverted exactly, a fixed
+    vertex whose block is singular (no equation of its own) zero, not ``0 * inf`` = NaN
+    (which poisoned the preconditioner on the OptiWISE hull at 4 m)."""
+    from pqcad.planarize.fast import _free_inv3
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(3, 3))
+    K = np.stack([A @ A.T + np.eye(3), np.zeros((3, 3)), A @ A.T + np.eye(3)])
+    B = _free_inv3(K, np.array([1.0, 0.0, 0.0]))
+    assert np.all(np.isfinite(B))
+    assert np.allclose(B[0] @ K[0], np.eye(3), atol=1e-12)
+    assert np.all(B[1] == 0.0) and np.all(B[2] == 0.0)

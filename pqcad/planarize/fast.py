@@ -544,14 +544,19 @@ class _BlockJacobi:
         v = pb.Fq.ravel()
         JJ = np.stack([np.bincount(v, weights=Gc[:, i] * Gc[:, j], minlength=pb.n)
                        for i in range(3) for j in range(3)], axis=1).reshape(-1, 3, 3)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            Binv = _inv3(K + JJ)
-        # a vertex with no equation of its own (held fixed, or in no quad): no block, not 0 * inf
-        Binv[~np.isfinite(Binv).all(axis=(1, 2))] = 0.0
-        self.Binv = Binv * pb.freef[:, None, None]
+        self.Binv = _free_inv3(K + JJ, pb.freef)
 
     def apply(self, R):
         return np.einsum("nij,nj->ni", self.Binv, R)
+
+
+def _free_inv3(K, freef):
+    """:func:`_inv3` of the free vertices' blocks ``(n, 3, 3)``, zero for the others (``freef (n,)``
+    1 or 0); a singular block (a vertex held fixed, or in no quad) gets zero, not ``0 * inf``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        B = _inv3(K)
+    B[~np.isfinite(B).all(axis=(1, 2))] = 0.0
+    return B * freef[:, None, None]
 
 
 def _inv3(K):
@@ -1004,7 +1009,7 @@ class _Run:
             limit = _STALE_CG_LARGE if len(pb.Fq) >= _LARGE else _STALE_CG
             delta, ncg, done = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, limit, give_up=True)
         if not done:
-            self.wood, self.wood_soft = _Woodbury(_inv3(K) * pb.freef[:, None, None], G, Jm, pb), self.soft
+            self.wood, self.wood_soft = _Woodbury(_free_inv3(K, pb.freef), G, Jm, pb), self.soft
             delta, k, _ = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, o.cg_max_iter, delta)
             ncg += k
         step = float(np.sqrt(np.max(_dot(delta, delta))))
