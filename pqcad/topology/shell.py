@@ -696,15 +696,25 @@ def _join_info(cs, patches, a, b, rev, orient, crease_deg) -> dict:
             "angle_deg": ang, "crease": ang > crease_deg, "polyline": a.at(np.linspace(0.0, 1.0, 1025), "3d")}
 
 
+#: a face smaller than this many panels is left out (a shaft's stub, a keel's end cap: one
+#: sliver panel whose short sides cut the big faces beside it into strips)
+MIN_FACE_PANELS = 0.25
+
+
 def _outlines(cs, panel_size, left, scale: float | None = None) -> dict:
     """Region key -> its four outline sides (:func:`face_regions`; a face of one region is
-    keyed by its compound position), for the faces that have them (the others noted in ``left``)."""
+    keyed by its compound position), for the faces that have them (the others noted in ``left``:
+    degenerate, smaller than ``MIN_FACE_PANELS`` panels, or without four-sided regions)."""
     out = {}
     extra = len(cs.faces)
     for f, s in enumerate(cs.faces):
         if s.area < 1e-3 * panel_size ** 2:
             left.append({"face": cs.indices[f], "reason": f"it is degenerate: its area {s.area:.3g} {cs.unit}^2 is "
                                                           f"below a thousandth of a panel"})
+            continue
+        if s.area < MIN_FACE_PANELS * panel_size ** 2:  # one sliver panel, its sides cutting the neighbours
+            left.append({"face": cs.indices[f], "reason": f"its area {s.area:.3g} {cs.unit}^2 is below a quarter "
+                                                          f"of a panel: give a smaller --panel-size to panel it"})
             continue
         got = face_regions(s, f, scale)
         if isinstance(got, str):
