@@ -30,6 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pqcad.topology.auto import _signed_area
+from pqcad.topology.shell import Side, _unit
+
 #: a turn of at least this (deg) at the crude edge's scale is a corner of a region
 CONVEX_DEG = 45.0
 #: a turn of at most this is a reflex corner, where a trace starts
@@ -76,20 +79,15 @@ def outline_loop(surface, short: float = 0.0) -> Loop:
     return Loop(uv, P, brk)
 
 
-def _signed_area(uv) -> float:
-    x, y = uv[:, 0], uv[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-
-
 def _arclength(L: Loop):
     """Arc length at each vertex ``(n,)`` and the perimeter (3D)."""
     d = np.linalg.norm(np.diff(np.vstack([L.P, L.P[:1]]), axis=0), axis=1)
     return np.concatenate([[0.0], np.cumsum(d[:-1])]), float(d.sum())
 
 
-def _point_at(L: Loop, s, total: float, space: str = "3d") -> np.ndarray:
-    """3D points (or ``(u, v)``) of the closed loop at arc lengths ``s (q,)`` (modulo the perimeter)."""
-    sv, _ = _arclength(L)
+def _point_at(L: Loop, sv, total: float, s, space: str = "3d") -> np.ndarray:
+    """3D points (or ``(u, v)``) of the closed loop at arc lengths ``s (q,)`` (modulo the
+    perimeter ``total``; ``sv (n,)`` the vertices' arc lengths, :func:`_arclength`)."""
     x = np.concatenate([sv, [total]])
     X = L.P if space == "3d" else L.uv
     Pc = np.vstack([X, X[:1]])
@@ -102,8 +100,8 @@ def uv_turns(L: Loop, idx, w) -> np.ndarray:
     ``w`` (3D arc length) before and after each."""
     idx = np.asarray(idx, int)
     s, total = _arclength(L)
-    a = _point_at(L, s[idx] - w, total, "uv")
-    b = _point_at(L, s[idx] + w, total, "uv")
+    a = _point_at(L, s, total, s[idx] - w, "uv")
+    b = _point_at(L, s, total, s[idx] + w, "uv")
     t_in, t_out = L.uv[idx] - a, b - L.uv[idx]
     return np.degrees(np.arctan2(t_in[:, 0] * t_out[:, 1] - t_in[:, 1] * t_out[:, 0], np.sum(t_in * t_out, axis=1)))
 
@@ -124,10 +122,10 @@ def signed_turns(surface, L: Loop, idx, w, w_after=None) -> np.ndarray:
     s, total = _arclength(L)
     w = np.broadcast_to(np.asarray(w, float), idx.shape)
     w2 = w if w_after is None else np.broadcast_to(np.asarray(w_after, float), idx.shape)
-    a, b = _point_at(L, s[idx] - w, total), _point_at(L, s[idx] + w2, total)
+    a, b = _point_at(L, s, total, s[idx] - w), _point_at(L, s, total, s[idx] + w2)
     X = L.P[idx]
     # the tangent plane of the three points (a notch's tip may lean far from its sides)
-    n = sum(_normals_uv(surface, _point_at(L, s[idx] + o, total, "uv")) for o in (-w, 0.0, w2))
+    n = sum(_normals_uv(surface, _point_at(L, s, total, s[idx] + o, "uv")) for o in (-w, 0.0, w2))
     with np.errstate(invalid="ignore", divide="ignore"):
         n = n / np.linalg.norm(n, axis=1, keepdims=True)
     t_in, t_out = X - a, b - X
@@ -137,9 +135,9 @@ def signed_turns(surface, L: Loop, idx, w, w_after=None) -> np.ndarray:
     return np.where(np.isfinite(ang), ang, 0.0)
 
 
-def corners(surface, L: Loop, w: float, spans: bool = False):
-    """The loop's corners at scale ``w``: ``(index (k,), turn (k,) deg)``, in loop order
-    (and, with ``spans``, each cluster's first and last vertex ``(k, 2)``).
+def corners(surface, L: Loop, w: float):
+    """The loop's corners at scale ``w``: ``(index (k,), turn (k,) deg, span (k, 2))`` in
+    loop order, ``span`` each cluster's first and last vertex.
 
     Break vertices closer than ``w`` along the loop are one cluster (two ends of cuts never
     are: a short cut keeps its corners), represented by the vertex nearest its middle and
@@ -148,7 +146,7 @@ def corners(surface, L: Loop, w: float, spans: bool = False):
     w = min(float(w), total / 12.0)
     b = np.flatnonzero(L.brk)
     if len(b) == 0:
-        return (np.zeros(0, int), np.zeros(0)) + ((np.zeros((0, 2), int),) if spans else ())
+        return np.zeros(0, int), np.zeros(0), np.zeros((0, 2), int)
     gap = np.diff(np.concatenate([s[b], [s[b[0]] + total]]))
     join = (gap < w) & ~(L.tee[b] & L.tee[np.roll(b, -1)])  # break k joins break k + 1
     groups, cur = [], [0]
@@ -180,13 +178,11 @@ def corners(surface, L: Loop, w: float, spans: bool = False):
         after = np.minimum(after, np.mod(np.roll(first, -1) - sr, total))
     turns = signed_turns(surface, L, reps, before, after)
     order = np.argsort(sr)
-    if spans:
-        return reps[order], turns[order], np.array(ends, int).reshape(-1, 2)[order]
-    return reps[order], turns[order]
+    return reps[order], turns[order], np.array(ends, int).reshape(-1, 2)[order]
 
 
 def _first_crossing(p, q, A, B, skip):
-    """The first crossing of segment ``p -> q`` with the segments ``A[i] -> B[i]``: ``(i, t, point)`` or None."""
+    """The first crossing of segment ``p -> q`` with the segments ``A[i] -> B[i]``: ``(i, point)`` or None."""
     r, sv = q - p, B - A
     den = r[0] * sv[:, 1] - r[1] * sv[:, 0]
     ap = A - p
@@ -198,16 +194,15 @@ def _first_crossing(p, q, A, B, skip):
     if not ok.any():
         return None
     i = int(np.flatnonzero(ok)[np.argmin(t[ok])])
-    return i, float(u[i]), p + t[i] * r
+    return i, p + t[i] * r
 
 
 def trace(surface, L: Loop, k: int, d, h: float, max_len: float, skip=()):
     """A geodesic from loop vertex ``k`` in 3D direction ``d`` until it meets the loop.
 
     Steps of ``h`` in 3D, each converted to ``(u, v)`` through the face's Jacobian, the
-    direction carried into the next tangent plane. Returns ``(uv (m, 2), segment, u)``: the
-    trace from vertex ``k`` to the crossing point, the loop segment it crosses and where on it,
-    or None when it leaves the parameter domain or runs longer than ``max_len``. ``skip``:
+    direction carried into the next tangent plane. Returns ``(uv (m, 2), segment)``: the
+    trace from vertex ``k`` to the crossing point and the loop segment it crosses, or None when it leaves the parameter domain or runs longer than ``max_len``. ``skip``:
     more loop segments it may not land on (those of the corner it starts from)."""
     n = len(L.uv)
     A, B = L.uv, np.roll(L.uv, -1, axis=0)
@@ -228,8 +223,8 @@ def trace(surface, L: Loop, k: int, d, h: float, max_len: float, skip=()):
         new = uv + np.linalg.lstsq(J, d * h, rcond=None)[0]
         hit = _first_crossing(uv, new, A, B, skip)
         if hit is not None:
-            out.append(hit[2])
-            return np.array(out), hit[0], hit[1]
+            out.append(hit[1])
+            return np.array(out), hit[0]
         if not (u0 <= new[0] <= u1 and v0 <= new[1] <= v1):
             return None
         Pn = surface.points(new[None])[0]
@@ -238,9 +233,9 @@ def trace(surface, L: Loop, k: int, d, h: float, max_len: float, skip=()):
     return None
 
 
-def _split(surface, L: Loop, k: int, T, seg: int, u: float, snap: float):
-    """The two loops of ``L`` cut along the trace ``T (m, 2)`` from vertex ``k`` to a point at
-    ``u`` on segment ``seg``; a crossing within ``snap`` (3D) of a segment end lands on it."""
+def _split(surface, L: Loop, k: int, T, seg: int, snap: float):
+    """The two loops of ``L`` cut along the trace ``T (m, 2)`` from vertex ``k`` to its last
+    point, on segment ``seg``; a crossing within ``snap`` (3D) of a segment end lands on it."""
     n = len(L.uv)
     q_uv = T[-1]
     q_P = surface.points(q_uv[None])[0]
@@ -273,11 +268,6 @@ def _split(surface, L: Loop, k: int, T, seg: int, u: float, snap: float):
     return A, B
 
 
-def _unit(x):
-    n = np.linalg.norm(x)
-    return x / n if n > 0 else x
-
-
 def _hit_angle(surface, L: Loop, T, seg: int) -> float:
     """The angle (deg, 0-90) between the trace's last step and the loop where it lands."""
     n = len(L.uv)
@@ -294,7 +284,7 @@ _ANGLE_TIE_DEG = 15.0
 
 def _best_trace(surface, L: Loop, k: int, span, turn: float, w: float, size: float):
     """The trace from the reflex corner at vertex ``k`` (its cluster: vertices ``span[0]`` to
-    ``span[1]``) that lands most squarely on the outline, as ``(start, T, seg, u)``, or None.
+    ``span[1]``) that lands most squarely on the outline, as ``(start, T, seg)``, or None.
 
     Candidates: continuing the side that arrives, or the one that leaves; at a tip (a turn
     of -135 deg or less: a slit's end) the slit's axis, or square to it, to either side (the next
@@ -304,7 +294,7 @@ def _best_trace(surface, L: Loop, k: int, span, turn: float, w: float, size: flo
     ``_ANGLE_TIE_DEG`` are ranked by length."""
     n = len(L.uv)
     s, total = _arclength(L)
-    a, b = _point_at(L, np.array([s[span[0]] - w, s[span[1]] + w]), total)
+    a, b = _point_at(L, s, total, np.array([s[span[0]] - w, s[span[1]] + w]))
     X = L.P[k]
     dirs = [X - a, X - b]
     if turn <= -135.0:  # a tip: the slit's axis (between its walls), or square to it
@@ -340,7 +330,7 @@ def cut_loops(surface, w: float, max_cuts: int = MAX_CUTS):
     todo, done, cuts = [outline_loop(surface, 0.1 * w)], [], 0
     while todo:
         L = todo.pop()
-        idx, turn, span = corners(surface, L, w, spans=True)
+        idx, turn, span = corners(surface, L, w)
         reflex = np.flatnonzero(turn <= REFLEX_DEG)
         if len(reflex) == 0:
             done.append((L, _region_corners(L, idx, turn, w)))
@@ -377,8 +367,6 @@ def _region_corners(L: Loop, idx, turn, w: float) -> np.ndarray:
 def loop_sides(L: Loop, corner_idx, face: int, size: float) -> list:
     """The sides of a loop between its corners (in loop order) as :class:`~pqcad.topology.shell.Side`;
     a trace end inside a side is one of its ``tpoints`` (arc-length fraction: a T-point there)."""
-    from pqcad.topology.shell import Side
-
     n = len(L.uv)
     c = sorted(int(i) for i in corner_idx)
     if not c:

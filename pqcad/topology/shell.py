@@ -93,6 +93,8 @@ def face_sides(surface, face: int):
     list of :class:`Side` (4), or str
     """
     got = _outline_sides(surface, face)
+    if got is None:
+        return f"its outline has {_corner_count(surface)} corner(s), not 4"
     if isinstance(got, str):
         return got
     sides, turns = got
@@ -121,9 +123,9 @@ def face_regions(surface, face: int, scale: float | None = None):
     list of list of :class:`Side` (4 each), or str
     """
     got = _outline_sides(surface, face)
+    if got is None:
+        return _cut_regions(surface, face, scale)
     if isinstance(got, str):
-        if got.startswith("its outline has"):
-            return _cut_regions(surface, face, scale)
         return got
     sides, turns = got
     if len(sides) == 3 and not any(sd.degenerate for sd in sides):
@@ -158,22 +160,32 @@ def _cut_regions(surface, face: int, scale: float | None):
         else:
             regions = [_cut_to_four(face, sides)]
         for r in regions:
-            got = _checked_four(_renumbered(r))
+            got = _checked_four(r)
             if isinstance(got, str):
                 return got
             out.append(got)
     return out
 
 
+def _outer_breaks(surface):
+    """The outer wire's edges and the positions of those a corner comes before."""
+    edges = [e for e in surface.boundary_edges if e.wire == 0]
+    return edges, [k for k in range(len(edges)) if _corner_before(edges[k - 1], edges[k])]
+
+
+def _corner_count(surface) -> int:
+    return len(_outer_breaks(surface)[1])
+
+
 def _outline_sides(surface, face: int):
     """The outer wire cut at its corners: ``(sides, turns)`` (the turning angle at the start
-    of each side) for 0-4 corners (no corner: the whole wire as one side), or a reason."""
+    of each side) for 0-4 corners (no corner: the whole wire as one side), None for more
+    (the cut layout's), or a reason."""
     if len(surface.uv_loops) > 1:
         return f"it has {len(surface.uv_loops) - 1} hole(s)"
-    edges = [e for e in surface.boundary_edges if e.wire == 0]
-    breaks = [k for k in range(len(edges)) if _corner_before(edges[k - 1], edges[k])]
+    edges, breaks = _outer_breaks(surface)
     if len(breaks) > 4:
-        return f"its outline has {len(breaks)} corner(s), not 4"
+        return None
     if not breaks:
         breaks = [0]
     sides = []
@@ -372,14 +384,9 @@ class _UnionFind:
             self.parent[max(ra, rb)] = min(ra, rb)
 
 
-def chain_counts(sides, pairs, crude_edge: float, panel: float | None = None, mult: int = 1) -> dict:
-    """Crude cells per ``(face, direction)``: one count per chain of opposite and joined sides.
-
-    ``direction`` 0 counts along sides 0 and 2, 1 along sides 1 and 3. With ``panel`` (the
-    panel size) the panels per chain instead: ``mult`` per crude cell, but on a chain shorter
-    than half of that many panels (a strip one crude cell across, such as a keel's side) its
-    length over the panel size (at least one).
-    """
+def _chain_lengths(sides, pairs) -> dict:
+    """Mean side length of the chain of opposite and joined sides of each ``(face, direction)``
+    (None where every side of the chain is collapsed)."""
     uf = _UnionFind()
     for ss in sides:
         for d in (0, 1):
@@ -394,13 +401,26 @@ def chain_counts(sides, pairs, crude_edge: float, panel: float | None = None, mu
     out = {}
     for ss in sides:
         for d in (0, 1):
-            L = lengths.get(uf.find((ss[0].face, d)), [crude_edge])
-            out[(ss[0].face, d)] = max(1, int(round(float(np.mean(L)) / crude_edge)))
-            if panel is not None:  # the panels per chain: 2^levels per crude cell, fewer on a narrow chain
-                fine = out[(ss[0].face, d)] * mult
-                if fine * panel > 2.0 * float(np.mean(L)):  # one crude cell forced on a strip
-                    fine = max(1, int(round(float(np.mean(L)) / panel)))
-                out[(ss[0].face, d)] = fine
+            L = lengths.get(uf.find((ss[0].face, d)))
+            out[(ss[0].face, d)] = None if L is None else float(np.mean(L))
+    return out
+
+
+def _crude_counts(means, crude_edge: float) -> dict:
+    """Crude cells per ``(face, direction)``: each chain's mean length over the crude edge
+    (at least one; ``direction`` 0 counts along sides 0 and 2, 1 along sides 1 and 3)."""
+    return {k: max(1, int(round((crude_edge if m is None else m) / crude_edge))) for k, m in means.items()}
+
+
+def panel_counts(means, counts, panel: float, mult: int) -> dict:
+    """Panels per ``(face, direction)`` from the chains' mean lengths ``means`` and their crude
+    ``counts``: ``mult`` per crude cell, but on a chain shorter than half of that many panels
+    (a strip one crude cell across, such as a keel's side) its length over the panel size
+    (at least one)."""
+    out = {}
+    for k, c in counts.items():
+        m = panel * mult if means[k] is None else means[k]  # a collapsed chain: as one crude edge
+        out[k] = c * mult if c * mult * panel <= 2.0 * m else max(1, int(round(m / panel)))
     return out
 
 
@@ -617,11 +637,11 @@ def _add_cuts(cuts, tcuts, patches, eps: float = 1e-6) -> bool:
 # ----------------------------------------------------------------------------------------
 # the layout
 # ----------------------------------------------------------------------------------------
-def _grids(cs, patches, counts, mult):
-    """Coons grids of the patches at ``mult`` times the crude counts; the faces whose grid folds."""
+def _grids(cs, patches, counts):
+    """Coons grids of the patches at ``counts`` cells; the faces whose grid folds."""
     grids, uvs, bad = {}, {}, []
     for pid, p in patches.items():
-        ns, nt = counts[(pid, 0)] * mult, counts[(pid, 1)] * mult
+        ns, nt = counts[(pid, 0)], counts[(pid, 1)]
         face = cs.faces[p.face]
         s, t = np.linspace(*p.s, ns + 1), np.linspace(*p.t, nt + 1)
         uv = coons_grid(p.outline, s, t)
@@ -792,10 +812,10 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
         outlines = {r: o for r, o in outlines.items() if any(p.region == r for p in patches.values())}
         if not patches:
             continue
-        counts = chain_counts(list(sides.values()), pairs, edge)
-        crude_g, crude_uv, bad = _grids(cs, patches, counts, 1)
-        fine = chain_counts(list(sides.values()), pairs, edge, panel_size, 2 ** int(levels))
-        fine_g, fine_uv, bad2 = _grids(cs, patches, fine, 1)
+        means = _chain_lengths(list(sides.values()), pairs)
+        counts = _crude_counts(means, edge)
+        crude_g, crude_uv, bad = _grids(cs, patches, counts)
+        fine_g, fine_uv, bad2 = _grids(cs, patches, panel_counts(means, counts, panel_size, 2 ** int(levels)))
         bad = sorted(set(bad) | set(bad2))
         if not bad:
             break
