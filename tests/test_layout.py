@@ -569,3 +569,87 @@ def test_split_ring_polygons_cuts_inside_a_concave_cell():
     W = V.copy()
     W[6] += [0.0, 1e-3, 1e-3]  # a 0.04 deg kink out of plane: rp stays of the kink's size
     assert relative_planarity(V, G[-1:])[0] == 0.0 and relative_planarity(W, G[-1:])[0] < 1e-3
+
+
+# ----------------------------------------------------------------------------- conjugate nets
+@pytest.mark.parametrize("name", ["elliptic_paraboloid", "hyperbolic_paraboloid", "bladex"])
+def test_conjugate_directions_annul_the_second_form(name):
+    """For fields at arbitrary angles, ``b`` from :func:`conjugate_directions` is conjugate to
+    ``a``: ``II(a, b) = -dN(b) . a`` = 0, with ``dN`` by central differences of the exact
+    normals (independent of the curvature code), wherever the angle between the two is not
+    clamped; and at the principal directions ``b`` is the other principal direction."""
+    from pqcad.topology import field as fd
+
+    if name == "bladex":
+        if not REAL.is_dir():
+            pytest.skip("../shared/fixtures-real is absent")
+        s = pqcad.load(REAL / "bladex_blade_upper.iges")
+    else:
+        s = pqcad.load(FIX / f"{name}.step")
+    g = fd.sample_grid(s, s.size / 12.0)
+    rng = np.random.default_rng(7)
+    phi = rng.uniform(-np.pi, np.pi, len(g.uvc))
+    beta = fd.conjugate_directions(s, g, phi)
+    a = np.cos(phi)[:, None] * g.f1 + np.sin(phi)[:, None] * g.f2
+    b = np.cos(beta)[:, None] * g.f1 + np.sin(beta)[:, None] * g.f2
+    buv = fd._frame_to_uv(g, beta)
+    eps = 1e-5 * s.size
+    dN = (s.normals(g.uvc + eps * buv) - s.normals(g.uvc - eps * buv)) / (2 * eps)
+    c = s.curvature(g.uvc)
+    km = np.maximum(np.abs(c.k1), np.abs(c.k2))
+    gam = np.degrees(np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", a, b)), 0, 1)))
+    free = g.active.ravel() & (gam > 60.0 + 1e-6)
+    assert free.sum() > 0.3 * g.active.sum()
+    assert np.max(np.abs(np.einsum("ij,ij->i", dN, a))[free] / km[free]) < 1e-4
+    assert np.all(gam[g.active.ravel()] >= 60.0 - 1e-9)  # never nearer than the clamp
+    theta = np.arctan2(np.einsum("ij,ij->i", c.d1, g.f2), np.einsum("ij,ij->i", c.d1, g.f1))
+    b0 = fd.conjugate_directions(s, g, theta)
+    d2 = np.cos(b0)[:, None] * g.f1 + np.sin(b0)[:, None] * g.f2
+    assert np.min(np.abs(np.einsum("ij,ij->i", d2, c.d2))[g.active.ravel()]) > 1 - 1e-9
+
+
+def test_conjugate_net_is_nearer_conjugate_than_the_grid_and_the_orthogonal_net():
+    """On the court roof (parameter lines not curvature lines, four stars bending the field)
+    the conjugate net's two families are nearer a conjugate net than the parameter lines
+    (the report's measure: under half) and than the orthogonal net; checked against the
+    definition on the subdivided meshes too: |II(a, b)| / (max |k| |a| |b|) of each quad's
+    two mid-edge directions, the curvature at the quad's centre."""
+    from pqcad import topology as topo
+    from pqcad.mesh import Mesh
+    from pqcad.subdivision import onto_surface
+
+    s = pqcad.load(FIX / "court_roof.step")
+    nets = {net: topo.aligned_layout(s, 2.0, 2, net=net) for net in ("conjugate", "orthogonal")}
+    con, orth = nets["conjugate"][3], nets["orthogonal"][3]
+    assert con["net"] == "conjugate" and orth["net"] == "orthogonal"
+    assert con["conjugacy"] < 0.5 * con["grid_conjugacy"], con
+    assert con["conjugacy"] < orth["conjugacy"], (con, orth)
+
+    def quads_conjugacy(V, F, uv):
+        m = onto_surface(Mesh(V, F, uv, {"levels": 2}), s, levels=2)
+        P = m.V[m.F]
+        a = (P[:, 1] + P[:, 2] - P[:, 0] - P[:, 3]) / 2
+        b = (P[:, 2] + P[:, 3] - P[:, 0] - P[:, 1]) / 2
+        c = s.curvature(s.closest_point(P.mean(axis=1)).uv)
+        II = c.k1 * (a * c.d1).sum(1) * (b * c.d1).sum(1) + c.k2 * (a * c.d2).sum(1) * (b * c.d2).sum(1)
+        km = np.maximum(np.abs(c.k1), np.abs(c.k2))
+        return np.median(np.abs(II) / (km * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)))
+
+    grid = quads_conjugacy(*topo.iso_grid_layout(s, 2.0, 2))
+    assert quads_conjugacy(*nets["conjugate"][:3]) < 0.75 * grid  # ring cells included
+    assert quads_conjugacy(*nets["conjugate"][:3]) < quads_conjugacy(*nets["orthogonal"][:3])
+
+
+def test_auto_compares_the_conjugate_twin():
+    """``auto`` judges the conjugate net beside the orthogonal one after subdivision, and
+    keeps the flatter (the wave roof: the conjugate net; its report names the net)."""
+    from pqcad.topology.auto import auto_topology
+
+    s = pqcad.load(FIX / "wave_roof.step")
+    crude, mesh = auto_topology(s, 1.5, 2)
+    cmp = [c for c in crude.info["compared"] if c["ran"] == "curvature-aligned"]
+    assert sorted(c["net"] for c in cmp) == ["conjugate", "orthogonal"]
+    best = min(cmp, key=lambda c: c["p95_rp_subdivided"])
+    assert crude.info["net"] == best["net"]
+    rp = relative_planarity(mesh.V, mesh.F)
+    assert np.isclose(np.percentile(rp, 95), best["p95_rp_subdivided"])

@@ -9,7 +9,8 @@ import numpy as np
 
 from pqcad.pipeline.record import collect_timings, rejects_section, summary, versions
 
-LAYOUT_KEYS = ("layout", "ran", "why", "smoothing", "alignment_deg", "grid_alignment_deg", "levels", "cells",
+LAYOUT_KEYS = ("layout", "ran", "why", "net", "smoothing", "alignment_deg", "grid_alignment_deg", "conjugacy",
+               "grid_conjugacy", "levels", "cells",
                "cell_warning", "compared", "replaced", "patches", "faces_used")
 
 

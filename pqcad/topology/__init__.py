@@ -101,28 +101,39 @@ def _guard_size(surface, edge):
         raise InputError(f"about {est:.3g} crude cells: too fine, raise the panel size or the levels")
 
 
-def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.25, 0.5, 1.0), scale_weight=1.0,
-                   ring=None):
+def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.25, 0.5, 1.0), scale_weight=0.1,
+                   ring=None, net: str = "orthogonal"):
     """A crude mesh whose edges follow the lines of principal curvature, valid by construction.
 
-    Two coordinates ``(s, t)`` whose iso-lines follow the principal directions
+    Two coordinates ``(s, t)`` carry a square lattice of the crude edge; the boundary ring
+    of :func:`pqcad.topology.quadmesh.lattice_mesh` closes it on trims, holes and corners.
+    The iso-lines of ``t`` follow a smooth field near the principal directions
     (:mod:`pqcad.topology.field`: a smooth cross field continued through flat and spherical
-    regions, a vector field taking the nearest branch, least-squares integration) carry a
-    square lattice of the crude edge; the boundary ring of
-    :func:`pqcad.topology.quadmesh.lattice_mesh` closes it on trims, holes and corners.
-    The field is smoothed over ``smoothing`` crude edges, the least that keeps the map
-    injective.
+    regions, a vector field taking the nearest branch). Those of ``s`` run square to it
+    (``net="orthogonal"``, the thesis's net of curvature lines), or along the directions
+    *conjugate* to it (``net="conjugate"``,
+    :func:`pqcad.topology.field.conjugate_directions`): where the field is the principal one
+    the two are the same, and where smoothing (umbilics, a noisy field) bends it away the
+    conjugate net stays conjugate, so its quads stay near planar. Both are integrated by
+    least squares (:func:`_fit_net`; the conjugate net follows the directions first,
+    ``scale_weight`` of the unit-rate term, each coordinate then scaled to a median rate of
+    one). The field is smoothed over ``smoothing`` crude edges, the least that keeps the
+    map injective.
 
     Returns
     -------
-    V, F, uv as :func:`grid_layout`, and a dict (``smoothing``, ``alignment_deg``: the
-    anisotropy-weighted mean angle between the lattice lines and the principal directions,
-    ``grid_alignment_deg``: the same for the parameter lines). ``ring``: the
-    :class:`pqcad.topology.quadmesh.RingOptions` of the boundary ring (default rules)
+    V, F, uv as :func:`grid_layout`, and a dict (``smoothing``; ``alignment_deg``: the
+    anisotropy-weighted mean angle between the lattice lines of the field and the principal
+    directions, ``grid_alignment_deg``: the same for the parameter lines;
+    ``conjugacy`` and ``grid_conjugacy``: :func:`pqcad.topology.field.conjugacy_report`).
+    ``ring``: the :class:`pqcad.topology.quadmesh.RingOptions` of the boundary ring (default
+    rules)
     """
     from pqcad.topology import field as fd
     from pqcad.topology.quadmesh import LayoutError
 
+    if net not in ("conjugate", "orthogonal"):
+        raise InputError(f"net must be 'conjugate' or 'orthogonal', got {net!r}")
     edge = crude_edge_length(panel_size, levels)
     _guard_size(surface, edge)
     g = fd.sample_grid(surface, edge / 3.0)
@@ -132,33 +143,32 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     why = "no smoothing gives an injective map"
     loops_uv = surface.uv_loops
     for lf in smoothing:
-        got, narrow = _aligned_try(surface, g, theta, weight, lf * edge, scale_weight, edge, loops_uv, ring)
+        got, narrow = _aligned_try(surface, g, theta, weight, lf * edge, (scale_weight, net), edge, loops_uv, ring)
         if isinstance(got, str):
             if narrow is not None:
                 raise narrow
             why = got
             continue
-        V, F, uv, S = got
-        info = {"smoothing": lf, **fd.alignment_report(g, S, theta, weight)}
+        V, F, uv, S, T = got
+        info = {"smoothing": lf, "net": net, **fd.alignment_report(g, T, theta, weight), **fd.conjugacy_report(surface, g, S, T)}
         return V, F, uv, info
     raise LayoutError(why)
 
 
-def _aligned_try(surface, g, theta, weight, length, scale_weight, edge, loops_uv, ring=None):
+def _aligned_try(surface, g, theta, weight, length, fit, edge, loops_uv, ring=None):
     """One smoothing of :func:`aligned_layout`: the lattice from the field started at the
     parameter directions, else from the combed branches
     (:func:`pqcad.topology.field.comb_branches`; a face whose principal directions run near
-    45 deg to its parameter lines). Returns ``((V, F, uv, S), None)``, or ``(why, narrow)``
+    45 deg to its parameter lines). ``fit``: ``(scale_weight, net)``. Returns ``((V, F, uv, S, T), None)``, or ``(why, narrow)``
     with ``narrow`` the lattice's narrow-face error of the parameter start, if it had one."""
     from pqcad.topology import field as fd
     from pqcad.topology.quadmesh import LayoutError, StMap, lattice_mesh
 
     why, narrow = "", None
+    scale_weight, net = fit
     for start in ("parameter", "combed"):
         phi, mag = fd.aligned_vector_field(g, theta, weight, length, start=start)
-        trust = weight * np.clip(mag, 0.0, 1.0)
-        S = fd.fit_coordinate(g, phi, trust, scale_weight)
-        T = fd.fit_coordinate(g, phi + np.pi / 2, trust, scale_weight)
+        S, T = _fit_net(surface, g, phi, weight * np.clip(mag, 0.0, 1.0), scale_weight, net)
         ok, _, bad = fd.jacobian_ok(g, S, T)
         if not ok:
             why = f"the curvature-aligned map folds in {int(bad.sum())} cell(s)"
@@ -174,11 +184,34 @@ def _aligned_try(surface, g, theta, weight, length, scale_weight, edge, loops_uv
                 narrow = e
             why = str(e)
             continue
-        return (V, F, uv, S), None
+        return (V, F, uv, S, T), None
     # narrow (the caller stops) when the parameter start's lattice found the face too narrow:
     # a combed field that cannot fit after a parameter field that folded leaves the next
     # smoothing to try
     return why, narrow
+
+
+def _fit_net(surface, g, phi, trust, scale_weight, net):
+    """The coordinates ``S, T (nu + 1, nv + 1)`` of :func:`aligned_layout` on the grid ``g``.
+
+    ``net="conjugate"``: ``T`` constant along the field ``phi``, ``S`` along its conjugate
+    directions; the fit trusts the directions as ``sqrt(trust)`` (linear in the anisotropy)
+    against ``scale_weight`` of the unit rate, and each coordinate is scaled to a median rate
+    of one. ``"orthogonal"``: ``S`` square to ``T``, the directions trusted as ``trust``
+    against a unit-rate weight of 1 (the lattice as the thesis's net: its cells nearer the
+    crude edge, its lines farther from the directions where the field bends).
+    """
+    from pqcad.topology import field as fd
+
+    if net == "orthogonal":
+        return fd.fit_coordinate(g, phi, trust, 1.0), fd.fit_coordinate(g, phi + np.pi / 2, trust, 1.0)
+    trust = np.sqrt(trust)
+    # the first family follows the field, the second its conjugate directions: a conjugate
+    # net (planar quads in the limit) even where the field bends off the principal ones
+    beta = fd.conjugate_directions(surface, g, phi)
+    S = fd.unit_rate(g, fd.fit_coordinate(g, beta - np.pi / 2, trust, scale_weight), beta - np.pi / 2)
+    T = fd.unit_rate(g, fd.fit_coordinate(g, phi + np.pi / 2, trust, scale_weight), phi + np.pi / 2)
+    return S, T
 
 
 def iso_grid_layout(surface, panel_size: float, levels: int):

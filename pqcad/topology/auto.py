@@ -217,12 +217,13 @@ def panel_cells(V, F, uv):
     return V[keep], F2, np.asarray(uv)[keep]
 
 
-def aligned_panels(s, panel_size, ring=None):
+def aligned_panels(s, panel_size, ring=None, net="orthogonal"):
     """The curvature-aligned lattice laid at the panel size itself (0 levels): its cells are
     the panels, the boundary ring's pentagons and hexagons cut into quads and triangles
     (:func:`panel_cells`). For a face too small or narrow for a coarser lattice
     (a few crude edges across), where the ring's cells would be most of the mesh after
-    subdivision. ``ring``: :class:`pqcad.topology.quadmesh.RingOptions` (default rules).
+    subdivision. ``ring``: :class:`pqcad.topology.quadmesh.RingOptions` (default rules);
+    ``net``: as :func:`pqcad.topology.aligned_layout`.
 
     Returns
     -------
@@ -231,7 +232,7 @@ def aligned_panels(s, panel_size, ring=None):
     """
     from pqcad import topology as topo
 
-    V, F, uv, extra = topo.aligned_layout(s, panel_size, 0, ring=ring)
+    V, F, uv, extra = topo.aligned_layout(s, panel_size, 0, ring=ring, net=net)
     return (*panel_cells(V, F, uv), extra)
 
 
@@ -248,7 +249,7 @@ PANEL_LATTICE_MAX = 1000
 _RELAXED_PANEL_RING = dict(min_angle_deg=10.0, min_edge=0.15, max_sides=8)
 
 
-def _aligned_panels_tries(s, panel_size, reasons):
+def _aligned_panels_tries(s, panel_size, reasons, net="orthogonal"):
     """:func:`aligned_panels` with the default ring rules, then the relaxed ones (its cells
     measured and a ``cell_warning`` added where they break the sliver rules); None when
     neither gives a mesh (the reasons noted)."""
@@ -256,7 +257,7 @@ def _aligned_panels_tries(s, panel_size, reasons):
 
     for ring, label in ((None, ""), (RingOptions(**_RELAXED_PANEL_RING), " (relaxed ring)")):
         try:
-            V, F, uv, extra = aligned_panels(s, panel_size, ring)
+            V, F, uv, extra = aligned_panels(s, panel_size, ring, net)
         except LayoutError as e:
             reasons.append(f"curvature-aligned at 0 levels{label}: {e}")
             continue
@@ -448,6 +449,33 @@ def _star_mesh(s, panel_size, levels, base_info, umbilics=None):
     return Mesh(V, F, uv, info)
 
 
+def _conjugate_twin(s, panel_size, crude):
+    """The curvature-aligned ``crude`` mesh laid again with the conjugate net (the second
+    family conjugate to the field, not square to it: :func:`pqcad.topology.aligned_layout`)
+    at the same levels, as a Mesh with ``crude``'s keys, or None. Where the field bends off
+    the principal directions (umbilics, a noisy field) it is the flatter; where the
+    parameter lines are already conjugate (a translation surface) or near a boundary, where
+    its oblique cells cut thinner ring cells, the orthogonal net may be: auto judges both
+    after subdivision."""
+    from pqcad import topology as topo
+    from pqcad.topology.quadmesh import LayoutError
+
+    lev = int(crude.info.get("levels", 0))
+    if lev > 0:
+        try:
+            V, F, uv, extra = topo.aligned_layout(s, panel_size, lev, net="conjugate")
+        except LayoutError:
+            return None
+    else:
+        got = _aligned_panels_tries(s, panel_size, [], net="conjugate")
+        if got is None:
+            return None
+        V, F, uv, extra = got
+    info = {**{k: v for k, v in crude.info.items() if k not in ("cell_warning", "compared")}, **extra}
+    info["why"] = crude.info.get("why", "") + "; the conjugate net as well"
+    return Mesh(V, F, uv, info)
+
+
 def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None, alternates=None):
     """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
 
@@ -464,7 +492,9 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     than ``_FEW_CELLS`` cells) the lattice at the panels themselves
     (:func:`aligned_panels`, 0 levels) is a third candidate; it is not subdivided, so the
     broken-quad rule does not apply to it. Star sectors are also tried one level coarser
-    (a crude cell twice the size, four times fewer panels per cell). ``info["compared"]``
+    (a crude cell twice the size, four times fewer panels per cell). Every curvature-aligned
+    candidate (the thesis's orthogonal net) has a conjugate twin (:func:`_conjugate_twin`)
+    as a candidate too. ``info["compared"]``
     holds every candidate's figures. ``alternates``: a list that receives the other
     candidates as ``(crude, mesh)`` pairs, best ranked first (``pqcad panelize``
     planarises them in turn when the kept one misses the target).
@@ -496,6 +526,8 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
         if lev0 < levels and ran == "curvature-aligned":
             cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
     cands = [c for c in cands if c is not None]
+    cands += [t for t in (_conjugate_twin(s, panel_size, c) for c in cands if c.info.get("ran") == "curvature-aligned")
+              if t is not None]
     scored = []
     for c in cands:
         m = onto_surface(c, s, levels=int(c.info.get("levels", levels)), callback=callback)
@@ -510,7 +542,8 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
         ranked = sorted((r for r in scored if r is not best),
                         key=lambda r: (r[1] > 1 / 3 and int(r[2].info.get("levels", levels)) > 0, round(r[0], 6), r[1]))
         alternates.extend((r[2], r[3]) for r in ranked)
-    compared = [{"ran": c.info.get("ran"), "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
+    compared = [{"ran": c.info.get("ran"), **({"net": c.info["net"]} if "net" in c.info else {}),
+                 "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
                  "p95_rp_subdivided": p95, "max_rp_subdivided": mx} for p95, mx, c, _ in scored]
     crude.info["compared"] = compared
     if len(scored) > 1:

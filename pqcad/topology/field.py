@@ -500,3 +500,98 @@ def alignment_report(grid: DomainGrid, S, theta, weight) -> dict:
         return {"alignment_deg": 0.0, "grid_alignment_deg": 0.0}
     return {"alignment_deg": float(np.degrees(np.sum(w * dev(ang)[act]) / w.sum())),
             "grid_alignment_deg": float(np.degrees(np.sum(w * dev(np.zeros_like(theta))[act]) / w.sum()))}
+
+
+def conjugate_directions(surface, grid: DomainGrid, phi, min_angle_deg: float = 60.0):
+    """The direction conjugate to ``phi`` in each cell: ``II(a, b) = 0`` for ``a`` at ``phi``.
+
+    A net of two conjugate families makes planar quads whatever its first family (the
+    lines of curvature are the one orthogonal conjugate net): so the second family need not
+    be square to a field smoothed away from the principal directions. In the principal
+    frame ``a = (cos al, sin al)`` has the conjugate ``b ~ (-k2 sin al, k1 cos al)``; where
+    the surface is flat (``b`` vanishes) or ``b`` nears ``a`` (``a`` near an asymptotic
+    direction of a saddle) the angle from ``a`` to ``b`` is held in
+    ``[min_angle_deg, 180 - min_angle_deg]``. ``b`` is oriented within 90 deg of ``a``'s
+    left perpendicular, as ``phi + pi/2``.
+
+    Returns
+    -------
+    beta : (nc,) angle of ``b`` in each cell frame
+    """
+    c = surface.curvature(grid.uvc)
+    k1, k2 = np.nan_to_num(c.k1), np.nan_to_num(c.k2)
+    theta = np.arctan2(np.einsum("ij,ij->i", c.d1, grid.f2), np.einsum("ij,ij->i", c.d1, grid.f1))
+    al = phi - theta
+    km = np.maximum(np.maximum(np.abs(k1), np.abs(k2)), 1e-300)
+    bx, by = -k2 * np.sin(al) / km, k1 * np.cos(al) / km
+    flat = np.hypot(bx, by) < 1e-3
+    bx, by = np.where(flat, -np.sin(al), bx), np.where(flat, np.cos(al), by)
+    gam = np.arctan2(by, bx) - al  # angle from a to b, as a line: into (0, pi)
+    gam = np.mod(gam, np.pi)
+    lo = np.radians(min_angle_deg)
+    gam = np.clip(gam, lo, np.pi - lo)
+    beta = phi + gam
+    beta[~grid.active.ravel()] = phi[~grid.active.ravel()] + np.pi / 2
+    return beta
+
+
+def _rate(grid: DomainGrid, S, ang):
+    """``(nc,)`` the derivative of ``S`` per unit 3D length in the direction at ``ang``."""
+    Du, Dv = _gradient_operators(grid)
+    e = _frame_to_uv(grid, ang)
+    return (Du @ S.ravel()) * e[:, 0] + (Dv @ S.ravel()) * e[:, 1]
+
+
+def unit_rate(grid: DomainGrid, S, ang):
+    """``S`` scaled so that its area-weighted median rate along ``ang`` over the cells inside
+    the face is one: a lattice of spacing ``L`` in ``S`` then has the crude edge ``L`` where
+    the rate is the typical one (a fit that follows its directions first lets the rate
+    drift from one).
+
+    Returns
+    -------
+    S : (nu + 1, nv + 1)
+    """
+    act = grid.inside.ravel() if grid.inside.any() else grid.active.ravel()
+    r = np.abs(_rate(grid, S, ang))[act]
+    if not len(r):
+        return S
+    o = np.argsort(r)
+    w = np.cumsum(grid.area[act][o])
+    med = float(r[o][np.searchsorted(w, 0.5 * w[-1])])
+    return S / med if med > 0 else S
+
+
+def _second_form(c, x, y):
+    """``II(x, y)`` per row from principal curvatures ``c`` (k1, k2, d1, d2)."""
+    dot = lambda a, b: np.einsum("ij,ij->i", a, b)
+    return c.k1 * dot(x, c.d1) * dot(y, c.d1) + c.k2 * dot(x, c.d2) * dot(y, c.d2)
+
+
+def conjugacy_report(surface, grid: DomainGrid, S, T) -> dict:
+    """How far the iso-lines of ``S`` and ``T`` (and the parameter lines) are from a conjugate net.
+
+    Per cell inside the face ``|II(a, b)| / (max(|k1|, |k2|) |a| |b|)`` for the two iso-line
+    directions ``a``, ``b``: 0 on a conjugate net (planar quads in the limit), about
+    ``|k1 - k2| / (2 max |k|)`` for lines at 45 deg to the principal directions. The median
+    over the cells with a curvature (``max |k|`` above a thousandth of its 95th percentile).
+    """
+    c = surface.curvature(grid.uvc)
+    Du, Dv = _gradient_operators(grid)
+
+    def along(X):
+        su, sv = Du @ X.ravel(), Dv @ X.ravel()
+        return -sv[:, None] * grid.Su + su[:, None] * grid.Sv
+
+    km = np.nan_to_num(np.maximum(np.abs(c.k1), np.abs(c.k2)))
+    act = grid.inside.ravel() if grid.inside.any() else grid.active.ravel()
+    act = act & (km > 1e-3 * max(float(np.quantile(km[act], 0.95)) if act.any() else 0.0, 1e-300))
+    if not act.any():
+        return {"conjugacy": 0.0, "grid_conjugacy": 0.0}
+
+    def measure(a, b):
+        r = np.abs(np.nan_to_num(_second_form(c, a, b))) / (km * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+                                                            + 1e-300)
+        return float(np.median(r[act]))
+
+    return {"conjugacy": measure(along(S), along(T)), "grid_conjugacy": measure(grid.Su, grid.Sv)}
