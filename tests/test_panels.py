@@ -221,6 +221,47 @@ def test_normals_decide_outside():
     assert np.all((q.top - q.bottom)[..., 2] > 0)
 
 
+def test_a_face_folded_over_is_warned_a_face_across_a_crease_is_not():
+    """The design-normal check: a face turned against the surface is named (it disagrees at
+    its centre and every corner); a thin face on a 4 cm strip between two 90 deg creases
+    (a keel's edge strip) whose centre's foot fell on the next face across a crease, where
+    the normal is square to its own, is not (its corners' feet agree)."""
+    V, F, _ = grid_mesh(3, 3, 1.0, parab)
+
+    def up(P):
+        return np.column_stack([-P[:, 0] / 20, -P[:, 1] / 15, np.ones(len(P))])
+
+    V, F = V[F].reshape(-1, 3), np.arange(F.size).reshape(F.shape)  # faces apart: one can turn alone
+    Ff = F.copy()
+    Ff[4] = Ff[4, ::-1]  # the middle face turned over
+    p = build_panels(V, Ff, T, normals=up)
+    warned = [w for w in p.warnings if "disagree with the design-surface normal" in w]
+    assert len(warned) == 1 and warned[0].startswith("1 face(s)") and "4" in warned[0].split("faces ")[-1]
+    assert not any("disagree" in w for w in build_panels(V, F, T, normals=up).warnings)
+
+    # a keel: the strip 0 <= y <= 0.04 at z = 0 (normal -z), its sides y = 0 and y = 0.04
+    # (normals -y and +y) rising from it; two panels on the strip and a third 1.5 m x 8 cm
+    # one from y = 0.002 to 0.08, tilted by 0.1 rad about its long axis: its centre's foot
+    # (y = 0.041) on the +y side, whose normal its own meets at 96 deg
+    def keel(P):
+        N = np.tile([0.0, 0.0, -1.0], (len(P), 1))
+        N[P[:, 1] > 0.0405] = [0.0, 1.0, 0.0]
+        N[P[:, 1] < -0.0005] = [0.0, -1.0, 0.0]
+        return N
+
+    def strip_panel(x0, y0, y1, slope=0.0):
+        z = lambda y: -slope * (y - y0)
+        return [[x0, y0, z(y0)], [x0 + 1.5, y0, z(y0)], [x0 + 1.5, y1, z(y1)], [x0, y1, z(y1)]]
+
+    Vk = np.array(strip_panel(0.0, 0.005, 0.035) + strip_panel(1.5, 0.005, 0.035) + strip_panel(3.0, 0.002, 0.08, 0.1))
+    Fk = np.arange(12).reshape(3, 4)
+    q = build_panels(Vk, Fk, T, normals=keel, tolerance=0.01)
+    assert np.all(q.normal[:, 2] < 0)  # outside: the strip's side
+    d = np.einsum("ij,ij->i", keel(Vk[Fk].mean(axis=1)), q.normal)
+    assert d[2] < 0  # the centre's test alone would call it folded over
+    assert not any("disagree" in w for w in q.warnings), q.warnings
+
+
 def test_node_torsion_free_on_rotational_mesh():
     # meridians x parallels of a surface of revolution: a conical mesh, torsion-free nodes
     th = np.linspace(0, np.pi / 2, 7)

@@ -483,3 +483,51 @@ def test_optiwise_hull_faces_with_slits_one_mesh(panel):
         q = j["polyline"][200:825:25]
         d = closest_on_segments(q, V[B[:, 0]], V[B[:, 1]])[1]
         assert d.min() > 1e-6 * size, f"a crack along the join of faces {j['faces']}"
+
+
+@needs_real
+def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
+    """``pqcad panelize`` on the OptiWISE hull with ``--face all`` at the default 1.5 m: every
+    face is panelled but those under a quarter of a panel (the keel's two 0.02 m^2 end caps,
+    listed with the reason); one connected mesh; no mesh boundary along the middle of any
+    join of the faces used (no crack); panel area within 2 % of theirs; every panel written
+    (none rejected, none turned against the surface, each a simple polygon in its plane);
+    the planarised mesh within 5 % of the panel of the surface. The planarity target is not
+    asked for: the bow and stern faces' grids follow their parameter lines (rp ~17 %)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from pqcad.cad.faces import load_compound
+    from pqcad.topology.shell import shell_layout
+    from test_layout import _faces_simple_in_plane
+
+    panel = 1.5
+    path = REAL / "neumannkelvin_optiwise_hull.step"
+    code, rep, V, F = _panelize(tmp_path, path)
+    assert code in (0, 3), rep.get("warnings")
+    sh = rep["shell"]
+    left = {x["face"]: x["reason"] for x in sh["left_out"]}
+    assert sorted(sh["faces_used"] + list(left)) == list(range(12)) and len(sh["faces_used"]) >= 10
+    cs_all = load_compound(path, "all")
+    for f, why in left.items():
+        assert "below a quarter of a panel" in why and cs_all.faces[cs_all.indices.index(f)].area < 0.25 * panel ** 2
+    validate(V, F)
+    E = edges(F)
+    n, _ = connected_components(coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(len(V), len(V))))
+    assert n == 1
+    area = sum(f["panel_area"] for f in sh["per_face"])
+    assert area == pytest.approx(sum(f["face_area"] for f in sh["per_face"]), rel=0.02)
+    assert rep["rejects"]["count"] == 0
+    assert not any("disagree with the design-surface normal" in w for w in rep["warnings"]), rep["warnings"]
+    assert _faces_simple_in_plane(V, F)
+    assert rep["planar"]["surface_distance"]["max"] <= 0.05 * panel
+    # no crack: the joins of the faces used (their polylines from the layout) carry no mesh
+    # boundary edge along their middles
+    lay = shell_layout(load_compound(path, sh["faces_used"]), panel_size=panel, levels=2)
+    B = boundary_edges(F)
+    size = float(np.ptp(V, axis=0).max())
+    assert len(lay.joins) >= 9
+    for j in lay.joins:
+        q = j["polyline"][200:825:25]
+        d = closest_on_segments(q, V[B[:, 0]], V[B[:, 1]])[1]
+        assert d.min() > 1e-6 * size, f"a crack along the join of faces {j['faces']}"

@@ -540,26 +540,44 @@ def _planarity(V, F, move, ctx, size, ids):
     return ap, rp, over, ratio, kind, tolval, warnings
 
 
-def _outside_sign(normals, origin, face_normal, ids, warnings) -> float:
-    """+1 or -1 for the whole mesh: the face orientation or its flip, by the design normals."""
+def _outside_sign(normals, origin, face_normal, ids, warnings, corners=None) -> float:
+    """+1 or -1 for the whole mesh: the face orientation or its flip, by the design normals.
+
+    A face disagrees with the design surface when its normal does with the design normal at
+    its centre's foot and, given ``corners`` ``(m, k, 3)`` (padded with NaN), at each of its
+    corners' feet: a thin panel on a strip between two creases (a keel's 5 cm edge at 1.5 m
+    panels) may have its centre nearer the face beyond a crease than its own, without any
+    fold."""
     if normals is None:
         return 1.0
-    m = len(origin)
+    d = _dot(_design_normals(normals, origin), face_normal)
+    sign = -1.0 if np.sum(d < 0) > np.sum(d > 0) else 1.0
+    disagree = np.flatnonzero(sign * d < 0)
+    if disagree.size and corners is not None:
+        C = corners[disagree]
+        ok = np.all(np.isfinite(C), axis=2)
+        Nc = np.full(C.shape, np.nan)
+        Nc[ok] = _design_normals(normals, C[ok])
+        dc = np.einsum("fkj,fj->fk", np.nan_to_num(Nc), face_normal[disagree]) * sign
+        disagree = disagree[~np.any(ok & (dc > 0), axis=1)]
+    if disagree.size:
+        warnings.append(f"{disagree.size} face(s) disagree with the design-surface normal "
+                        f"(mesh folds over?): faces {_list_faces(disagree, ids)}")
+    return sign
+
+
+def _design_normals(normals, P):
+    """The user's ``normals`` callable at ``P (p, 3)``: unit ``(p, 3)``, or one clear error."""
+    m = len(P)
     try:
-        Nd = np.asarray(normals(origin.copy()), dtype=np.float64)
+        Nd = np.asarray(normals(P.copy()), dtype=np.float64)
     except InputError:
         raise
     except Exception as exc:  # noqa: BLE001  (a user callable: report it, one line)
         raise InputError(f"design-surface normals callable failed: {type(exc).__name__}: {exc}") from None
     if Nd.shape != (m, 3) or not np.all(np.isfinite(Nd)):
         raise InputError(f"design-surface normals must be finite (p, 3) for p points, got shape {Nd.shape}")
-    d = _dot(_unit(Nd), face_normal)
-    sign = -1.0 if np.sum(d < 0) > np.sum(d > 0) else 1.0
-    disagree = np.flatnonzero(sign * d < 0)
-    if disagree.size:
-        warnings.append(f"{disagree.size} face(s) disagree with the design-surface normal "
-                        f"(mesh folds over?): faces {_list_faces(disagree, ids)}")
-    return sign
+    return _unit(Nd)
 
 
 def _topology(F, sizes, n):
@@ -707,7 +725,8 @@ def _build(V, F, ctx: _Context, surface_distance, ids) -> Panels:
     _refuse_degenerate(fl, size, ids)
     ap, rp, over, ratio, kind, tolval, warnings = _planarity(V, F, fl["move"], ctx, size, ids)
     flat, face_normal, origin = fl["flat"], fl["face_normal"], fl["origin"]
-    normal = _outside_sign(ctx.normals, origin, face_normal, ids, warnings) * face_normal
+    corners = np.where((F >= 0)[:, :, None], V[np.maximum(F, 0)], np.nan)
+    normal = _outside_sign(ctx.normals, origin, face_normal, ids, warnings, corners) * face_normal
     e1 = _unit(flat[:, 1] - flat[:, 0] - _dot(flat[:, 1] - flat[:, 0], normal)[:, None] * normal)
     axes = np.stack([e1, np.cross(normal, e1)], axis=1)
     T = _topology(F, sizes, n)
