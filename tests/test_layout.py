@@ -653,3 +653,19 @@ def test_auto_compares_the_conjugate_twin():
     assert crude.info["net"] == best["net"]
     rp = relative_planarity(mesh.V, mesh.F)
     assert np.isclose(np.percentile(rp, 95), best["p95_rp_subdivided"])
+
+
+def test_auto_keeps_a_candidate_that_meets_the_target_as_it_is():
+    """With the job's tolerance, a candidate whose subdivided mesh already meets it ranks
+    first, though another has the flatter 95th percentile: no solver move, so the panels are
+    the surface's own points (the wave roof at 1.5 m: the grid, max rp under 1 %, against a
+    conjugate net over it)."""
+    from pqcad.topology.auto import auto_topology
+
+    s = pqcad.load(FIX / "wave_roof.step")
+    crude, mesh = auto_topology(s, 1.5, 2, tolerance=0.01)
+    rp = relative_planarity(mesh.V, mesh.F)
+    assert rp.max() <= 0.01 and "meets the 1 % target as it is" in crude.info["why"]
+    cmp = crude.info["compared"]
+    assert any(c["p95_rp_subdivided"] < np.percentile(rp, 95) - 1e-6 and c["max_rp_subdivided"] > 0.01 for c in cmp)
+    assert s.closest_point(mesh.V).distance.max() <= 1e-9 * s.size

@@ -264,7 +264,8 @@ def _topology(run) -> None:
     elif p.layout == "auto":  # curvature-aligned against the grid, judged after subdivision
         run.data["alternates"] = []  # the other candidates, planarised when the kept one misses
         crude, mesh = auto_topology(s, run.panel, run.levels, umbilics=run.data.get("umbilics"),
-                                    alternates=run.data["alternates"])
+                                    alternates=run.data["alternates"],
+                                    tolerance=run.tol if run.kind == "relative" else None)
     else:
         crude = crude_mesh(s, run.panel, run.levels, layout="grid" if p.layout == "bottom-up" else p.layout,
                            umbilics=run.data["umbilics"], lines=run.data["sketch"].lines if p.layout == "lpc" else None)

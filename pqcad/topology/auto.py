@@ -476,7 +476,8 @@ def _conjugate_twin(s, panel_size, crude):
     return Mesh(V, F, uv, info)
 
 
-def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None, alternates=None):
+def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None, alternates=None,
+                  tolerance=None):
     """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
 
     On an untrimmed face with one interior star umbilic the star sectors
@@ -497,7 +498,10 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     as a candidate too. ``info["compared"]``
     holds every candidate's figures. ``alternates``: a list that receives the other
     candidates as ``(crude, mesh)`` pairs, best ranked first (``pqcad panelize``
-    planarises them in turn when the kept one misses the target).
+    planarises them in turn when the kept one misses the target). ``tolerance``: the job's
+    relative planarity target, if any: a candidate whose subdivided mesh already meets it
+    ranks first (no solver move, so the panels stay on the surface; the wave roof's grid at
+    0.988 % against the conjugate net's flatter 95th percentile but 1.3 % max).
 
     Returns
     -------
@@ -536,17 +540,23 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
         scored.append((float(np.percentile(rp, 95)) if len(rp) else 0.0, float(rp.max()) if len(rp) else 0.0, c, m))
     # a quad bent by a third of its diagonal is broken (folded at subdivision): never prefer
     # it; a lattice at 0 levels is not subdivided, its cells valid by construction
-    best = min(scored, key=lambda r: (r[1] > 1 / 3 and int(r[2].info.get("levels", levels)) > 0, round(r[0], 6), r[1]))
+    def rank(r):
+        broken = r[1] > 1 / 3 and int(r[2].info.get("levels", levels)) > 0
+        return broken, tolerance is None or r[1] > tolerance, round(r[0], 6), r[1]
+
+    best = min(scored, key=rank)
     crude, mesh = best[2], best[3]
     if alternates is not None:
-        ranked = sorted((r for r in scored if r is not best),
-                        key=lambda r: (r[1] > 1 / 3 and int(r[2].info.get("levels", levels)) > 0, round(r[0], 6), r[1]))
+        ranked = sorted((r for r in scored if r is not best), key=rank)
         alternates.extend((r[2], r[3]) for r in ranked)
     compared = [{"ran": c.info.get("ran"), **({"net": c.info["net"]} if "net" in c.info else {}),
                  "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
                  "p95_rp_subdivided": p95, "max_rp_subdivided": mx} for p95, mx, c, _ in scored]
     crude.info["compared"] = compared
-    if len(scored) > 1:
+    if len(scored) > 1 and tolerance is not None and best[1] <= tolerance:
+        crude.info["why"] = (crude.info.get("why", "") + f"; kept: its subdivision meets the {100 * tolerance:.3g} % "
+                             f"target as it is (max rp {100 * best[1]:.3g} %)")
+    elif len(scored) > 1:
         crude.info["why"] = (crude.info.get("why", "") + f"; kept for its flatter subdivision (rp p95 "
                              f"{100 * best[0]:.3g} % against {100 * max(r[0] for r in scored if r is not best):.3g} %)")
     return crude, mesh
