@@ -487,13 +487,13 @@ def test_optiwise_hull_faces_with_slits_one_mesh(panel):
 
 @needs_real
 def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
-    """``pqcad panelize`` on the OptiWISE hull with ``--face all`` at the default 1.5 m: every
-    face is panelled but those under a quarter of a panel (the keel's two 0.02 m^2 end caps,
-    listed with the reason); one connected mesh; no mesh boundary along the middle of any
-    join of the faces used (no crack); panel area within 2 % of theirs; every panel written
-    (none rejected, none turned against the surface, each a simple polygon in its plane);
-    the planarised mesh within 5 % of the panel of the surface. The planarity target is not
-    asked for: the bow and stern faces' grids follow their parameter lines (rp ~17 %)."""
+    """``pqcad panelize`` on the OptiWISE hull with ``--face all`` at the default 1.5 m: all
+    12 faces panelled (the keel's 0.02 m^2 end caps, under a quarter of a panel, as sliver
+    panels); one connected mesh; no mesh boundary along the middle of any join (no crack);
+    panel area within 2 % of the faces'; every panel written (none rejected, none turned
+    against the surface, each a simple polygon in its plane); the planarised mesh within 5 %
+    of the panel of the surface. The planarity target is not asked for: the bow and stern
+    faces' grids follow their parameter lines (rp ~17 %)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -506,11 +506,7 @@ def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
     code, rep, V, F = _panelize(tmp_path, path)
     assert code in (0, 3), rep.get("warnings")
     sh = rep["shell"]
-    left = {x["face"]: x["reason"] for x in sh["left_out"]}
-    assert sorted(sh["faces_used"] + list(left)) == list(range(12)) and len(sh["faces_used"]) >= 10
-    cs_all = load_compound(path, "all")
-    for f, why in left.items():
-        assert "below a quarter of a panel" in why and cs_all.faces[cs_all.indices.index(f)].area < 0.25 * panel ** 2
+    assert sh["faces_used"] == list(range(12)) and not sh["left_out"], sh["left_out"]
     validate(V, F)
     E = edges(F)
     n, _ = connected_components(coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(len(V), len(V))))
@@ -531,3 +527,24 @@ def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
         q = j["polyline"][200:825:25]
         d = closest_on_segments(q, V[B[:, 0]], V[B[:, 1]])[1]
         assert d.min() > 1e-6 * size, f"a crack along the join of faces {j['faces']}"
+
+
+@needs_real
+def test_small_faces_left_out_only_where_they_break_a_big_one():
+    """The OptiWISE hull at 4 m: laid with its five faces under a quarter of a panel (the
+    shaft's three stubs, the keel's end caps), the stern face's strips beside the shaft fold
+    and the stern is lost; so the small faces are left out and listed instead, and the
+    stern is laid (at 1.5 m all twelve are: the end-to-end test above)."""
+    from pqcad.cad.faces import load_compound
+    from pqcad.topology import shell as sh
+
+    panel = 4.0
+    cs = load_compound(REAL / "neumannkelvin_optiwise_hull.step", "all")
+    first = sh._shell_once(cs, panel, 2, 5.0, cs.tol, True)
+    assert 3 in [x["face"] for x in first.left_out]  # with them, the stern is lost
+    lay = sh.shell_layout(cs, panel_size=panel, levels=2)
+    small = sorted(cs.indices[i] for i, s in enumerate(cs.faces) if s.area < sh.MIN_FACE_PANELS * panel ** 2)
+    assert small == [4, 5, 6, 7, 8]
+    assert sorted(x["face"] for x in lay.left_out) == small
+    assert all("below a quarter of a panel" in x["reason"] for x in lay.left_out)
+    assert lay.crude.info["faces_used"] == [0, 1, 2, 3, 9, 10, 11]

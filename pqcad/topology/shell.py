@@ -716,15 +716,16 @@ def _join_info(cs, patches, a, b, rev, orient, crease_deg) -> dict:
             "angle_deg": ang, "crease": ang > crease_deg, "polyline": a.at(np.linspace(0.0, 1.0, 1025), "3d")}
 
 
-#: a face smaller than this many panels is left out (a shaft's stub, a keel's end cap: one
-#: sliver panel whose short sides cut the big faces beside it into strips)
+#: a face smaller than this many panels (a shaft's stub, a keel's end cap: one sliver panel)
+#: is left out where its short sides cut the big faces beside it into strips that fold
 MIN_FACE_PANELS = 0.25
 
 
-def _outlines(cs, panel_size, left, scale: float | None = None) -> dict:
+def _outlines(cs, panel_size, left, scale: float | None = None, small: bool = False) -> dict:
     """Region key -> its four outline sides (:func:`face_regions`; a face of one region is
     keyed by its compound position), for the faces that have them (the others noted in ``left``:
-    degenerate, smaller than ``MIN_FACE_PANELS`` panels, or without four-sided regions)."""
+    degenerate, smaller than ``MIN_FACE_PANELS`` panels unless ``small``, or without
+    four-sided regions)."""
     out = {}
     extra = len(cs.faces)
     for f, s in enumerate(cs.faces):
@@ -732,7 +733,7 @@ def _outlines(cs, panel_size, left, scale: float | None = None) -> dict:
             left.append({"face": cs.indices[f], "reason": f"it is degenerate: its area {s.area:.3g} {cs.unit}^2 is "
                                                           f"below a thousandth of a panel"})
             continue
-        if s.area < MIN_FACE_PANELS * panel_size ** 2:  # one sliver panel, its sides cutting the neighbours
+        if not small and s.area < MIN_FACE_PANELS * panel_size ** 2:  # a sliver panel cutting its neighbours
             left.append({"face": cs.indices[f], "reason": f"its area {s.area:.3g} {cs.unit}^2 is below a quarter "
                                                           f"of a panel: give a smaller --panel-size to panel it"})
             continue
@@ -792,18 +793,42 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
     crease_deg : float: a join whose normals differ by more is a crease
     tol : float, optional: sides closer than this coincide (default the compound's ``tol``)
 
+    Faces under ``MIN_FACE_PANELS`` panels (a keel's end caps) are laid first; where that
+    leaves a bigger face out (their short sides cut it into strips that fold), they are
+    left out and listed instead.
+
     Raises
     ------
     LayoutError
         No face can be laid (none has four sides, or every grid folds).
     """
-    from pqcad.topology import crude_edge_length
     from pqcad.topology.quadmesh import LayoutError
 
     tol = cs.tol if tol is None else float(tol)
+    small = any(1e-3 * panel_size ** 2 <= s.area < MIN_FACE_PANELS * panel_size ** 2 for s in cs.faces)
+    try:
+        got = _shell_once(cs, panel_size, levels, crease_deg, tol, small)
+    except LayoutError:
+        if not small:
+            raise
+        got = None
+    if small and (got is None or any(cs.faces[cs.indices.index(x["face"])].area >= MIN_FACE_PANELS * panel_size ** 2
+                                     for x in got.left_out if x["face"] in cs.indices)):
+        # a face under a quarter of a panel is one sliver panel; where its short sides cut a
+        # big face beside it into strips that fold (a shaft's stubs at 4 m on the OptiWISE
+        # stern), the small faces are left out instead
+        return _shell_once(cs, panel_size, levels, crease_deg, tol, False)
+    return got
+
+
+def _shell_once(cs, panel_size, levels, crease_deg, tol, small) -> ShellLayout:
+    """One try of :func:`shell_layout`, faces under a quarter of a panel kept if ``small``."""
+    from pqcad.topology import crude_edge_length
+    from pqcad.topology.quadmesh import LayoutError
+
     left = list(getattr(cs, "skipped", []))
     edge = crude_edge_length(panel_size, levels)
-    outlines = _outlines(cs, panel_size, left, 0.5 * edge)
+    outlines = _outlines(cs, panel_size, left, 0.5 * edge, small)
     while True:
         if not outlines:
             raise LayoutError("no face of the shell can be laid out: " +
