@@ -540,25 +540,25 @@ def _planarity(V, F, move, ctx, size, ids):
     return ap, rp, over, ratio, kind, tolval, warnings
 
 
-def _outside_sign(normals, origin, face_normal, ids, warnings, corners=None) -> float:
+def _outside_sign(normals, origin, face_normal, ids, warnings, mesh=None) -> float:
     """+1 or -1 for the whole mesh: the face orientation or its flip, by the design normals.
 
     A face disagrees with the design surface when its normal does with the design normal at
-    its centre's foot and, given ``corners`` ``(m, k, 3)`` (padded with NaN), at each of its
-    corners' feet: a thin panel on a strip between two creases (a keel's 5 cm edge at 1.5 m
-    panels) may have its centre nearer the face beyond a crease than its own, without any
-    fold."""
+    its centre's foot and, given ``mesh`` ``(V (n, 3), F (m, k))`` (padded with -1), at each
+    of its corners' feet: a thin panel on a strip between two creases (a keel's 5 cm edge at
+    1.5 m panels) may have its centre nearer the face beyond a crease than its own, without
+    any fold."""
     if normals is None:
         return 1.0
     d = _dot(_design_normals(normals, origin), face_normal)
     sign = -1.0 if np.sum(d < 0) > np.sum(d > 0) else 1.0
     disagree = np.flatnonzero(sign * d < 0)
-    if disagree.size and corners is not None:
-        C = corners[disagree]
-        ok = np.all(np.isfinite(C), axis=2)
-        Nc = np.full(C.shape, np.nan)
-        Nc[ok] = _design_normals(normals, C[ok])
-        dc = np.einsum("fkj,fj->fk", np.nan_to_num(Nc), face_normal[disagree]) * sign
+    if disagree.size and mesh is not None:
+        V, F = mesh
+        ok = F[disagree] >= 0
+        Nc = np.zeros(ok.shape + (3,))
+        Nc[ok] = _design_normals(normals, V[F[disagree][ok]])
+        dc = np.einsum("fkj,fj->fk", Nc, face_normal[disagree]) * sign
         disagree = disagree[~np.any(ok & (dc > 0), axis=1)]
     if disagree.size:
         warnings.append(f"{disagree.size} face(s) disagree with the design-surface normal "
@@ -725,8 +725,7 @@ def _build(V, F, ctx: _Context, surface_distance, ids) -> Panels:
     _refuse_degenerate(fl, size, ids)
     ap, rp, over, ratio, kind, tolval, warnings = _planarity(V, F, fl["move"], ctx, size, ids)
     flat, face_normal, origin = fl["flat"], fl["face_normal"], fl["origin"]
-    corners = np.where((F >= 0)[:, :, None], V[np.maximum(F, 0)], np.nan)
-    normal = _outside_sign(ctx.normals, origin, face_normal, ids, warnings, corners) * face_normal
+    normal = _outside_sign(ctx.normals, origin, face_normal, ids, warnings, (V, F)) * face_normal
     e1 = _unit(flat[:, 1] - flat[:, 0] - _dot(flat[:, 1] - flat[:, 0], normal)[:, None] * normal)
     axes = np.stack([e1, np.cross(normal, e1)], axis=1)
     T = _topology(F, sizes, n)

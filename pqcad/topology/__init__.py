@@ -137,38 +137,43 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     edge = crude_edge_length(panel_size, levels)
     _guard_size(surface, edge)
     g = fd.sample_grid(surface, edge / 3.0)
-    theta, weight, _ = fd.principal_directions(surface, g)
+    curv = surface.curvature(g.uvc)  # once: the directions, the conjugate net and the report
+    theta, weight, _ = fd.principal_directions(surface, g, curv=curv)
     if not weight.any():
         raise LayoutError("the face has no curvature direction worth following (flat or spherical)", final=True)
     why = "no smoothing gives an injective map"
     loops_uv = surface.uv_loops
     for lf in smoothing:
-        got, narrow = _aligned_try(surface, g, theta, weight, lf * edge, (scale_weight, net), edge, loops_uv, ring)
+        got, narrow = _aligned_try(surface, g, (theta, weight, curv), lf * edge, (scale_weight, net), edge, loops_uv,
+                                   ring)
         if isinstance(got, str):
             if narrow is not None:
                 raise narrow
             why = got
             continue
         V, F, uv, S, T = got
-        info = {"smoothing": lf, "net": net, **fd.alignment_report(g, T, theta, weight), **fd.conjugacy_report(surface, g, S, T)}
+        info = {"smoothing": lf, "net": net, **fd.alignment_report(g, T, theta, weight),
+                **fd.conjugacy_report(surface, g, S, T, curv=curv)}
         return V, F, uv, info
     raise LayoutError(why)
 
 
-def _aligned_try(surface, g, theta, weight, length, fit, edge, loops_uv, ring=None):
+def _aligned_try(surface, g, field, length, fit, edge, loops_uv, ring=None):
     """One smoothing of :func:`aligned_layout`: the lattice from the field started at the
     parameter directions, else from the combed branches
     (:func:`pqcad.topology.field.comb_branches`; a face whose principal directions run near
-    45 deg to its parameter lines). ``fit``: ``(scale_weight, net)``. Returns ``((V, F, uv, S, T), None)``, or ``(why, narrow)``
-    with ``narrow`` the lattice's narrow-face error of the parameter start, if it had one."""
+    45 deg to its parameter lines). ``field``: ``(theta, weight, curvature)`` per cell of
+    ``g``; ``fit``: ``(scale_weight, net)``. Returns ``((V, F, uv, S, T), None)``, or
+    ``(why, narrow)`` with ``narrow`` the lattice's narrow-face error of the parameter start,
+    if it had one."""
     from pqcad.topology import field as fd
     from pqcad.topology.quadmesh import LayoutError, StMap, lattice_mesh
 
     why, narrow = "", None
-    scale_weight, net = fit
+    theta, weight, curv = field
     for start in ("parameter", "combed"):
         phi, mag = fd.aligned_vector_field(g, theta, weight, length, start=start)
-        S, T = _fit_net(surface, g, phi, weight * np.clip(mag, 0.0, 1.0), scale_weight, net)
+        S, T = _fit_net(surface, g, phi, weight * np.clip(mag, 0.0, 1.0), fit, curv)
         ok, _, bad = fd.jacobian_ok(g, S, T)
         if not ok:
             why = f"the curvature-aligned map folds in {int(bad.sum())} cell(s)"
@@ -191,7 +196,7 @@ def _aligned_try(surface, g, theta, weight, length, fit, edge, loops_uv, ring=No
     return why, narrow
 
 
-def _fit_net(surface, g, phi, trust, scale_weight, net):
+def _fit_net(surface, g, phi, trust, fit, curv=None):
     """The coordinates ``S, T (nu + 1, nv + 1)`` of :func:`aligned_layout` on the grid ``g``.
 
     ``net="conjugate"``: ``T`` constant along the field ``phi``, ``S`` along its conjugate
@@ -199,16 +204,18 @@ def _fit_net(surface, g, phi, trust, scale_weight, net):
     against ``scale_weight`` of the unit rate, and each coordinate is scaled to a median rate
     of one. ``"orthogonal"``: ``S`` square to ``T``, the directions trusted as ``trust``
     against a unit-rate weight of 1 (the lattice as the thesis's net: its cells nearer the
-    crude edge, its lines farther from the directions where the field bends).
+    crude edge, its lines farther from the directions where the field bends). ``fit``:
+    ``(scale_weight, net)``; ``curv``: the curvature at the cell centres, if evaluated.
     """
     from pqcad.topology import field as fd
 
+    scale_weight, net = fit
     if net == "orthogonal":
         return fd.fit_coordinate(g, phi, trust, 1.0), fd.fit_coordinate(g, phi + np.pi / 2, trust, 1.0)
     trust = np.sqrt(trust)
     # the first family follows the field, the second its conjugate directions: a conjugate
     # net (planar quads in the limit) even where the field bends off the principal ones
-    beta = fd.conjugate_directions(surface, g, phi)
+    beta = fd.conjugate_directions(surface, g, phi, curv=curv)
     S = fd.unit_rate(g, fd.fit_coordinate(g, beta - np.pi / 2, trust, scale_weight), beta - np.pi / 2)
     T = fd.unit_rate(g, fd.fit_coordinate(g, phi + np.pi / 2, trust, scale_weight), phi + np.pi / 2)
     return S, T

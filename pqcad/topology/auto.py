@@ -544,11 +544,11 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
         broken = r[1] > 1 / 3 and int(r[2].info.get("levels", levels)) > 0
         return broken, tolerance is None or r[1] > tolerance, round(r[0], 6), r[1]
 
-    best = min(scored, key=rank)
+    ranked = sorted(scored, key=rank)  # stable: the first of equals, as listed
+    best = ranked[0]
     crude, mesh = best[2], best[3]
     if alternates is not None:
-        ranked = sorted((r for r in scored if r is not best), key=rank)
-        alternates.extend((r[2], r[3]) for r in ranked)
+        alternates.extend((r[2], r[3]) for r in ranked[1:])
     compared = [{"ran": c.info.get("ran"), **({"net": c.info["net"]} if "net" in c.info else {}),
                  "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
                  "p95_rp_subdivided": p95, "max_rp_subdivided": mx} for p95, mx, c, _ in scored]

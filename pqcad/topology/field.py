@@ -128,8 +128,26 @@ def sample_grid(surface, h: float, max_cells: int = 40_000, min_cells: int = 16)
     return DomainGrid(us, vs, active, touch & active, inside & active, uvc, Su, Sv, n, f1, f2, area)
 
 
-def principal_directions(surface, grid: DomainGrid, ref_quantile: float = 0.9):
-    """Max-curvature direction per cell and the confidence in it.
+def _face_cells(grid: DomainGrid):
+    """``(nc,)`` bool: the cells whose centre is inside the face (the active ones if none is)."""
+    return grid.inside.ravel() if grid.inside.any() else grid.active.ravel()
+
+
+def _frame_angle(grid: DomainGrid, d):
+    """``(nc,)`` the angle of the tangent vectors ``d (nc, 3)`` in each cell's frame ``(f1, f2)``."""
+    return np.arctan2(np.einsum("ij,ij->i", d, grid.f2), np.einsum("ij,ij->i", d, grid.f1))
+
+
+def _isoline_directions(grid: DomainGrid, S):
+    """``(nc, 3)`` 3D tangents along the iso-lines of the node values ``S`` at the cell centres."""
+    Du, Dv = _gradient_operators(grid)
+    su, sv = Du @ S.ravel(), Dv @ S.ravel()
+    return -sv[:, None] * grid.Su + su[:, None] * grid.Sv
+
+
+def principal_directions(surface, grid: DomainGrid, ref_quantile: float = 0.9, curv=None):
+    """Max-curvature direction per cell and the confidence in it (``curv``: the surface's
+    curvature at ``grid.uvc``, if already evaluated).
 
     Returns
     -------
@@ -138,10 +156,10 @@ def principal_directions(surface, grid: DomainGrid, ref_quantile: float = 0.9):
         ``k1 - k2`` over the face; 0 on inactive cells
     anis : (nc,) ``k1 - k2`` (1/length)
     """
-    c = surface.curvature(grid.uvc)
+    c = surface.curvature(grid.uvc) if curv is None else curv
     anis = np.nan_to_num(c.k1 - c.k2)
-    theta = np.arctan2(np.einsum("ij,ij->i", c.d1, grid.f2), np.einsum("ij,ij->i", c.d1, grid.f1))
-    act = grid.inside.ravel() if grid.inside.any() else grid.active.ravel()
+    theta = _frame_angle(grid, c.d1)
+    act = _face_cells(grid)
     ref = float(np.quantile(anis[act], ref_quantile)) if act.any() else 0.0
     # a direction is worth following only where k1 - k2 is a fair part of the curvature
     kappa = max(float(np.quantile(np.maximum(np.abs(c.k1), np.abs(c.k2))[act], 0.95)) if act.any() else 0.0,
@@ -489,10 +507,7 @@ def covers_once(grid: DomainGrid, S, T, loops_st, max_ratio: float = 1.5) -> boo
 def alignment_report(grid: DomainGrid, S, theta, weight) -> dict:
     """Anisotropy-weighted mean angle (deg) of the iso-lines of ``S`` and of the parameter
     lines to the nearest principal direction, over the cells inside the face."""
-    Du, Dv = _gradient_operators(grid)
-    su, sv = Du @ S.ravel(), Dv @ S.ravel()
-    e = -sv[:, None] * grid.Su + su[:, None] * grid.Sv  # along the iso-line of s
-    ang = np.arctan2(np.einsum("ij,ij->i", e, grid.f2), np.einsum("ij,ij->i", e, grid.f1))
+    ang = _frame_angle(grid, _isoline_directions(grid, S))
     dev = lambda x: np.abs(((x - theta + np.pi / 4) % (np.pi / 2)) - np.pi / 4)
     act = grid.inside.ravel()
     w = weight[act]
@@ -502,7 +517,7 @@ def alignment_report(grid: DomainGrid, S, theta, weight) -> dict:
             "grid_alignment_deg": float(np.degrees(np.sum(w * dev(np.zeros_like(theta))[act]) / w.sum()))}
 
 
-def conjugate_directions(surface, grid: DomainGrid, phi, min_angle_deg: float = 60.0):
+def conjugate_directions(surface, grid: DomainGrid, phi, min_angle_deg: float = 60.0, curv=None):
     """The direction conjugate to ``phi`` in each cell: ``II(a, b) = 0`` for ``a`` at ``phi``.
 
     A net of two conjugate families makes planar quads whatever its first family (the
@@ -512,16 +527,16 @@ def conjugate_directions(surface, grid: DomainGrid, phi, min_angle_deg: float = 
     the surface is flat (``b`` vanishes) or ``b`` nears ``a`` (``a`` near an asymptotic
     direction of a saddle) the angle from ``a`` to ``b`` is held in
     ``[min_angle_deg, 180 - min_angle_deg]``. ``b`` is oriented within 90 deg of ``a``'s
-    left perpendicular, as ``phi + pi/2``.
+    left perpendicular, as ``phi + pi/2``. ``curv``: the surface's curvature at
+    ``grid.uvc``, if already evaluated.
 
     Returns
     -------
     beta : (nc,) angle of ``b`` in each cell frame
     """
-    c = surface.curvature(grid.uvc)
+    c = surface.curvature(grid.uvc) if curv is None else curv
     k1, k2 = np.nan_to_num(c.k1), np.nan_to_num(c.k2)
-    theta = np.arctan2(np.einsum("ij,ij->i", c.d1, grid.f2), np.einsum("ij,ij->i", c.d1, grid.f1))
-    al = phi - theta
+    al = phi - _frame_angle(grid, c.d1)
     km = np.maximum(np.maximum(np.abs(k1), np.abs(k2)), 1e-300)
     bx, by = -k2 * np.sin(al) / km, k1 * np.cos(al) / km
     flat = np.hypot(bx, by) < 1e-3
@@ -552,7 +567,7 @@ def unit_rate(grid: DomainGrid, S, ang):
     -------
     S : (nu + 1, nv + 1)
     """
-    act = grid.inside.ravel() if grid.inside.any() else grid.active.ravel()
+    act = _face_cells(grid)
     r = np.abs(_rate(grid, S, ang))[act]
     if not len(r):
         return S
@@ -568,23 +583,18 @@ def _second_form(c, x, y):
     return c.k1 * dot(x, c.d1) * dot(y, c.d1) + c.k2 * dot(x, c.d2) * dot(y, c.d2)
 
 
-def conjugacy_report(surface, grid: DomainGrid, S, T) -> dict:
+def conjugacy_report(surface, grid: DomainGrid, S, T, curv=None) -> dict:
     """How far the iso-lines of ``S`` and ``T`` (and the parameter lines) are from a conjugate net.
 
     Per cell inside the face ``|II(a, b)| / (max(|k1|, |k2|) |a| |b|)`` for the two iso-line
     directions ``a``, ``b``: 0 on a conjugate net (planar quads in the limit), about
     ``|k1 - k2| / (2 max |k|)`` for lines at 45 deg to the principal directions. The median
     over the cells with a curvature (``max |k|`` above a thousandth of its 95th percentile).
+    ``curv``: the surface's curvature at ``grid.uvc``, if already evaluated.
     """
-    c = surface.curvature(grid.uvc)
-    Du, Dv = _gradient_operators(grid)
-
-    def along(X):
-        su, sv = Du @ X.ravel(), Dv @ X.ravel()
-        return -sv[:, None] * grid.Su + su[:, None] * grid.Sv
-
+    c = surface.curvature(grid.uvc) if curv is None else curv
     km = np.nan_to_num(np.maximum(np.abs(c.k1), np.abs(c.k2)))
-    act = grid.inside.ravel() if grid.inside.any() else grid.active.ravel()
+    act = _face_cells(grid)
     act = act & (km > 1e-3 * max(float(np.quantile(km[act], 0.95)) if act.any() else 0.0, 1e-300))
     if not act.any():
         return {"conjugacy": 0.0, "grid_conjugacy": 0.0}
@@ -594,4 +604,5 @@ def conjugacy_report(surface, grid: DomainGrid, S, T) -> dict:
                                                             + 1e-300)
         return float(np.median(r[act]))
 
-    return {"conjugacy": measure(along(S), along(T)), "grid_conjugacy": measure(grid.Su, grid.Sv)}
+    return {"conjugacy": measure(_isoline_directions(grid, S), _isoline_directions(grid, T)),
+            "grid_conjugacy": measure(grid.Su, grid.Sv)}
