@@ -17,17 +17,14 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_kernel import machine  # noqa: E402
+from bench_kernel import FIX, REAL, machine  # noqa: E402
 
 import pqcad  # noqa: E402
 from pqcad import topology as topo  # noqa: E402
 from pqcad.topology.quadmesh import LayoutError  # noqa: E402
 
-FIX = ROOT / "fixtures"
-REAL = ROOT.parent / "shared" / "fixtures-real"
 #: (name, path, panel, levels)
 CASES = [
     ("court roof", FIX / "court_roof.step", 2.0, 2),

@@ -24,16 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_kernel import machine  # noqa: E402
+from bench_kernel import FIX, REAL, machine  # noqa: E402
 
 from pqcad.errors import PqcadError  # noqa: E402
 from pqcad.pipeline import panelize_files  # noqa: E402
 
-FIX = ROOT / "fixtures"
-REAL = ROOT.parent / "shared" / "fixtures-real"
 DIVIDE = 30.0  # real files: panel = face size / DIVIDE (--divide)
 #: (name, path, face, panel size or None for 1/DIVIDE of the face's size)
 CASES = [

@@ -20,16 +20,13 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_kernel import machine  # noqa: E402
+from bench_kernel import FIX, REAL, machine  # noqa: E402
 
 from pqcad.errors import PqcadError  # noqa: E402
 from pqcad.pipeline import panelize_files  # noqa: E402
 
-FIX = ROOT / "fixtures"
-REAL = ROOT.parent / "shared" / "fixtures-real"
 #: (name, path, panel size)
 CASES = [
     ("dome patches", FIX / "dome_patches.step", "1.5m"),
