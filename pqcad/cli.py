@@ -374,6 +374,9 @@ def _add_panelize(sub) -> None:
     s.add_argument("--max-iter", type=int)
     s.add_argument("--max-deviation", metavar="D", help="largest distance of the panels to the surface, part of the "
                    "target: a length (2cm) or a percentage of the panel size (default 2.5%% with the fast solver)")
+    s.add_argument("--split-quads", metavar="SHARE", default="10%", help="where the target is missed, up to this "
+                   "share of the quads (the most warped: a bend far tighter than a panel) may be split into triangle "
+                   "pairs, which are flat, and the rest solved again; 0: quads only (default 10%%)")
     s.add_argument("--side", choices=["out", "in", "mid"], default="out")
     s.add_argument("--edges", choices=["square", "mitre"], default="square")
     s.add_argument("--gap", default="0", help="joint gap (default 0)")

@@ -351,29 +351,66 @@ def test_trimmed_freeform_default_layout_end_to_end(tmp_path, panel):
     assert pqcad.load(path).closest_point(V).distance.max() <= 0.05 * size
 
 
+def _split_ok(rep, V, F, share=0.10):
+    """The run split some quads into triangle pairs, within ``share`` of them; every face
+    of the planar mesh is a quad or a triangle; the split count agrees with the mesh."""
+    from pqcad.mesh import face_sizes
+
+    sp = rep["planarize"]["split"]
+    k = face_sizes(F)
+    assert set(np.unique(k)) <= {3, 4}
+    assert 0 < sp["quads"] <= share * sp["of"]
+    assert (k == 4).sum() == sp["of"] - sp["quads"]
+    assert "quads split into triangle pairs" in " ".join(rep["warnings"])
+
+
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
-def test_optiwise_face3_default_layout_no_rejected_panel(tmp_path):
-    """OptiWISE face 3 (a trimmed hull face with a slit) at 1/30 of its size: no lattice fits
-    (the face is about two crude edges wide at 1-2 levels), the iso-grid fallback is laid at
-    0 levels (subdivided cut cells folded into 4 self-intersecting panels). rp stays far from
-    1 % (a panel spans ~5 radians of the tightest bend there), so exit 3; but every panel is
-    written, simple in its plane, and within 5 % of the panel of the surface."""
+def test_optiwise_face3_default_layout_end_to_end(tmp_path):
+    """OptiWISE face 3 (a trimmed hull face with a slit) at 1/30 of its size, 1 %: no lattice
+    fits (the face is about two crude edges wide at 1-2 levels), the iso-grid fallback is
+    laid at 0 levels (subdivided cut cells fold). A panel spans ~5 radians of the tightest
+    bend at the narrow end, where no flat quad lies near the surface (17 % after the solve):
+    those quads are split into triangle pairs, the rest reach 1 %: exit 0, every panel
+    valid, simple in its plane, within 5 % of the panel of the surface. With
+    ``--split-quads 0`` the quads stay and the run ends at exit 3 with every panel written."""
     path = REAL / "neumannkelvin_optiwise_hull.step"
     s = pqcad.load(path, 3)
     panel = s.size / 30.0
     out = tmp_path / "ow"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "--face", "3", "-o", str(out),
-                        "--panel-size", repr(panel), "--tolerance", "1%", "-q"], capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 3, r.stderr + r.stdout
-    rep = json.loads((out / "report.json").read_text())
+    r, rep = _panelize(path, out, "--face", "3", "--panel-size", repr(panel), "--tolerance", "1%")
+    assert r.returncode == 0, r.stderr + r.stdout
     assert rep["crude"]["layout"]["ran"] == "iso-grid" and rep["crude"]["layout"]["levels"] == 0
-    assert rep.get("rejects", {}).get("count", 0) == 0, rep.get("rejects")
-    V, F = read_obj(out / "planar.NOT-REACHED.obj")
-    assert _faces_simple_in_plane(V, F)
+    _assert_panels_ok(out, rep, s, panel)
+    _split_ok(rep, *read_obj(out / "planar.obj"))
+    out0 = tmp_path / "ow0"
+    r0, rep0 = _panelize(path, out0, "--face", "3", "--panel-size", repr(panel), "--tolerance", "1%",
+                         "--split-quads", "0")
+    assert r0.returncode == 3, r0.stderr + r0.stdout
+    assert "split" not in rep0["planarize"] and rep0.get("rejects", {}).get("count", 0) == 0
+    V, F = read_obj(out0 / "planar.NOT-REACHED.obj")
+    assert (F[:, 3] >= 0).all() and _faces_simple_in_plane(V, F)
     assert s.closest_point(V).distance.max() <= 0.05 * panel
-    items, _ = read_named_step(out / "panels.NOT-REACHED.step")
-    assert len(items) == len(F)
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+def test_bladex_default_layout_end_to_end(tmp_path):
+    """The BladeX blade at 1/30 of its size (5.2 mm panels), 1 %: its tip bends with a radius
+    of about half a millimetre (a panel spans up to 11 radians there), the rest is gently
+    curved. The curvature-aligned lattice at the panels with the panel's trust in the
+    directions (the face's quantile is the tip's, which left the middle to smoothness:
+    31 deg off, rp 2.6 %) follows the curvature lines in the middle; the quads at the tip
+    and in the boundary ring that no flat quad fits are split into triangle pairs: exit 0,
+    every panel valid, within 5 % of the panel of the surface."""
+    path = REAL / "bladex_blade_upper.iges"
+    s = pqcad.load(path)
+    panel = s.size / 30.0
+    out = tmp_path / "bx"
+    r, rep = _panelize(path, out, "--panel-size", repr(panel), "--tolerance", "1%")
+    assert r.returncode == 0, r.stderr + r.stdout
+    lay = rep["crude"]["layout"]
+    assert lay["ran"] == "curvature-aligned" and lay["trust"] == "panel", lay
+    _assert_panels_ok(out, rep, s, panel)
+    _split_ok(rep, *read_obj(out / "planar.obj"))
 
 
 def test_weld_poles_turns_collapsed_cells_into_triangles():
@@ -647,10 +684,11 @@ def test_auto_compares_the_conjugate_twin():
 
     s = pqcad.load(FIX / "wave_roof.step")
     crude, mesh = auto_topology(s, 1.5, 2)
-    cmp = [c for c in crude.info["compared"] if c["ran"] == "curvature-aligned"]
+    cmp = [c for c in crude.info["compared"] if c["ran"] == "curvature-aligned" and c["trust"] == "face"]
     assert sorted(c["net"] for c in cmp) == ["conjugate", "orthogonal"]
-    best = min(cmp, key=lambda c: c["p95_rp_subdivided"])
-    assert crude.info["net"] == best["net"]
+    every = [c for c in crude.info["compared"] if c["ran"] == "curvature-aligned"]
+    best = min(every, key=lambda c: c["p95_rp_subdivided"])
+    assert (crude.info["net"], crude.info["trust"]) == (best["net"], best["trust"])
     rp = relative_planarity(mesh.V, mesh.F)
     assert np.isclose(np.percentile(rp, 95), best["p95_rp_subdivided"])
 

@@ -30,6 +30,7 @@ BAD = {
     "panels": [("--thickness", "-1mm"), ("--thickness", "abc"), ("--gap", "-10mm"), ("--gap", "3zz"),
                ("--density", "-5"), ("--density", "abc"), ("--sheet", "3x"), ("--sheet", "axb"),
                ("--tolerance", "-1mm")],
+    "panelize": [("--split-quads", v) for v in ("-5%", "150%", "abc", "2")],
 }
 CASES = [(cmd, o, v) for cmd, rows in BAD.items() for o, v in rows]
 
@@ -40,6 +41,8 @@ def _args(cmd, mesh, out):
     if cmd in ("topology", "lpc"):
         base = [cmd, ROOF, "-o", str(out / ("x.obj" if cmd == "topology" else "x.step"))]
         return base + (["--panel-size", "6m"] if cmd == "topology" else [])
+    if cmd == "panelize":
+        return [cmd, ROOF, "-o", str(out / "run")]
     extra = {"planarize": ["--tolerance", "1%"], "panels": ["--thickness", "24mm"]}.get(cmd, [])
     return [cmd, str(mesh), "--surface", ROOF, "-o", str(out / ("x.step" if cmd == "panels" else "x.obj"))] + extra
 

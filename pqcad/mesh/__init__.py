@@ -58,6 +58,7 @@ __all__ = [
     "boundary_vertices",
     "corner_vertices",
     "triangulate",
+    "split_quads",
     "face_centroids",
     "face_normals",
     "merge_close_vertices",
@@ -680,6 +681,50 @@ def triangulate(F, return_index=False):
         o = np.lexsort((jj, face))
         T, face = T[o], face[o]
     return (T, face) if return_index else T
+
+
+def split_quads(V, F, which):
+    """Each quad ``F[which]`` as two triangles, cut along the diagonal whose two triangles
+    have the larger smallest corner angle (the rounder pair; the shorter diagonal of a
+    near-square quad). Orientation kept; no vertex added, so the mesh stays conforming.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, k) int array padded with -1, ``k >= 3``
+    which : (w,) indices of quads in ``F`` (faces of another size are an error)
+
+    Returns
+    -------
+    F2 : (m + w, k) int64, the other faces first in their order, then the triangle pairs
+        (padded with -1)
+    origin : (m + w,) int64, the index in ``F`` each face of ``F2`` came from
+    """
+    V, F = _vertices(V), _faces(F)
+    which = np.unique(np.asarray(which, np.int64))
+    if len(which) and (face_sizes(F)[which] != 4).any():
+        raise ValueError("split_quads: only quads can be split")
+    Q = F[which, :4]
+    P = V[Q]  # (w, 4, 3)
+
+    def min_angle(a, b, c):
+        out = np.full(len(a), np.pi)
+        for x, y, z in ((a, b, c), (b, c, a), (c, a, b)):
+            u, v = _unit(y - x), _unit(z - x)
+            out = np.minimum(out, np.arccos(np.clip(np.sum(u * v, axis=1), -1.0, 1.0)))
+        return out
+
+    a02 = np.minimum(min_angle(P[:, 0], P[:, 1], P[:, 2]), min_angle(P[:, 0], P[:, 2], P[:, 3]))
+    a13 = np.minimum(min_angle(P[:, 0], P[:, 1], P[:, 3]), min_angle(P[:, 1], P[:, 2], P[:, 3]))
+    cut02 = (a02 >= a13)[:, None]
+    t1 = np.where(cut02, Q[:, [0, 1, 2]], Q[:, [0, 1, 3]])
+    t2 = np.where(cut02, Q[:, [0, 2, 3]], Q[:, [1, 2, 3]])
+    tris = np.stack([t1, t2], axis=1).reshape(-1, 3)
+    pad = np.full((len(tris), F.shape[1]), -1, np.int64)
+    pad[:, :3] = tris
+    keep = np.setdiff1d(np.arange(len(F)), which)
+    F2 = np.concatenate([F[keep].astype(np.int64), pad])
+    return F2, np.concatenate([keep, np.repeat(which, 2)])
 
 
 def face_centroids(V, F):

@@ -339,6 +339,8 @@ def _planarize(run) -> None:
         res, mesh = _alternates(run, res, mesh)
     if not res.converged and run.max_dev is None and not run.several and p.layout != "bottom-up":
         res = _widened(run, res, mesh)
+    if not res.converged and p.split_quads > 0 and p.layout != "bottom-up":
+        res = _split(run, res, mesh)
     reached = bool(res.converged)
     write_obj(run.out / ("planar.obj" if reached else "planar.NOT-REACHED.obj"), res.V, res.F, header=[
         f"pqcad planar mesh ({p.method}), {run.kind} tolerance {run.tol:g}: " + ("reached" if reached else "NOT reached")],
@@ -392,6 +394,48 @@ def _widened(run, res, mesh):
         return r
     tmp.unlink(missing_ok=True)
     return res
+
+
+def _split(run, res, mesh):
+    """The last resort of step 4: the most warped quads split into triangle pairs and the
+    rest solved again (:func:`pqcad.planarize.split.split_warped`), within
+    ``--split-quads`` of the quads; each solve within the default deviation, then (no
+    --max-deviation given, one face) within ``WIDE_DEVIATION`` of the panel. Kept only if
+    it reaches the target; a warning and ``run.data["split"]`` say how many were split."""
+    import os
+
+    from pqcad.mesh import Mesh, face_sizes
+    from pqcad.planarize.fast import planarity_values
+    from pqcad.planarize.split import SplitOptions, split_warped
+
+    tmp = run.out / "convergence.alternate.csv"
+    widen = run.max_dev is None and not run.several and np.isfinite(getattr(res, "max_deviation", np.nan))
+
+    def solve(F):
+        m = Mesh(mesh.V, F, mesh.uv, mesh.info)
+        r = _solve(run, m, tmp)
+        if not r.converged and widen and WIDE_DEVIATION * run.panel > r.max_deviation:
+            r = _solve(run, m, tmp, max_dev=WIDE_DEVIATION * run.panel)
+        return r
+
+    run.log(f"      not reached (rp {100 * res.max_planarity:.3g}%): splitting the most warped quads, up to "
+            f"{100 * run.p.split_quads:.3g} % of them")
+    got = split_warped(mesh.F, res, solve, lambda V, F: planarity_values(V, F, run.kind), run.tol,
+                       SplitOptions(share=run.p.split_quads))
+    if got is None:
+        tmp.unlink(missing_ok=True)
+        run.log("      not reached with the quads the share allows split: the quad mesh stays")
+        return res
+    os.replace(tmp, run.out / "convergence.csv")
+    r, n, nq = got.result, len(got.split), int((face_sizes(mesh.F) == 4).sum())
+    worst = float(np.nanmax(planarity_values(res.V, mesh.F, run.kind)[got.split]))
+    text = f"{100 * worst:.3g} %" if run.kind == "relative" else f"{worst:.3g} {run.unit}"
+    r.reason = f"{r.reason} ({n} of {nq} quads split into triangle pairs)"
+    run.data["split"] = {"quads": n, "of": nq, "faces": got.split.tolist(), "worst_before": worst}
+    run.warnings.append(f"{n} of {nq} quads split into triangle pairs, flat, where no flat quad lay near the surface "
+                        f"(the worst at {text} after the first solve); --split-quads 0 keeps quads only")
+    run.log(f"      {n} quads split into triangle pairs: reached")
+    return r
 
 
 #: auto's other layouts tried in step 4 when the kept one misses the target, at most

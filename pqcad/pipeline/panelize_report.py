@@ -9,7 +9,7 @@ import numpy as np
 
 from pqcad.pipeline.record import collect_timings, rejects_section, summary, versions
 
-LAYOUT_KEYS = ("layout", "ran", "why", "net", "smoothing", "alignment_deg", "grid_alignment_deg", "conjugacy",
+LAYOUT_KEYS = ("layout", "ran", "why", "net", "trust", "smoothing", "alignment_deg", "grid_alignment_deg", "conjugacy",
                "grid_conjugacy", "levels", "cells",
                "cell_warning", "compared", "replaced", "patches", "faces_used")
 
@@ -60,7 +60,7 @@ def build_report(run, outputs) -> dict:
         "crude": {"n_vertices": int(len(crude.V)), "n_faces": int(len(crude.F)),
                   "layout": {k: v for k, v in (crude.info or {}).items() if k in LAYOUT_KEYS}},
         "subdivided": summary(d["m_sub"]),
-        "planarize": _planarize_section(res),
+        "planarize": {**_planarize_section(res), **({"split": d["split"]} if "split" in d else {})},
         "planar": summary(d["m_pl"]),
         "panels": {"file": name, "count": int(P.count), "faces": int(len(res.F)),
                    "verified": {**d["check"], "path": name}, "step": {**_scalars(d["step_info"]), "path": name},

@@ -10,6 +10,8 @@ an input). Lengths stay :class:`pqcad.units.Length` until the surface's unit is 
 """
 from __future__ import annotations
 
+import math
+
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -128,6 +130,19 @@ def faces(value):
 def _get(raw, key, default=None):
     v = raw.get(key, default)
     return default if v is None else v
+
+
+def _split_share(raw) -> float:
+    """``--split-quads``: the share of the quads that may be split into triangle pairs, as
+    a percentage (``"10%"``) or ``0`` (never); the default is 10 %."""
+    text = str(_get(raw, "split_quads", "10%")).strip()
+    try:
+        pct = float(text[:-1]) if text.endswith("%") else float(text) * 100.0
+    except ValueError:
+        raise InputError(f"--split-quads: cannot read {text!r} as a percentage of the quads (10%, or 0)") from None
+    if not (math.isfinite(pct) and 0.0 <= pct <= 100.0):
+        raise InputError(f"--split-quads must be a percentage from 0 to 100, got {text!r}")
+    return pct / 100.0
 
 
 def _crease(raw) -> float:
@@ -347,6 +362,7 @@ class PanelizeParams:
     max_deviation: Share | None = None
     force: bool = False
     crease_deg: float = 5.0
+    split_quads: float = 0.10
 
     @classmethod
     def parse(cls, raw) -> "PanelizeParams":
@@ -361,7 +377,7 @@ class PanelizeParams:
                 choice(_get(raw, "layout", "auto"), "layout"), topo, whole(_get(raw, "levels", 2), "--levels", 0, False),
                 choice(_get(raw, "method", "fast"), "method"), whole(raw.get("max_iter"), "--max-iter", 1),
                 Share.parse(dev, "--max-deviation") if dev is not None else None, bool(raw.get("force")),
-                _crease(raw))
+                _crease(raw), _split_share(raw))
         if p.method == "shapeup":
             raise InputError("--method must be one of fast, dr, got 'shapeup'")
         if s.several and (topo is not None or p.layout not in ("auto", "grid")):

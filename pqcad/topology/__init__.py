@@ -102,7 +102,7 @@ def _guard_size(surface, edge):
 
 
 def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.25, 0.5, 1.0), scale_weight=0.1,
-                   ring=None, net: str = "orthogonal"):
+                   ring=None, net: str = "orthogonal", trust: str = "face"):
     """A crude mesh whose edges follow the lines of principal curvature, valid by construction.
 
     Two coordinates ``(s, t)`` carry a square lattice of the crude edge; the boundary ring
@@ -127,13 +127,19 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     directions, ``grid_alignment_deg``: the same for the parameter lines;
     ``conjugacy`` and ``grid_conjugacy``: :func:`pqcad.topology.field.conjugacy_report`).
     ``ring``: the :class:`pqcad.topology.quadmesh.RingOptions` of the boundary ring (default
-    rules)
+    rules). ``trust``: how the principal directions are weighted against smoothness
+    (:func:`pqcad.topology.field.principal_directions`): ``"face"``, relative to the face's
+    own anisotropy; ``"panel"``, fully where a misaligned panel would bend by about 1 %
+    (a final LayoutError where that is the same field, the face's range of curvature being
+    narrow).
     """
     from pqcad.topology import field as fd
     from pqcad.topology.quadmesh import LayoutError
 
     if net not in ("conjugate", "orthogonal"):
         raise InputError(f"net must be 'conjugate' or 'orthogonal', got {net!r}")
+    if trust not in ("face", "panel"):
+        raise InputError(f"trust must be 'face' or 'panel', got {trust!r}")
     edge = crude_edge_length(panel_size, levels)
     _guard_size(surface, edge)
     g = fd.sample_grid(surface, edge / 3.0)
@@ -141,6 +147,10 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     theta, weight, _ = fd.principal_directions(surface, g, curv=curv)
     if not weight.any():
         raise LayoutError("the face has no curvature direction worth following (flat or spherical)", final=True)
+    if trust == "panel":
+        w_face, weight = weight, fd.principal_directions(surface, g, curv=curv, panel=panel_size)[1]
+        if np.array_equal(w_face, weight):
+            raise LayoutError("the panel's trust in the directions is the face's", final=True)
     why = "no smoothing gives an injective map"
     loops_uv = surface.uv_loops
     for lf in smoothing:
@@ -152,7 +162,7 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
             why = got
             continue
         V, F, uv, S, T = got
-        info = {"smoothing": lf, "net": net, **fd.alignment_report(g, T, theta, weight),
+        info = {"smoothing": lf, "net": net, "trust": trust, **fd.alignment_report(g, T, theta, weight),
                 **fd.conjugacy_report(surface, g, S, T, curv=curv)}
         return V, F, uv, info
     raise LayoutError(why)

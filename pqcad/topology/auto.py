@@ -217,13 +217,13 @@ def panel_cells(V, F, uv):
     return V[keep], F2, np.asarray(uv)[keep]
 
 
-def aligned_panels(s, panel_size, ring=None, net="orthogonal"):
+def aligned_panels(s, panel_size, ring=None, net="orthogonal", trust="face"):
     """The curvature-aligned lattice laid at the panel size itself (0 levels): its cells are
     the panels, the boundary ring's pentagons and hexagons cut into quads and triangles
     (:func:`panel_cells`). For a face too small or narrow for a coarser lattice
     (a few crude edges across), where the ring's cells would be most of the mesh after
     subdivision. ``ring``: :class:`pqcad.topology.quadmesh.RingOptions` (default rules);
-    ``net``: as :func:`pqcad.topology.aligned_layout`.
+    ``net``, ``trust``: as :func:`pqcad.topology.aligned_layout`.
 
     Returns
     -------
@@ -232,7 +232,7 @@ def aligned_panels(s, panel_size, ring=None, net="orthogonal"):
     """
     from pqcad import topology as topo
 
-    V, F, uv, extra = topo.aligned_layout(s, panel_size, 0, ring=ring, net=net)
+    V, F, uv, extra = topo.aligned_layout(s, panel_size, 0, ring=ring, net=net, trust=trust)
     return (*panel_cells(V, F, uv), extra)
 
 
@@ -249,7 +249,7 @@ PANEL_LATTICE_MAX = 1000
 _RELAXED_PANEL_RING = dict(min_angle_deg=10.0, min_edge=0.15, max_sides=8)
 
 
-def _aligned_panels_tries(s, panel_size, reasons, net="orthogonal"):
+def _aligned_panels_tries(s, panel_size, reasons, net="orthogonal", trust="face"):
     """:func:`aligned_panels` with the default ring rules, then the relaxed ones (its cells
     measured and a ``cell_warning`` added where they break the sliver rules); None when
     neither gives a mesh (the reasons noted)."""
@@ -257,9 +257,11 @@ def _aligned_panels_tries(s, panel_size, reasons, net="orthogonal"):
 
     for ring, label in ((None, ""), (RingOptions(**_RELAXED_PANEL_RING), " (relaxed ring)")):
         try:
-            V, F, uv, extra = aligned_panels(s, panel_size, ring, net)
+            V, F, uv, extra = aligned_panels(s, panel_size, ring, net, trust)
         except LayoutError as e:
             reasons.append(f"curvature-aligned at 0 levels{label}: {e}")
+            if e.final:
+                break
             continue
         if ring is not None:
             angle, edge = cell_quality_mixed(V, F, panel_size)
@@ -449,13 +451,18 @@ def _star_mesh(s, panel_size, levels, base_info, umbilics=None):
     return Mesh(V, F, uv, info)
 
 
-def _conjugate_twin(s, panel_size, crude):
-    """The curvature-aligned ``crude`` mesh laid again with the conjugate net (the second
-    family conjugate to the field, not square to it: :func:`pqcad.topology.aligned_layout`)
-    at the same levels, as a Mesh with ``crude``'s keys, or None. Where the field bends off
-    the principal directions (umbilics, a noisy field) it is the flatter; where the
-    parameter lines are already conjugate (a translation surface) or near a boundary, where
-    its oblique cells cut thinner ring cells, the orthogonal net may be: auto judges both
+def _twin(s, panel_size, crude, net="conjugate", trust="face"):
+    """The curvature-aligned ``crude`` mesh laid again at the same levels with another net or
+    trust (:func:`pqcad.topology.aligned_layout`), as a Mesh with ``crude``'s keys, or None.
+
+    The conjugate net (the second family conjugate to the field, not square to it): where
+    the field bends off the principal directions (umbilics, a noisy field) it is the
+    flatter; where the parameter lines are already conjugate (a translation surface) or near
+    a boundary, where its oblique cells cut thinner ring cells, the orthogonal net may be.
+    The panel's trust: where a small part of the face is far more curved than the rest (a
+    blade's tip, a hull's stem) the face's own weighting leaves the rest to smoothness, the
+    panel's follows the directions wherever a misaligned panel would bend by 1 %; on a hull
+    whose ends are smoothed more gently the face's is the flatter. auto judges them all
     after subdivision."""
     from pqcad import topology as topo
     from pqcad.topology.quadmesh import LayoutError
@@ -463,17 +470,30 @@ def _conjugate_twin(s, panel_size, crude):
     lev = int(crude.info.get("levels", 0))
     if lev > 0:
         try:
-            V, F, uv, extra = topo.aligned_layout(s, panel_size, lev, net="conjugate")
+            V, F, uv, extra = topo.aligned_layout(s, panel_size, lev, net=net, trust=trust)
         except LayoutError:
             return None
     else:
-        got = _aligned_panels_tries(s, panel_size, [], net="conjugate")
+        got = _aligned_panels_tries(s, panel_size, [], net=net, trust=trust)
         if got is None:
             return None
         V, F, uv, extra = got
     info = {**{k: v for k, v in crude.info.items() if k not in ("cell_warning", "compared")}, **extra}
-    info["why"] = crude.info.get("why", "") + "; the conjugate net as well"
+    info["why"] = crude.info.get("why", "") + "; " + (f"the {net} net" if trust == "face" else
+                                                      f"the {net} net with the panel's trust") + " as well"
     return Mesh(V, F, uv, info)
+
+
+def _twins(s, panel_size, cands) -> list:
+    """Every curvature-aligned candidate's twins (:func:`_twin`): the conjugate net, and
+    both nets with the panel's trust (none where that is the face's)."""
+    out = []
+    for c in cands:
+        if c.info.get("ran") != "curvature-aligned":
+            continue
+        out += [_twin(s, panel_size, c, "conjugate"), _twin(s, panel_size, c, "orthogonal", "panel"),
+                _twin(s, panel_size, c, "conjugate", "panel")]
+    return [t for t in out if t is not None]
 
 
 def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None, alternates=None,
@@ -494,8 +514,9 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     (:func:`aligned_panels`, 0 levels) is a third candidate; it is not subdivided, so the
     broken-quad rule does not apply to it. Star sectors are also tried one level coarser
     (a crude cell twice the size, four times fewer panels per cell). Every curvature-aligned
-    candidate (the thesis's orthogonal net) has a conjugate twin (:func:`_conjugate_twin`)
-    as a candidate too. ``info["compared"]``
+    candidate (the thesis's orthogonal net) has twins (:func:`_twins`): the conjugate net,
+    and on a face far more curved in parts than elsewhere both nets with the panel's trust
+    in the directions. ``info["compared"]``
     holds every candidate's figures. ``alternates``: a list that receives the other
     candidates as ``(crude, mesh)`` pairs, best ranked first (``pqcad panelize``
     planarises them in turn when the kept one misses the target). ``tolerance``: the job's
@@ -530,8 +551,7 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
         if lev0 < levels and ran == "curvature-aligned":
             cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
     cands = [c for c in cands if c is not None]
-    cands += [t for t in (_conjugate_twin(s, panel_size, c) for c in cands if c.info.get("ran") == "curvature-aligned")
-              if t is not None]
+    cands += _twins(s, panel_size, cands)
     scored = []
     for c in cands:
         m = onto_surface(c, s, levels=int(c.info.get("levels", levels)), callback=callback)
@@ -549,7 +569,7 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     crude, mesh = best[2], best[3]
     if alternates is not None:
         alternates.extend((r[2], r[3]) for r in ranked[1:])
-    compared = [{"ran": c.info.get("ran"), **({"net": c.info["net"]} if "net" in c.info else {}),
+    compared = [{"ran": c.info.get("ran"), **{k: c.info[k] for k in ("net", "trust") if k in c.info},
                  "levels": int(c.info.get("levels", levels)), "crude_faces": int(len(c.F)),
                  "p95_rp_subdivided": p95, "max_rp_subdivided": mx} for p95, mx, c, _ in scored]
     crude.info["compared"] = compared

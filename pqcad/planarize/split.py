@@ -1,0 +1,89 @@
+"""Warped quads split into triangle pairs, when no flat quad lies near the surface there.
+
+Where a panel spans a bend far tighter than itself (a blade's tip, a hull's stem at a
+coarse panel), no planar quad of that size has its corners near the surface: the solver
+stagnates above the target, and those few quads hold every other quad where it started
+(BladeX at 1/30 of its size: 88 of 328 quads above 1 % after the solve, 18 of them above
+5 %). A triangle is flat whatever its corners, so splitting the worst quads along a
+diagonal frees their neighbours: the same solve from the same start then reaches the
+target (BladeX: 18 quads split, 1 % within 3.8 % of the panel of the surface).
+
+:func:`split_warped` does that in rounds, worst first, within a budget (a share of the
+quads); past the budget it gives up, and the quad mesh stays the answer (the target not
+reached). No vertex is added or moved, so the mesh stays conforming.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pqcad.mesh import face_sizes, split_quads
+
+
+@dataclass(frozen=True)
+class SplitOptions:
+    """``share``: at most this share of the quads split (0: never); ``worst``: a round splits
+    the quads still above ``worst`` times the tolerance after the solve (when there are
+    none, the worst third of those above it); ``rounds``: solves after a split, at most."""
+
+    share: float = 0.10
+    worst: float = 5.0
+    rounds: int = 4
+
+
+@dataclass
+class SplitOutcome:
+    """The solve that reached the target after the split, its faces (with triangles),
+    ``origin[i]``: the face of the quad mesh face ``i`` came from, and the quads split."""
+
+    result: object
+    F: np.ndarray
+    origin: np.ndarray
+    split: np.ndarray
+
+
+def _to_split(vals, quads, tol, options):
+    """The quads of this round (indices), worst first."""
+    over = np.flatnonzero(quads & (vals > tol))
+    pick = over[vals[over] > options.worst * tol]
+    if not len(pick):
+        pick = over[np.argsort(-vals[over], kind="stable")][:max(1, len(over) // 3)]
+    return pick
+
+
+def split_warped(F, result, solve, values, tolerance, options: SplitOptions | None = None):
+    """Split the quads that stay far from planar and solve again, until the target is met.
+
+    Parameters
+    ----------
+    F : (m, k) int, the mesh's faces (padded with -1), those ``result`` was solved on
+    result : the solve that missed the target (``.V (n, 3)``, ``.converged``)
+    solve : ``solve(F2) -> result``, the same solve (same start, same vertices) on faces F2
+    values : ``values(V, F) -> (m,)`` the planarity of each face in the target's measure
+    tolerance : float, the target in that measure
+    options : :class:`SplitOptions`
+
+    Returns
+    -------
+    :class:`SplitOutcome`, or None when the target is not met within the budget (the quads
+    the budget allows split, ``options.rounds`` solves)
+    """
+    options = options or SplitOptions()
+    F = np.asarray(F)
+    n_quads = int((face_sizes(F) == 4).sum())
+    budget = int(np.floor(options.share * n_quads))
+    origin = np.arange(len(F))
+    split = np.zeros(0, np.int64)
+    for _ in range(options.rounds):
+        vals = np.nan_to_num(np.asarray(values(result.V, F), float), nan=0.0)
+        pick = _to_split(vals, face_sizes(F) == 4, tolerance, options)
+        if not len(pick) or len(split) + len(pick) > budget:
+            return None
+        split = np.concatenate([split, origin[pick]])
+        F, o = split_quads(result.V, F, pick)
+        origin = origin[o]
+        result = solve(F)
+        if result.converged:
+            return SplitOutcome(result, F, origin, np.sort(split))
+    return None
