@@ -1,10 +1,10 @@
 #!/usr/bin/env python
 """Grid against the curvature-aligned layout (issue 10): ``pqcad panelize`` on each surface.
 
-One row per surface and layout: crude faces, the layout that ran, panels written and
-rejected, max rp, max distance of the planar mesh to the surface (absolute and over the
+One row per surface and layout: crude faces, the layout that ran, panels written, quads
+split into triangle pairs (step 4's last resort, ``--split-quads``), panels rejected, max rp, max distance of the planar mesh to the surface (absolute and over the
 panel size), ``panel * max |k|`` (above ~1 a panel spans more than a radian of the
-tightest bend: no layout keeps it planar near the surface), status and seconds. Where
+tightest bend: no quad layout keeps it planar near the surface there), status and seconds. Where
 auto runs at fewer subdivision levels (a narrow face), a third row runs the grid at those
 levels: the same panels. Fixtures at the sizes of the tests, real files at a panel
 of 1/30 of the face's size. Run from the project root:
@@ -105,6 +105,7 @@ def run(path, face, panel, layout, tolerance, levels=2):
                 ran=rep["crude"].get("layout", {}).get("ran", layout), panels=rep["panels"]["count"],
                 levels=rep["crude"].get("layout", {}).get("levels", levels),
                 rejects=rep.get("rejects", {}).get("count", 0),
+                split=rep.get("planarize", {}).get("split", {}).get("quads", 0),
                 rp=pl.get("relative_planarity", {}).get("max"), dist=dist,
                 rel=None if dist is None else dist / p, reach=curvature_reach(s, p))
 
@@ -118,8 +119,9 @@ def main():
     global DIVIDE
     DIVIDE = args.divide
     print(machine())
-    print("| surface | layout | ran | crude faces | panels | rejects | max rp | max distance | / panel | panel max|k| | status | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| surface | layout | ran | crude faces | panels | split quads | rejects | max rp | max distance | / panel | "
+          "panel max|k| | status | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, path, face, panel in CASES:
         if args.only and not any(o.lower() in name.lower() for o in args.only):
             continue
@@ -136,10 +138,10 @@ def main():
             if lev != 2:
                 layout = f"grid --levels {lev}"
             f = lambda k, fmt: (fmt.format(r[k]) if r.get(k) is not None else "-")  # noqa: E731
-            print(f"| {name} | {layout} | {r.get('ran', '-')} | {f('crude', '{}')} | {f('panels', '{}')} | "
+            print(f"| {name} | {layout} | {r.get('ran', '-')} | {f('crude', '{}')} | {f('panels', '{}')} | {f('split', '{}')} | "
                   f"{f('rejects', '{}')} | {100 * r['rp']:.3g} % | {r['dist']:.3g} {r['unit']} | "
                   f"{100 * r['rel']:.2g} % | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |" if r.get("rp") is not None else
-                  f"| {name} | {layout} | - | - | - | - | - | - | - | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |", flush=True)
+                  f"| {name} | {layout} | - | - | - | - | - | - | - | - | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -160,18 +160,25 @@ def test_a_degenerate_face_is_listed_and_the_others_panelled(tmp_path):
 def test_fuselage_one_closed_panel_mesh(tmp_path):
     """The fuselage's 8 faces (no shell in the file; poles at the tail): one closed mesh, every
     join covered from both sides, panel area within 2 % of the faces', every panel valid,
-    within 5 % of the panel of the surface."""
+    within 5 % of the panel of the surface. The knife-edge nose is beyond 1 % at this panel
+    size: the quads there that no flat quad fits are split into triangle pairs (the others
+    of the subdivided mesh's triangles are the tail pole's fan)."""
     panel = 5.0  # ft
     code, rep, V, F = _panelize(tmp_path, REAL / "occt_bug28366_fuselage.stp", "--panel-size", "5ft")
-    assert code in (0, 3)  # the knife-edge nose is beyond 1 % at this panel size
+    assert code in (0, 3)
     sh = rep["shell"]
     assert sh["faces_used"] == list(range(8)) and not sh["left_out"] and len(sh["joins"]) == 14
     validate(V, F)
     assert len(boundary_edges(F)) == 0  # closed: no crack anywhere
-    tri = F[face_sizes(F) == 3][:, :3]
-    assert len(tri) and np.all(face_sizes(F) >= 3) and np.all(face_sizes(F) <= 4)
+    assert np.all(face_sizes(F) >= 3) and np.all(face_sizes(F) <= 4)
+    Fs = read_obj(tmp_path / "out" / "subdivided.obj")[1]
+    tri = Fs[face_sizes(Fs) == 3][:, :3]
+    assert len(tri)
     common = set(tri[0].tolist()).intersection(*[set(t.tolist()) for t in tri])
-    assert len(common) == 1  # the triangles are the tail pole's fan, the rest quads
+    assert len(common) == 1  # the subdivided mesh's triangles are the tail pole's fan, the rest quads
+    n_split = rep["planarize"].get("split", {}).get("quads", 0)
+    assert (face_sizes(F) == 3).sum() == len(tri) + 2 * n_split
+    assert n_split <= 0.10 * (face_sizes(Fs) == 4).sum()
     area = sum(f["panel_area"] for f in sh["per_face"])
     assert area == pytest.approx(sum(f["face_area"] for f in sh["per_face"]), rel=0.02)
     assert rep["rejects"]["count"] == 0

@@ -149,23 +149,27 @@ def _isoline_directions(grid: DomainGrid, S):
 #: directions is bent by about 1 % (rp ~ (k1 - k2) p sin(2 a) / (4 sqrt 2)): a direction is
 #: fully trusted there, however much more curved the rest of the face
 TRUSTED_ANISOTROPY = 0.05
+#: the panel's trust applies where the face's median cell would weigh under 5 % (its
+#: anisotropy under this share of the face's quantile): a face whose typical part is far
+#: less curved than its worst (a blade's tip, a hull's stem), not one evenly curved
+MEDIAN_SHARE = 0.05 ** 0.5
 
 
 def principal_directions(surface, grid: DomainGrid, ref_quantile: float = 0.9, curv=None, panel=None):
     """Max-curvature direction per cell and the confidence in it (``curv``: the surface's
     curvature at ``grid.uvc``, if already evaluated). ``panel``: the panel size, if known;
-    then ``ref`` is at most ``TRUSTED_ANISOTROPY / panel`` (the trust of the panel, not of
-    the face): on a face with a tight bend in a small part (a blade's tip) the quantile is
-    the bend's, and a direction that would bend the panels elsewhere by several percent gets
-    a weight of a few thousandths (BladeX: 31 deg off in the middle, rp 2.6 % where 0.35 %
-    follows the directions).
+    then, where the median anisotropy is under ``MEDIAN_SHARE`` of ``ref``, ``ref`` is at
+    most ``TRUSTED_ANISOTROPY / panel`` (the trust of the panel, not of the face): on a face
+    with a tight bend in a small part (a blade's tip) the quantile is the bend's, and a
+    direction that would bend the panels elsewhere by several percent gets a weight of a
+    few thousandths (BladeX: 31 deg off in the middle, rp 2.6 % where 0.35 % follows the
+    directions).
 
     Returns
     -------
     theta : (nc,) angle of ``d1`` in the cell frame ``(f1, f2)``
     weight : (nc,) ``min(1, ((k1 - k2) / ref)^2)``, ``ref`` the ``ref_quantile`` of
-        ``k1 - k2`` over the face (at most ``TRUSTED_ANISOTROPY / panel``); 0 on inactive
-        cells
+        ``k1 - k2`` over the face (with ``panel``, see above); 0 on inactive cells
     anis : (nc,) ``k1 - k2`` (1/length)
     """
     c = surface.curvature(grid.uvc) if curv is None else curv
@@ -173,7 +177,7 @@ def principal_directions(surface, grid: DomainGrid, ref_quantile: float = 0.9, c
     theta = _frame_angle(grid, c.d1)
     act = _face_cells(grid)
     ref = float(np.quantile(anis[act], ref_quantile)) if act.any() else 0.0
-    if panel is not None and panel > 0:
+    if panel is not None and panel > 0 and act.any() and np.quantile(anis[act], 0.5) < MEDIAN_SHARE * ref:
         ref = min(ref, TRUSTED_ANISOTROPY / panel)
     # a direction is worth following only where k1 - k2 is a fair part of the curvature
     kappa = max(float(np.quantile(np.maximum(np.abs(c.k1), np.abs(c.k2))[act], 0.95)) if act.any() else 0.0,
