@@ -3,7 +3,9 @@
 
 Each file's largest freeform face (the default face), a panel size of about 1/30 of the
 face's size (bounding-box diagonal), the default layout and tolerance. Prints exit code,
-status line, panels written and rejects. Run from the project root:
+panels written, quads split into triangle pairs, rejects, max rp, max distance to the
+surface over the panel size, the layout that ran, seconds and the last line printed. Run
+from the project root:
 
     python scripts/bench_fixtures_real.py [--code DIR] [--timeout S] [--only NAME ...]
 
@@ -60,13 +62,18 @@ def run_one(path, panel, code, timeout):
     except subprocess.TimeoutExpired:
         rc, msg = "timeout", f"> {timeout} s"
     secs = time.perf_counter() - t
-    panels = rejects = "-"
+    row = {"panels": "-", "rejects": "-", "split": "-", "rp": "-", "dist": "-", "ran": "-"}
     rep = outdir / "report.json"
     if rep.exists():
         r = json.loads(rep.read_text())
-        panels = r.get("panels", {}).get("count", "-")
-        rejects = r.get("rejects", {}).get("count", 0)
-    return rc, panels, rejects, secs, msg, outdir
+        pl = r.get("planar", {})
+        rp, dist = pl.get("relative_planarity", {}).get("max"), pl.get("surface_distance", {}).get("max")
+        row = {"panels": r.get("panels", {}).get("count", "-"), "rejects": r.get("rejects", {}).get("count", 0),
+               "split": r.get("planarize", {}).get("split", {}).get("quads", 0),
+               "rp": "-" if rp is None else f"{100 * rp:.3g} %",
+               "dist": "-" if dist is None else f"{100 * dist / panel:.2g} %",
+               "ran": r.get("crude", {}).get("layout", {}).get("ran", "-")}
+    return rc, row, secs, msg, outdir
 
 
 def main():
@@ -79,15 +86,17 @@ def main():
     if args.only:
         files = [f for f in files if f.name in args.only]
     sizes = panel_sizes(files)
-    print(f"| file | panel | exit | panels | rejects | s | last line |", flush=True)
-    print("|---|---|---|---|---|---|---|", flush=True)
+    print("| file | panel | exit | panels | split quads | rejects | max rp | max distance / panel | layout | s | "
+          "last line |", flush=True)
+    print("|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
     for f in files:
         panel, unit = sizes[f]
         if panel is None:
-            print(f"| {f.name} | - | - | - | - | - | {unit} |", flush=True)
+            print(f"| {f.name} | - | - | - | - | - | - | - | - | - | {unit} |", flush=True)
             continue
-        rc, n, rj, secs, msg, outdir = run_one(f, panel, args.code, args.timeout)
-        print(f"| {f.name} | {panel:.3g} {unit} | {rc} | {n} | {rj} | {secs:.0f} | {msg[:150]} |", flush=True)
+        rc, r, secs, msg, outdir = run_one(f, panel, args.code, args.timeout)
+        print(f"| {f.name} | {panel:.3g} {unit} | {rc} | {r['panels']} | {r['split']} | {r['rejects']} | {r['rp']} | "
+              f"{r['dist']} | {r['ran']} | {secs:.0f} | {msg[:150]} |", flush=True)
 
 
 if __name__ == "__main__":

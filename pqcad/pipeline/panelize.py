@@ -421,10 +421,10 @@ def _split(run, res, mesh):
     run.log(f"      not reached (rp {100 * res.max_planarity:.3g}%): splitting the most warped quads, up to "
             f"{100 * run.p.split_quads:.3g} % of them")
     got = split_warped(mesh.F, res, solve, lambda V, F: planarity_values(V, F, run.kind), run.tol,
-                       SplitOptions(share=run.p.split_quads))
+                       SplitOptions(share=run.p.split_quads), log=lambda line: run.log(f"      {line}"))
     if got is None:
         tmp.unlink(missing_ok=True)
-        run.log("      not reached with the quads the share allows split: the quad mesh stays")
+        run.log("      not reached with the quads --split-quads allows split: the quad mesh stays")
         return res
     os.replace(tmp, run.out / "convergence.csv")
     r, n, nq = got.result, len(got.split), int((face_sizes(mesh.F) == 4).sum())

@@ -52,8 +52,12 @@ def _to_split(vals, quads, tol, options):
     return pick
 
 
-def split_warped(F, result, solve, values, tolerance, options: SplitOptions | None = None):
+def split_warped(F, result, solve, values, tolerance, options: SplitOptions | None = None, log=None):
     """Split the quads that stay far from planar and solve again, until the target is met.
+
+    It gives up (None) as soon as a round would pass the budget, or when its solve freed no
+    quad beyond those it split (as many above the tolerance as before, less the split ones:
+    a mesh warped all over, not in a few places, where more rounds would only cost solves).
 
     Parameters
     ----------
@@ -63,6 +67,7 @@ def split_warped(F, result, solve, values, tolerance, options: SplitOptions | No
     values : ``values(V, F) -> (m,)`` the planarity of each face in the target's measure
     tolerance : float, the target in that measure
     options : :class:`SplitOptions`
+    log : optional ``log(line)`` for each round
 
     Returns
     -------
@@ -75,15 +80,28 @@ def split_warped(F, result, solve, values, tolerance, options: SplitOptions | No
     budget = int(np.floor(options.share * n_quads))
     origin = np.arange(len(F))
     split = np.zeros(0, np.int64)
-    for _ in range(options.rounds):
-        vals = np.nan_to_num(np.asarray(values(result.V, F), float), nan=0.0)
+    log = log or (lambda line: None)
+
+    def over(res, G):
+        vals = np.nan_to_num(np.asarray(values(res.V, G), float), nan=0.0)
+        return vals, int(((face_sizes(G) == 4) & (vals > tolerance)).sum())
+
+    vals, n_over = over(result, F)
+    for k in range(options.rounds):
         pick = _to_split(vals, face_sizes(F) == 4, tolerance, options)
         if not len(pick) or len(split) + len(pick) > budget:
+            log(f"round {k + 1}: {len(pick)} more quads to split, {budget - len(split)} left in the budget")
             return None
         split = np.concatenate([split, origin[pick]])
         F, o = split_quads(result.V, F, pick)
         origin = origin[o]
         result = solve(F)
         if result.converged:
+            log(f"round {k + 1}: {len(pick)} quads split, the target reached")
             return SplitOutcome(result, F, origin, np.sort(split))
+        vals, now = over(result, F)
+        log(f"round {k + 1}: {len(pick)} quads split, {now} still above the tolerance (before: {n_over})")
+        if now >= n_over - len(pick):
+            return None  # the split freed no other quad: warped all over
+        n_over = now
     return None
