@@ -500,7 +500,8 @@ def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
     panel area within 2 % of the faces'; every panel written (none rejected, none turned
     against the surface, each a simple polygon in its plane); the planarised mesh within 5 %
     of the panel of the surface. The planarity target is not asked for: the bow and stern
-    faces' grids follow their parameter lines (rp ~17 %)."""
+    faces' grids follow their parameter lines (rp ~17 %); ``--split-quads 0`` keeps the
+    quads (splitting the warped ones takes rounds of solves on the whole hull)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -510,8 +511,9 @@ def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
 
     panel = 1.5
     path = REAL / "neumannkelvin_optiwise_hull.step"
-    code, rep, V, F = _panelize(tmp_path, path)
+    code, rep, V, F = _panelize(tmp_path, path, "--split-quads", "0")
     assert code in (0, 3), rep.get("warnings")
+    assert "split" not in rep["planarize"]
     sh = rep["shell"]
     assert sh["faces_used"] == list(range(12)) and not sh["left_out"], sh["left_out"]
     validate(V, F)

@@ -24,8 +24,9 @@ from pqcad.mesh import face_sizes, split_quads
 @dataclass(frozen=True)
 class SplitOptions:
     """``share``: at most this share of the quads split (0: never); ``worst``: a round splits
-    the quads still above ``worst`` times the tolerance after the solve (when there are
-    none, the worst third of those above it); ``rounds``: solves after a split, at most."""
+    the quads still above ``worst`` times the tolerance after the solve (when they are
+    under a tenth of those above it, the worst third of those); ``rounds``: solves after a
+    split, at most."""
 
     share: float = 0.10
     worst: float = 5.0
@@ -44,10 +45,12 @@ class SplitOutcome:
 
 
 def _to_split(vals, quads, tol, options):
-    """The quads of this round (indices), worst first."""
+    """The quads of this round (indices): those above ``worst`` times the tolerance; where
+    they are under a tenth of the quads above it (a few bad ones among many warped a
+    little: a round each would cost a solve each), the worst third of those instead."""
     over = np.flatnonzero(quads & (vals > tol))
     pick = over[vals[over] > options.worst * tol]
-    if not len(pick):
+    if len(pick) < 0.1 * len(over):
         pick = over[np.argsort(-vals[over], kind="stable")][:max(1, len(over) // 3)]
     return pick
 
