@@ -341,6 +341,8 @@ def _planarize(run) -> None:
         res = _widened(run, res, mesh)
     if not res.converged and p.split_quads > 0 and p.layout != "bottom-up":
         res = _split(run, res, mesh)
+        if not res.converged:
+            res, mesh = _split_alternates(run, res, mesh)
     reached = bool(res.converged)
     write_obj(run.out / ("planar.obj" if reached else "planar.NOT-REACHED.obj"), res.V, res.F, header=[
         f"pqcad planar mesh ({p.method}), {run.kind} tolerance {run.tol:g}: " + ("reached" if reached else "NOT reached")],
@@ -447,7 +449,8 @@ def _alternates(run, res, mesh):
     misses the target: the flatter start after subdivision is not always the one that
     planarises (the monkey saddle at 1.5 m: star sectors at 2 levels stop at rp 1.9 %, at 1
     level they reach 1 %). The first that reaches the target replaces it (crude.obj,
-    subdivided.obj, convergence.csv and the report say so); if none does the kept one stays.
+    subdivided.obj, convergence.csv and the report say so); if none does the kept one stays
+    (each one's solve kept in ``run.data["tried"]`` for :func:`_split_alternates`).
 
     Returns
     -------
@@ -457,28 +460,52 @@ def _alternates(run, res, mesh):
 
     tmp = run.out / "convergence.alternate.csv"
     first = run.data["crude"].info or {}
+    tried = run.data.setdefault("tried", [])
     for crude, alt in run.data["alternates"][:MAX_ALTERNATES]:
         info = crude.info or {}
-        label = f"{info.get('ran')} at {info.get('levels')} level(s)"
-        run.log(f"      not reached from {first.get('ran')} (rp {100 * res.max_planarity:.3g}%): trying {label}")
+        run.log(f"      not reached from {first.get('ran')} (rp {100 * res.max_planarity:.3g}%): trying "
+                f"{info.get('ran')} at {info.get('levels')} level(s)")
         r = _solve(run, alt, tmp)
+        tried.append((crude, alt, r))
         if r.converged:
             os.replace(tmp, run.out / "convergence.csv")
-            info["compared"] = first.get("compared", info.get("compared"))
-            info["why"] = (f"{info.get('why', '')}; the flatter start ({first.get('ran')} at {first.get('levels')} "
-                           f"level(s)) stopped at rp {100 * res.max_planarity:.3g} %, this one reached the target")
-            info["replaced"] = {"ran": first.get("ran"), "levels": first.get("levels"),
-                                "max_rp_planar": float(res.max_planarity)}
-            run.levels = int(info.get("levels", run.levels))
-            if first.get("cell_warning") in run.warnings:
-                run.warnings.remove(first["cell_warning"])
-            if info.get("cell_warning"):
-                run.warnings.append(info["cell_warning"])
-            _write_crude(run, crude)
-            run.data.update(crude=crude, mesh=alt)
-            _subdivide(run)
-            return r, run.data["mesh"]
+            return r, _take_alternate(run, crude, alt, res)
     tmp.unlink(missing_ok=True)
+    return res, mesh
+
+
+def _take_alternate(run, crude, alt, res):
+    """The alternate layout ``crude`` (subdivided ``alt``) replaces the kept one, which
+    stopped at ``res``: crude.obj, subdivided.obj and the layout's report say so."""
+    first = run.data["crude"].info or {}
+    info = crude.info or {}
+    info["compared"] = first.get("compared", info.get("compared"))
+    info["why"] = (f"{info.get('why', '')}; the flatter start ({first.get('ran')} at {first.get('levels')} "
+                   f"level(s)) stopped at rp {100 * res.max_planarity:.3g} %, this one reached the target")
+    info["replaced"] = {"ran": first.get("ran"), "levels": first.get("levels"),
+                        "max_rp_planar": float(res.max_planarity)}
+    run.levels = int(info.get("levels", run.levels))
+    if first.get("cell_warning") in run.warnings:
+        run.warnings.remove(first["cell_warning"])
+    if info.get("cell_warning"):
+        run.warnings.append(info["cell_warning"])
+    _write_crude(run, crude)
+    run.data.update(crude=crude, mesh=alt)
+    _subdivide(run)
+    return run.data["mesh"]
+
+
+def _split_alternates(run, res, mesh):
+    """:func:`_split` on auto's alternates tried in step 4 (:func:`_alternates`), in their
+    order, when the kept layout's split missed too: a lattice with a few quads no flat quad
+    fits is worth more than a grid warped all over that had the flatter start (BladeX at
+    1/50 of its size)."""
+    for crude, alt, r0 in run.data.get("tried", []):
+        info = crude.info or {}
+        run.log(f"      splitting the quads of {info.get('ran')} at {info.get('levels')} level(s) instead")
+        r = _split(run, r0, alt)
+        if r.converged:
+            return r, _take_alternate(run, crude, alt, res)
     return res, mesh
 
 

@@ -58,7 +58,8 @@ def _to_split(vals, quads, tol, options):
 def split_warped(F, result, solve, values, tolerance, options: SplitOptions | None = None, log=None):
     """Split the quads that stay far from planar and solve again, until the target is met.
 
-    It gives up (None) as soon as a round would pass the budget, or when its solve freed no
+    A first round with more quads far out than the budget splits the worst it allows; it
+    gives up (None) as soon as a later round would pass the budget, or when a solve freed no
     quad beyond those it split (as many above the tolerance as before, less the split ones:
     a mesh warped all over, not in a few places, where more rounds would only cost solves).
 
@@ -92,8 +93,13 @@ def split_warped(F, result, solve, values, tolerance, options: SplitOptions | No
     vals, n_over = over(result, F)
     for k in range(options.rounds):
         pick = _to_split(vals, face_sizes(F) == 4, tolerance, options)
-        if not len(pick) or len(split) + len(pick) > budget:
-            log(f"round {k + 1}: {len(pick)} more quads to split, {budget - len(split)} left in the budget")
+        left = budget - len(split)
+        if len(pick) > left and left > 0 and k == 0:
+            # more far out than the budget: the worst it allows, once (their neighbours may follow)
+            log(f"round 1: {len(pick)} quads far out, the worst {left} split (the budget)")
+            pick = pick[np.argsort(-vals[pick], kind="stable")][:left]
+        elif not len(pick) or len(pick) > left:
+            log(f"round {k + 1}: {len(pick)} more quads to split, {left} left in the budget")
             return None
         split = np.concatenate([split, origin[pick]])
         F, o = split_quads(result.V, F, pick)
