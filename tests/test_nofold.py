@@ -269,7 +269,8 @@ def test_panelize_max_deviation_counts_as_not_reached(tmp_path):
     pl = rep["planarize"]
     assert pl["converged"] and pl["deviation_reached"] and 0.02 * 6 < pl["max_deviation"] < 0.03 * 6
     assert rep["planar"]["surface_distance"]["max"] <= pl["max_deviation"]
-    p, rep = run(tmp_path / "tight", "--max-deviation", "0.05mm")
+    # quads only: splitting the warped ones reaches 0.2 % within 0.05 mm (8 of 80 split)
+    p, rep = run(tmp_path / "tight", "--max-deviation", "0.05mm", "--split-quads", "0")
     assert p.returncode == 3, p.stderr
     assert rep["status"] == "tolerance not reached" and rep["planarize"]["max_deviation"] == pytest.approx(5e-5)
     assert rep["planar"]["surface_distance"]["max"] <= 5e-5 or "max distance" in rep["planarize"]["reason"]

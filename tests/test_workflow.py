@@ -56,8 +56,9 @@ def test_panelize_real_wigley_hull(tmp_path):
     # 0.5 % near the hull only by folding (the fast solver did so before the no-fold guard:
     # a corner sine of -0.17, an edge at 0.11 of its length, 7.9 mm off the hull); now it
     # keeps them convex and within 2.5 % of the panel size, and says the planarity was missed
+    # (quads only: with 12 of 128 split into triangle pairs it reaches the target)
     p = panelize(REAL / "dealii_wigley.step", "-o", out, "--panel-size", "0.08m", "--tolerance", "0.5%",
-                 "--thickness", "6mm", "--layout", "grid")
+                 "--thickness", "6mm", "--layout", "grid", "--split-quads", "0")
     assert p.returncode == 3, p.stderr
     rep = json.loads((out / "report.json").read_text())
     pl = rep["planarize"]

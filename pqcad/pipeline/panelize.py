@@ -499,7 +499,8 @@ def _split_alternates(run, res, mesh):
     """:func:`_split` on auto's alternates tried in step 4 (:func:`_alternates`), in their
     order, when the kept layout's split missed too: a lattice with a few quads no flat quad
     fits is worth more than a grid warped all over that had the flatter start (BladeX at
-    1/50 of its size)."""
+    1/20 of its size: the third candidate, the lattice at the panels, with 12 of 125 quads
+    split)."""
     for crude, alt, r0 in run.data.get("tried", []):
         info = crude.info or {}
         run.log(f"      splitting the quads of {info.get('ran')} at {info.get('levels')} level(s) instead")
