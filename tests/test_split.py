@@ -86,18 +86,35 @@ def test_split_warped_never_splits_with_a_zero_share():
     assert split_warped(F, first, _fixed_solve(V), relative_planarity, 0.01, SplitOptions(share=0.0)) is None
 
 
-def test_split_warped_gives_up_when_a_round_frees_no_other_quad():
-    """A grid twisted all over (``z = c x y``: every quad about 2 % out of plane, under five
-    times the 1 % target), its vertices held: the first round splits the worst third, the
-    others stay as warped as they were, so it stops there though the budget allows more."""
+def _twisted_grid(c):
     x = np.arange(5, dtype=float)
-    V = np.array([[xi, yi, 0.06 * (xi - 2) * (yi - 2)] for yi in x for xi in x])
+    V = np.array([[xi, yi, c * (xi - 2) * (yi - 2)] for yi in x for xi in x])
     idx = np.arange(25).reshape(5, 5)
     F = np.array([[idx[j, i], idx[j, i + 1], idx[j + 1, i + 1], idx[j + 1, i]] for j in range(4) for i in range(4)])
+    return V, F
+
+
+def test_split_warped_gives_up_when_a_round_frees_no_other_quad():
+    """A grid twisted all over (``z = c x y``: every quad about 4 % out of plane, under five
+    times the 1 % target), its vertices held: the first round splits the worst third, the
+    others stay as warped as they were, so it stops there though the budget allows more."""
+    V, F = _twisted_grid(0.06)
     rp = relative_planarity(V, F)
-    assert ((rp > 0.01) & (rp < 0.05)).all()
+    assert ((rp > 0.02) & (rp < 0.05)).all()
     first = planarize(V, F, 0.01, fixed=_held(V))
     lines = []
     got = split_warped(F, first, _fixed_solve(V), relative_planarity, 0.01, SplitOptions(share=0.9), log=lines.append)
     assert got is None
     assert len(lines) == 1 and lines[0].startswith("round 1: 5 quads split, 11 still above"), lines
+
+
+def test_split_warped_leaves_quads_bent_a_little_to_the_solver():
+    """Every quad at 1.5 % against a 1 % target (under twice it): none is split, whatever the
+    budget (BladeX's tip is far out; a star layout's 1.6 % is not a place no flat quad fits)."""
+    V, F = _twisted_grid(0.021)
+    rp = relative_planarity(V, F)
+    assert ((rp > 0.01) & (rp < 0.02)).all()
+    first = planarize(V, F, 0.01, fixed=_held(V))
+    lines = []
+    got = split_warped(F, first, _fixed_solve(V), relative_planarity, 0.01, SplitOptions(share=1.0), log=lines.append)
+    assert got is None and lines == ["round 1: 0 more quads to split, 16 left in the budget"], lines

@@ -26,11 +26,13 @@ class SplitOptions:
     """``share``: at most this share of the quads split (0: never); ``worst``: a round splits
     the quads still above ``worst`` times the tolerance after the solve (when they are
     under a tenth of those above it, the worst third of those); ``rounds``: solves after a
-    split, at most."""
+    split, at most; ``least``: a quad under ``least`` times the tolerance is never split
+    (bent a little, it is the solver's to flatten, not a place no flat quad fits)."""
 
     share: float = 0.10
     worst: float = 5.0
     rounds: int = 4
+    least: float = 2.0
 
 
 @dataclass
@@ -52,7 +54,7 @@ def _to_split(vals, quads, tol, options):
     pick = over[vals[over] > options.worst * tol]
     if len(pick) < 0.1 * len(over):
         pick = over[np.argsort(-vals[over], kind="stable")][:max(1, len(over) // 3)]
-    return pick
+    return pick[vals[pick] > options.least * tol]
 
 
 def split_warped(F, result, solve, values, tolerance, options: SplitOptions | None = None, log=None):
