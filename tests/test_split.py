@@ -94,6 +94,14 @@ def _twisted_grid(c):
     return V, F
 
 
+def _held_split(V, F, share):
+    """A held solve, then :func:`split_warped` from it: its outcome and its logged lines."""
+    first = planarize(V, F, 0.01, fixed=_held(V))
+    lines = []
+    got = split_warped(F, first, _fixed_solve(V), relative_planarity, 0.01, SplitOptions(share=share), log=lines.append)
+    return got, lines
+
+
 def test_split_warped_gives_up_when_a_round_frees_no_other_quad():
     """A grid twisted all over (``z = c x y``: every quad about 4 % out of plane, under five
     times the 1 % target), its vertices held: the first round splits the worst third, the
@@ -101,9 +109,7 @@ def test_split_warped_gives_up_when_a_round_frees_no_other_quad():
     V, F = _twisted_grid(0.06)
     rp = relative_planarity(V, F)
     assert ((rp > 0.02) & (rp < 0.05)).all()
-    first = planarize(V, F, 0.01, fixed=_held(V))
-    lines = []
-    got = split_warped(F, first, _fixed_solve(V), relative_planarity, 0.01, SplitOptions(share=0.9), log=lines.append)
+    got, lines = _held_split(V, F, 0.9)
     assert got is None
     assert len(lines) == 1 and lines[0].startswith("round 1: 5 quads split, 11 still above"), lines
 
@@ -114,7 +120,5 @@ def test_split_warped_leaves_quads_bent_a_little_to_the_solver():
     V, F = _twisted_grid(0.021)
     rp = relative_planarity(V, F)
     assert ((rp > 0.01) & (rp < 0.02)).all()
-    first = planarize(V, F, 0.01, fixed=_held(V))
-    lines = []
-    got = split_warped(F, first, _fixed_solve(V), relative_planarity, 0.01, SplitOptions(share=1.0), log=lines.append)
+    got, lines = _held_split(V, F, 1.0)
     assert got is None and lines == ["round 1: 0 more quads to split, 16 left in the budget"], lines
