@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""``pqcad panelize`` on every file of shared/fixtures-real (issue 11): one row per file.
+"""``pqcad panelize`` on every file of fixtures/real (issue 11): one row per file.
 
 Each file's largest freeform face (the default face), a panel size of about 1/30 of the
 face's size (bounding-box diagonal), the default layout and tolerance. Prints exit code,
@@ -24,9 +24,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-REAL = ROOT.parent / "shared" / "fixtures-real"
-if not REAL.is_dir():
-    REAL = Path("/work/shared/fixtures-real")
+REAL = ROOT / "fixtures" / "real"
 
 
 def panel_sizes(files):

@@ -22,9 +22,9 @@ from pqcad.cad import Surface, load_surface
 from pqcad.cad.make import bspline_face
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the bundled fixtures and the shared real files, for every benchmark script
+#: the bundled fixtures and the shipped real files (fixtures/real), for every benchmark script
 FIX = ROOT / "fixtures"
-REAL = ROOT.parent / "shared" / "fixtures-real"
+REAL = ROOT / "fixtures" / "real"
 
 
 def timed(fn, repeat=3):

@@ -3,7 +3,7 @@
 
 The thesis's own example (appendix 7.4): seed grid 10, step 0.2 m, step limit 800. Here on
 the 120 m x 24 m wave roof fixture, 4 branches per seed; the umbilic search on the
-half-ellipsoid, on the shared real hulls (hullmod: flat bottom and side; OptiWISE face 3:
+half-ellipsoid, on the shipped real hulls (hullmod: flat bottom and side; OptiWISE face 3:
 flat bottom strip), isolated points and umbilic regions; writing lpc.step: the fitted
 spline through a few nodes (now) against GeomAPI_PointsToBSpline through every node at
 1e-3 of a step (before). Run from the project root:  python scripts/bench_lpc.py
@@ -23,7 +23,7 @@ from pqcad.cad import load_surface
 from pqcad.sketch.umbilics import find, find_all
 
 ROOT = Path(__file__).resolve().parents[1]
-REAL = ROOT.parent / "shared" / "fixtures-real"
+REAL = ROOT / "fixtures" / "real"
 
 
 def real_rows():

@@ -18,9 +18,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-REAL = ROOT.parent / "shared" / "fixtures-real"
-if not REAL.exists():
-    REAL = Path("/work/shared/fixtures-real")
+REAL = ROOT / "fixtures" / "real"
 
 from pqcad import api, mesh as _mesh
 from pqcad.mesh import metrics  # noqa: E402

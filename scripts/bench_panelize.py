@@ -3,7 +3,7 @@
 
 Jobs (issue 15): the default wave roof at 1.5 m and at 0.5 m panels (about 11,000 panels),
 a court roof (fixtures/court_roof.step, 2 m panels) and the largest real fixture face
-(the face with most poles in ../shared/fixtures-real, panel 1/30 of its size). Each job
+(the face with most poles in fixtures/real, panel 1/30 of its size). Each job
 runs in its own process, one after the other, so the peak memory is its own.
 
 Run from the project root:  python scripts/bench_panelize.py [--quick] [--only NAME]
@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-REAL = ROOT / ".." / "shared" / "fixtures-real"
+REAL = ROOT / "fixtures" / "real"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_kernel import machine  # noqa: E402

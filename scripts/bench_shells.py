@@ -4,7 +4,7 @@
 One row per file: faces used and left out, joins and creases, panels, max rp, max distance
 to the surface (absolute and over the panel size), panel area over the faces' area, status
 and seconds. Fixtures of our own (a dome in 2 x 2 patches, a 30 deg crease pair) and the
-real multi-face files in ../shared/fixtures-real. Run from the project root:
+real multi-face files in fixtures/real. Run from the project root:
 
     python scripts/bench_shells.py [--only NAME ...] [--tolerance 1%]
 
@@ -31,7 +31,7 @@ from pqcad.pipeline import panelize_files  # noqa: E402
 CASES = [
     ("dome patches", FIX / "dome_patches.step", "1.5m"),
     ("crease pair", FIX / "crease_pair.step", "1m"),
-    ("fuselage", REAL / "occt_bug28366_fuselage.stp", "5ft"),
+    ("fuselage (generated)", FIX / "fuselage_ft.step", "5ft"),
     ("OptiWISE hull", REAL / "neumannkelvin_optiwise_hull.step", "4m"),
     ("Goteborg hull", REAL / "dealii_goteborg.step", "0.1m"),
 ]

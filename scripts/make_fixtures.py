@@ -87,7 +87,28 @@ def build_shells():
     D = _affine(A, [[1, 0, 0], [0, 1e-9, 0], [0, 0, 0]], (0.0, 10.0, 0.0))  # squashed onto a segment
     out["crease_pair_degenerate"] = ([make.bspline_face(A), make.bspline_face(B), make.bspline_face(D)], "m",
                                      "the crease pair and a third face squashed onto a 10 m segment (zero area)")
+    out["fuselage_ft"] = (fuselage_faces(), "ft", FUSELAGE_DESCRIPTION)
     return out
+
+
+#: the fuselage's semi-axes (ft): a prolate spheroid 120 ft long, 20 ft across
+FUSELAGE_AXES = (60.0, 10.0, 10.0)
+FUSELAGE_DESCRIPTION = ("a prolate spheroid x^2/60^2 + (y^2 + z^2)/10^2 = 1 in feet (120 ft x 20 ft x 20 ft) cut into "
+                        "8 faces (4 quarters round the x axis, nose and tail halves), exact rational B-splines, no "
+                        "shell: the faces meet along 12 edges and the nose and tail are poles (tip radius 1.67 ft)")
+
+
+def fuselage_faces():
+    """The 8 faces of :data:`FUSELAGE_AXES`'s spheroid: the unit sphere about x, quarters in longitude
+    and halves in latitude (poles at the tips), each scaled by the semi-axes (exact for NURBS)."""
+    sph = make.sphere(1.0, axis=(1, 0, 0), xdir=(0, 1, 0))
+    a, b, c = FUSELAGE_AXES
+    faces = []
+    for lat in ((-np.pi / 2, 0.0), (0.0, np.pi / 2)):
+        for k in range(4):
+            bs = make.to_rational_bspline(sph, k * np.pi / 2, (k + 1) * np.pi / 2, *lat)
+            faces.append(make.bspline_face(_affine(_bspline_data(bs), np.diag([a, b, c]))))
+    return faces
 
 
 def main(outdir="fixtures"):

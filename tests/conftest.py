@@ -1,8 +1,8 @@
 """Shared test paths, surfaces and meshes.
 
-- ``ROOT``, ``FIX`` (the project's generated fixtures), ``REAL`` (``../shared/fixtures-real``,
-  real STEP/IGES files from public projects; tests that need them skip with a message
-  where the folder is absent);
+- ``ROOT``, ``FIX`` (the project's generated fixtures), ``REAL`` (``fixtures/real``, real
+  STEP/IGES files from public projects shipped with the project, origin and licence in its
+  README);
 - fixtures ``wave_roof`` (the bundled default surface, loaded once) and ``real_dir``;
 - small meshes ``cube()`` and ``mixed()`` (importable: ``from conftest import cube``).
 """
@@ -17,8 +17,7 @@ from pqcad import mesh
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures"
-REAL = ROOT / ".." / "shared" / "fixtures-real"
-needs_real = pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
+REAL = FIX / "real"
 
 
 @pytest.fixture(scope="session")
@@ -31,9 +30,7 @@ def wave_roof():
 
 @pytest.fixture
 def real_dir():
-    """``../shared/fixtures-real``, or skip with a message where it is absent."""
-    if not REAL.is_dir():
-        pytest.skip("../shared/fixtures-real is absent")
+    """``fixtures/real`` (the shipped real files)."""
     return REAL
 
 

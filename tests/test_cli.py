@@ -24,8 +24,6 @@ from conftest import ROOT, FIX, REAL  # noqa: E402  (shared test paths)
 FIXTURES = FIX
 
 WAVE_STEP = FIXTURES / "wave_roof.step"
-needs_real = pytest.mark.skipif(
-    not REAL.is_dir(), reason=f"real-file fixtures folder {REAL.resolve()} is absent")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -287,19 +285,20 @@ def test_info_trimmed_freeform_json(capfd):
     assert 0 < f["area"] < 0.7 * 40 * 30
 
 
-@needs_real
 def test_info_fuselage_in_feet(capfd):
-    path = REAL / "occt_bug28366_fuselage.stp"
+    """The generated fuselage (scripts/make_fixtures.py): 8 rational B-spline faces in feet; its
+    length is the spheroid's major axis, 2 x 60 ft, in the file's own unit (not 36,576 mm)."""
+    path = FIX / "fuselage_ft.step"
     code, out, err = run_main(capfd, "info", path, "--json")
     assert code == 0 and err == ""
     info = json.loads(out)
     assert info["unit"] == "ft"
     assert info["n_faces"] == 8
     assert [f["type"] for f in info["faces"]] == ["bspline"] * 8
-    assert all(f["degree"] == [3, 3] and f["poles"] == [10, 4] for f in info["faces"])
-    # about 63 m long: ~206.5 ft in the file's own unit (63000 if converted to mm)
+    assert all(f["rational"] is True for f in info["faces"])
     bb = info["bbox"]
-    assert bb[3] - bb[0] == pytest.approx(206.5, rel=1e-3)
+    assert bb[3] - bb[0] == pytest.approx(2 * 60.0, rel=1e-3)
+    assert bb[4] - bb[1] == pytest.approx(2 * 10.0, rel=1e-3)
 
 
 def test_info_iges_torus_in_mm(capfd):

@@ -143,7 +143,6 @@ def test_panels_all_faces_bad_is_input_error(tmp_path, capfd, monkeypatch):
     assert not (tmp_path / "p.step").exists()
 
 
-@pytest.mark.skipif(not REAL.exists(), reason="../shared/fixtures-real not present")
 def test_panelize_real_hull_degrades(tmp_path):
     """The Wigley hull at 1/30 of its size: all panels, or the valid ones plus listed rejects."""
     out = tmp_path / "w"
@@ -343,7 +342,6 @@ def test_obj_unit_round_trip_and_conversion(tmp_path, capfd, monkeypatch):
     assert p.returncode == 2 and "declares unit mm" in one_line(p)
 
 
-@pytest.mark.skipif(not REAL.exists(), reason="../shared/fixtures-real not present")
 def test_no_numpy_warning_on_a_hull_with_collapsed_edges():
     """The Rhino hull's keel and stem collapse (Su or Sv = 0): curvature there is NaN, silently."""
     from pqcad.cad import load_surface
@@ -383,10 +381,9 @@ def test_build_panels_reject_reasons_and_ids():
 
 # ----------------------------------------------------------------------------- every real file ends with panels
 REAL_FAST = ["dealii_goteborg.step", "hullmod_rhino_hull.igs", "neumannkelvin_optiwise_hull.step",
-             "occt_PRO20359-L14.igs", "occt_bug29715_slow.stp", "occt_trj7_c2-db-214.stp"]
+             "dealii_DTMB-5415_bulbous_bow.iges"]
 
 
-@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/fixtures-real is absent")
 @pytest.mark.parametrize("name", REAL_FAST)
 def test_real_file_ends_with_panels_near_the_surface(tmp_path, name):
     """Largest freeform face, panel 1/30 of its size, default layout: panels written (exit 0, or

@@ -12,7 +12,7 @@ by the STEP name (P-0001 ...), as many as report.json counts, every face a Part.
 solids on the roof (in mm: FreeCAD's unit); on a clash with an earlier run the labels get a
 " (2)" suffix; exit code 3 (tolerance not reached) still imports the NOT-REACHED panels;
 pqcad's rejects as red outlines at the centres report.json gives; a lone face of a STEP
-(CAx-IF trj7); errors (no face, pqcad missing, panel size 0: not remembered) in one line.
+(the hypar fixture); errors (no face, pqcad missing, panel size 0: not remembered) in one line.
 In the GUI (Xvfb): the Task panel, colours of the view objects against pqcad's ramp of the
 schedule's planarity (computed here), one undo step. The 1,280 panels of the roof at 1.5 m
 (the macro's own time, event-loop stalls) are measured by ``scripts/bench_freecad.py``, not
@@ -48,7 +48,8 @@ pytestmark = pytest.mark.skipif(
 SMALL = {"PQCAD_PANEL_SIZE": "4m", "PQCAD_LEVELS": "1", "PQCAD_TOLERANCE": "1%", "PQCAD_THICKNESS": "24mm",
          "PQCAD_LAYOUT": "grid"}
 OPEN_PANELS = ROOT / "scripts" / "freecad" / "PQOpenPanels.py"
-TRJ7 = ROOT.parent / "shared" / "fixtures-real" / "occt_trj7_c2-db-214.stp"
+# a lone anticlastic B-spline face (one face, no shell joining it to others), metres: 16 m x 16 m
+LONE = ROOT / "fixtures" / "hyperbolic_paraboloid.step"
 # the wave roof in FreeCAD's mm: 120 m x 24 m, z 3.73 .. 9.86 m
 ROOF_BOX = ((0.0, -12000.0, 3731.0), (120000.0, 12000.0, 9855.0))
 
@@ -308,20 +309,20 @@ def expected_colours(outdir, rel_tol=0.01):
 
 
 def test_headless_lone_face_and_rejects(tmp_path):
-    """PQCAD_DOC=trj7 STEP: the lone B-spline face (not in a shell) is found and panelled; the
+    """PQCAD_DOC=a one-face STEP (the hypar): the lone B-spline face (not in a shell) is found and panelled; the
     wave roof at 6 m (auto layout, one level): pqcad's rejects as red outlines in 'PQ rejects',
     at the centres report.json lists, with the hint and the FreeCAD face named; then panel
     size 0: exit 2 and the values of the good run stay remembered."""
-    if not TRJ7.is_file():
-        pytest.skip(f"{TRJ7} not present (../shared/fixtures-real)")
     out1, out2 = tmp_path / "lone", tmp_path / "rej"
     driver = write_driver(tmp_path, f"""
         res = {{}}
         try:
-            res["code1"] = run_macro({{"PQCAD_DOC": {str(TRJ7)!r}, "PQCAD_OUTDIR": {str(out1)!r},
-                                       "PQCAD_PANEL_SIZE": "20mm", "PQCAD_LAYOUT": "grid"}})
+            res["code1"] = run_macro({{"PQCAD_DOC": {str(LONE)!r}, "PQCAD_OUTDIR": {str(out1)!r},
+                                       "PQCAD_PANEL_SIZE": "2m", "PQCAD_LAYOUT": "grid"}})
             doc = FreeCAD.ActiveDocument
-            src = [o for o in doc.Objects if o.Label == "occt_trj7_c2_db_214"][0]
+            src = [o for o in doc.Objects if o.isDerivedFrom("Part::Feature") and o.Shape.Faces
+                   and "PQ" not in o.Label and not o.Label.startswith("P-")][0]
+            res["lone_label"] = src.Label
             res["lone_faces"] = len(src.Shape.Faces)
             res["group1"] = collect(doc, "PQ panels")
             doc2 = FreeCAD.newDocument("Roof")
@@ -354,7 +355,7 @@ def test_headless_lone_face_and_rejects(tmp_path):
     assert res["code1"] in (0, 3), tail(out) + tail(err)
     rep1 = json.loads((out1 / "report.json").read_text())
     assert res["group1"] is not None and len(res["group1"]["panels"]) == rep1["panels"]["count"] > 0
-    assert res["group1"]["source"] == "occt_trj7_c2_db_214.Face1"
+    assert res["group1"]["source"] == res["lone_label"] + ".Face1"
     rep2 = json.loads((out2 / "report.json").read_text())
     rj = rep2["rejects"]
     if rj["count"]:  # pqcad rejected faces: exit 3, outlines where report.json says
@@ -574,7 +575,7 @@ def test_gui_small_cases(tmp_path):
             doc.undo()
             res["after_undo"] = [o.Label for o in doc.Objects]
             FreeCADGui.Selection.clearSelection()
-            run_gui_macro({{"PQCAD_DOC": {str(TRJ7)!r}, "PQCAD_PANEL_SIZE": "20mm", "PQCAD_LAYOUT": "grid",
+            run_gui_macro({{"PQCAD_DOC": {str(LONE)!r}, "PQCAD_PANEL_SIZE": "2m", "PQCAD_LAYOUT": "grid",
                             "PQCAD_THICKNESS": "5mm", "PQCAD_OUTDIR": {str(tmp_path / 'lone')!r}}}, step6)
 
         def step6(r):

@@ -18,8 +18,7 @@ from conftest import ROOT, FIX, REAL  # noqa: E402  (shared test paths)
 
 FIXTURES = ["elliptic_paraboloid", "hyperbolic_paraboloid", "monkey_saddle", "wave_roof",
             "trimmed_freeform", "half_ellipsoid", "torus_patch"]
-REAL_FILES = sorted(p for p in REAL.glob("*") if p.suffix.lower() in {".step", ".stp", ".iges", ".igs"}) \
-    if REAL.exists() else []
+REAL_FILES = sorted(p for p in REAL.glob("*") if p.suffix.lower() in {".step", ".stp", ".iges", ".igs"})
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +66,6 @@ def test_numpy_bspline_matches_ocp(surfaces, name):
         assert np.abs(ours[k] - ref[k]).max() <= 1e-12 * scale, k
 
 
-@pytest.mark.skipif(not REAL_FILES, reason="../shared/fixtures-real not present")
 @pytest.mark.parametrize("path", REAL_FILES, ids=lambda p: p.name)
 def test_real_file_loads_and_evaluates(path):
     info = list_faces(path)
@@ -91,16 +89,14 @@ def test_real_file_loads_and_evaluates(path):
 
 
 def test_real_file_units():
-    if not REAL.exists():
-        pytest.skip("../shared/fixtures-real not present")
     wig_step, wig_iges = read_cad(REAL / "dealii_wigley.step"), read_cad(REAL / "dealii_wigley.iges")
-    fus = read_cad(REAL / "occt_bug28366_fuselage.stp")
+    fus = read_cad(FIX / "fuselage_ft.step")
     assert (wig_step.unit, wig_iges.unit, fus.unit) == ("m", "m", "ft")
     for cad in (wig_step, wig_iges):  # the Wigley hull is 2.5 m long, in metres
         s = load_surface(cad.path)
         assert s.bbox[1, 0] - s.bbox[0, 0] == pytest.approx(2.5, rel=1e-6)
     s = load_surface(fus.path, 0)
-    assert 30 < s.bbox[1, 0] - s.bbox[0, 0] < 210  # feet, not millimetres
+    assert s.bbox[1, 0] - s.bbox[0, 0] == pytest.approx(60.0, rel=1e-6)  # half the 120 ft spheroid, in feet
 
 
 # ----------------------------------------------------------------------------- curvature

@@ -201,7 +201,7 @@ def test_tight_planarity_only_off_the_surface_is_not_converged():
 
 
 def test_planarize_wrapper_reports_deviation_for_dr():
-    pytest.importorskip("pqcad.cad")
+    import pqcad.cad  # noqa: F401  (the kernel: an import error fails the test)
     from pqcad import api
     from pqcad.cad import load_surface
     from pqcad.planarize import planarize as planarize_any
@@ -222,7 +222,7 @@ def _obj(path, V, F):
 
 @pytest.mark.skipif(not WAVE.exists(), reason=f"{WAVE} absent")
 def test_cli_planarize_exits_3_when_the_deviation_is_missed(tmp_path):
-    cad = pytest.importorskip("pqcad.cad")
+    from pqcad import cad
     S = cad.load_surface(WAVE)
     u0, u1, v0, v1 = S.bounds
     U, W = np.meshgrid(np.linspace(u0, u1, 25), np.linspace(v0, v1, 9), indexing="xy")

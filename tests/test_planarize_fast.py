@@ -18,12 +18,9 @@ from pqcad.mesh import metrics
 from pqcad.errors import InputError, MeshError
 from pqcad.planarize.fast import FastResult, HistoryEntry, planarize
 
-try:  # being written alongside; the small equivalents below are used until it exists
-    from pqcad import thesis_meshes as tm
-except ImportError:  # pragma: no cover
-    tm = None
+from pqcad import thesis_meshes as tm
 
-WAVE = "/work/main/fixtures/wave_roof.step"
+WAVE = str(Path(__file__).resolve().parents[1] / "fixtures" / "wave_roof.step")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -110,29 +107,7 @@ def rp_max(V, F):
     return float(metrics.relative_planarity(V, F).max())
 
 
-# small equivalents of the thesis meshes, used only if pqcad.thesis_meshes is missing
-def _own_2x2():
-    V = np.array([[x, y, 0.0] for y in (0, 700, 1400) for x in (0, 700, 1400)])
-    V[4, 2] = 540.0
-    return V, grid_faces(2, 2), np.zeros(9, bool)
-
-
-def _own_cube(t=0.45):
-    h = 500.0
-    base = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
-    c, s = math.cos(t), math.sin(t)
-    top = base @ np.array([[c, s], [-s, c]])
-    V = np.zeros((8, 3))
-    V[:4, :2], V[:4, 2] = base, -h
-    V[4:, :2], V[4:, 2] = top, h
-    F = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6],
-                  [3, 0, 4, 7]], dtype=np.int64)
-    return V, F, np.zeros(8, bool)
-
-
 def thesis_cases():
-    if tm is None:  # pragma: no cover
-        return {"2x2": _own_2x2, "cube": _own_cube}
     return {"2x2": tm.mesh_2x2, "5x5": tm.mesh_5x5, "cube": tm.twisted_cube,
             "paraboloid": tm.paraboloid_translation, "ellipsoid": tm.ellipsoid_drape}
 
@@ -182,7 +157,6 @@ def test_thesis_meshes_reach_planar_with_fixed_vertices_unmoved(name):
     assert tangent_sines(res.V, F).min() > 0 and edge_ratio(V, res.V, F) >= 0.3
 
 
-@pytest.mark.skipif(tm is None, reason="pqcad.thesis_meshes absent")
 @pytest.mark.parametrize("name", ["5x5", "ellipsoid"])
 def test_thesis_meshes_that_only_fold_to_the_target_are_held(name):
     # on the Gauss-Newton path alone (no projection sweeps) the 5x5 grid (free vertices) and
@@ -203,7 +177,6 @@ def test_thesis_meshes_that_only_fold_to_the_target_are_held(name):
     assert np.array_equal(on.V[fixed], V[fixed])
 
 
-@pytest.mark.skipif(tm is None, reason="pqcad.thesis_meshes absent")
 def test_projection_sweeps_flatten_the_5x5_grid_without_folding():
     # the sweeps (closing each quad's diagonal gap, averaged) start the Gauss-Newton steps
     # near a convex planar mesh the steps alone do not find (they fold, or stall at rp 81 %)
@@ -248,7 +221,7 @@ def test_twisted_cube_stays_closed():
 # ----------------------------------------------------------------------------- wave roof
 @pytest.fixture(scope="module")
 def wave():
-    cad = pytest.importorskip("pqcad.cad")
+    from pqcad import cad
     from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
 
     S = cad.load_surface(WAVE)
@@ -515,8 +488,6 @@ if __name__ == "__main__":  # pragma: no cover
         sys.exit(pytest.main([__file__, "-q"]))
 
 
-@pytest.mark.skipif(not (Path(__file__).resolve().parents[1] / ".." / "shared" / "fixtures-real").is_dir(),
-                    reason="../shared/fixtures-real is absent")
 def test_a_start_beyond_the_deviation_is_not_left_farther_off():
     """OptiWISE's largest face at 1.5 m, the iso-grid at the panels: its cut cells, snapped to
     the trims, start beyond the solver's deviation (2.5 % of the mean edge) and the target
@@ -527,8 +498,7 @@ def test_a_start_beyond_the_deviation_is_not_left_farther_off():
     from pqcad import topology as topo
     from pqcad.planarize import planarize
 
-    s = pqcad.load(Path(__file__).resolve().parents[1] / ".." / "shared" / "fixtures-real"
-                   / "neumannkelvin_optiwise_hull.step")
+    s = pqcad.load(Path(__file__).resolve().parents[1] / "fixtures" / "real" / "neumannkelvin_optiwise_hull.step")
     V, F, _ = topo.iso_grid_layout(s, 1.5, 0)
     d0 = s.closest_point(V).distance.max()
     res = planarize(V, F, 0.01, surface=s)

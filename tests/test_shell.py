@@ -17,7 +17,9 @@ from OCP.gp import gp_Pnt
 from pqcad import cli
 from pqcad.cad import make_compound, read_cad, write_step
 from pqcad.cad.shell import shell_topology
-from conftest import REAL, needs_real  # noqa: E402  (shared test paths)
+from conftest import FIX, REAL  # noqa: E402  (shared test paths)
+
+FUSELAGE = FIX / "fuselage_ft.step"  # 8 faces in feet, no shell, poles at both tips
 
 
 def _quad(P):
@@ -60,21 +62,22 @@ def test_faces_apart_are_not_joined(tmp_path):
     assert st.joins == [] and st.components() == [[0], [1]] and st.free_edges == 8
 
 
-@needs_real
 def test_fuselage_faces_sew_into_one_closed_shell():
-    cad = read_cad(REAL / "occt_bug28366_fuselage.stp")
-    assert set(cad.shell_of_face) == {-1}  # no shell in the file: sewing makes it
+    """The generated fuselage: 8 faces, none sharing a shell in the file (sewing makes it); the
+    closed spheroid has 4 joins along meridians in each half and 4 along the equator."""
+    cad = read_cad(FUSELAGE)
+    assert len(set(cad.shell_of_face)) == 8 or set(cad.shell_of_face) == {-1}  # no shell joins faces
     st = shell_topology(cad)
     assert len(cad.faces) == 8 and st.components() == [list(range(8))]
     assert st.free_edges == 0  # closed
-    size = 200.0  # ft, the fuselage is about 160 ft long
+    assert len(st.joins) == 12
+    size = 120.0  # ft, the spheroid's length
     assert max(j.gap for j in st.joins) < 1e-6 * size
     # every face meets its neighbours smoothly along its long sides
     smooth = [j for j in st.joins if j.length > 10.0]
     assert smooth and max(j.angle_deg for j in smooth) < 0.5
 
 
-@needs_real
 def test_optiwise_hull_lists_its_creases_and_the_cli_prints_them(capsys):
     path = REAL / "neumannkelvin_optiwise_hull.step"
     st = shell_topology(read_cad(path))
@@ -156,26 +159,26 @@ def test_a_degenerate_face_is_listed_and_the_others_panelled(tmp_path):
     assert any("face 2" in w for w in rep["warnings"])
 
 
-@needs_real
 def test_fuselage_one_closed_panel_mesh(tmp_path):
-    """The fuselage's 8 faces (no shell in the file; poles at the tail): one closed mesh, every
-    join covered from both sides, panel area within 2 % of the faces', every panel valid,
-    within 5 % of the panel of the surface. The knife-edge nose is beyond 1 % at this panel
-    size: the quads there that no flat quad fits are split into triangle pairs (the others
-    of the subdivided mesh's triangles are the tail pole's fan)."""
+    """The fuselage's 8 faces (no shell in the file; poles at nose and tail): one closed mesh, every
+    join covered from both sides, every panel valid, within 5 % of the panel of the surface. The
+    subdivided mesh's triangles are the poles' fans; the quads no flat quad fits near the sharp
+    tips are split into triangle pairs."""
     panel = 5.0  # ft
-    code, rep, V, F = _panelize(tmp_path, REAL / "occt_bug28366_fuselage.stp", "--panel-size", "5ft")
-    assert code in (0, 3)
+    code, rep, V, F = _panelize(tmp_path, FUSELAGE, "--panel-size", "5ft")
+    assert code == 0, rep.get("status")
     sh = rep["shell"]
-    assert sh["faces_used"] == list(range(8)) and not sh["left_out"] and len(sh["joins"]) == 14
+    assert sh["faces_used"] == list(range(8)) and not sh["left_out"] and len(sh["joins"]) == 12
     validate(V, F)
     assert len(boundary_edges(F)) == 0  # closed: no crack anywhere
     assert np.all(face_sizes(F) >= 3) and np.all(face_sizes(F) <= 4)
     Fs = read_obj(tmp_path / "out" / "subdivided.obj")[1]
     tri = Fs[face_sizes(Fs) == 3][:, :3]
     assert len(tri)
-    common = set(tri[0].tolist()).intersection(*[set(t.tolist()) for t in tri])
-    assert len(common) == 1  # the subdivided mesh's triangles are the tail pole's fan, the rest quads
+    Vs = read_obj(tmp_path / "out" / "subdivided.obj")[0]
+    tips = np.array([[-60.0, 0, 0], [60.0, 0, 0]])  # the spheroid's poles (ft)
+    at_tip = np.linalg.norm(Vs[:, None, :] - tips[None], axis=2).min(axis=1) < 1e-6 * 120.0
+    assert at_tip[tri].any(axis=1).all()  # the subdivided mesh's triangles are the poles' fans, the rest quads
     n_split = rep["planarize"].get("split", {}).get("quads", 0)
     assert (face_sizes(F) == 3).sum() == len(tri) + 2 * n_split
     assert n_split <= 0.10 * (face_sizes(Fs) == 4).sum()
@@ -183,12 +186,6 @@ def test_fuselage_one_closed_panel_mesh(tmp_path):
     assert area == pytest.approx(sum(f["face_area"] for f in sh["per_face"]), rel=0.02)
     assert rep["rejects"]["count"] == 0
     assert rep["planar"]["surface_distance"]["max"] <= 0.05 * panel
-    if code == 3:  # the missed target flags just the faces beyond the job's 1 %, not every face
-        from pqcad.mesh.metrics import relative_planarity
-
-        n_over = int((relative_planarity(V, F) > 0.01 + 1e-12).sum())
-        assert any(w.startswith(f"{n_over} face(s) beyond the planarity tolerance (relative planarity 0.01")
-                   for w in rep["warnings"]), rep["warnings"]
 
 
 @pytest.mark.parametrize("text,want", [("all", "all"), ("0,2,5", (0, 2, 5)), (" 3 ", 3), ("4,", 4), (None, None)])
@@ -321,7 +318,6 @@ def test_a_three_sided_face_becomes_three_quad_regions(tmp_path):
     validate(V, F)
 
 
-@needs_real
 def test_goteborg_bow_face_is_laid_in_quads():
     """The Goteborg hull's three-sided bow face: quads only, one valence-3 centre on the face."""
     from pqcad.cad.faces import load_compound
@@ -456,7 +452,6 @@ def test_an_l_shaped_face_is_two_regions(tmp_path):
     assert sorted(areas) == pytest.approx([4.0, 8.0], abs=1e-3)
 
 
-@needs_real
 @pytest.mark.parametrize("panel", [1.5, 4.0])
 def test_optiwise_hull_faces_with_slits_one_mesh(panel):
     """The OptiWISE hull's four hull faces and the keel's two sides: the bow and stern faces,
@@ -492,7 +487,6 @@ def test_optiwise_hull_faces_with_slits_one_mesh(panel):
         assert d.min() > 1e-6 * size, f"a crack along the join of faces {j['faces']}"
 
 
-@needs_real
 def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
     """``pqcad panelize`` on the OptiWISE hull with ``--face all`` at the default 1.5 m: all
     12 faces panelled (the keel's 0.02 m^2 end caps, under a quarter of a panel, as sliver
@@ -538,7 +532,6 @@ def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
         assert d.min() > 1e-6 * size, f"a crack along the join of faces {j['faces']}"
 
 
-@needs_real
 def test_small_faces_left_out_only_where_they_break_a_big_one():
     """The OptiWISE hull at 4 m: laid with its five faces under a quarter of a panel (the
     shaft's three stubs, the keel's end caps), the stern face's strips beside the shaft fold

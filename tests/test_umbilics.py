@@ -322,14 +322,11 @@ def test_pole_of_a_spheroid_is_found_with_index_one():
 
 
 # ----------------------------------------------------------------------------- umbilic regions
-REAL = Path(__file__).resolve().parents[2] / "shared" / "fixtures-real"
+REAL = Path(__file__).resolve().parents[1] / "fixtures" / "real"
 
 
 def _real(name, face=None):
-    path = REAL / name
-    if not path.exists():
-        pytest.skip(f"{path} is absent (shared real fixtures)")
-    return load_surface(path, face)
+    return load_surface(REAL / name, face)
 
 
 def _area_where(s, keep, n=300):

@@ -49,7 +49,6 @@ def test_panelize_fixture(tmp_path, name, panel, tol):
     assert "panels verified" in p.stdout
 
 
-@pytest.mark.skipif(not REAL.exists(), reason="../shared/fixtures-real not present")
 def test_panelize_real_wigley_hull(tmp_path):
     out = tmp_path / "wigley"
     # the grid layout's quads at the hull's keel/stem corners (a hyperbolic patch) reach rp
