@@ -301,12 +301,10 @@ def test_wave_roof_without_the_surface_term_drifts_more(wave):
 
 
 # ----------------------------------------------------------------------------- synthetic
-def test_noisy_paraboloid_10000_faces_quickly():
+def test_noisy_paraboloid_10000_faces_within_15_iterations():
     V, F = noisy_paraboloid(100, 100)
     assert len(F) == 10000 and metrics.diagonal_planarity(V, F)[0].max() > 0.05
-    t = time.perf_counter()
     res = planarize(V, F, 1e-3, kind="diagonal", max_iter=15)
-    assert time.perf_counter() - t < 15.0
     assert res.converged and metrics.diagonal_planarity(res.V, F)[0].max() <= 1e-3
 
 

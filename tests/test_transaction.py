@@ -15,7 +15,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -199,10 +198,8 @@ BAD = [
 
 @pytest.mark.parametrize("option,value", BAD, ids=[f"{o}={v}" for o, v in BAD])
 def test_bad_parameter_exits_2_before_any_work(capfd, tmp_path, option, value):
-    t = time.perf_counter()
     p = main(capfd, "panelize", *JOB, "-o", tmp_path / "out", f"{option}={value}")
     assert p.returncode == 2, p.stderr
-    assert time.perf_counter() - t < 5.0
     assert "[1/6]" not in p.stderr  # refused in the parameter check, before step 1
     assert p.stderr.strip().splitlines()[-1].startswith("pqcad: ") and "Traceback" not in p.stderr
     assert option in p.stderr or "argument" in p.stderr
