@@ -18,7 +18,7 @@ def _graph(name, length=2.0, h=0.25):
     fs = sp.FieldSampler(g, psi)
     lines = sp.motorcycle_graph(s, fs, S, h, 2 * s.size)
     edges = sp.graph_edges(s, lines)
-    return s, S, lines, edges, sp.patch_cycles(edges)
+    return s, S, lines, edges, [c for c, _ in sp.patch_cycles(edges, s)]
 
 
 def _euler_ok(edges, patches):

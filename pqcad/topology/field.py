@@ -229,14 +229,16 @@ def _active_index(grid: DomainGrid):
     return act, loc
 
 
-def cross_field(grid: DomainGrid, theta, weight, length: float):
+def cross_field(grid: DomainGrid, theta, weight, length: float, extra=None):
     """The smoothest cross field (four-fold directions) near the principal directions.
 
     Edges along either principal direction make planar quads, so the layout needs a cross
     field, not a vector field: with ``W = exp(4 i psi)`` (Knoeppel et al. 2013) it minimises
     ``sum_i A_i w_i |W_i - exp(4 i theta_i)|^2 + length^2 sum_ij w_ij |W_i - exp(4 i rho_ij) W_j|^2``
     (one sparse Hermitian solve); where ``w`` vanishes (flat or spherical regions) the
-    directions are continued smoothly from the surroundings.
+    directions are continued smoothly from the surroundings. ``extra``: optional
+    ``(theta_b (nc,), weight_b (nc,))``, a second data term of the same form (the boundary's
+    tangents, :func:`pqcad.topology.singularities.boundary_directions`).
 
     Returns
     -------
@@ -250,12 +252,16 @@ def cross_field(grid: DomainGrid, theta, weight, length: float):
     a, b = loc[E[:, 0]], loc[E[:, 1]]
     we = we * length ** 2
     c = A * weight[act] + 1e-6 * A  # a whisper of data everywhere keeps the system regular
+    rhs = c * np.exp(4j * theta[act])
+    if extra is not None:
+        cb = A * extra[1][act]
+        c, rhs = c + cb, rhs + cb * np.exp(4j * extra[0][act])
     diag = c + np.bincount(a, we, m) + np.bincount(b, we, m)
     r4 = np.exp(4j * rho)
     H = sp.csc_matrix((np.concatenate([diag, -we * r4, -we * np.conj(r4)]),
                        (np.concatenate([np.arange(m), a, b]), np.concatenate([np.arange(m), b, a]))),
                       shape=(m, m))
-    W = spsolve(H, c * np.exp(4j * theta[act]))
+    W = spsolve(H, rhs)
     psi = np.zeros(len(grid.uvc))
     psi[act] = np.angle(W) / 4.0
     return psi

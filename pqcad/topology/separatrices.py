@@ -212,9 +212,11 @@ def motorcycle_graph(surface, fs: FieldSampler, sings, h: float, max_len: float,
         ins = surface.contains(new)
         for m, n in enumerate(live):
             L = lines[n]
-            met = [a for a in live if lines[a].end == ("line", n) and lines[a].hit == len(L.uv) - 1]
-            if met:  # head on: a line of this round stopped at this one's last point; both end there
-                L.end, L.hit = ("line", met[0]), len(lines[met[0]].uv) - 1
+            met = [a for a in live if lines[a].end == ("line", n)]
+            if met:  # head on: a line of this round stopped on this one; this one ends at that point
+                a = met[0]
+                del L.uv[lines[a].hit + 1:], L.P[lines[a].hit + 1:]
+                L.end, L.hit = ("line", a), len(lines[a].uv) - 1
                 continue
             x = new[m] if ins[m] else _to_boundary(surface, uv[m], new[m])
             P = surface.evaluate(x[None], 0)["S"][0]
@@ -265,12 +267,19 @@ def _loop_piece(loop_uv, s0: float, s1: float):
     return np.vstack([at(s0)[None], loop_uv[ks % n], at(s1 % n if s1 < n else s1 - n)[None]])
 
 
-def graph_edges(surface, lines) -> list:
+def loop_corners(surface, loop_uv, w: float) -> np.ndarray:
+    """``(c,)`` the points of a closed boundary loop where it turns by ``CORNER_DEG`` or more
+    (between the chords ``w`` before and after): the face's own corners."""
+    return patch_corners(surface, loop_uv, w)
+
+
+def graph_edges(surface, lines, w: float | None = None) -> list:
     """The planar graph of the boundary loops and the traced lines as polylines between nodes.
 
     Nodes are the points where lines start and end (singular points, points on the boundary,
     points on another line, which is split there; two lines ending at one point share the
-    node) and one point on every loop no line reaches.
+    node), the boundary's own corners (where it turns by ``CORNER_DEG`` at the scale ``w``, if
+    given) and one point on every loop where there is none of these.
 
     Returns
     -------
@@ -294,14 +303,16 @@ def graph_edges(surface, lines) -> list:
         cut = [0] + sorted(p for p in splits[n] if 0 < p < len(uv) - 1) + [len(uv) - 1]
         edges += [(node(uv[a]), node(uv[b]), uv[a:b + 1]) for a, b in zip(cut[:-1], cut[1:])]
     for k, lp in enumerate(surface.uv_loops):
-        marks = sorted(on_loop[k]) or [(0.0, node(lp[0]))]
+        if w is not None:
+            on_loop[k] += [(float(c), node(lp[c])) for c in loop_corners(surface, lp, w)]
+        marks = sorted(set(on_loop[k])) or [(0.0, node(lp[0]))]
         for i, (s0, a) in enumerate(marks):
             s1, b = marks[(i + 1) % len(marks)]
             edges.append((a, b, _loop_piece(lp, s0, s1 if len(marks) > 1 else s0 + len(lp))))
     return edges
 
 
-def patch_cycles(edges) -> list:
+def patch_cycles(edges, surface=None) -> list:
     """The faces of the planar graph ``edges`` (from :func:`graph_edges`), as outlines.
 
     Half-edges are kept by edge id (two edges between the same nodes are two edges); round
@@ -310,7 +321,10 @@ def patch_cycles(edges) -> list:
 
     Returns
     -------
-    list of ``(m, 2)`` closed outlines in ``(u, v)``, the positive (counter-clockwise) ones
+    list of ``(outline (m, 2), halfedges)``: the positive (counter-clockwise) closed outlines in
+    ``(u, v)`` and the ``(edge, side)`` pairs along them (side 1: the edge walked backwards);
+    with ``surface``, only the patches that lie on the face (a point just left of their
+    first edge is inside it: not a hole's inside)
     """
     out = {}
     for e, (a, b, uv) in enumerate(edges):
@@ -322,9 +336,10 @@ def patch_cycles(edges) -> list:
     for start in [(e, 0) for e in range(len(edges))] + [(e, 1) for e in range(len(edges))]:
         if start in used:
             continue
-        h, pts = start, []
+        h, pts, walk = start, [], []
         while h not in used:
             used.add(h)
+            walk.append(h)
             e, s = h
             a, b, uv = edges[e]
             pts.append(uv if s == 0 else uv[::-1])
@@ -334,9 +349,18 @@ def patch_cycles(edges) -> list:
             h = ring[(k - 1) % len(ring)]
         poly = np.vstack([p[:-1] for p in pts])
         x, yv = poly[:, 0], poly[:, 1]
-        if 0.5 * np.sum(x * np.roll(yv, -1) - np.roll(x, -1) * yv) > 0:
-            faces.append(poly)
+        if 0.5 * np.sum(x * np.roll(yv, -1) - np.roll(x, -1) * yv) > 0 and (surface is None or _on_face(surface, poly)):
+            faces.append((poly, walk))
     return faces
+
+
+def _on_face(surface, poly) -> bool:
+    """A point a little left of the outline's longest segment is on the face."""
+    d = np.roll(poly, -1, axis=0) - poly
+    k = int(np.argmax(np.linalg.norm(d, axis=1)))
+    mid = poly[k] + 0.5 * d[k]
+    left = np.array([-d[k, 1], d[k, 0]]) * 1e-3
+    return bool(surface.contains(mid[None] + left[None])[0])
 
 
 def patch_corners(surface, poly_uv, w: float) -> np.ndarray:

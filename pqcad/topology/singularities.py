@@ -28,8 +28,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pqcad.topology import field as fd
+
+#: the boundary's pull on the cross field, against the principal directions' (at most 1)
+BOUNDARY_WEIGHT = 10.0
 
 
 @dataclass(frozen=True)
@@ -134,11 +138,37 @@ def find_singularities(surface, grid: fd.DomainGrid, psi, umbilics=(), radius: f
     return out
 
 
-def face_cross_field(surface, length: float, h: float | None = None):
+def boundary_directions(surface, grid: fd.DomainGrid, reach: float):
+    """The boundary's tangent direction at the cells within ``reach`` (3D) of it.
+
+    Returns
+    -------
+    theta_b : (nc,) the nearest boundary segment's angle in each cell's frame
+    near : (nc,) bool, the active cells within ``reach`` of a boundary loop
+    """
+    segs = [(L, np.roll(L, -1, axis=0)) for L in surface.boundary_loops]
+    A = np.vstack([a for a, _ in segs])
+    B = np.vstack([b for _, b in segs])
+    mid = 0.5 * (A + B)
+    act = np.flatnonzero(grid.active.ravel())
+    P = surface.evaluate(grid.uvc[act], 0)["S"]
+    d, k = cKDTree(mid).query(P)
+    theta = np.zeros(len(grid.uvc))
+    near = np.zeros(len(grid.uvc), bool)
+    t = B[k] - A[k]
+    theta[act] = np.arctan2(np.einsum("ij,ij->i", t, grid.f2[act]), np.einsum("ij,ij->i", t, grid.f1[act]))
+    near[act] = d <= reach
+    return theta, near
+
+
+def face_cross_field(surface, length: float, h: float | None = None, align: bool = False):
     """The smooth cross field near the principal directions on a grid of cells of ``h``.
 
     ``length``: the smoothing length (the field follows the directions over it);
-    ``h``: the grid's cell (3D; default ``length / 3``).
+    ``h``: the grid's cell (3D; default ``length / 3``); ``align``: also pull the field onto
+    the boundary's tangents within two cells of it (:data:`BOUNDARY_WEIGHT`), so that the
+    patches' sides meet the boundary square (Poincare-Hopf then asks for the singular points
+    a hole or a reflex corner needs).
 
     Returns
     -------
@@ -146,5 +176,10 @@ def face_cross_field(surface, length: float, h: float | None = None):
     """
     g = fd.sample_grid(surface, length / 3.0 if h is None else h)
     theta, weight, _ = fd.principal_directions(surface, g)
-    psi = fd.cross_field(g, theta, weight, length)
+    extra = None
+    if align:
+        cell = float(np.sqrt(np.median(g.area[g.active.ravel()])))
+        tb, near = boundary_directions(surface, g, 2.0 * cell)
+        extra = (tb, BOUNDARY_WEIGHT * near)
+    psi = fd.cross_field(g, theta, weight, length, extra=extra)
     return g, psi, weight
