@@ -15,6 +15,7 @@ import sys
 
 from pqcad import __version__
 from pqcad.errors import PqcadError
+from pqcad.topology.layouts import LAYOUTS, layout_names
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_REACHED = 0, 1, 2, 3
 
@@ -279,6 +280,15 @@ def _add_lpc(sub) -> None:
     s.set_defaults(func=cmd_lpc)
 
 
+def _add_layout(s, topology: bool = False) -> None:
+    """``--layout``: the registered layouts (:mod:`pqcad.topology.layouts`), each one's help line;
+    ``topology``: those ``pqcad topology`` makes (no panelize method)."""
+    names = layout_names(topology=topology)
+    text = "; ".join(f"{n}: {LAYOUTS[n].help}" for n in names).replace("%", "%%")
+    s.add_argument("--layout", choices=names, default="auto",
+                   help=f"the topology (crude mesh) layout (default auto). {text}")
+
+
 def _add_topology(sub) -> None:
     s = sub.add_parser("topology", help="step 2: an automatic topology (crude) mesh")
     s.add_argument("surface", help="design surface (STEP/IGES)")
@@ -286,8 +296,7 @@ def _add_topology(sub) -> None:
                    "'all' or a list: several faces as one shell")
     s.add_argument("--panel-size", required=True, help="target panel edge, e.g. 1.5 or 1500mm")
     s.add_argument("--levels", type=int, default=2, help="subdivision levels to come (default 2)")
-    s.add_argument("--layout", choices=["auto", "grid", "lpc"], default="auto",
-                   help="iso-parametric grid or along the lines of curvature")
+    _add_layout(s, topology=True)
     s.add_argument("-o", "--output", required=True, metavar="CRUDE.obj")
     s.add_argument("--png", help="picture of the crude mesh")
     s.set_defaults(func=cmd_topology)
@@ -366,8 +375,7 @@ def _add_panelize(sub) -> None:
     s.add_argument("--panel-size", default="1.5m", help="target panel edge (default 1.5m)")
     s.add_argument("--tolerance", default="1%", help="planarity target: 1%% (rp) or a length (default 1%%)")
     s.add_argument("--thickness", default="24mm", help="panel thickness (default 24mm)")
-    s.add_argument("--layout", choices=["auto", "grid", "lpc", "bottom-up"], default="auto",
-                   help="topology: iso-grid, along curvature lines, or the thesis's bottom-up method (5.8)")
+    _add_layout(s)
     s.add_argument("--topology", metavar="CRUDE.obj", help="your own topology mesh instead of an automatic one")
     s.add_argument("--levels", type=int, default=2)
     s.add_argument("--method", choices=["fast", "dr"], default="fast")

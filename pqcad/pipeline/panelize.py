@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pqcad.pipeline.record import StepClock
+from pqcad.topology.layouts import LAYOUTS, job_crude
 
 N_STAGES = 6
 
@@ -157,7 +158,7 @@ def _sketch(run) -> None:
     try:
         search = find_all(s)
         umb, regions = search.points, [g.to_dict() for g in search.regions]
-        if run.p.layout == "lpc":  # the layout is made of the traced lines: the evenly spaced network
+        if LAYOUTS[run.p.layout].network:  # the layout is made of the traced lines: the evenly spaced network
             sk = sketch(s, spacing=spacing, umbilics=umb, step=network_step(s, spacing))
         else:  # a sketch to look at and export, in a few batches, the step shortened only where lines turn
             step, min_step = sketch_step(s, spacing)
@@ -251,24 +252,19 @@ def _topology_shell(run):
 
 
 def _topology(run) -> None:
-    """Step 2: the user's crude mesh, or the layout asked for (auto: aligned against the grid)."""
-    from pqcad.mesh.io import write_obj
-    from pqcad.topology.auto import auto_topology, crude_mesh
-
+    """Step 2: the user's crude mesh, or the layout asked for (:func:`pqcad.topology.layouts.job_crude`;
+    auto: aligned against the grid, judged after subdivision)."""
     p, s = run.p, run.s
     mesh = None  # the subdivided mesh, when step 2 already made it
     if run.several:
         crude, mesh = _topology_shell(run)
     elif run.user_crude is not None:
         crude = _user_crude(run)
-    elif p.layout == "auto":  # curvature-aligned against the grid, judged after subdivision
-        run.data["alternates"] = []  # the other candidates, planarised when the kept one misses
-        crude, mesh = auto_topology(s, run.panel, run.levels, umbilics=run.data.get("umbilics"),
-                                    alternates=run.data["alternates"],
-                                    tolerance=run.tol if run.kind == "relative" else None)
     else:
-        crude = crude_mesh(s, run.panel, run.levels, layout="grid" if p.layout == "bottom-up" else p.layout,
-                           umbilics=run.data["umbilics"], lines=run.data["sketch"].lines if p.layout == "lpc" else None)
+        run.data["alternates"] = []  # auto's other candidates, planarised when the kept one misses
+        crude, mesh = job_crude(p.layout, s, run.panel, run.levels, umbilics=run.data.get("umbilics"),
+                                lines=run.data["sketch"].lines, alternates=run.data["alternates"],
+                                tolerance=run.tol if run.kind == "relative" else None)
     _write_crude(run, crude)
     info = crude.info or {}
     run.log(f"      {len(crude.F)} crude faces, layout {info.get('ran', p.layout)}: {info.get('why', '')}")
@@ -328,7 +324,8 @@ def _planarize(run) -> None:
     from pqcad.mesh.io import write_obj
 
     p, s, mesh = run.p, run.s, run.data["mesh"]
-    if p.layout == "bottom-up":
+    grown = LAYOUTS[p.layout].bottom_up  # the bottom-up method in the layout's place
+    if grown:
         run.data["topdown"] = _top_down(run, mesh)
         from pqcad.pipeline.bottom_up import bottom_up
 
@@ -337,9 +334,9 @@ def _planarize(run) -> None:
     res = _solve(run, mesh, run.out / "convergence.csv")
     if not res.converged and run.data.get("alternates"):
         res, mesh = _alternates(run, res, mesh)
-    if not res.converged and run.max_dev is None and not run.several and p.layout != "bottom-up":
+    if not res.converged and run.max_dev is None and not run.several and not grown:
         res = _widened(run, res, mesh)
-    if not res.converged and p.split_quads > 0 and p.layout != "bottom-up":
+    if not res.converged and p.split_quads > 0 and not grown:
         res = _split(run, res, mesh)
         if not res.converged:
             res, mesh = _split_alternates(run, res, mesh)

@@ -17,11 +17,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pqcad.errors import InputError
+from pqcad.topology.layouts import LAYOUTS
 from pqcad.units import Length, Share, Tolerance
 
 DEFAULT_SURFACE = Path(__file__).resolve().parents[2] / "fixtures" / "wave_roof.step"
 
-CHOICES = {"layout": ("auto", "grid", "lpc", "bottom-up"), "method": ("fast", "dr", "shapeup"),
+#: the allowed values by parameter; ``layout``: the registry's names (a live view: a layout
+#: registered later is allowed too)
+CHOICES = {"layout": LAYOUTS.keys(), "method": ("fast", "dr", "shapeup"),
            "side": ("out", "in", "mid"), "edges": ("square", "mitre"), "naked": ("loose", "tight", "fixed", "crease"),
            "grow_dir": ("max", "min"), "measure": ("rp", "ap", "diagonal")}
 
@@ -73,7 +76,7 @@ def number(value, what: str, low: float | None = None) -> float:
 
 def choice(value, what: str) -> str:
     """One of :data:`CHOICES` ``[what]``."""
-    if value not in CHOICES[what]:
+    if not isinstance(value, str) or value not in CHOICES[what]:
         raise InputError(f"--{what.replace('_', '-')} must be one of {', '.join(CHOICES[what])}, got {value!r}")
     return value
 
@@ -230,8 +233,9 @@ class TopologyParams:
     @classmethod
     def parse(cls, raw) -> "TopologyParams":
         s = SurfaceRef.parse(raw, several=True)
-        if _get(raw, "layout", "auto") == "bottom-up":
-            raise InputError("--layout bottom-up is a panelize method, not a topology layout")
+        name = _get(raw, "layout", "auto")
+        if isinstance(name, str) and name in LAYOUTS and LAYOUTS[name].bottom_up:
+            raise InputError(f"--layout {name} is a panelize method, not a topology layout")
         return cls(s, length(raw.get("panel_size"), "--panel-size", True), output_file(raw.get("output"), [s.path]),
                    whole(_get(raw, "levels", 2), "--levels", 0, False), choice(_get(raw, "layout", "auto"), "layout"),
                    output_file(raw.get("png"), [s.path]))
@@ -380,7 +384,7 @@ class PanelizeParams:
                 _crease(raw), _split_share(raw))
         if p.method == "shapeup":
             raise InputError("--method must be one of fast, dr, got 'shapeup'")
-        if s.several and (topo is not None or p.layout not in ("auto", "grid")):
+        if s.several and (topo is not None or not LAYOUTS[p.layout].shell):
             raise InputError(f"--face {raw.get('face')}: several faces are laid out as one shell grid; "
                              f"--topology and --layout {p.layout} work on one face")
         check_outdir(p.outdir, inputs=[s.path, topo])

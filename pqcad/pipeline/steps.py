@@ -13,6 +13,7 @@ from pathlib import Path
 from pqcad.errors import InputError
 from pqcad.mesh import Mesh
 from pqcad.pipeline.inputs import NEAR_FRACTION, read_controls, read_mesh, read_seed_file
+from pqcad.topology.layouts import job_crude
 
 
 def _quiet(_msg) -> None:
@@ -189,7 +190,6 @@ class TopologyResult:
 def topology(p, log=_quiet) -> TopologyResult:
     """``pqcad topology``: the crude mesh for a panel size (step 2)."""
     from pqcad.mesh.io import write_obj
-    from pqcad.topology.auto import crude_mesh
 
     t0 = time.perf_counter()
     surf = p.surface.load()
@@ -202,7 +202,7 @@ def topology(p, log=_quiet) -> TopologyResult:
         for x in lay.left_out:
             log(f"warning: face {x['face']} is not laid out: {x['reason']}")
     else:
-        crude = crude_mesh(surf, panel, p.levels, layout=p.layout)
+        crude = job_crude(p.layout, surf, panel, p.levels)[0]  # as pqcad panelize's step 2 (auto: compared)
     write_obj(p.output, crude.V, crude.F, header=[
         f"pqcad topology mesh ({p.layout} layout) of {p.surface.path}, unit {surf.unit}",
         f"panel size {panel:g} {surf.unit}, levels {p.levels}, crude edge {crude.info['crude_edge']:g}"],

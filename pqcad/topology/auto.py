@@ -1,6 +1,8 @@
 """Step 2 front: the crude mesh for a panel size, by layout (``auto``, ``grid``, ``lpc``).
 
-:func:`crude_mesh` builds one layout; :func:`auto_topology` (``--layout auto``) builds the
+:func:`crude_mesh` builds one layout of the registry (:mod:`pqcad.topology.layouts`, whose
+built-in entries call :func:`lattice_crude` and :func:`lpc_crude` here);
+:func:`auto_topology` (``--layout auto``, the ``auto`` entry's choice) builds the
 curvature-aligned lattice (or, on a face with one interior star umbilic, the star sectors of
 :mod:`pqcad.topology.star`) and the grid, subdivides both onto the surface and keeps the flatter.
 """
@@ -8,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from pqcad.errors import InputError
 from pqcad.mesh import Mesh
 
 
@@ -20,36 +21,50 @@ def _surface(surface):
 
 def crude_mesh(surface, panel_size: float, levels: int, layout: str = "auto", umbilics="auto",
              lines=None) -> Mesh:
-    """Step 2: an automatic crude mesh for ``panel_size`` after ``levels`` subdivisions.
+    """Step 2: an automatic crude mesh for ``panel_size`` after ``levels`` subdivisions, built
+    by the registered layout ``layout`` (:data:`pqcad.topology.layouts.LAYOUTS`).
 
     Parameters
     ----------
     layout : "auto" (curvature-aligned lattice, :func:`pqcad.topology.aligned_layout`,
         falling back to the grid where it cannot be made valid, saying why in ``info``),
-        "grid" (iso-parametric, :func:`pqcad.topology.grid_layout`) or "lpc" (crossings of
-        traced curvature lines, :func:`pqcad.topology.lpc_layout`)
+        "grid" (iso-parametric, :func:`pqcad.topology.grid_layout`), "lpc" (crossings of
+        traced curvature lines, :func:`pqcad.topology.lpc_layout`), "bottom-up" (its
+        start, the grid) or any other registered name; an unknown one is an InputError
     umbilics : "auto", a list of :class:`pqcad.sketch.umbilics.Umbilic`, or None (lpc layout)
     lines : optional evenly spaced curvature lines (spacing = the crude edge) to reuse
     """
     from pqcad import topology as topo
-    from pqcad.topology.quadmesh import LayoutError
+    # the registry's built-in entries call this module's code: it is reached when called,
+    # not at the top, so that neither module needs the other while it loads
+    from pqcad.topology.layouts import layout_named
 
+    entry = layout_named(layout)
     s = _surface(surface)
     info = {"layout": layout, "panel_size": panel_size, "levels": levels,
             "crude_edge": topo.crude_edge_length(panel_size, levels)}
-    if layout in ("auto", "grid"):
-        return _lattice_topology(s, panel_size, levels, layout, info,
-                                 umbilics=None if isinstance(umbilics, str) else umbilics)
-    if layout == "lpc":
-        if isinstance(umbilics, str) and umbilics == "auto":
-            from pqcad.sketch.umbilics import find
+    crude = entry.build(s, panel_size, levels, umbilics=umbilics, lines=lines)
+    return Mesh(crude.V, crude.F, crude.uv, {**info, **(crude.info or {})})
 
-            umbilics = find(s)
-        V, F, uv = topo.lpc_layout(s, panel_size, levels, umbilics=umbilics, lines=lines)
-        info.update(ran="lpc", why="traced-network layout asked for")
-    else:
-        raise InputError(f"unknown layout {layout!r} (auto, grid or lpc)")
-    return Mesh(V, F, uv, info)
+
+def lattice_crude(surface, panel_size: float, levels: int, kind: str = "auto", umbilics="auto", **_) -> Mesh:
+    """The ``auto`` and ``grid`` layouts' crude mesh (:func:`_lattice_topology`, ``kind``);
+    ``umbilics``: a list, or "auto" / None (auto's star search finds them)."""
+    return _lattice_topology(surface, panel_size, levels, kind, {},
+                             umbilics=None if isinstance(umbilics, str) else umbilics)
+
+
+def lpc_crude(surface, panel_size: float, levels: int, umbilics="auto", lines=None, **_) -> Mesh:
+    """The ``lpc`` layout's crude mesh (:func:`pqcad.topology.lpc_layout`): ``umbilics``
+    "auto" are found here; ``lines``: the evenly spaced network when traced already."""
+    from pqcad import topology as topo
+
+    if isinstance(umbilics, str) and umbilics == "auto":
+        from pqcad.sketch.umbilics import find
+
+        umbilics = find(surface)
+    V, F, uv = topo.lpc_layout(surface, panel_size, levels, umbilics=umbilics, lines=lines)
+    return Mesh(V, F, uv, {"ran": "lpc", "why": "traced-network layout asked for"})
 
 
 def _plain_grid_valid(s) -> bool:

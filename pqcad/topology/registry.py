@@ -1,0 +1,96 @@
+"""The core of the layout registry: :class:`Layout`, :data:`LAYOUTS`, :func:`register`.
+
+Read the registry through :mod:`pqcad.topology.layouts`, which registers the built-in
+layouts and says how to add one. A layout's module imports this one and this one imports no
+layout code, so that no module imports one that imports it back.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from pqcad.errors import InputError
+
+
+@dataclass(frozen=True)
+class Layout:
+    """One crude-mesh layout: ``--layout NAME`` of ``pqcad topology`` and ``pqcad panelize``.
+
+    Attributes
+    ----------
+    name : the ``--layout`` value
+    help : one line for ``--help``
+    build : ``build(surface, panel_size, levels, **options) -> Mesh``: the crude mesh, what
+        :func:`pqcad.topology.auto.crude_mesh` returns. ``surface`` is a Surface; the options
+        are ``umbilics`` (``"auto"``: find them if needed, a list of Umbilic, or None) and
+        ``lines`` (step 1's evenly spaced curvature lines, or None); a builder ignores the
+        ones it does not use. Its Mesh's ``info`` says what ran (``ran``, ``why``, and
+        ``levels`` where it ran at fewer levels than asked); ``crude_mesh`` adds ``layout``,
+        ``panel_size``, ``levels`` and ``crude_edge`` where the builder does not set them.
+    choose : optional ``choose(surface, panel_size, levels, *, umbilics, alternates,
+        tolerance) -> (crude, mesh)``: step 2 of ``pqcad topology`` and ``pqcad panelize``
+        in ``build``'s place, choosing among candidates after subdivision (``mesh``: the kept
+        crude mesh subdivided, reused by step 3; ``alternates``, if a list, receives the
+        others as ``(crude, mesh)`` pairs, best first, for step 4 to try when the kept one
+        misses the target ``tolerance``, a relative planarity or None)
+    network : made of step 1's evenly spaced network of curvature lines: ``pqcad panelize``
+        traces that network in step 1 (instead of the spine sketch) and hands its lines to
+        ``build`` (``lines=``); other layouts get ``lines=None``
+    shell : on several faces (``--face all``) the shell grid stands for it; ``pqcad
+        panelize`` refuses the other layouts there
+    bottom_up : a ``pqcad panelize`` method in a layout's place, not a layout: ``build``
+        gives the start of the top-down result it is compared with, step 4 runs the
+        bottom-up method instead of planarising it; ``pqcad topology`` refuses it
+    """
+
+    name: str
+    help: str
+    build: Callable
+    choose: Callable | None = None
+    network: bool = False
+    shell: bool = False
+    bottom_up: bool = False
+
+
+#: every registered layout by name, in the order registered (the order ``--help`` lists them)
+LAYOUTS: dict[str, Layout] = {}
+
+
+def register(layout: Layout) -> Layout:
+    """Add ``layout`` to :data:`LAYOUTS` (a name already there is refused); returns it."""
+    if not isinstance(layout, Layout):
+        raise TypeError(f"register takes a Layout, got {type(layout).__name__}")
+    name = layout.name
+    if not isinstance(name, str) or not name or name.startswith("-") or any(c.isspace() or c == "," for c in name):
+        raise ValueError(f"a layout name is one word, not starting with '-', got {name!r}")
+    if name in LAYOUTS:
+        raise ValueError(f"layout {name!r} is registered already")
+    if not callable(layout.build) or (layout.choose is not None and not callable(layout.choose)):
+        raise TypeError(f"layout {name!r}: build (and choose, if given) must be callable")
+    LAYOUTS[name] = layout
+    return layout
+
+
+def unregister(name: str) -> Layout:
+    """Remove the layout ``name`` from :data:`LAYOUTS` (a test's toy layout); returns it."""
+    return LAYOUTS.pop(name)
+
+
+def layout_names(topology: bool = False) -> tuple[str, ...]:
+    """The registered names; ``topology``: only those ``pqcad topology`` offers (no bottom-up method)."""
+    return tuple(n for n, lay in LAYOUTS.items() if not (topology and lay.bottom_up))
+
+
+def _listed(names) -> str:
+    """``a, b or c``."""
+    names = list(names)
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1]
+
+
+def layout_named(name) -> Layout:
+    """The registered layout ``name``; :class:`~pqcad.errors.InputError` (exit 2) naming the
+    registered ones if there is none of that name."""
+    lay = LAYOUTS.get(name) if isinstance(name, str) else None
+    if lay is None:
+        raise InputError(f"unknown layout {name!r} ({_listed(LAYOUTS) if LAYOUTS else 'none registered'})")
+    return lay
