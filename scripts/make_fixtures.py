@@ -48,6 +48,10 @@ def build_all():
     p = analytic.COURT_ROOF
     geom = make.geom_bspline(p.bspline())
     out[p.name] = (make.trimmed_face(geom, analytic.court_loops()[1:], natural_outer=True), p.unit, p.description)
+    r = analytic.COURT_BIG_HOLE
+    p = analytic.RING_COURT
+    out[p.name] = (make.trimmed_face(make.geom_bspline(p.bspline()), analytic.court_loops(96, r)[1:],
+                                     natural_outer=True), p.unit, p.description)
     a, b, c = analytic.ELLIPSOID_AXES
     out["half_ellipsoid"] = (half_ellipsoid_face(), "m",
                              f"upper half (z >= 0) of the ellipsoid x^2/{a:g}^2 + y^2/{b:g}^2 + z^2/{c:g}^2 = 1 "

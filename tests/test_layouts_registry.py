@@ -84,9 +84,17 @@ def test_an_unknown_layout_exits_2_with_one_line_naming_it(capsys, tmp_path, com
 
 
 def test_an_unknown_layout_in_python_names_the_registered_ones(wave_roof, tmp_path):
-    with pytest.raises(InputError, match=r"^unknown layout 'nosuch' \(auto, grid, lpc or bottom-up\)$"):
+    import re
+
+    from pqcad.topology.layouts import layout_names
+
+    names = list(layout_names())
+    assert names[:4] == ["auto", "grid", "lpc", "bottom-up"] and "patches" in names
+    listed = ", ".join(names[:-1]) + " or " + names[-1]
+    with pytest.raises(InputError, match="^" + re.escape(f"unknown layout 'nosuch' ({listed})") + "$"):
         crude_mesh(wave_roof, 6.0, 1, layout="nosuch")
-    with pytest.raises(InputError, match=r"^--layout must be one of auto, grid, lpc, bottom-up, got 'nosuch'$"):
+    with pytest.raises(InputError, match="^" + re.escape(f"--layout must be one of {', '.join(names)}, got 'nosuch'")
+                       + "$"):
         params.PanelizeParams.parse({"surface": ROOF, "outdir": str(tmp_path / "run"), "layout": "nosuch"})
 
 

@@ -203,17 +203,33 @@ COURT_ROOF = MongePatch(
     fxy=lambda x, y: (4 * x * y / (_CA ** 2 * _CB ** 2)) * (-4.0 + 8.0 * (y / _CB) ** 2),
     fyy=lambda x, y: (2 / _CB ** 2) * (-3.0 - 4.0 * (x / _CA) ** 2 + 24.0 * (x / _CA) ** 2 * (y / _CB) ** 2),
 )
+#: the ring court roof: z = 10 - r^2 / 250 + (court roof - 8) / 2; a paraboloid of revolution
+#: round the courtyard (its curvature lines circle the hole) sagging to the rectangle's edges
+RING_COURT = MongePatch(
+    "ring_court_roof", (-_CA, _CA), (-_CB, _CB), degree=3, poles=(25, 19),
+    description="z = 10 - (x^2 + y^2) / 250 + (court roof - 8) / 2 over 97 m x 73 m with a round courtyard "
+                "hole of radius 22 m (44 m across) in the middle: the curvature lines circle the hole; four "
+                "star umbilics near (+-23.7, +-20.6) m and two lemons near (0, +-23.5) m; symmetric about x = 0 "
+                "and y = 0",
+    **_poly({(0, 0): 10.0, (2, 0): -1 / 250 - 1.5 / _CA ** 2, (0, 2): -1 / 250 - 1.5 / _CB ** 2,
+             (2, 2): -2.0 / (_CA ** 2 * _CB ** 2), (2, 4): 2.0 / (_CA ** 2 * _CB ** 4)}),
+)
 #: radius (m) of the court roof's courtyard hole, centred at the origin
 COURT_HOLE = 12.0
 
 
-def court_loops(n: int = 64):
-    """Outer rectangle (the natural bounds) and the courtyard circle of the court roof, in uv."""
+#: radius (m) of the big courtyard variant (a hole 44 m across in the 73 m short side)
+COURT_BIG_HOLE = 22.0
+
+
+def court_loops(n: int = 64, radius: float = COURT_HOLE):
+    """Outer rectangle (the natural bounds) and the courtyard circle (``radius``, m) of the
+    court roof, in uv."""
     s = np.linspace(0.0, 1.0, 9)[:-1]
     outer = np.concatenate([np.column_stack([s, 0 * s]), np.column_stack([1 + 0 * s, s]),
                             np.column_stack([1 - s, 1 + 0 * s]), np.column_stack([0 * s, 1 - s])])
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    hole = np.column_stack([0.5 + COURT_HOLE / (2 * _CA) * np.cos(-t), 0.5 + COURT_HOLE / (2 * _CB) * np.sin(-t)])
+    hole = np.column_stack([0.5 + radius / (2 * _CA) * np.cos(-t), 0.5 + radius / (2 * _CB) * np.sin(-t)])
     return [outer, hole]
 
 

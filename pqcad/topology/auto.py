@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pqcad.errors import InputError
 from pqcad.mesh import Mesh
 
 
@@ -511,6 +512,24 @@ def _twins(s, panel_size, cands) -> list:
     return [t for t in out if t is not None]
 
 
+def _patch_candidate(s, panel_size, levels, umbilics):
+    """The quad patch layout (:func:`pqcad.topology.patches.patch_layout`) as a candidate of
+    ``auto``, or the reason it was refused (a string)."""
+    from pqcad.sketch.umbilics import find
+    from pqcad.topology import crude_edge_length
+    from pqcad.topology.patches import patch_layout
+    from pqcad.topology.quadmesh import LayoutError
+
+    try:
+        V, F, uv, info = patch_layout(s, panel_size, levels, find(s) if umbilics is None else umbilics)
+    except (LayoutError, InputError) as e:
+        return f"patch layout: {e}"
+    info.update(layout="auto", panel_size=panel_size, levels=levels, crude_edge=crude_edge_length(panel_size, levels),
+                ran="patches", why=f"patch layout: {len(info['singularities'])} singular point(s), "
+                f"{info['patches']} patches")
+    return Mesh(V, F, uv, info)
+
+
 def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None, alternates=None,
                   tolerance=None):
     """``--layout auto``: the curvature-aligned layout against the grid, judged after subdivision.
@@ -567,6 +586,9 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
             cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
     cands = [c for c in cands if c is not None]
     cands += _twins(s, panel_size, cands)
+    patch = _patch_candidate(s, panel_size, levels, umbilics)
+    if isinstance(patch, Mesh):
+        cands.append(patch)
     scored = []
     for c in cands:
         m = onto_surface(c, s, levels=int(c.info.get("levels", levels)), callback=callback)

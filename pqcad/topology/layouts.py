@@ -91,6 +91,6 @@ def job_crude(name: str, surface, panel_size: float, levels: int, *, umbilics=No
 
 #: the modules of the other built-in layouts, each registering its layout(s) when imported
 #: (last in this module: everything above is defined when they load)
-BUILTIN_MODULES: tuple[str, ...] = ()
+BUILTIN_MODULES: tuple[str, ...] = ("pqcad.topology.patches",)
 for _module in BUILTIN_MODULES:
     importlib.import_module(_module)

@@ -285,10 +285,14 @@ def graph_edges(surface, lines, w: float | None = None) -> list:
     -------
     list of ``(a, b, uv (m, 2))``: an edge from node ``a`` to ``b`` along ``uv``
     """
-    nodes, edges = {}, []
+    nodes, edges, where = {}, [], []
 
     def node(x):
-        return nodes.setdefault(tuple(np.round(np.asarray(x, float), 10)), len(nodes))
+        k = tuple(np.round(np.asarray(x, float), 10))
+        if k not in nodes:
+            nodes[k] = len(nodes)
+            where.append(np.asarray(x, float))
+        return nodes[k]
 
     splits = {j: set() for j in range(len(lines))}
     for L in lines:
@@ -308,7 +312,9 @@ def graph_edges(surface, lines, w: float | None = None) -> list:
         marks = sorted(set(on_loop[k])) or [(0.0, node(lp[0]))]
         for i, (s0, a) in enumerate(marks):
             s1, b = marks[(i + 1) % len(marks)]
-            edges.append((a, b, _loop_piece(lp, s0, s1 if len(marks) > 1 else s0 + len(lp))))
+            piece = _loop_piece(lp, s0, s1 if len(marks) > 1 else s0 + len(lp))
+            piece[0], piece[-1] = where[a], where[b]  # the nodes' own points: one vertex for every edge there
+            edges.append((a, b, piece))
     return edges
 
 

@@ -1,0 +1,216 @@
+"""The quad patch layout: singular points, separatrices, integer counts, a grid in every patch.
+
+A single chart cannot turn round a hole or sit an umbilic on an irregular vertex; this layout
+can. The steps (each a module of :mod:`pqcad.topology`):
+
+1. the smooth cross field near the principal directions, pulled onto the boundary's tangents,
+   and its singular points (:mod:`pqcad.topology.singularities`: valence 3 and 5 vertices);
+2. their separatrices traced together into a motorcycle graph, which cuts the face into
+   patches bounded by field lines and boundary curves (:mod:`pqcad.topology.separatrices`);
+   every patch must have four corners, else the layout is refused (``LayoutError``) and
+   ``auto`` keeps its other candidates;
+3. the number of crude edges along every edge of that graph from one integer program
+   (:func:`pqcad.topology.counts.solve_counts`, scipy's HiGHS ``milp``): opposite sides of
+   every patch agree (a side made of several graph edges, at a T-junction, sums them), each
+   crude edge within +-30 % of its target;
+4. every graph edge sampled once by 3D arc length with its count, so two patches meeting
+   there share its vertices (no T-junction, no crack); inside each patch a transfinite
+   (Coons) grid in ``(u, v)`` between its four sides, evaluated on the surface.
+
+Returns the crude mesh as every layout does: ``V (n, 3)``, quads ``F (m, 4)``, ``uv (n, 2)``,
+and an ``info`` dict (singular points, patches, counts).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pqcad.errors import InputError
+from pqcad.mesh import Mesh
+from pqcad.sketch.umbilics import find as find_umbilics
+from pqcad.topology import separatrices as sp
+from pqcad.topology import singularities as sg
+from pqcad.topology.coons import transfinite
+from pqcad.topology.counts import solve_counts
+from pqcad.topology.auto import crude_mesh
+from pqcad.topology.quadmesh import LayoutError
+from pqcad.topology.registry import Layout, register
+
+#: the smoothing length of the field, in crude edges (at least ``1 / MIN_FIELD_SHARE`` of the face)
+FIELD_LENGTH = 1.0
+MIN_FIELD_SHARE = 40.0
+
+
+def _sample(surface, uv, n: int) -> np.ndarray:
+    """``(n + 1, 2)`` points of the polyline ``uv (m, 2)`` at equal 3D arc length, ends kept."""
+    P = surface.evaluate(uv, 0)["S"]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    q = np.linspace(0.0, s[-1], n + 1)
+    out = np.column_stack([np.interp(q, s, uv[:, 0]), np.interp(q, s, uv[:, 1])])
+    out[0], out[-1] = uv[0], uv[-1]
+    return out
+
+
+def _edge_lengths(surface, edges) -> np.ndarray:
+    """``(E,)`` the 3D length of every graph edge."""
+    return np.array([np.linalg.norm(np.diff(surface.evaluate(uv, 0)["S"], axis=0), axis=1).sum()
+                     for _, _, uv in edges])
+
+
+def patch_sides(surface, edges, patches, w: float) -> list:
+    """The four sides of every patch, each a list of ``(edge, side)`` half-edges.
+
+    A patch's corners (:func:`pqcad.topology.separatrices.patch_corners` at the scale ``w``)
+    must be graph nodes, four of them; the half-edges between two corners are one side.
+
+    Raises
+    ------
+    LayoutError where a patch has other than four corners
+    """
+    out = []
+    for poly, walk in patches:
+        starts = np.cumsum([0] + [len(edges[e][2]) - 1 for e, _ in walk[:-1]])
+        corners = sp.patch_corners(surface, poly, w)
+        if len(corners) != 4:
+            raise LayoutError(f"a patch of the separatrix graph has {len(corners)} corners, not 4")
+        at = [int(np.argmin(np.abs(starts - c))) for c in corners]
+        if len(set(at)) != 4 or any(abs(starts[a] - c) > 2 for a, c in zip(at, corners)):
+            raise LayoutError("a patch corner is not a node of the separatrix graph")
+        at = sorted(at)
+        out.append([walk[at[k]:at[k + 1]] if k < 3 else walk[at[3]:] + walk[:at[0]] for k in range(4)])
+    return out
+
+
+def edge_counts(surface, edges, sides, target: float):
+    """Crude edges per graph edge: one integer program over the patches' opposite sides.
+
+    Returns
+    -------
+    n : (E,) int, counts : :class:`pqcad.topology.counts.Counts`
+    """
+    lengths = list(_edge_lengths(surface, edges))
+    E = len(edges)
+    ids, sums, rows = {}, [], []
+    for four in sides:
+        row = []
+        for side in four:
+            parts = tuple(e for e, _ in side)
+            if len(parts) == 1:
+                row.append(parts[0])
+                continue
+            if parts not in ids:
+                ids[parts] = E + len(ids)
+                sums.append((ids[parts], list(parts)))
+                lengths.append(sum(lengths[e] for e in parts))
+            row.append(ids[parts])
+        rows.append(row)
+    L = np.array(lengths)
+    got = solve_counts(np.array(rows, int), L, np.full(len(L), target), sums=sums)
+    return got.per_side[:E].astype(int), got
+
+
+def _side_points(samples, side) -> np.ndarray:
+    """A side's points, from its half-edges' shared samples (an edge walked back reversed)."""
+    pts = [samples[e] if s == 0 else samples[e][::-1] for e, s in side]
+    return np.vstack([pts[0]] + [p[1:] for p in pts[1:]])
+
+
+def patch_grid(sides_uv) -> np.ndarray:
+    """``(a + 1, b + 1, 2)`` the transfinite grid between four sides in ``(u, v)`` (side 0 from
+    corner 0 to 1, side 1 from 1 to 2, side 2 from 2 to 3, side 3 from 3 to 0); the sides'
+    own points kept exactly."""
+    B, R, T, L = sides_uv[0], sides_uv[1], sides_uv[2][::-1], sides_uv[3][::-1]
+    a, b = len(B) - 1, len(R) - 1
+    s, t = np.linspace(0, 1, a + 1), np.linspace(0, 1, b + 1)
+    G = transfinite(B, T, L, R, s, t, np.array([B[0], B[-1], T[-1], T[0]]))
+    G[:, 0], G[:, -1], G[0, :], G[-1, :] = B, T, L, R
+    return G
+
+
+def _assemble(surface, grids):
+    """Weld the patch grids at their shared points: ``V (n, 3)``, ``F (m, 4)``, ``uv (n, 2)``."""
+    key, uv, F = {}, [], []
+    for G in grids:
+        a, b = G.shape[0] - 1, G.shape[1] - 1
+        idx = np.empty((a + 1, b + 1), int)
+        for i in range(a + 1):
+            for j in range(b + 1):
+                k = tuple(np.round(G[i, j], 12))
+                if k not in key:
+                    key[k] = len(uv)
+                    uv.append(G[i, j])
+                idx[i, j] = key[k]
+        F.append(np.column_stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(),
+                                  idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()]))
+    uv = np.array(uv)
+    return surface.evaluate(uv, 0)["S"], np.vstack(F).astype(np.int64), uv
+
+
+def _check_cells(uv, F):
+    """Every cell keeps its orientation in ``(u, v)`` (a fold in a patch grid is refused)."""
+    P = uv[F]
+    x, y = P[..., 0], P[..., 1]
+    area = 0.5 * np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
+    if (area <= 0).any():
+        raise LayoutError(f"{int((area <= 0).sum())} patch-grid cells fold in the parameter domain")
+    if len(np.unique(F, axis=0)) != len(F) or (np.sort(F, axis=1)[:, 1:] == np.sort(F, axis=1)[:, :-1]).any():
+        raise LayoutError("a patch-grid cell is degenerate")
+
+
+def patch_layout(surface, panel_size: float, levels: int, umbilics=()):
+    """The quad patch layout of a face for ``panel_size`` after ``levels`` subdivisions.
+
+    Parameters
+    ----------
+    surface : the face; panel_size, levels : as every layout (crude edge = panel x 2^levels)
+    umbilics : step 1's umbilics (objects with ``point``), to say which each singular point
+        stands for
+
+    Returns
+    -------
+    V (n, 3), F (m, 4), uv (n, 2), info : dict
+
+    Raises
+    ------
+    LayoutError where a patch is not four-sided or a patch grid folds
+    """
+    from pqcad.topology import crude_edge_length
+
+    edge = crude_edge_length(panel_size, levels)
+    length = max(FIELD_LENGTH * edge, surface.size / MIN_FIELD_SHARE) if edge < surface.size else edge
+    g, psi, _ = sg.face_cross_field(surface, min(length, surface.size / 8.0), align=True)
+    sings = sg.find_singularities(surface, g, psi, umbilics)
+    h = 0.25 * min(length, surface.size / 8.0)
+    lines = sp.motorcycle_graph(surface, sp.FieldSampler(g, psi), sings, h, 2.0 * surface.size)
+    w = 2.0 * h
+    edges = sp.graph_edges(surface, lines, w)
+    patches = sp.patch_cycles(edges, surface)
+    sides = patch_sides(surface, edges, patches, w)
+    n, counts = edge_counts(surface, edges, sides, edge)
+    samples = [_sample(surface, uv, int(k)) for (_, _, uv), k in zip(edges, n)]
+    grids = [patch_grid([_side_points(samples, side) for side in four]) for four in sides]
+    V, F, uv = _assemble(surface, grids)
+    _check_cells(uv, F)
+    info = {"singularities": [x.as_dict() for x in sings], "separatrices": len(lines),
+            "patches": len(patches), "graph_edges": len(edges), "counts_relaxed": bool(counts.relaxed),
+            "counts_out_of_band": int(len(counts.out_of_band))}
+    return V, F, uv, info
+
+
+def patch_crude(surface, panel_size: float, levels: int, umbilics="auto", **_) -> Mesh:
+    """``--layout patches``: :func:`patch_layout`, or the grid (saying why) where it is refused."""
+    if isinstance(umbilics, str):
+        umbilics = find_umbilics(surface)
+    try:
+        V, F, uv, info = patch_layout(surface, panel_size, levels, umbilics or ())
+    except (LayoutError, InputError) as e:
+        crude = crude_mesh(surface, panel_size, levels, layout="grid")
+        crude.info["why"] = f"patch layout: {e}; " + crude.info.get("why", "")
+        return crude
+    info.update(ran="patches", levels=levels, why=f"patch layout: {len(info['singularities'])} singular point(s), "
+                f"{info['patches']} patches")
+    return Mesh(V, F, uv, info)
+
+
+register(Layout("patches", "four-sided patches between the separatrices of the cross field's singular points "
+                "(valence 3 and 5 vertices at umbilics and round holes), counts by integer programming",
+                patch_crude, shell=False))
