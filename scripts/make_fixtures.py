@@ -49,6 +49,8 @@ def build_all():
     geom = make.geom_bspline(p.bspline())
     out[p.name] = (make.trimmed_face(geom, analytic.court_loops()[1:], natural_outer=True), p.unit, p.description)
     r = analytic.COURT_BIG_HOLE
+    p = analytic.L_ROOF
+    out[p.name] = (make.polygon_face(make.geom_bspline(p.bspline()), analytic.L_ROOF_PLAN), p.unit, p.description)
     p = analytic.RING_COURT
     out[p.name] = (make.trimmed_face(make.geom_bspline(p.bspline()), analytic.court_loops(96, r)[1:],
                                      natural_outer=True), p.unit, p.description)

@@ -21,6 +21,12 @@ def _graph(name, length=2.0, h=0.25):
     return s, S, lines, edges, [c for c, _ in sp.patch_cycles(edges, s)]
 
 
+def _separatrices(lines):
+    """Separatrices the lines stand for: a line between two singular points is two that met
+    head on."""
+    return sum(1 + (L.start[0] == "singularity" and L.end[0] == "singularity") for L in lines)
+
+
 def _euler_ok(edges, patches):
     """A connected planar graph on a disc: nodes - edges + inner faces = 1."""
     nodes = {a for a, _, _ in edges} | {b for _, b, _ in edges}
@@ -45,10 +51,11 @@ def test_separatrices_leave_a_singular_point_radially_valence_many():
 
 def test_ellipsoid_lemons_cut_the_face_into_four_sided_patches():
     """The half-ellipsoid: four valence-3 points (two per lemon), three separatrices each;
-    the paired points are joined, the pairs joined across the middle, the rest run to the
-    rim: five patches, every one with four corners; the graph is planar (Euler)."""
+    the paired points are joined, the pairs joined across the middle (lines meeting head on
+    are one line between the two points), the rest run to the rim: five patches, every one
+    with four corners; the graph is planar (Euler)."""
     s, S, lines, edges, patches = _graph("half_ellipsoid")
-    assert [x.valence for x in S] == [3, 3, 3, 3] and len(lines) == 12
+    assert [x.valence for x in S] == [3, 3, 3, 3] and _separatrices(lines) == 12
     assert all(L.end[0] in ("singularity", "line", "boundary") for L in lines)
     assert len(patches) == 5 and _euler_ok(edges, patches)
     assert [len(sp.patch_corners(s, c, 0.5)) for c in patches] == [4] * 5
@@ -56,11 +63,11 @@ def test_ellipsoid_lemons_cut_the_face_into_four_sided_patches():
 
 def test_monkey_saddle_star_separatrices_meet_and_reach_the_boundary():
     """The monkey saddle: two valence-5 points; the two separatrices between them meet head
-    on (one edge of the graph joins them); the other eight reach the boundary. Every patch has
+    on (one line of the graph joins them); the other eight reach the boundary. Every patch has
     three or four corners, and the graph is planar (Euler)."""
     s, S, lines, edges, patches = _graph("monkey_saddle")
-    assert [x.valence for x in S] == [5, 5] and len(lines) == 10
+    assert [x.valence for x in S] == [5, 5] and _separatrices(lines) == 10 and len(lines) == 9
     assert sum(L.end[0] == "boundary" for L in lines) == 8
-    assert sum(L.end[0] == "line" for L in lines) == 2
+    assert sum(L.end == ("singularity", 1 - L.start[1]) for L in lines) == 1
     assert _euler_ok(edges, patches)
     assert all(3 <= len(sp.patch_corners(s, c, 0.5)) <= 4 for c in patches)

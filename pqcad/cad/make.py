@@ -13,6 +13,7 @@ from OCP.BRepCheck import BRepCheck_Analyzer
 from OCP.BRepLib import BRepLib
 from OCP.Geom import (Geom_BSplineSurface, Geom_CylindricalSurface, Geom_RectangularTrimmedSurface,
                       Geom_SphericalSurface, Geom_ToroidalSurface)
+from OCP.GCE2d import GCE2d_MakeSegment
 from OCP.Geom2dAPI import Geom2dAPI_Interpolate
 from OCP.GeomConvert import GeomConvert
 from OCP.gp import gp_Ax3, gp_Dir, gp_Pnt, gp_Pnt2d
@@ -109,6 +110,28 @@ def trimmed_face(surface, loops_uv, tol: float = 1e-7, natural_outer: bool = Fal
     face = static(TopoDS, "Face")(fix.Face())
     if not BRepCheck_Analyzer(face).IsValid():
         raise RuntimeError("trimmed face is not valid")
+    return face
+
+
+def polygon_face(surface, polygon_uv, tol: float = 1e-7):
+    """A face on ``surface`` bounded by one polygon in its parameter domain: one edge per side
+    (a straight segment in ``(u, v)``), so its corners stay sharp (a plan with reflex corners).
+
+    ``polygon_uv (k, 2)``: the corners, counter-clockwise, the first not repeated.
+    """
+    P = np.asarray(polygon_uv, float)
+    mkw = BRepBuilderAPI_MakeWire()
+    for a, b in zip(P, np.roll(P, -1, axis=0)):
+        seg = GCE2d_MakeSegment(gp_Pnt2d(*map(float, a)), gp_Pnt2d(*map(float, b))).Value()
+        edge = BRepBuilderAPI_MakeEdge(seg, surface).Edge()
+        static(BRepLib, "BuildCurves3d")(edge, 1e-9)
+        mkw.Add(edge)
+    mk = BRepBuilderAPI_MakeFace(surface, mkw.Wire(), True)
+    fix = ShapeFix_Face(mk.Face())
+    fix.Perform()
+    face = static(TopoDS, "Face")(fix.Face())
+    if not BRepCheck_Analyzer(face).IsValid():
+        raise RuntimeError("polygon face is not valid")
     return face
 
 

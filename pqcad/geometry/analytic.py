@@ -214,6 +214,39 @@ RING_COURT = MongePatch(
     **_poly({(0, 0): 10.0, (2, 0): -1 / 250 - 1.5 / _CA ** 2, (0, 2): -1 / 250 - 1.5 / _CB ** 2,
              (2, 2): -2.0 / (_CA ** 2 * _CB ** 2), (2, 4): 2.0 / (_CA ** 2 * _CB ** 4)}),
 )
+def _l_roof_parts():
+    """Waves ``1.5 sin(a x) sin(a y)`` (a = pi / 18: 36 m waves) and a dome ``3 exp(-r^2 / 150)``
+    round (12, 12), with their derivatives: ``(f, fx, fy, fxx, fxy, fyy)``."""
+    a, c, s2 = np.pi / 18.0, (12.0, 12.0), 150.0
+
+    def g(x, y):
+        return 3.0 * np.exp(-((x - c[0]) ** 2 + (y - c[1]) ** 2) / s2)
+
+    def gx(x, y, k=0):
+        return -2 * ((x - c[0]) if k == 0 else (y - c[1])) / s2 * g(x, y)
+
+    return dict(
+        f=lambda x, y: 6.0 + 1.5 * np.sin(a * x) * np.sin(a * y) + g(x, y),
+        fx=lambda x, y: 1.5 * a * np.cos(a * x) * np.sin(a * y) + gx(x, y),
+        fy=lambda x, y: 1.5 * a * np.sin(a * x) * np.cos(a * y) + gx(x, y, 1),
+        fxx=lambda x, y: -1.5 * a * a * np.sin(a * x) * np.sin(a * y) + (4 * (x - c[0]) ** 2 / s2 ** 2 - 2 / s2) * g(x, y),
+        fxy=lambda x, y: 1.5 * a * a * np.cos(a * x) * np.cos(a * y) + 4 * (x - c[0]) * (y - c[1]) / s2 ** 2 * g(x, y),
+        fyy=lambda x, y: -1.5 * a * a * np.sin(a * x) * np.sin(a * y) + (4 * (y - c[1]) ** 2 / s2 ** 2 - 2 / s2) * g(x, y),
+    )
+
+
+#: an L-shaped roof: 72 m x 72 m less the square beyond (24, 24): legs 24 m wide, one reflex corner
+L_ROOF = MongePatch(
+    "l_roof", (0.0, 72.0), (0.0, 72.0), degree=3, poles=(37, 37),
+    description="z = 6 + 1.5 sin(pi x / 18) sin(pi y / 18) + 3 exp(-((x - 12)^2 + (y - 12)^2) / 150) over an L-shaped "
+                "plan (72 m x 72 m less the square x > 24, y > 24: 24 m legs, a reflex corner at (24, 24)): "
+                "waves along the legs, a dome at the corner; bicubic interpolation at 37 x 37 Greville points",
+    **_l_roof_parts(),
+)
+#: the L roof's plan in its (u, v) = (x / 72, y / 72) domain, counter-clockwise
+L_ROOF_PLAN = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1 / 3], [1 / 3, 1 / 3], [1 / 3, 1.0], [0.0, 1.0]])
+
+
 #: radius (m) of the court roof's courtyard hole, centred at the origin
 COURT_HOLE = 12.0
 

@@ -56,27 +56,52 @@ def _edge_lengths(surface, edges) -> np.ndarray:
                      for _, _, uv in edges])
 
 
+def _node_starts(edges, walk) -> np.ndarray:
+    """``(k,)`` the outline index at which each half-edge of ``walk`` starts."""
+    return np.cumsum([0] + [len(edges[e][2]) - 1 for e, _ in walk[:-1]])
+
+
 def patch_sides(surface, edges, patches, w: float) -> list:
     """The four sides of every patch, each a list of ``(edge, side)`` half-edges.
 
-    A patch's corners (:func:`pqcad.topology.separatrices.patch_corners` at the scale ``w``)
-    must be graph nodes, four of them; the half-edges between two corners are one side.
+    A patch's corners are the four of its graph nodes where its outline turns most
+    (:func:`pqcad.topology.separatrices.outline_turns` at the scale ``w``): the boundary's
+    corners, the singular points, the ends of lines stopping on its sides; a node where a
+    line meets a side from the other patch (a T) turns by about nothing and stays on the
+    side. The half-edges between two corners are one side.
 
     Raises
     ------
-    LayoutError where a patch has other than four corners
+    LayoutError where a patch has fewer than four nodes (:func:`split_short_patches` first)
     """
     out = []
     for poly, walk in patches:
-        starts = np.cumsum([0] + [len(edges[e][2]) - 1 for e, _ in walk[:-1]])
-        corners = sp.patch_corners(surface, poly, w)
-        if len(corners) != 4:
-            raise LayoutError(f"a patch of the separatrix graph has {len(corners)} corners, not 4")
-        at = [int(np.argmin(np.abs(starts - c))) for c in corners]
-        if len(set(at)) != 4 or any(abs(starts[a] - c) > 2 for a, c in zip(at, corners)):
-            raise LayoutError("a patch corner is not a node of the separatrix graph")
-        at = sorted(at)
+        if len(walk) < 4:
+            raise LayoutError(f"a patch of the separatrix graph has {len(walk)} nodes, fewer than 4")
+        turn = sp.outline_turns(surface, poly, w)[0][_node_starts(edges, walk)]
+        at = sorted(int(k) for k in np.argsort(-turn, kind="stable")[:4])
         out.append([walk[at[k]:at[k + 1]] if k < 3 else walk[at[3]:] + walk[:at[0]] for k in range(4)])
+    return out
+
+
+def split_short_patches(surface, edges, patches) -> list | None:
+    """The graph with the longest edge of every patch of fewer than four nodes cut in two at
+    its middle (by 3D arc length), or None when every patch has four nodes or more."""
+    cut = {max(walk, key=lambda h: _edge_lengths(surface, [edges[h[0]]])[0])[0]
+           for _, walk in patches if len(walk) < 4}
+    if not cut:
+        return None
+    nodes = max(max(a, b) for a, b, _ in edges) + 1
+    out = []
+    for e, (a, b, uv) in enumerate(edges):
+        if e not in cut or len(uv) < 3:
+            out.append((a, b, uv))
+            continue
+        P = surface.evaluate(uv, 0)["S"]
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+        m = int(np.clip(np.searchsorted(s, 0.5 * s[-1]), 1, len(uv) - 2))
+        out += [(a, nodes, uv[:m + 1]), (nodes, b, uv[m:])]
+        nodes += 1
     return out
 
 
@@ -145,6 +170,20 @@ def _assemble(surface, grids):
     return surface.evaluate(uv, 0)["S"], np.vstack(F).astype(np.int64), uv
 
 
+def _area(P) -> float:
+    x, y = P[:, 0], P[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _check_cover(surface, patches, rel: float = 1e-3):
+    """The patches tile the face: their areas in ``(u, v)`` add up to the face's (outer loop
+    less the holes), else lines crossed without a node or a region was lost."""
+    face = sum(abs(_area(lp)) * (1 if k == 0 else -1) for k, lp in enumerate(surface.uv_loops))
+    got = sum(_area(poly) for poly, _ in patches)
+    if abs(got - face) > rel * abs(face):
+        raise LayoutError(f"the separatrix graph's patches cover {100 * got / face:.4g} % of the face")
+
+
 def _check_cells(uv, F):
     """Every cell keeps its orientation in ``(u, v)`` (a fold in a patch grid is refused)."""
     P = uv[F]
@@ -180,10 +219,18 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=()):
     g, psi, _ = sg.face_cross_field(surface, min(length, surface.size / 8.0), align=True)
     sings = sg.find_singularities(surface, g, psi, umbilics)
     h = 0.25 * min(length, surface.size / 8.0)
-    lines = sp.motorcycle_graph(surface, sp.FieldSampler(g, psi), sings, h, 2.0 * surface.size)
+    lines = sp.motorcycle_graph(surface, sp.FieldSampler(g, psi), sings, h, 2.0 * surface.size,
+                                extra=sp.corner_lines(surface, 2.0 * h))
     w = 2.0 * h
     edges = sp.graph_edges(surface, lines, w)
     patches = sp.patch_cycles(edges, surface)
+    for _ in range(8):
+        more = split_short_patches(surface, edges, patches)
+        if more is None:
+            break
+        edges = more
+        patches = sp.patch_cycles(edges, surface)
+    _check_cover(surface, patches)
     sides = patch_sides(surface, edges, patches, w)
     n, counts = edge_counts(surface, edges, sides, edge)
     samples = [_sample(surface, uv, int(k)) for (_, _, uv), k in zip(edges, n)]

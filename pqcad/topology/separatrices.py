@@ -182,6 +182,27 @@ def _meets(tree, owner, idx, me: int, lines, k_from: int, P, reach: float):
     return None
 
 
+def corner_lines(surface, w: float) -> list:
+    """Lines into the face from its reflex corners (a turn of ``-CORNER_DEG`` or less on a loop
+    with the face on its left): one continuing each side that meets there.
+
+    Returns
+    -------
+    list of :class:`Line` with one point (the corner) and a heading, ``start = ("corner", k)``
+    """
+    out, k = [], 0
+    for lp in surface.uv_loops:
+        turn, a, b = outline_turns(surface, lp, w)
+        for c in patch_corners(surface, lp, w):
+            if turn[c] > -CORNER_DEG:
+                continue
+            P = surface.evaluate(lp[c][None], 0)["S"][0]
+            for d in (a[c], -b[c]):
+                out.append(Line([np.asarray(lp[c], float)], [P], d / np.linalg.norm(d), ("corner", k)))
+            k += 1
+    return out
+
+
 def motorcycle_graph(surface, fs: FieldSampler, sings, h: float, max_len: float, extra=()) -> list:
     """Every separatrix of ``sings`` traced together, one step of ``h`` each in turn.
 
@@ -244,7 +265,41 @@ def motorcycle_graph(surface, fs: FieldSampler, sings, h: float, max_len: float,
                 lines[n].end = ("length", None)
     for L in lines:
         L.end = L.end or ("length", None)
-    return lines
+    return _merge_head_on(lines)
+
+
+def _merge_head_on(lines) -> list:
+    """Two lines that stopped on each other head on are one line between their starts (its
+    count and samples then follow its whole length: a symmetric field gives a symmetric
+    graph, not one tilted towards the line drawn first). Lines that stopped on the second are
+    moved onto the merged one.
+
+    Returns
+    -------
+    the lines, the merged ones removed and the ``("line", j)`` ends renumbered
+    """
+    gone = set()
+    for n, A in enumerate(lines):
+        if n in gone or A.end[0] != "line":
+            continue
+        m = A.end[1]
+        B = lines[m]
+        if m in gone or m == n or B.end != ("line", n) or A.hit != len(B.uv) - 1 or B.hit != len(A.uv) - 1:
+            continue
+        la, lb = len(A.uv), len(B.uv)
+        for L in lines:
+            if L is not A and L is not B and L.end == ("line", m):
+                L.end, L.hit = ("line", n), la - 1 + (lb - 1 - L.hit)
+        A.uv, A.P = A.uv + B.uv[::-1][1:], A.P + B.P[::-1][1:]
+        A.end, A.hit = B.start, None
+        gone.add(m)
+    keep = [n for n in range(len(lines)) if n not in gone]
+    new = {n: k for k, n in enumerate(keep)}
+    for n in keep:
+        L = lines[n]
+        if L.end[0] == "line":
+            L.end = ("line", new[L.end[1]])
+    return [lines[n] for n in keep]
 
 
 def _loop_params(loop_uv, x):
@@ -369,13 +424,13 @@ def _on_face(surface, poly) -> bool:
     return bool(surface.contains(mid[None] + left[None])[0])
 
 
-def patch_corners(surface, poly_uv, w: float) -> np.ndarray:
-    """The corners of a patch outline: where it turns by ``CORNER_DEG`` or more between the
-    chords ``w`` (3D) before and after a point, one per run of such points.
+def outline_turns(surface, poly_uv, w: float):
+    """The signed turn (deg, positive to the left) of a closed outline at each of its points,
+    between the chords ``w`` (3D) before and after it; and the chords.
 
     Returns
     -------
-    (c,) int, the outline points that are corners
+    turn : (n,), a : (n, 3) the chord arriving, b : (n, 3) the chord leaving
     """
     P = surface.evaluate(poly_uv, 0)["S"]
     n = len(P)
@@ -389,7 +444,19 @@ def patch_corners(surface, poly_uv, w: float) -> np.ndarray:
     nrm = np.cross(d["Su"], d["Sv"])
     turn = np.degrees(np.arctan2(np.einsum("ij,ij->i", nrm / np.linalg.norm(nrm, axis=1)[:, None], np.cross(a, b)),
                                  np.einsum("ij,ij->i", a, b)))
-    turn *= getattr(surface, "sign", 1.0)
+    return turn * getattr(surface, "sign", 1.0), a, b
+
+
+def patch_corners(surface, poly_uv, w: float) -> np.ndarray:
+    """The corners of a closed outline: where it turns by ``CORNER_DEG`` or more
+    (:func:`outline_turns`), one per run of such points.
+
+    Returns
+    -------
+    (c,) int, the outline points that are corners
+    """
+    turn = outline_turns(surface, poly_uv, w)[0]
+    n = len(turn)
     sharp = np.abs(turn) >= CORNER_DEG
     if sharp.all() or not sharp.any():
         return np.flatnonzero(sharp)[:0] if not sharp.any() else np.arange(0)
