@@ -46,7 +46,24 @@ def _view_axes(P):
     return x, y
 
 
-def plot_sketch(sketch, surface, path, mesh=None, title=None) -> Path:
+#: the patch layout's singular points by valence: (marker, colour)
+SINGULAR_MARKERS = {3: ("^", "tab:blue"), 5: ("p", "tab:red")}
+
+
+def _singular_points(ax_uv, ax_3d, singular) -> None:
+    """The patch layout's singular points (dicts with ``uv``, ``position``, ``valence``) on both views."""
+    seen = set()
+    for x in singular or ():
+        v = int(x["valence"])
+        marker, col = SINGULAR_MARKERS.get(v, ("*", "tab:purple"))
+        label = f"valence {v}" if v not in seen else None
+        seen.add(v)
+        ax_uv.plot(*x["uv"], marker=marker, color=col, ms=8, ls="", mec="black", label=label)
+        px, py = _view_axes(np.asarray(x["position"], float).reshape(1, 3))
+        ax_3d.plot(px, py, marker=marker, color=col, ms=8, ls="", mec="black")
+
+
+def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None) -> Path:
     """The LPC sketch in the parameter domain (left) and in 3D (right), umbilics by type.
 
     Parameters
@@ -56,6 +73,8 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None) -> Path:
     path : output PNG
     mesh : (V, F) or (V, F, uv), optional, a topology mesh drawn on top (dark grey edges;
         in the parameter view too when its uv are given)
+    singular : optional, the patch layout's singular points (``crude.info["singularities"]``),
+        drawn by valence (3: triangles, 5: pentagons)
     """
     plt, fig = _figure()
     ax_uv = fig.add_subplot(1, 2, 1)
@@ -90,6 +109,7 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None) -> Path:
         ax_uv.plot(uv[0], uv[1], marker=marker, color=col, ms=10, ls="", label=label, mec="black")
         x, y = _view_axes(np.asarray(u.point).reshape(1, 3))
         ax_3d.plot(x, y, marker=marker, color=col, ms=10, ls="", mec="black")
+    _singular_points(ax_uv, ax_3d, singular)
     _family_legend(ax_uv, sketch)
     ax_uv.set_title("parameter domain (u, v)")
     ax_uv.set_xlabel("u")

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Grid against the curvature-aligned layout (issue 10): ``pqcad panelize`` on each surface.
+"""Grid, auto and the patch layout (issues 10, 26): ``pqcad panelize`` on each surface.
 
 One row per surface and layout: crude faces, the layout that ran, panels written, quads
 split into triangle pairs (step 4's last resort, ``--split-quads``), panels rejected, max rp, max distance of the planar mesh to the surface (absolute and over the
@@ -35,6 +35,8 @@ DIVIDE = 30.0  # real files: panel = face size / DIVIDE (--divide)
 #: (name, path, face, panel size or None for 1/DIVIDE of the face's size)
 CASES = [
     ("court roof", FIX / "court_roof.step", None, "2m"),
+    ("ring court roof", FIX / "ring_court_roof.step", None, "2m"),
+    ("L roof", FIX / "l_roof.step", None, "1.5m"),
     ("wave roof", FIX / "wave_roof.step", None, "1.5m"),
     ("half-ellipsoid", FIX / "half_ellipsoid.step", None, "2m"),
     ("monkey saddle", FIX / "monkey_saddle.step", None, "0.6m"),
@@ -129,7 +131,7 @@ def main():
         if not path.exists():
             print(f"| {name} | - | {path} absent |")
             continue
-        jobs = [("grid", 2), ("auto", 2)]
+        jobs = [("grid", 2), ("auto", 2), ("patches", 2)]
         while jobs:
             layout, lev = jobs.pop(0)
             r = run(path, face, panel, layout, args.tolerance, lev)

@@ -1,56 +1,56 @@
 #!/usr/bin/env python
-"""The patch layout's pieces on every fixture and shipped real file (issue 26): cross-field
-singular points (by valence, and how many stand for an umbilic), separatrices, the patches
-their motorcycle graph cuts the face into, how many of those are four-sided, and seconds.
+"""The patch layout (issue 26) on every fixture and shipped real file, 2 levels: the
+boundary-aligned cross field's singular points (by valence, and how many stand for an
+umbilic), separatrices, patches, crude faces, or why it was refused; seconds (the umbilic
+search included). Real files at a panel of 1/30 of the face's size.
 
-Run from the project root:  python scripts/bench_patches.py [PANEL_FRACTION]
-(the smoothing length of the field is the face's size times PANEL_FRACTION, default 1/30;
-the trace step a quarter of it).
+Run from the scripts folder:  python bench_patches.py
 """
 from __future__ import annotations
 
-import sys
 import time
 from collections import Counter
 
 import pqcad
+from pqcad.errors import InputError
 from pqcad.sketch.umbilics import find
-from pqcad.topology import separatrices as sp
-from pqcad.topology import singularities as sg
+from pqcad.topology.patches import patch_layout
+from pqcad.topology.quadmesh import LayoutError
 
 from bench_kernel import FIX, REAL, machine
 
-CASES = [(FIX / f"{n}.step", None) for n in ("monkey_saddle", "elliptic_paraboloid", "half_ellipsoid", "court_roof",
-                                              "wave_roof", "trimmed_freeform", "hyperbolic_paraboloid")] + [
-    (REAL / "hullmod_rhino_hull.igs", None), (REAL / "neumannkelvin_optiwise_hull.step", 3),
-    (REAL / "bladex_blade_upper.iges", None), (REAL / "dealii_DTMB-5415_bulbous_bow.iges", None)]
+CASES = [(FIX / f"{n}.step", None, p) for n, p in (
+    ("court_roof", 2.0), ("ring_court_roof", 2.0), ("l_roof", 1.5), ("monkey_saddle", 1.5), ("elliptic_paraboloid", 2.0),
+    ("half_ellipsoid", 2.0), ("wave_roof", 1.5), ("trimmed_freeform", 1.0), ("hyperbolic_paraboloid", 1.5))] + [
+    (REAL / "hullmod_rhino_hull.igs", None, None), (REAL / "neumannkelvin_optiwise_hull.step", 3, None),
+    (REAL / "bladex_blade_upper.iges", None, None), (REAL / "dealii_DTMB-5415_bulbous_bow.iges", None, None)]
 
 
-def row(path, face, frac):
+def row(path, face, panel, levels=2):
     s = pqcad.load(path, face)
+    panel = panel or s.size / 30.0
     t = time.perf_counter()
     us = find(s)
-    length = s.size * frac
-    g, psi, _ = sg.face_cross_field(s, length)
-    S = sg.find_singularities(s, g, psi, us)
-    lines = sp.motorcycle_graph(s, sp.FieldSampler(g, psi), S, 0.25 * length, 2 * s.size)
-    patches = sp.patch_cycles(sp.graph_edges(s, lines))
-    four = sum(len(sp.patch_corners(s, c, 0.5 * length)) == 4 for c in patches)
-    val = Counter(x.valence for x in S)
-    return (f"| {path.name}{'' if face is None else f' face {face}'} | {len(us)} | "
+    try:
+        V, F, uv, info = patch_layout(s, panel, levels, us)
+    except (LayoutError, InputError) as e:
+        return f"| {path.name}{'' if face is None else f' face {face}'} | {panel:.3g} | {len(us)} | refused: {e} |" \
+               f" | | | {time.perf_counter() - t:.1f} |"
+    val = Counter(x["valence"] for x in info["singularities"])
+    return (f"| {path.name}{'' if face is None else f' face {face}'} | {panel:.3g} | {len(us)} | "
             f"{', '.join(f'{v}: {n}' for v, n in sorted(val.items())) or '-'} | "
-            f"{sum(x.umbilic is not None for x in S)} | {len(lines)} | {len(patches)} | {four} | "
-            f"{time.perf_counter() - t:.1f} |")
+            f"{sum(x['umbilic'] is not None for x in info['singularities'])} | {info['separatrices']} ({info['traced_lines']} lines) | "
+            f"{info['patches']} | {len(F)} | {time.perf_counter() - t:.1f} |")
 
 
-def main(frac=1 / 30):
+def main():
     print(machine())
-    print("| surface | umbilics | singular points by valence | standing for an umbilic | separatrices | patches "
-          "| four-sided | s |")
-    print("|---|---|---|---|---|---|---|---|")
-    for path, face in CASES:
-        print(row(path, face, frac), flush=True)
+    print("| surface | panel | umbilics | singular points by valence | standing for an umbilic | separatrices | "
+          "patches | crude faces | s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for path, face, panel in CASES:
+        print(row(path, face, panel), flush=True)
 
 
 if __name__ == "__main__":
-    main(*(float(eval(a)) for a in sys.argv[1:]))
+    main()

@@ -59,6 +59,10 @@ def build_all():
                              f"upper half (z >= 0) of the ellipsoid x^2/{a:g}^2 + y^2/{b:g}^2 + z^2/{c:g}^2 = 1 "
                              f"(exact rational B-spline), without caps of {analytic.ELLIPSOID_CAP} rad "
                              "latitude around the y axis; two lemon umbilics at (+-24.40, 0, 6.98) m")
+    out["dome_pole"] = (make.stretched_sphere_face(analytic.DOME_AXES, 0.0, np.pi / 2), "m",
+                        "the upper half (z >= 0) of the ellipsoid x^2/10^2 + y^2/7^2 + z^2/5^2 = 1 (20 m x 14 m x 5 m) "
+                        "on a periodic rational B-spline surface (seam at y = 0, x > 0) with a pole at its top; two "
+                        "lemon umbilics near (+-8.25, 0, 2.83) m")
     t = analytic.TORUS
     out["torus_patch"] = (torus_face(), t["unit"],
                           f"torus R = {t['major']:g} mm, r = {t['minor']:g} mm, ring angle 0..90 deg, tube angle "

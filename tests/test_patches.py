@@ -80,7 +80,7 @@ def test_l_roof_reflex_corner_lines_cut_the_plan():
     boundary is the plan's outline."""
     s = pqcad.load(FIX / "l_roof.step")
     V, F, uv, info = patch_layout(s, 1.5, 2, ())
-    assert info["separatrices"] >= 2 and info["patches"] >= 3
+    assert info["traced_lines"] >= 2 and info["patches"] >= 3
     validate(V, F)
     E = boundary_edges(F)
     assert _on_boundary(s, V[E.ravel()], 1e-6 * s.size).all()
@@ -118,3 +118,31 @@ def test_ring_court_roof_default_panelize(tmp_path):
     V0 = read_obj(out / "crude.obj")[0]
     for axis in (0, 1):
         assert _mirror_distance(V0, axis) <= 0.1 * 2.0
+
+
+def _panelize_ok(tmp_path, name, panel, within):
+    """Default panelize of a fixture at ``panel`` (m) and 1 %: exit 0, no panel rejected, max
+    rp <= 1 %, every vertex within ``within`` x panel of the surface; returns the report."""
+    out = tmp_path / name
+    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(FIX / f"{name}.step"), "-o", str(out),
+                        "--panel-size", f"{panel}m", "--tolerance", "1%", "-q"], capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((out / "report.json").read_text())
+    V, F = read_obj(out / "planar.obj")[:2]
+    assert rep.get("rejects", {}).get("count", 0) == 0 and len(F) == rep["panels"]["count"]
+    assert relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    assert pqcad.load(FIX / f"{name}.step").closest_point(V).distance.max() <= within * panel
+    return rep
+
+
+def test_dome_with_a_pole_default_panelize(tmp_path):
+    """Half an ellipsoid (20 x 14 x 5 m) on a periodic surface with a pole at its top and two
+    lemons, 1.5 m panels, 1 %: exit 0, every panel valid, within 5 % of the panel."""
+    _panelize_ok(tmp_path, "dome_pole", 1.5, 0.05)
+
+
+def test_l_roof_with_fourteen_umbilics_default_panelize(tmp_path):
+    """The L-shaped roof (a reflex corner, waves, a dome; 14 umbilics, stars and lemons), 1.5 m
+    panels, 1 %: exit 0, every panel valid, within 5 % of the panel."""
+    _panelize_ok(tmp_path, "l_roof", 1.5, 0.05)

@@ -247,6 +247,8 @@ L_ROOF = MongePatch(
 L_ROOF_PLAN = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1 / 3], [1 / 3, 1 / 3], [1 / 3, 1.0], [0.0, 1.0]])
 
 
+#: semi-axes (m) of the dome fixture: the upper half of an ellipsoid on a periodic surface, a pole at its top
+DOME_AXES = (10.0, 7.0, 5.0)
 #: radius (m) of the court roof's courtyard hole, centred at the origin
 COURT_HOLE = 12.0
 
@@ -319,3 +321,25 @@ def torus_curvature(v, major=TORUS["major"], minor=TORUS["minor"]):
 
 MONGE_FIXTURES = {p.name: p for p in (ELLIPTIC_PARABOLOID, HYPERBOLIC_PARABOLOID, MONKEY_SADDLE, WAVE_ROOF, FREEFORM,
                                          COURT_ROOF)}
+
+
+def grid_patches(patch: MongePatch, n: int, m: int, poles: tuple = (6, 6)) -> list:
+    """``patch`` cut into an ``n x m`` grid of height-field patches (issue 26: shells of
+    hundreds of faces), each its own bicubic interpolation of ``patch.f`` over its
+    sub-rectangle at ``poles (nu, nv)`` Greville points.
+
+    Neighbours share their side exactly: a clamped interpolant's boundary curve is the 1D
+    interpolant of the height field along that line, the same for both patches.
+
+    Returns
+    -------
+    list of :class:`MongePatch` (``n * m``), row by row along ``y`` then ``x``: patch
+    ``i * m + j`` covers ``x`` cell ``i`` and ``y`` cell ``j``
+    """
+    from dataclasses import replace
+
+    xs = np.linspace(*patch.x_range, int(n) + 1)
+    ys = np.linspace(*patch.y_range, int(m) + 1)
+    return [replace(patch, name=f"{patch.name}_{i}_{j}", x_range=(float(xs[i]), float(xs[i + 1])),
+                    y_range=(float(ys[j]), float(ys[j + 1])), degree=3, poles=tuple(poles))
+            for i in range(int(n)) for j in range(int(m))]

@@ -217,7 +217,7 @@ def topology(p, log=_quiet) -> TopologyResult:
         from pqcad.sketch.lpc import Sketch
 
         plot_sketch(Sketch([], [], {}, surf.unit, surf.name), surf, p.png, mesh=(crude.V, crude.F, crude.uv),
-                    title=f"topology mesh ({p.layout}): {surf.name}")
+                    title=f"topology mesh ({p.layout}): {surf.name}", singular=crude.info.get("singularities"))
     return TopologyResult(crude, panel, surf.unit, time.perf_counter() - t0)
 
 

@@ -512,6 +512,28 @@ def _twins(s, panel_size, cands) -> list:
     return [t for t in out if t is not None]
 
 
+def _pole_grids(s, panel_size, levels) -> list:
+    """On a face with a pole (a collapsed edge: a dome's top on a periodic surface), the
+    iso-parametric grid with the pole's fan welded, at ``levels`` and one level fewer (twice
+    the cells across: a fan's wedges bend less), as candidates: the meridians and parallels
+    of a surface of revolution are its curvature lines (the half-ellipsoid dome at 1.5 m,
+    1 level: rp 3.9 % subdivided, 0.90 % planarised, where the lattice's relaxed ring stays
+    at 96 %)."""
+    from pqcad.topology import crude_edge_length, has_collapsed_edge, iso_grid_layout
+
+    if not has_collapsed_edge(s):
+        return []
+    out = []
+    for lev in sorted({levels, max(levels - 1, 0)}, reverse=True):
+        V, F, uv = iso_grid_layout(s, panel_size, lev)
+        if lev == 0:
+            V, F, uv = panel_cells(V, F, uv)
+        out.append(Mesh(V, F, uv, {"layout": "auto", "panel_size": panel_size, "levels": lev,
+                                   "crude_edge": crude_edge_length(panel_size, lev), "ran": "iso-grid",
+                                   "why": f"a face with a pole: the iso-grid with its fan at {lev} level(s)"}))
+    return out
+
+
 def _patch_candidate(s, panel_size, levels, umbilics):
     """The quad patch layout (:func:`pqcad.topology.patches.patch_layout`) as a candidate of
     ``auto``, or the reason it was refused (a string)."""
@@ -589,6 +611,7 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     patch = _patch_candidate(s, panel_size, levels, umbilics)
     if isinstance(patch, Mesh):
         cands.append(patch)
+    cands += _pole_grids(s, panel_size, levels)
     scored = []
     for c in cands:
         m = onto_surface(c, s, levels=int(c.info.get("levels", levels)), callback=callback)

@@ -23,6 +23,8 @@ and an ``info`` dict (singular points, patches, counts).
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.linalg import spsolve
 
 from pqcad.errors import InputError
 from pqcad.mesh import Mesh
@@ -151,6 +153,42 @@ def patch_grid(sides_uv) -> np.ndarray:
     return G
 
 
+def _folds(G) -> bool:
+    """Some cell of the grid ``G (a + 1, b + 1, 2)`` has lost its orientation."""
+    a, b, c, d = G[:-1, :-1], G[1:, :-1], G[1:, 1:], G[:-1, 1:]
+    area = 0.0
+    for p, q in ((a, b), (b, c), (c, d), (d, a)):
+        area = area + p[..., 0] * q[..., 1] - q[..., 0] * p[..., 1]
+    return bool((area <= 0).any())
+
+
+def harmonic_grid(G) -> np.ndarray:
+    """The grid with its boundary kept and every inner node the mean of its four neighbours
+    (one sparse solve): a patch whose transfinite grid folds (a side bowing inwards) most
+    often unfolds so."""
+    a, b = G.shape[0] - 1, G.shape[1] - 1
+    if a < 2 or b < 2:
+        return G
+    idx = -np.ones((a + 1, b + 1), int)
+    idx[1:-1, 1:-1] = np.arange((a - 1) * (b - 1)).reshape(a - 1, b - 1)
+    rows, cols, vals = [], [], []
+    rhs = np.zeros(((a - 1) * (b - 1), 2))
+    for i in range(1, a):
+        for j in range(1, b):
+            r = idx[i, j]
+            rows.append(r), cols.append(r), vals.append(4.0)
+            for p, q in ((i - 1, j), (i + 1, j), (i, j - 1), (i, j + 1)):
+                if idx[p, q] >= 0:
+                    rows.append(r), cols.append(idx[p, q]), vals.append(-1.0)
+                else:
+                    rhs[r] += G[p, q]
+    n = (a - 1) * (b - 1)
+    X = spsolve(csr_matrix((vals, (rows, cols)), shape=(n, n)).tocsc(), rhs)
+    out = G.copy()
+    out[1:-1, 1:-1] = np.asarray(X).reshape(a - 1, b - 1, 2)
+    return out
+
+
 def _assemble(surface, grids):
     """Weld the patch grids at their shared points: ``V (n, 3)``, ``F (m, 4)``, ``uv (n, 2)``."""
     key, uv, F = {}, [], []
@@ -235,9 +273,11 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=()):
     n, counts = edge_counts(surface, edges, sides, edge)
     samples = [_sample(surface, uv, int(k)) for (_, _, uv), k in zip(edges, n)]
     grids = [patch_grid([_side_points(samples, side) for side in four]) for four in sides]
+    grids = [harmonic_grid(G) if _folds(G) else G for G in grids]
     V, F, uv = _assemble(surface, grids)
     _check_cells(uv, F)
-    info = {"singularities": [x.as_dict() for x in sings], "separatrices": len(lines),
+    info = {"singularities": [x.as_dict() for x in sings], "separatrices": sum(x.valence for x in sings),
+            "traced_lines": len(lines),
             "patches": len(patches), "graph_edges": len(edges), "counts_relaxed": bool(counts.relaxed),
             "counts_out_of_band": int(len(counts.out_of_band))}
     return V, F, uv, info
