@@ -74,6 +74,16 @@ def bspline_face(data: BSplineSurfaceData):
     return face_from_geom(geom_bspline(data))
 
 
+def _fixed_face(mk, what: str):
+    """The face of ``mk`` (a ``BRepBuilderAPI_MakeFace``) after ShapeFix, checked valid."""
+    fix = ShapeFix_Face(mk.Face())
+    fix.Perform()
+    face = static(TopoDS, "Face")(fix.Face())
+    if not BRepCheck_Analyzer(face).IsValid():
+        raise RuntimeError(f"{what} is not valid")
+    return face
+
+
 def trimmed_face(surface, loops_uv, tol: float = 1e-7, natural_outer: bool = False):
     """A face on ``surface`` bounded by closed loops given in its parameter domain.
 
@@ -105,12 +115,7 @@ def trimmed_face(surface, loops_uv, tol: float = 1e-7, natural_outer: bool = Fal
     mk = BRepBuilderAPI_MakeFace(surface, tol) if natural_outer else BRepBuilderAPI_MakeFace(surface, wires[0], True)
     for w in (wires if natural_outer else wires[1:]):
         mk.Add(w)
-    fix = ShapeFix_Face(mk.Face())
-    fix.Perform()
-    face = static(TopoDS, "Face")(fix.Face())
-    if not BRepCheck_Analyzer(face).IsValid():
-        raise RuntimeError("trimmed face is not valid")
-    return face
+    return _fixed_face(mk, "trimmed face")
 
 
 def polygon_face(surface, polygon_uv, tol: float = 1e-7):
@@ -127,12 +132,7 @@ def polygon_face(surface, polygon_uv, tol: float = 1e-7):
         static(BRepLib, "BuildCurves3d")(edge, 1e-9)
         mkw.Add(edge)
     mk = BRepBuilderAPI_MakeFace(surface, mkw.Wire(), True)
-    fix = ShapeFix_Face(mk.Face())
-    fix.Perform()
-    face = static(TopoDS, "Face")(fix.Face())
-    if not BRepCheck_Analyzer(face).IsValid():
-        raise RuntimeError("polygon face is not valid")
-    return face
+    return _fixed_face(mk, "polygon face")
 
 
 def to_rational_bspline(surface, u0, u1, v0, v1) -> Geom_BSplineSurface:
