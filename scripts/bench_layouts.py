@@ -37,6 +37,7 @@ CASES = [
     ("court roof", FIX / "court_roof.step", None, "2m"),
     ("ring court roof", FIX / "ring_court_roof.step", None, "2m"),
     ("L roof", FIX / "l_roof.step", None, "1.5m"),
+    ("dome with a pole", FIX / "dome_pole.step", None, "1.5m"),
     ("wave roof", FIX / "wave_roof.step", None, "1.5m"),
     ("half-ellipsoid", FIX / "half_ellipsoid.step", None, "2m"),
     ("monkey saddle", FIX / "monkey_saddle.step", None, "0.6m"),

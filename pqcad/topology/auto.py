@@ -534,22 +534,28 @@ def _pole_grids(s, panel_size, levels) -> list:
     return out
 
 
-def _patch_candidate(s, panel_size, levels, umbilics):
-    """The quad patch layout (:func:`pqcad.topology.patches.patch_layout`) as a candidate of
-    ``auto``, or the reason it was refused (a string)."""
+def _patch_candidates(s, panel_size, levels, umbilics) -> list:
+    """The quad patch layout (:func:`pqcad.topology.patches.patch_layout`) at each of its
+    smoothing lengths as candidates of ``auto``: a Mesh, or the reason it was refused (a
+    string), each."""
     from pqcad.sketch.umbilics import find
     from pqcad.topology import crude_edge_length
-    from pqcad.topology.patches import patch_layout
+    from pqcad.topology.patches import FIELD_LENGTHS, patch_layout
     from pqcad.topology.quadmesh import LayoutError
 
-    try:
-        V, F, uv, info = patch_layout(s, panel_size, levels, find(s) if umbilics is None else umbilics)
-    except (LayoutError, InputError) as e:
-        return f"patch layout: {e}"
-    info.update(layout="auto", panel_size=panel_size, levels=levels, crude_edge=crude_edge_length(panel_size, levels),
-                ran="patches", why=f"patch layout: {len(info['singularities'])} singular point(s), "
-                f"{info['patches']} patches")
-    return Mesh(V, F, uv, info)
+    umbilics = find(s) if umbilics is None else umbilics
+    out = []
+    for f in FIELD_LENGTHS:
+        try:
+            V, F, uv, info = patch_layout(s, panel_size, levels, umbilics, field_length=f)
+        except (LayoutError, InputError) as e:
+            out.append(f"patch layout: {e}")
+            continue
+        info.update(layout="auto", panel_size=panel_size, levels=levels,
+                    crude_edge=crude_edge_length(panel_size, levels), ran="patches",
+                    why=f"patch layout: {len(info['singularities'])} singular point(s), {info['patches']} patches")
+        out.append(Mesh(V, F, uv, info))
+    return out
 
 
 def auto_topology(surface, panel_size: float, levels: int, callback=None, umbilics=None, alternates=None,
@@ -608,9 +614,7 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
             cands.append(crude_mesh(s, panel_size, levels, layout="grid"))
     cands = [c for c in cands if c is not None]
     cands += _twins(s, panel_size, cands)
-    patch = _patch_candidate(s, panel_size, levels, umbilics)
-    if isinstance(patch, Mesh):
-        cands.append(patch)
+    cands += [m for m in _patch_candidates(s, panel_size, levels, umbilics) if isinstance(m, Mesh)]
     cands += _pole_grids(s, panel_size, levels)
     scored = []
     for c in cands:

@@ -39,6 +39,8 @@ from pqcad.topology.registry import Layout, register
 
 #: the smoothing length of the field, in crude edges (at least ``1 / MIN_FIELD_SHARE`` of the face)
 FIELD_LENGTH = 1.0
+#: the smoothing lengths ``auto`` tries (a shorter one keeps more of the umbilics' singular points)
+FIELD_LENGTHS = (1.0, 0.5)
 MIN_FIELD_SHARE = 40.0
 
 
@@ -233,7 +235,33 @@ def _check_cells(uv, F):
         raise LayoutError("a patch-grid cell is degenerate")
 
 
-def patch_layout(surface, panel_size: float, levels: int, umbilics=()):
+def cancel_pairs(sings, reach: float) -> list:
+    """The singular points less the pairs of opposite index (+1/4 and -1/4) within ``reach``
+    (3D) of each other, nearest first: such a pair turns the field back within a crude cell,
+    and its separatrices would only cut slivers (QuadWild and the field-aligned meshers drop
+    them alike).
+
+    Returns
+    -------
+    list of the singular points kept
+    """
+    pos = [x for x in sings if x.k > 0]
+    neg = [x for x in sings if x.k < 0]
+    pairs = sorted((float(np.linalg.norm(a.point - b.point)), i, j) for i, a in enumerate(pos)
+                   for j, b in enumerate(neg))
+    gone_p, gone_n = set(), set()
+    for d, i, j in pairs:
+        if d > reach:
+            break
+        if i in gone_p or j in gone_n or pos[i].k != -neg[j].k:
+            continue
+        gone_p.add(i)
+        gone_n.add(j)
+    drop = {id(pos[i]) for i in gone_p} | {id(neg[j]) for j in gone_n}
+    return [x for x in sings if id(x) not in drop]
+
+
+def patch_layout(surface, panel_size: float, levels: int, umbilics=(), field_length: float = FIELD_LENGTH):
     """The quad patch layout of a face for ``panel_size`` after ``levels`` subdivisions.
 
     Parameters
@@ -241,6 +269,7 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=()):
     surface : the face; panel_size, levels : as every layout (crude edge = panel x 2^levels)
     umbilics : step 1's umbilics (objects with ``point``), to say which each singular point
         stands for
+    field_length : the field's smoothing length in crude edges
 
     Returns
     -------
@@ -253,9 +282,9 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=()):
     from pqcad.topology import crude_edge_length
 
     edge = crude_edge_length(panel_size, levels)
-    length = max(FIELD_LENGTH * edge, surface.size / MIN_FIELD_SHARE) if edge < surface.size else edge
+    length = max(field_length * edge, surface.size / MIN_FIELD_SHARE) if edge < surface.size else edge
     g, psi, _ = sg.face_cross_field(surface, min(length, surface.size / 8.0), align=True)
-    sings = sg.find_singularities(surface, g, psi, umbilics)
+    sings = cancel_pairs(sg.find_singularities(surface, g, psi, umbilics), edge)
     h = 0.25 * min(length, surface.size / 8.0)
     lines = sp.motorcycle_graph(surface, sp.FieldSampler(g, psi), sings, h, 2.0 * surface.size,
                                 extra=sp.corner_lines(surface, 2.0 * h))
@@ -276,7 +305,7 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=()):
     grids = [harmonic_grid(G) if _folds(G) else G for G in grids]
     V, F, uv = _assemble(surface, grids)
     _check_cells(uv, F)
-    info = {"singularities": [x.as_dict() for x in sings], "separatrices": sum(x.valence for x in sings),
+    info = {"field_length": field_length, "singularities": [x.as_dict() for x in sings], "separatrices": sum(x.valence for x in sings),
             "traced_lines": len(lines),
             "patches": len(patches), "graph_edges": len(edges), "counts_relaxed": bool(counts.relaxed),
             "counts_out_of_band": int(len(counts.out_of_band))}

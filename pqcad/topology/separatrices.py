@@ -33,6 +33,10 @@ from pqcad.topology.field import DomainGrid
 
 #: a turn of at least this (deg) along a patch's outline is a corner
 CORNER_DEG = 45.0
+#: a traced line turns by at most this (deg) in one step
+MAX_TURN_DEG = 30.0
+#: a line stops on another it comes within this many steps of (the motorcycle rule)
+MEET = 0.8
 
 
 class FieldSampler:
@@ -150,7 +154,12 @@ def _advance(surface, fs: FieldSampler, uv, heading, h: float):
         dots = np.einsum("nkj,nj->nk", A, d)
         best = A[np.arange(len(x)), np.argmax(np.abs(dots), axis=1)]
         sgn = np.sign(np.einsum("ij,ij->i", best, d))[:, None]
-        return best * np.where(sgn == 0, 1.0, sgn), Su, Sv
+        best = best * np.where(sgn == 0, 1.0, sgn)
+        # where no arm is within MAX_TURN_DEG of the heading the field turns faster than a step
+        # resolves (next to a singular point): the line keeps its heading (no zig-zag)
+        far = np.einsum("ij,ij->i", best, d) < np.cos(np.radians(MAX_TURN_DEG)) * np.linalg.norm(d, axis=1)
+        best[far] = d[far] / np.linalg.norm(d[far], axis=1)[:, None]
+        return best, Su, Sv
 
     a, Su, Sv = arm(uv, heading)
     mid = uv + _uv_step(0.5 * h * a, Su, Sv)
@@ -207,7 +216,7 @@ def motorcycle_graph(surface, fs: FieldSampler, sings, h: float, max_len: float,
     """Every separatrix of ``sings`` traced together, one step of ``h`` each in turn.
 
     A line stops where it leaves the face (on the boundary), within ``h`` of a singular point
-    other than its own, within ``0.6 h`` of a point another line has drawn (the motorcycle
+    other than its own, within ``MEET h`` of a point another line has drawn (the motorcycle
     rule: the one drawn first stays), or after ``max_len``. ``extra``: more lines to trace,
     as :class:`Line` objects with one point and a heading (e.g. from boundary corners).
 
@@ -244,7 +253,7 @@ def motorcycle_graph(surface, fs: FieldSampler, sings, h: float, max_len: float,
             L.heading = heads[m]
             near_s = [i for i in range(len(S)) if ("singularity", i) != L.start
                       and np.linalg.norm(S[i] - P) <= h]
-            hit = _meets(tree, owner, idx, n, lines, len(L.uv) - 3, P, 0.6 * h)
+            hit = _meets(tree, owner, idx, n, lines, len(L.uv) - 3, P, MEET * h)
             if near_s:
                 i = near_s[0]
                 L.uv.append(np.asarray(sings[i].uv, float))
@@ -442,8 +451,9 @@ def outline_turns(surface, poly_uv, w: float):
     a, b = P - at(s[:-1] - w), at(s[:-1] + w) - P
     d = surface.evaluate(poly_uv, 1)
     nrm = np.cross(d["Su"], d["Sv"])
-    turn = np.degrees(np.arctan2(np.einsum("ij,ij->i", nrm / np.linalg.norm(nrm, axis=1)[:, None], np.cross(a, b)),
-                                 np.einsum("ij,ij->i", a, b)))
+    ln = np.linalg.norm(nrm, axis=1)
+    nrm = nrm / np.where(ln > 0, ln, 1.0)[:, None]  # a pole (no normal) reads as no turn
+    turn = np.degrees(np.arctan2(np.einsum("ij,ij->i", nrm, np.cross(a, b)), np.einsum("ij,ij->i", a, b)))
     return turn * getattr(surface, "sign", 1.0), a, b
 
 
