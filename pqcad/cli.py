@@ -387,6 +387,9 @@ def _add_panelize(sub) -> None:
                    "pairs, which are flat, and the rest solved again; 0: quads only (default 10%%)")
     s.add_argument("--side", choices=["out", "in", "mid"], default="out")
     s.add_argument("--edges", choices=["square", "mitre"], default="square")
+    s.add_argument("--include-surface", action="store_true", help="also write the design surface into panels.step")
+    s.add_argument("--density", type=float, default=2500.0, help="kg/m^3 for the schedule's masses (glass 2500)")
+    s.add_argument("--sheet", help="sheet size for the flat patterns, e.g. 3.21mx6m")
     s.add_argument("--gap", default="0", help="joint gap (default 0)")
     s.add_argument("--force", action="store_true",
                    help="run a job estimated beyond 200,000 panels or faces (refused otherwise)")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pqcad.pipeline.record import StepClock
+from pqcad.pipeline.record import StepClock, Ticker
 from pqcad.topology.layouts import LAYOUTS, job_crude
 
 N_STAGES = 6
@@ -118,7 +118,7 @@ def _load(run) -> None:
     from pqcad.pipeline.guards import check_job_size, check_proportions, describe_estimate, estimate_job
 
     p = run.p
-    run.s = s = p.surface.load()
+    run.s = s = p.surface.load(Ticker(run.log)) if p.surface.several else p.surface.load()
     if p.surface.several:
         run.log(f"      {len(s.faces)} face(s): {s.name}")
         for x in s.skipped:
@@ -204,7 +204,9 @@ def _sketch_shell(run, spacing) -> None:
     s = run.s
     _shell_layout(run)
     umb, regions, by_face = [], [], {}
+    tick = Ticker(run.log)
     for f, (face, index) in enumerate(zip(s.faces, s.indices)):
+        tick(f"umbilics: face {f + 1}/{len(s.faces)}")
         try:
             search = find_all(face)
             by_face[f] = search.points
@@ -214,7 +216,7 @@ def _sketch_shell(run, spacing) -> None:
             regions.append({"kind": "whole face", "area": float(face.area), "note": str(e), "face": index})
     write_json(run.out / "umbilics.json", {"surface": str(run.p.surface.path), "unit": run.unit, "faces": s.indices,
                                            "umbilics": [x.to_dict() for x in umb], "regions": regions})
-    sk = shell_sketch(s, spacing, by_face, crease_deg=run.p.crease_deg)
+    sk = shell_sketch(s, spacing, by_face, crease_deg=run.p.crease_deg, progress=tick)
     sk.umbilics = umb
     if sk.lines:
         write_sketch_step(run.out / "lpc.step", sk, protect=[run.p.surface.path])
@@ -231,7 +233,7 @@ def _shell_layout(run):
 
     if "shell" not in run.data:
         s = run.s
-        lay = shell_layout(s, run.panel, run.levels, crease_deg=run.p.crease_deg)
+        lay = shell_layout(s, run.panel, run.levels, crease_deg=run.p.crease_deg, progress=Ticker(run.log))
         for f, o in lay.orient.items():
             s.orient[f] = o
         run.data["shell"] = lay
@@ -536,13 +538,13 @@ def _top_down(run, mesh) -> dict:
 
 def _panels(run) -> None:
     """Panels with thickness, schedule and flat patterns, verified on re-read; rejects listed."""
-    from pqcad.fabricate import PanelOptions, PanelOutputs, run_panels
+    from pqcad.fabricate import PanelOutputs, run_panels
+    from pqcad.pipeline.steps import panel_options
 
     p, res, reached, out = run.p, run.data["res"], run.data["reached"], run.out
     name = "panels.step" if reached else "panels.NOT-REACHED.step"
     # the job's tolerance either way: a missed target flattens and flags only the faces beyond it
-    opts = PanelOptions(side=p.panel.side, edges=p.panel.edges, gap=run.gap, allow_nonplanar=not reached,
-                        tolerance=(run.kind, run.tol))
+    opts = panel_options(p.panel, run.unit, (run.kind, run.tol), not reached)
     files = PanelOutputs(out / name, out / "schedule.csv", out / "schedule.json", out / "flat.dxf", out / "rejects.obj")
     P, info, check, ptimes = run_panels(None, res.V, res.F, files, run.thickness, run.unit, opts, surface=run.s,
                                         surface_path=str(p.surface.path))

@@ -327,19 +327,28 @@ class PanelsResult:
     seconds: float
 
 
+def panel_options(o, unit: str, tolerance, allow_nonplanar: bool):
+    """The :class:`pqcad.fabricate.PanelOptions` of the panel parameters ``o``
+    (:class:`pqcad.pipeline.params.PanelParams`) in the model ``unit``: one place for
+    ``pqcad panels`` and ``pqcad panelize`` (density, sheet and the design surface included).
+    ``tolerance``: ``(kind, value)`` in the model unit, or None."""
+    from pqcad.fabricate import PanelOptions
+
+    return PanelOptions(side=o.side, edges=o.edges, gap=o.gap.to(unit), allow_nonplanar=allow_nonplanar,
+                        tolerance=tolerance, density=o.density, include_surface=o.include_surface,
+                        sheet=tuple(x.to("m") for x in o.sheet) if o.sheet else None)  # the nesting takes metres
+
+
 def panels(p, log=_quiet) -> PanelsResult:
     """``pqcad panels``: panel solids (verified STEP), schedule and flat patterns of a planar mesh."""
-    from pqcad.fabricate import PanelOptions, PanelOutputs, run_panels
+    from pqcad.fabricate import PanelOutputs, run_panels
 
     t0 = time.perf_counter()
     m = read_mesh(p.source)
     if m.note:
         log(m.note)
     u, o = m.unit, p.panel
-    opts = PanelOptions(side=o.side, edges=o.edges, gap=o.gap.to(u), allow_nonplanar=p.allow_nonplanar,
-                        tolerance=(p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None,
-                        density=o.density, include_surface=o.include_surface,
-                        sheet=tuple(x.to("m") for x in o.sheet) if o.sheet else None)  # the nesting takes metres
+    opts = panel_options(o, u, (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None, p.allow_nonplanar)
     P, _info, _check, _t = run_panels(
         p.source.mesh, m.V, m.F, PanelOutputs(p.output, p.schedule, p.json, p.dxf), o.thickness.to(u), u, opts,
         surface=m.surface, surface_path=p.source.surface.path if p.source.surface else None)
