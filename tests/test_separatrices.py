@@ -71,3 +71,34 @@ def test_monkey_saddle_star_separatrices_meet_and_reach_the_boundary():
     assert sum(L.end == ("singularity", 1 - L.start[1]) for L in lines) == 1
     assert _euler_ok(edges, patches)
     assert all(3 <= len(sp.patch_corners(s, c, 0.5)) <= 4 for c in patches)
+
+
+def test_square_plate_with_a_hole_four_sided_patches(tmp_path):
+    """A flat 20 m square plate with a round hole 10 m across: no curvature, so the cross
+    field is the boundary's alone; Poincare-Hopf (the square's four corners turn once, the
+    hole not at all) asks for index -1 inside, four valence-5 points, one on each diagonal
+    (the plate's symmetry); their separatrices cut it into 12 patches, every one four-sided
+    (the layout is built, not refused), and the mesh is symmetric about both axes."""
+    from pqcad.cad import make
+    from pqcad.cad.io import write_step
+    from pqcad.geometry import analytic
+    from pqcad.topology.patches import patch_layout
+
+    P = analytic.MongePatch("plate", (-10.0, 10.0), (-10.0, 10.0), degree=1, **analytic._poly({(0, 0): 0.0}))
+    t = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    hole = np.column_stack([0.5 + 0.25 * np.cos(-t), 0.5 + 0.25 * np.sin(-t)])
+    write_step(tmp_path / "plate.step", make.trimmed_face(make.geom_bspline(P.bspline()), [hole], natural_outer=True),
+               "m")
+    s = pqcad.load(tmp_path / "plate.step")
+    V, F, uv, info = patch_layout(s, 1.0, 1, ())
+    sing = info["singularities"]
+    assert [x["valence"] for x in sing] == [5, 5, 5, 5] and info["patches"] == 12
+    for x in sing:  # on a diagonal, between the hole (r = 5) and the corner
+        px, py = x["position"][:2]
+        assert abs(abs(px) - abs(py)) <= 0.5 and 5.0 < np.hypot(px, py) < 10.0 * np.sqrt(2)
+    from scipy.spatial import cKDTree
+
+    for axis in (0, 1):
+        W = V.copy()
+        W[:, axis] *= -1
+        assert cKDTree(V).query(W)[0].max() <= 0.1
