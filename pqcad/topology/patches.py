@@ -36,6 +36,7 @@ from pqcad.topology.counts import solve_counts
 from pqcad.topology.auto import crude_mesh
 from pqcad.topology.quadmesh import LayoutError
 from pqcad.topology.registry import Layout, register
+from pqcad.topology.sizing import edge_profiles
 
 #: the smoothing length of the field, in crude edges (at least ``1 / MIN_FIELD_SHARE`` of the face)
 FIELD_LENGTH = 1.0
@@ -44,10 +45,14 @@ FIELD_LENGTHS = (1.0, 0.5)
 MIN_FIELD_SHARE = 40.0
 
 
-def _sample(surface, uv, n: int) -> np.ndarray:
-    """``(n + 1, 2)`` points of the polyline ``uv (m, 2)`` at equal 3D arc length, ends kept."""
+def _sample(surface, uv, n: int, density=None) -> np.ndarray:
+    """``(n + 1, 2)`` points of the polyline ``uv (m, 2)`` at equal 3D arc length (or, with
+    ``density (m,)`` per unit length, at equal integrals of it), ends kept."""
     P = surface.evaluate(uv, 0)["S"]
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    ds = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    if density is not None:
+        ds = ds * np.maximum(0.5 * (density[1:] + density[:-1]), 1e-300)
+    s = np.concatenate([[0.0], np.cumsum(ds)])
     q = np.linspace(0.0, s[-1], n + 1)
     out = np.column_stack([np.interp(q, s, uv[:, 0]), np.interp(q, s, uv[:, 1])])
     out[0], out[-1] = uv[0], uv[-1]
@@ -109,14 +114,16 @@ def split_short_patches(surface, edges, patches) -> list | None:
     return out
 
 
-def edge_counts(surface, edges, sides, target: float):
+def edge_counts(surface, edges, sides, target):
     """Crude edges per graph edge: one integer program over the patches' opposite sides.
+    ``target``: the crude edge's length, one for all or one per graph edge.
 
     Returns
     -------
     n : (E,) int, counts : :class:`pqcad.topology.counts.Counts`
     """
     lengths = list(_edge_lengths(surface, edges))
+    target = [float(x) for x in np.broadcast_to(np.asarray(target, float), (len(edges),))]
     E = len(edges)
     ids, sums, rows = {}, [], []
     for four in sides:
@@ -130,10 +137,11 @@ def edge_counts(surface, edges, sides, target: float):
                 ids[parts] = E + len(ids)
                 sums.append((ids[parts], list(parts)))
                 lengths.append(sum(lengths[e] for e in parts))
+                target.append(lengths[-1] / sum(lengths[e] / target[e] for e in parts))
             row.append(ids[parts])
         rows.append(row)
     L = np.array(lengths)
-    got = solve_counts(np.array(rows, int), L, np.full(len(L), target), sums=sums)
+    got = solve_counts(np.array(rows, int), L, np.array(target), sums=sums)
     return got.per_side[:E].astype(int), got
 
 
@@ -261,7 +269,8 @@ def cancel_pairs(sings, reach: float) -> list:
     return [x for x in sings if id(x) not in drop]
 
 
-def patch_layout(surface, panel_size: float, levels: int, umbilics=(), field_length: float = FIELD_LENGTH):
+def patch_layout(surface, panel_size: float, levels: int, umbilics=(), field_length: float = FIELD_LENGTH,
+                 aniso: bool = False):
     """The quad patch layout of a face for ``panel_size`` after ``levels`` subdivisions.
 
     Parameters
@@ -270,6 +279,8 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=(), field_len
     umbilics : step 1's umbilics (objects with ``point``), to say which each singular point
         stands for
     field_length : the field's smoothing length in crude edges
+    aniso : crude edges shorter where the surface bends tightly along them, spaced by that
+        need (:mod:`pqcad.topology.sizing`); the crude edge is the upper bound
 
     Returns
     -------
@@ -299,13 +310,21 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=(), field_len
         patches = sp.patch_cycles(edges, surface)
     _check_cover(surface, patches)
     sides = patch_sides(surface, edges, patches, w)
-    n, counts = edge_counts(surface, edges, sides, edge)
-    samples = [_sample(surface, uv, int(k)) for (_, _, uv), k in zip(edges, n)]
+    dens = [None] * len(edges)
+    target = edge
+    if aniso:
+        raw = [uv for _, _, uv in edges]
+        dens = edge_profiles(surface, edges, sides, panel_size, edge, lambda sd: _side_points(raw, sd))
+        L = _edge_lengths(surface, edges)
+        target = [Le / max(float(np.sum(np.linalg.norm(np.diff(surface.evaluate(uv, 0)["S"], axis=0), axis=1)
+                                        * 0.5 * (d[1:] + d[:-1]))), 1e-300) for Le, (_, _, uv), d in zip(L, edges, dens)]
+    n, counts = edge_counts(surface, edges, sides, target)
+    samples = [_sample(surface, uv, int(k), d) for (_, _, uv), k, d in zip(edges, n, dens)]
     grids = [patch_grid([_side_points(samples, side) for side in four]) for four in sides]
     grids = [harmonic_grid(G) if _folds(G) else G for G in grids]
     V, F, uv = _assemble(surface, grids)
     _check_cells(uv, F)
-    info = {"field_length": field_length, "singularities": [x.as_dict() for x in sings], "separatrices": sum(x.valence for x in sings),
+    info = {"field_length": field_length, "anisotropic": aniso, "singularities": [x.as_dict() for x in sings], "separatrices": sum(x.valence for x in sings),
             "traced_lines": len(lines),
             "patches": len(patches), "graph_edges": len(edges), "counts_relaxed": bool(counts.relaxed),
             "counts_out_of_band": int(len(counts.out_of_band))}
