@@ -6,10 +6,14 @@ ended NOT-REACHED / panels rejected, exit 3), then the new one. :class:`Job`:
 1. checks OUTDIR before any work (:func:`check_outdir`): absent, or a folder holding a
    pqcad run (its ``report.json`` and the files it lists) -- a file, a device, a symbolic
    link or a folder of other files is refused (exit 2) rather than replaced;
-2. takes the lock ``OUTDIR.lock`` beside it (``fcntl.flock``, holding the pid): a second
-   run on the same OUTDIR is refused (exit 2) while the first runs;
-3. removes what a killed run left (``OUTDIR.staging-<pid>``, ``OUTDIR.old-<pid>``; an old
-   run whose swap was cut short is put back);
+2. takes the lock ``OUTDIR.lock`` beside it (``fcntl.flock``; opened without following a
+   symbolic link, which is refused): a second run on the same OUTDIR is refused (exit 2)
+   while the first runs. The lock file holds the run's pid and its *journal*: a line
+   ``staging NAME`` before the staging folder is made, ``old NAME`` before OUTDIR is
+   renamed aside in the swap;
+3. removes what a killed run left: only the folders its journal (the lock file it left)
+   names (an old run whose swap was cut short is put back). A folder that merely looks like
+   a leftover (``OUTDIR.old-1``, a user's backup) is never removed or renamed;
 4. gives the run an empty staging folder ``OUTDIR.staging-<pid>`` to write into;
 5. at the end: on success swaps it in (OUTDIR -> ``OUTDIR.old-<pid>``, staging ->
    OUTDIR, the old one removed, with SIGINT/SIGTERM held back meanwhile); on any error or
@@ -172,6 +176,17 @@ def _check_replaceable(out: Path) -> None:
                          "refusing to replace it; move it away or choose another folder", out)
 
 
+def _journal(text: str) -> list:
+    """``[(kind, name)]`` of a lock file's journal lines (``staging NAME``, ``old NAME``), the
+    names plain (no path separator, no ``..``); other lines (the pid) are skipped."""
+    out = []
+    for line in text.splitlines():
+        kind, _, name = line.strip().partition(" ")
+        if kind in ("staging", "old") and name and "/" not in name and name not in (".", ".."):
+            out.append((kind, name))
+    return out
+
+
 def file_digest(path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -200,12 +215,19 @@ class Job:
         self.path = self.parent / f"{self.name}{STAGING}{self.pid}"
         self.lock_path = self.parent / f"{self.name}{LOCK}"
         self._lock_fd = None
+        self._stale = []
         self._made = []
 
     # ------------------------------------------------------------------ lock
     def _lock(self) -> None:
         while True:
-            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+            except OSError as exc:
+                if exc.errno == errno.ELOOP:
+                    raise InputError(f"the lock {self.lock_path} is a symbolic link, not pqcad's: remove it",
+                                     self.final) from None
+                raise
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as exc:
@@ -221,11 +243,18 @@ class Job:
             except FileNotFoundError:
                 same = False
             if same:
+                self._stale = _journal(os.pread(fd, 1 << 16, 0).decode(errors="replace"))
                 os.ftruncate(fd, 0)
                 os.pwrite(fd, f"{self.pid}\n".encode(), 0)
                 self._lock_fd = fd
                 return
             os.close(fd)
+
+    def _note(self, kind: str, path: Path) -> None:
+        """Add ``kind NAME`` to the journal in the lock file (flushed) before making ``path``."""
+        line = f"{kind} {path.name}\n".encode()
+        os.pwrite(self._lock_fd, line, os.fstat(self._lock_fd).st_size)
+        os.fsync(self._lock_fd)
 
     def _unlock(self) -> None:
         if self._lock_fd is None:
@@ -237,18 +266,19 @@ class Job:
 
     # ------------------------------------------------------------------ stale folders
     def _clean_stale(self) -> None:
-        """What a killed run left (its staging folder, an old run not yet removed or put back).
+        """What a killed run left, as the journal of its lock file names it (its staging folder,
+        an old run not yet removed or put back); nothing else.
 
         Called with the lock held: no other run on this folder is alive, so all are stale.
         """
-        for entry in sorted(os.listdir(self.parent)):
-            for tag in (STAGING, OLD):
-                if entry.startswith(self.name + tag) and entry[len(self.name + tag):].isdigit():
-                    p = self.parent / entry
-                    if tag == OLD and not os.path.lexists(self.final):
-                        os.rename(p, self.final)  # the swap was cut between its two renames
-                    else:
-                        shutil.rmtree(p, ignore_errors=True)
+        for kind, name in self._stale:
+            p = self.parent / name
+            if not p.is_dir() or p.is_symlink():
+                continue
+            if kind == "old" and not os.path.lexists(self.final):
+                os.rename(p, self.final)  # the swap was cut between its two renames
+            else:
+                shutil.rmtree(p, ignore_errors=True)
 
     # ------------------------------------------------------------------ context
     def __enter__(self) -> "Job":
@@ -263,6 +293,7 @@ class Job:
                 self._made.append(p)
             self._lock()
             self._clean_stale()
+            self._note("staging", self.path)
             self.path.mkdir()
         except BaseException as exc:
             self._cleanup()
@@ -288,6 +319,7 @@ class Job:
         old = self.parent / f"{self.name}{OLD}{self.pid}"
         had = os.path.lexists(self.final)
         if had:
+            self._note("old", old)
             os.rename(self.final, old)
         os.rename(self.path, self.final)
         fd = os.open(self.parent, os.O_RDONLY)
