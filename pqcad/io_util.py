@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import stat
 import tempfile
 from pathlib import Path
@@ -174,3 +175,64 @@ def write_text(path, text: str, protect=(), error=InputError) -> Path:
 def write_json(path, obj, protect=()) -> Path:
     """Write JSON atomically (numpy arrays and scalars become lists and numbers)."""
     return write_text(path, json.dumps(obj, indent=1, default=_default) + "\n", protect)
+
+
+@contextlib.contextmanager
+def signals_held():
+    """SIGINT and SIGTERM wait until the block ends (a swap or a clean-up is not cut in half)."""
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    try:
+        before = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (ValueError, OSError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+@contextlib.contextmanager
+def file_set(paths, protect=(), error=InputError):
+    """The outputs of one command as one set: a temporary beside each of ``paths`` to write
+    into (``dict`` final path -> temporary); when the block ends without error every
+    temporary that was written lands on its path (renamed, with SIGINT and SIGTERM held),
+    else every one is removed and no path is touched: a failed verification, a full disk or
+    an interruption never leaves a new file beside an old one, nor a bad file over a good one.
+
+    ``paths``: the final paths (None entries are skipped); a temporary left empty (its writer
+    did not run, e.g. no rejects) is not renamed. Two paths naming one file are refused
+    before any work (one output would overwrite the other).
+    """
+    finals = [check_target(p, protect, error) for p in paths if p is not None]
+    seen = {}
+    for p in finals:
+        key = os.path.realpath(p)
+        if key in seen:
+            raise error(f"two outputs name one file ({seen[key]} and {p})", p)
+        seen[key] = p
+    temps = {}
+    try:
+        for p in finals:
+            try:
+                fd, tmp = tempfile.mkstemp(prefix="." + p.name + ".", suffix=p.suffix or ".tmp",
+                                           dir=p.parent if str(p.parent) else ".")
+            except OSError as exc:
+                raise error(f"cannot write file: {exc.strerror or exc}", p) from None
+            os.close(fd)
+            temps[p] = Path(tmp)
+        yield dict(temps)
+        with signals_held():
+            for p, tmp in temps.items():
+                if os.path.exists(tmp) and os.path.getsize(tmp) > 0:
+                    os.chmod(tmp, _mode())
+                    check_target(p, protect, error)
+                    os.replace(tmp, p)
+            for folder in {p.parent for p in temps}:
+                _fsync_dir(folder if str(folder) else ".")
+    except OSError as exc:
+        raise error(f"cannot write file: {exc.strerror or exc}") from None
+    finally:
+        for tmp in temps.values():
+            if os.path.lexists(tmp):
+                os.unlink(tmp)

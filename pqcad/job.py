@@ -39,6 +39,7 @@ import sys
 from pathlib import Path
 
 from pqcad.errors import InputError
+from pqcad.io_util import signals_held as _signals_held
 
 STAGING, OLD, LOCK = ".staging-", ".old-", ".lock"
 ALWAYS_ALLOWED = ("report.json", "report.html", "NOT-REACHED.txt")  # pqcad files an older report may not list
@@ -97,21 +98,6 @@ def check_interrupted() -> None:
     :func:`handle_signals`); nothing otherwise."""
     if _PENDING:
         raise Interrupted(_PENDING[0])
-
-
-@contextlib.contextmanager
-def _signals_held():
-    """SIGINT and SIGTERM wait until the block ends (a swap or a clean-up is not cut in half)."""
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    try:
-        before = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    except (ValueError, OSError):
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _read_report(folder: Path):

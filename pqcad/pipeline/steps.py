@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pqcad.errors import InputError
+from pqcad.io_util import file_set
 from pqcad.mesh import Mesh
 from pqcad.pipeline.inputs import NEAR_FRACTION, read_controls, read_mesh, read_seed_file
 from pqcad.topology.layouts import job_crude
@@ -349,8 +350,14 @@ def panels(p, log=_quiet) -> PanelsResult:
         log(m.note)
     u, o = m.unit, p.panel
     opts = panel_options(o, u, (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None, p.allow_nonplanar)
-    P, _info, _check, _t = run_panels(
-        p.source.mesh, m.V, m.F, PanelOutputs(p.output, p.schedule, p.json, p.dxf), o.thickness.to(u), u, opts,
-        surface=m.surface, surface_path=p.source.surface.path if p.source.surface else None)
+    rejects = p.output.with_name(p.output.stem + ".rejects.obj")
+    finals = (p.output, p.schedule, p.json, p.dxf, rejects)
+    inputs = [x for x in (p.source.mesh, p.source.surface.path if p.source.surface else None) if x]
+    with file_set(finals, protect=inputs) as tmp:  # the set lands whole, after the STEP verified
+        P, _info, _check, _t = run_panels(
+            p.source.mesh, m.V, m.F, PanelOutputs(*(tmp.get(Path(x)) if x else None for x in finals)),
+            o.thickness.to(u), u, opts, surface=m.surface,
+            surface_path=p.source.surface.path if p.source.surface else None)
+    P.rejects_file = str(rejects) if P.rejects else None
     written = [x for x in (p.output, p.schedule, p.json, p.dxf, P.rejects_file) if x]
     return PanelsResult(P, written, o.thickness.to(u), u, int(len(m.F)), time.perf_counter() - t0)
