@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pqcad.cad.surface import ClosestPoint
 from pqcad.geometry import spread
@@ -117,7 +118,7 @@ class CompoundSurface:
             for k, sel in groups:  # a foot on the face's boundary: the point may have crossed a join
                 self._try_faces(P, sel[onb[sel]], self.neighbours[k], best, tol, max_iter, seeded=True)
         else:
-            self._try_faces(P, np.arange(n), range(len(self.faces)), best, tol, max_iter)
+            self._cold(P, best, tol, max_iter)
         fuv, S, d, onb = best
         free = onb.copy()
         free[onb] = self._near_free(S[onb])
@@ -127,17 +128,85 @@ class CompoundSurface:
         """Closest points of ``P[idx]`` on ``faces`` (cold, from ``uv0``, or ``seeded`` from each
         face's nearest grid or boundary sample: one Newton run, for points next to a join), kept where
         nearer than ``best`` (``fuv, S, d, onb``, updated; on a tie the face whose foot is inside wins)."""
-        fuv, S, d, onb = best
         if not len(idx):
             return
         for k in faces:
             start = self.faces[k].seed_uv_near_boundary(P[idx]) if seeded else uv0
-            cp = self.faces[k].closest_point(P[idx], uv0=start, tol=tol, max_iter=max_iter)
-            better = (cp.distance < d[idx] - self.tol) | ((cp.distance <= d[idx] + self.tol) & onb[idx]
-                                                          & ~cp.on_boundary)
-            j = idx[better]
-            fuv[j, 0], fuv[j, 1:], S[j], d[j], onb[j] = (k, cp.uv[better], cp.points[better],
-                                                         cp.distance[better], cp.on_boundary[better])
+            self._keep(idx, k, self.faces[k].closest_point(P[idx], uv0=start, tol=tol, max_iter=max_iter), best)
+
+    def _cold(self, P, best, tol, max_iter) -> None:
+        """The search of every face in turn (:meth:`_try_faces` over all faces, in order) for
+        the points ``P (N, 3)``, each face asked only for the points it could win.
+
+        A face is accepted in that search only within ``tol`` of the state it meets, which is
+        never farther than ``2 tol`` beyond the nearest foot ``m`` among the faces before it;
+        and dropping every face whose foot is farther than ``m + 4 tol`` leaves the search's
+        result as it is. So a point is asked of its nearest sample's face first, then of each
+        face whose box (:attr:`_search_boxes`, holding the face) lies within ``4 tol`` of the
+        nearest foot found so far, and the search runs over the faces it was asked of: the
+        same result as asking every face, at a cost of a few faces per point.
+        """
+        n = len(P)
+        asked = [[] for _ in self.faces]  # per face: (point indices, ClosestPoint)
+        r = np.full(n, np.inf)  # the nearest foot found so far
+        tree, owner = self._sample_tree
+        first = owner[tree.query(P)[1]]
+        for k in np.unique(first):
+            idx = np.flatnonzero(first == k)
+            cp = self.faces[k].closest_point(P[idx], tol=tol, max_iter=max_iter)
+            asked[k].append((idx, cp))
+            r[idx] = np.minimum(r[idx], cp.distance)
+        for k, face in enumerate(self.faces):
+            ask = self.box_gap(k, P) <= r + 4.0 * self.tol
+            ask[first == k] = False
+            idx = np.flatnonzero(ask)
+            if len(idx):
+                cp = face.closest_point(P[idx], tol=tol, max_iter=max_iter)
+                asked[k].append((idx, cp))
+                r[idx] = np.minimum(r[idx], cp.distance)
+        for k, runs in enumerate(asked):
+            for idx, cp in runs:
+                self._keep(idx, k, cp, best)
+
+    def _keep(self, idx, k, cp, best) -> None:
+        """Keep face ``k``'s closest points ``cp`` of the points ``idx`` where they beat ``best``."""
+        fuv, S, d, onb = best
+        better = (cp.distance < d[idx] - self.tol) | ((cp.distance <= d[idx] + self.tol) & onb[idx] & ~cp.on_boundary)
+        j = idx[better]
+        fuv[j, 0], fuv[j, 1:], S[j], d[j], onb[j] = (k, cp.uv[better], cp.points[better], cp.distance[better],
+                                                     cp.on_boundary[better])
+
+    @cached_property
+    def _sample_tree(self):
+        """A KD-tree of 9 x 9 samples of each face's parameter box and the face of each sample."""
+        g = (np.arange(9) + 0.5) / 9.0
+        pts, owner = [], []
+        for k, f in enumerate(self.faces):
+            u0, u1, v0, v1 = f.bounds
+            U, V = np.meshgrid(u0 + g * (u1 - u0), v0 + g * (v1 - v0), indexing="ij")
+            pts.append(f.points(np.column_stack([U.ravel(), V.ravel()])))
+            owner.append(np.full(U.size, k))
+        return cKDTree(np.concatenate(pts)), np.concatenate(owner)
+
+    def box_gap(self, k: int, P) -> np.ndarray:
+        """Distance ``(N,)`` of the points ``P (N, 3)`` to a box holding face ``k`` (its bounding
+        box and boundary samples, widened a little, :attr:`_search_boxes`): at most the distance
+        to the face, 0 inside the box."""
+        lo, hi = self._search_boxes
+        P = np.asarray(P, float).reshape(-1, 3)
+        return np.linalg.norm(np.maximum(np.maximum(lo[k] - P, P - hi[k]), 0.0), axis=1)
+
+    @cached_property
+    def _search_boxes(self):
+        """Per face a box ``lo, hi (F, 3)`` holding every closest point it can give: its bounding
+        box and its boundary edges' samples, widened by a thousandth of its size and ``2 tol``."""
+        lo, hi = [], []
+        for f in self.faces:
+            pts = np.concatenate([f.bbox] + [e.points for e in f.boundary_edges])
+            pad = 1e-3 * f.size + 2.0 * self.tol
+            lo.append(pts.min(axis=0) - pad)
+            hi.append(pts.max(axis=0) + pad)
+        return np.array(lo), np.array(hi)
 
     def _near_free(self, S) -> np.ndarray:
         """Points within ``tol`` of a free edge (on the compound's own boundary)."""
@@ -178,16 +247,26 @@ class CompoundSurface:
         its points that lie on each other face (within ``tol``), ``{face: share}``. One
         closest-point call per other face, for all the edges whose points its box meets."""
         out = [{} for _ in samples]
-        for j, g in enumerate(self.faces):
+        if not samples:
+            return out
+        allp = np.concatenate(samples)
+        boxes = np.array([g.bbox for g in self.faces])  # (F, 2, 3)
+        near = np.all((boxes[:, 0] - self.tol <= allp.max(axis=0)) & (boxes[:, 1] + self.tol >= allp.min(axis=0)),
+                      axis=1)
+        for j in (int(x) for x in np.flatnonzero(near)):  # the faces whose boxes meet the samples' box
+            g = self.faces[j]
             if j == k:
                 continue
             hit = [i for i, pts in enumerate(samples) if _boxes_meet(g.bbox, pts, self.tol)]
             if not hit:
                 continue
-            d = g.closest_point(np.concatenate([samples[i] for i in hit])).distance
-            ends = np.cumsum([len(samples[i]) for i in hit])
+            # only the samples in the face's box can lie on it: the others count as off it
+            ins = [np.flatnonzero(self.box_gap(j, samples[i]) <= self.tol) for i in hit]
+            Q = np.concatenate([samples[i][q] for i, q in zip(hit, ins)])
+            d = g.closest_point(Q).distance if len(Q) else np.zeros(0)
+            ends = np.cumsum([len(q) for q in ins])
             for i, di in zip(hit, np.split(d, ends[:-1])):
-                out[i][j] = float(np.mean(di <= self.tol))
+                out[i][j] = float(np.count_nonzero(di <= self.tol) / len(samples[i]))
         return out
 
     @cached_property
@@ -201,8 +280,6 @@ class CompoundSurface:
     @cached_property
     def _free_tree(self):
         """A KD-tree of the free edges' samples and the longest gap between two of them."""
-        from scipy.spatial import cKDTree
-
         A, B = self._free_segments[:2]
         return cKDTree(np.concatenate([A, B])), float(np.linalg.norm(B - A, axis=1).max())
 

@@ -94,7 +94,7 @@ def load_surface(path, face: int | None = None) -> Surface:
         raise InputError(str(exc), path) from None
 
 
-def load_compound(path, faces="all", tol: float | None = None):
+def load_compound(path, faces="all", tol: float | None = None, progress=None):
     """Several faces of a file as one :class:`~pqcad.cad.compound.CompoundSurface`.
 
     Parameters
@@ -103,6 +103,7 @@ def load_compound(path, faces="all", tol: float | None = None):
     faces : "all" or a sequence of face indices
     tol : float, optional: the distance under which faces touch (default: the sewing
         tolerance of :func:`pqcad.cad.shell.default_tolerance`)
+    progress : callable, optional: ``progress(message)`` hears of each face read
 
     Returns
     -------
@@ -125,7 +126,9 @@ def load_compound(path, faces="all", tol: float | None = None):
         if not 0 <= i < len(cad.faces):
             raise InputError(f"face {i} does not exist (the file has faces 0..{len(cad.faces) - 1})", cad.path)
     used, surfaces, skipped = [], [], []
-    for i in idx:
+    for k, i in enumerate(idx):
+        if progress:
+            progress(f"reading the faces: {k + 1}/{len(idx)}")
         try:
             surfaces.append(Surface(cad.faces[i], unit=cad.unit, name=_name(cad, i), allow_plane=True))
             used.append(i)

@@ -84,7 +84,7 @@ def _write_and_verify(P, outputs, unit, face, protect, times):
 
 
 def run_panels(mesh_path, V, F, outputs, thickness, unit, options=None, surface=None, surface_path=None,
-               **legacy):
+               progress=None, **legacy):
     """Build, write and verify the panels of a planar mesh (``pqcad panels`` and ``panelize``).
 
     Parameters
@@ -98,6 +98,8 @@ def run_panels(mesh_path, V, F, outputs, thickness, unit, options=None, surface=
         ``edges=``, ``gap=``, ``tolerance=``, ``allow_nonplanar=``, ``density=``, ``sheet=``,
         ``include_surface=`` override its fields); ``ids=`` names the panels
     surface : :class:`pqcad.cad.Surface`, optional: outside side, surface distances
+    progress : callable, optional: ``progress(message)`` hears of each stage done (built,
+        written and verified)
 
     Faces that cannot become panels are left out: ``panels.rejects`` lists them (mesh face
     index, centre, reason) and, when there are any, they are written to ``outputs.rejects_obj``.
@@ -118,6 +120,8 @@ def run_panels(mesh_path, V, F, outputs, thickness, unit, options=None, surface=
         kw["surface_distance"] = lambda X: surface.closest_point(X).distance
     P = build_panels(V, F, thickness, opt, ids=ids, rejects=True, **kw)
     times["build"] = time.perf_counter() - t
+    if progress:
+        progress(f"panels: {len(F)} built in {times['build']:.0f} s, writing and verifying {Path(outputs.step).name}")
     step = Path(outputs.step)
     rejects_obj = outputs.rejects_obj or step.with_name(step.stem + ".rejects.obj")
     P.rejects_file = None
@@ -127,6 +131,8 @@ def run_panels(mesh_path, V, F, outputs, thickness, unit, options=None, surface=
     protect = [p for p in (mesh_path, surface_path) if p]
     face = surface.face if (surface is not None and opt.include_surface) else None
     info, check = _write_and_verify(P, outputs, unit, face, protect, times)
+    if progress:
+        progress("panels: verified on re-read, writing the schedule and the flat patterns")
     if outputs.schedule or outputs.schedule_json:
         write_schedule(outputs.schedule, outputs.schedule_json, P, unit, density=opt.density, protect=protect)
     if outputs.dxf:

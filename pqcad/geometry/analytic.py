@@ -8,7 +8,7 @@ freeform); quadrics and tori are exact rational B-splines made by OpenCascade.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -323,23 +323,35 @@ MONGE_FIXTURES = {p.name: p for p in (ELLIPTIC_PARABOLOID, HYPERBOLIC_PARABOLOID
                                          COURT_ROOF)}
 
 
-def grid_patches(patch: MongePatch, n: int, m: int, poles: tuple = (6, 6)) -> list:
+def grid_patches(patch: MongePatch, n: int, m: int, poles: tuple = (6, 6), stagger: bool = False,
+                 jitter: float = 0.0, seed: int = 0) -> list:
     """``patch`` cut into an ``n x m`` grid of height-field patches (issue 26: shells of
     hundreds of faces), each its own bicubic interpolation of ``patch.f`` over its
     sub-rectangle at ``poles (nu, nv)`` Greville points.
 
     Neighbours share their side exactly: a clamped interpolant's boundary curve is the 1D
-    interpolant of the height field along that line, the same for both patches.
+    interpolant of the height field along that line, the same for both patches. With
+    ``stagger`` every odd column is shifted by half a cell along ``y`` (brickwork, half cells
+    at its ends): each side between two columns meets two faces, a T-junction at its middle.
+    With ``jitter`` each column's inner cuts along ``y`` move by up to that share of a cell
+    (uniform, from ``seed``): T-junctions everywhere, as a designer's patch layout has them.
 
     Returns
     -------
-    list of :class:`MongePatch` (``n * m``), row by row along ``y`` then ``x``: patch
-    ``i * m + j`` covers ``x`` cell ``i`` and ``y`` cell ``j``
+    list of :class:`MongePatch` (``n * m``, and ``n // 2`` more with ``stagger``), column by
+    column along ``x``, each from low to high ``y``
     """
-    from dataclasses import replace
-
+    rng = np.random.default_rng(seed)
     xs = np.linspace(*patch.x_range, int(n) + 1)
     ys = np.linspace(*patch.y_range, int(m) + 1)
-    return [replace(patch, name=f"{patch.name}_{i}_{j}", x_range=(float(xs[i]), float(xs[i + 1])),
-                    y_range=(float(ys[j]), float(ys[j + 1])), degree=3, poles=tuple(poles))
-            for i in range(int(n)) for j in range(int(m))]
+    h = ys[1] - ys[0]
+    out = []
+    for i in range(int(n)):
+        cuts = ys.copy()
+        if stagger and i % 2:
+            cuts = np.concatenate([ys[:1], 0.5 * (ys[:-1] + ys[1:]), ys[-1:]])
+        cuts[1:-1] += float(jitter) * h * rng.uniform(-0.5, 0.5, len(cuts) - 2)
+        out += [replace(patch, name=f"{patch.name}_{i}_{j}", x_range=(float(xs[i]), float(xs[i + 1])),
+                        y_range=(float(cuts[j]), float(cuts[j + 1])), degree=3, poles=tuple(poles))
+                for j in range(len(cuts) - 1)]
+    return out

@@ -106,12 +106,14 @@ class SurfaceRef:
         """Several faces joined into one design surface (``--face all`` or a list)."""
         return isinstance(self.face, (str, tuple))
 
-    def load(self):
+    def load(self, progress=None):
+        """The surface, or the compound of several faces (``progress(message)`` hears of each
+        face read, :func:`pqcad.cad.faces.load_compound`)."""
         from pqcad.cad import load_surface
         from pqcad.cad.faces import load_compound
 
         if self.several:
-            return load_compound(self.path, self.face)
+            return load_compound(self.path, self.face, progress=progress)
         return load_surface(self.path, self.face)
 
 

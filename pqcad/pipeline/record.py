@@ -34,6 +34,23 @@ def _reset_peak() -> bool:
         return False
 
 
+class Ticker:
+    """Progress inside a long step: ``tick(message)`` logs ``message`` (indented like the
+    step's other lines) when ``every`` seconds have passed since the last line or the start,
+    and is silent otherwise (a step over hundreds of faces says where it is every few seconds;
+    a short one says nothing more)."""
+
+    def __init__(self, log, every: float = 5.0, indent: str = "      "):
+        self.log, self.every, self.indent = log, float(every), indent
+        self.last = time.perf_counter()
+
+    def __call__(self, message: str) -> None:
+        now = time.perf_counter()
+        if self.log is not None and now - self.last >= self.every:
+            self.last = now
+            self.log(f"{self.indent}{message}")
+
+
 @dataclass
 class StepRecord:
     """One step of a job: its name, wall seconds and peak resident memory during it."""

@@ -18,7 +18,7 @@ from pqcad.errors import InputError, UmbilicEverywhere
 from pqcad.sketch.lpc import FAMILIES, Line, Sketch, network_step, spine_sketch, trace
 
 
-def shell_sketch(cs, spacing: float, umbilics=None, crease_deg: float = 5.0, rounds: int = 1) -> Sketch:
+def shell_sketch(cs, spacing: float, umbilics=None, crease_deg: float = 5.0, rounds: int = 1, progress=None) -> Sketch:
     """Spine sketches of every face of ``cs`` and their continuations across smooth joins.
 
     Parameters
@@ -28,14 +28,18 @@ def shell_sketch(cs, spacing: float, umbilics=None, crease_deg: float = 5.0, rou
     umbilics : dict face position -> list of umbilics, optional (lines stop at them)
     crease_deg : float: joins meeting at a larger angle stop the lines
     rounds : int: how many joins a line is continued over (each face has its own lines too)
+    progress : callable, optional: ``progress(message)`` hears of each face sketched and each
+        face whose line ends are continued
 
     Returns
     -------
     Sketch; ``params["continued"]`` counts the lines continued across joins.
     """
     umbilics = umbilics or {}
+    progress = progress or (lambda msg: None)
     lines, steps = [], {}
     for f, face in enumerate(cs.faces):
+        progress(f"lines of curvature: face {f + 1}/{len(cs.faces)}")
         try:
             steps[f] = network_step(face, spacing)
             sk = spine_sketch(face, spacing, steps[f], umbilics.get(f, []), rounds=0)
@@ -46,7 +50,7 @@ def shell_sketch(cs, spacing: float, umbilics=None, crease_deg: float = 5.0, rou
         lines += sk.lines
     todo, continued = list(lines), 0
     for _ in range(rounds):
-        new = _continue(cs, todo, steps, spacing, crease_deg)
+        new = _continue(cs, todo, steps, spacing, crease_deg, progress)
         continued += len(new)
         lines += new
         todo = new
@@ -71,12 +75,17 @@ def _ends(lines) -> list:
     return out
 
 
-def _continue(cs, lines, steps, spacing, crease_deg) -> list:
+def _continue(cs, lines, steps, spacing, crease_deg, progress=None) -> list:
     """The continuations of the line ends of ``lines`` that lie on a smooth join."""
     ends = _ends(lines)
     where = [None] * len(ends)
-    for f in sorted({e[0] for e in ends}):  # one closest-point call per face pair, not per end
-        mine = [i for i, e in enumerate(ends) if e[0] == f]
+    by_face = {}
+    for i, e in enumerate(ends):
+        by_face.setdefault(e[0], []).append(i)
+    for n, f in enumerate(sorted(by_face)):  # one closest-point call per face pair, not per end
+        if progress:
+            progress(f"lines across the joins: face {n + 1}/{len(by_face)}")
+        mine = by_face[f]
         for i, gu in zip(mine, _across(cs, f, np.array([ends[i][1] for i in mine]), crease_deg)):
             where[i] = gu
     seeds = {}
@@ -118,6 +127,9 @@ def _across(cs, f, P, crease_deg) -> list:
         idx = np.flatnonzero(left)
         if not len(idx):
             break
+        idx = idx[cs.box_gap(g, P[idx]) <= cs.tol]  # farther from its box, farther from the face
+        if not len(idx):
+            continue
         cp = cs.faces[g].closest_point(P[idx])
         on = cp.distance <= cs.tol
         if not on.any():

@@ -28,7 +28,7 @@ the surface exactly, and every join vertex is shared).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -52,6 +52,14 @@ class Side:
     param: np.ndarray | None = None  # (m,) Coons coordinate of each sample (a patch's side: uniform)
     axis: int = 0  # the Coons coordinate that varies along it: 0 s, 1 t
     tpoints: tuple = ()  # arc-length fractions where the layout has a T-point (a cut's end)
+    key: tuple = ()  # a patch's side: (region, s, t, k), the same samples wherever the key is the same
+    _probe: tuple = field(default=(), repr=False, compare=False)  # (17 samples, box lo, box hi), once known
+
+    def probe(self) -> tuple:
+        """17 samples spread along the side (its ends kept) and its box ``lo, hi (3,)``, for matching."""
+        if not self._probe:
+            self._probe = (spread(self.P, 17), self.P.min(axis=0), self.P.max(axis=0))
+        return self._probe
 
     def at(self, frac, space: str = "uv") -> np.ndarray:
         """``(u, v)`` (or the 3D points, ``space="3d"``) at fractions ``frac (q,)``: of the arc
@@ -298,13 +306,18 @@ def _unit(x):
     return x / n if n > 0 else x
 
 
-def match_sides(sides, tol: float):
+def match_sides(sides, tol: float, memo: dict | None = None):
     """Joins between sides of different patches, and where partly met sides must be cut.
+
+    Every side is compared with the sides whose boxes meet its box (found by a sweep along
+    the longest axis, :func:`meeting_boxes`: near-linear in the number of sides).
 
     Parameters
     ----------
     sides : list of list of :class:`Side` (one list per patch)
     tol : float: distance under which two sides coincide
+    memo : dict, optional: the outcome of each comparison of two keyed sides (``Side.key``),
+        kept between calls: a re-matching round compares only the sides its cuts made new
 
     Returns
     -------
@@ -313,42 +326,119 @@ def match_sides(sides, tol: float):
     cuts : list of ``(Side, coordinate)``: an end of another side lies inside this side, at
         this Coons coordinate of its patch (a T-junction to propagate)
     """
-    from pqcad.subdivision.controls import closest_on_segments
-
     flat = [s for ss in sides for s in ss if not s.degenerate]
-    lo = np.array([s.P.min(axis=0) for s in flat]).reshape(-1, 3) - tol
-    hi = np.array([s.P.max(axis=0) for s in flat]).reshape(-1, 3) + tol
+    lo = np.array([s.probe()[1] for s in flat]).reshape(-1, 3) - tol
+    hi = np.array([s.probe()[2] for s in flat]).reshape(-1, 3) + tol
     pairs, partial, cuts = [], {}, []
-    for i, a in enumerate(flat):
-        pa = spread(a.P, 17)
-        meet = np.flatnonzero(np.all((lo[i + 1:] <= hi[i]) & (hi[i + 1:] >= lo[i]), axis=1)) + i + 1
-        for b in (flat[j] for j in meet):  # the sides whose boxes meet a's
-            if b.face == a.face:
-                continue
-            d_ab = closest_on_segments(pa, b.P[:-1], b.P[1:])[1]
-            near = d_ab <= tol
-            if not near.any():
-                continue
-            pb = spread(b.P, 17)
-            d_ba = closest_on_segments(pb, a.P[:-1], a.P[1:])[1]
-            if near.all() and np.all(d_ba <= tol):
-                rev = np.linalg.norm(a.P[0] - b.P[-1]) < np.linalg.norm(a.P[0] - b.P[0])
-                pairs.append((a, b, bool(rev)))
-            elif _beyond_ends(pa, near, a, b, tol) or _beyond_ends(pb, d_ba <= tol, a, b, tol):  # more than a corner
-                for x in (a, b):
-                    partial[x.face] = (f"its side {x.k} meets another face along part of its length only "
-                                       f"(a T-junction of the face layout)")
-                cuts += _t_points(a, b, tol) + _t_points(b, a, tol)
+    for i, j in meeting_boxes(lo, hi):  # i < j, by i then j
+        a, b = flat[i], flat[j]
+        if b.face == a.face:
+            continue
+        key = (a.key, b.key) if memo is not None and a.key and b.key else None
+        got = memo.get(key) if key else None
+        if got is None:
+            got = _compare_sides(a, b, tol)
+            if key:
+                memo[key] = got
+        if got[0] == "join":
+            pairs.append((a, b, got[1]))
+        elif got[0] == "part":
+            for x in (a, b):
+                partial[x.face] = (f"its side {x.k} meets another face along part of its length only "
+                                   f"(a T-junction of the face layout)")
+            cuts += [(a, c) for c in got[1]] + [(b, c) for c in got[2]]
     return pairs, partial, cuts
+
+
+def _compare_sides(a, b, tol) -> tuple:
+    """How sides ``a`` and ``b`` meet: ``("join", reversed)`` (each lies on the other),
+    ``("part", cuts of a, cuts of b)`` (one lies on the other in part, more than at a corner;
+    the Coons coordinates of the T-points, :func:`_t_points`) or ``("apart",)``.
+
+    Each side is sampled at 17 points; a sample is near the other side within ``tol``. The
+    distances are computed only where they can decide: for samples inside the other side's
+    box, and, of ``b``'s samples when ``a`` is not near ``b`` all along, for those far from the
+    ends (the only ones :func:`_beyond_ends` counts)."""
+    pa, pb = a.probe()[0], b.probe()[0]
+    near = _near_side(pa, b, tol)
+    if not near.any():
+        return ("apart",)
+    far_b = _far_from_ends(pb, a, b, tol)
+    near_b = _near_side(pb, a, tol, None if near.all() else far_b)
+    if near.all() and near_b.all():
+        return ("join", bool(np.linalg.norm(a.P[0] - b.P[-1]) < np.linalg.norm(a.P[0] - b.P[0])))
+    if _beyond_ends(pa, near, a, b, tol) or int(np.sum(near_b & far_b)) > 2:  # more than a corner
+        return ("part", [c for _, c in _t_points(a, b, tol)], [c for _, c in _t_points(b, a, tol)])
+    return ("apart",)
+
+
+def _near_side(p, side, tol, ask=None) -> np.ndarray:
+    """Which of the samples ``p (n, 3)`` lie within ``tol`` of the polyline ``side.P``
+    (``(n,)`` bools), measured only for the samples ``ask`` (all by default) inside the side's
+    box widened by ``2 tol``: a sample outside it is farther than ``tol`` from the side."""
+    _, lo, hi = side.probe()
+    inside = np.all((p >= lo - 2.0 * tol) & (p <= hi + 2.0 * tol), axis=1)
+    if ask is not None:
+        inside &= ask
+    near = np.zeros(len(p), bool)
+    if inside.any():
+        near[inside] = polyline_distance(p[inside], side.P) <= tol
+    return near
+
+
+def polyline_distance(P, Q) -> np.ndarray:
+    """Distance ``(n,)`` of each point ``P (n, 3)`` to the polyline ``Q (k, 3)``, over all its
+    segments at once (the arithmetic of :func:`pqcad.subdivision.controls.closest_on_segments`,
+    without its KD-tree: a side's few hundred segments)."""
+    A = Q[:-1]
+    D = Q[1:] - A
+    L2 = np.einsum("ij,ij->i", D, D)
+    iL2 = np.divide(1.0, L2, out=np.zeros_like(L2), where=L2 > 0)
+    W = P[:, None, :] - A[None]
+    t = np.clip(np.einsum("tki,tki->tk", W, np.broadcast_to(D, W.shape)) * iL2, 0.0, 1.0)
+    R = W - t[..., None] * D
+    return np.sqrt(np.einsum("tki,tki->tk", R, R).min(axis=1))
+
+
+def meeting_boxes(lo, hi) -> np.ndarray:
+    """The pairs of boxes that meet (closed boxes), ``(p, 2)`` ints ``i < j`` sorted by ``i``
+    then ``j``: a sweep along the axis of the largest spread, each box tested against the
+    boxes that start within its extent there.
+
+    Parameters
+    ----------
+    lo, hi : (n, 3) corners of the boxes
+    """
+    lo, hi = np.asarray(lo, float).reshape(-1, 3), np.asarray(hi, float).reshape(-1, 3)
+    if len(lo) < 2:
+        return np.zeros((0, 2), np.int64)
+    ax = int(np.argmax(hi.max(axis=0) - lo.min(axis=0)))
+    order = np.argsort(lo[:, ax], kind="stable")
+    end = np.searchsorted(lo[order, ax], hi[order, ax], side="right")
+    out = []
+    for r in range(len(order) - 1):
+        cand = order[r + 1:end[r]]
+        i = order[r]
+        c = cand[np.all((lo[cand] <= hi[i]) & (hi[cand] >= lo[i]), axis=1)]
+        if len(c):
+            out.append(np.column_stack([np.minimum(i, c), np.maximum(i, c)]))
+    if not out:
+        return np.zeros((0, 2), np.int64)
+    P = np.concatenate(out)
+    return P[np.lexsort((P[:, 1], P[:, 0]))]
 
 
 def _beyond_ends(p, near, a, b, tol) -> bool:
     """Whether more than two of the samples ``p`` near the other side lie farther than
     ``4 tol`` from every end of sides ``a`` and ``b`` (two sides meeting at a corner at a
     glancing angle, or one far shorter than the other, share only samples near it)."""
+    return int(np.sum(near & _far_from_ends(p, a, b, tol))) > 2
+
+
+def _far_from_ends(p, a, b, tol) -> np.ndarray:
+    """Which of the samples ``p (n, 3)`` lie farther than ``4 tol`` from every end of sides ``a`` and ``b``."""
     ends = np.array([a.P[0], a.P[-1], b.P[0], b.P[-1]])
-    far = np.linalg.norm(p[:, None, :] - ends[None], axis=2).min(axis=1) > 4.0 * tol
-    return int(np.sum(near & far)) > 2
+    return np.linalg.norm(p[:, None, :] - ends[None], axis=2).min(axis=1) > 4.0 * tol
 
 
 def _t_points(a, b, tol) -> list:
@@ -597,8 +687,21 @@ def _patches(outlines, cuts) -> dict:
     return out
 
 
-def _patch_sides(cs, pid, p, n: int = 257) -> list:
-    """The four sides of patch ``pid`` in wire order, sampled at ``n`` uniform coordinates."""
+def _patch_sides(cs, pid, p, n: int = 257, cache: dict | None = None) -> list:
+    """The four sides of patch ``pid`` in wire order, sampled at ``n`` uniform coordinates
+    (kept in ``cache`` by ``(region, s, t)``: a patch of an earlier round is not sampled again)."""
+    key = (p.region, p.s, p.t)
+    got = None if cache is None else cache.get(key)
+    if got is None:
+        got = _patch_samples(cs, p, n, key)
+        if cache is not None:
+            cache[key] = got
+    return [replace(sd, face=pid) for sd in got]
+
+
+def _patch_samples(cs, p, n: int, key: tuple) -> list:
+    """The four sides of patch ``p`` in wire order (:class:`Side`, face -1, keyed ``key + (k,)``,
+    their matching probes made)."""
     s0, s1 = p.s
     t0, t1 = p.t
     lin = np.linspace(0.0, 1.0, n)
@@ -610,8 +713,10 @@ def _patch_sides(cs, pid, p, n: int = 257) -> list:
         uv = _coons_points(p.outline, ss, tt)
         P = face.points(uv)
         length = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
-        collapsed = length <= 1e-7 * face.size
-        out.append(Side(pid, k, uv, P, length, collapsed, param=ss if axis == 0 else tt, axis=axis))
+        sd = Side(-1, k, uv, P, length, length <= 1e-7 * face.size, param=ss if axis == 0 else tt, axis=axis,
+                  key=key + (k,))
+        sd.probe()
+        out.append(sd)
     return out
 
 
@@ -721,14 +826,16 @@ def _join_info(cs, patches, a, b, rev, orient, crease_deg) -> dict:
 MIN_FACE_PANELS = 0.25
 
 
-def _outlines(cs, panel_size, left, scale: float | None = None, small: bool = False) -> dict:
+def _outlines(cs, panel_size, left, scale: float | None = None, small: bool = False, progress=None) -> dict:
     """Region key -> its four outline sides (:func:`face_regions`; a face of one region is
     keyed by its compound position), for the faces that have them (the others noted in ``left``:
     degenerate, smaller than ``MIN_FACE_PANELS`` panels unless ``small``, or without
-    four-sided regions)."""
+    four-sided regions). ``progress(message)`` hears of each face."""
     out = {}
     extra = len(cs.faces)
     for f, s in enumerate(cs.faces):
+        if progress:
+            progress(f"shell layout: outlines of the faces, {f + 1}/{len(cs.faces)}")
         if s.area < 1e-3 * panel_size ** 2:
             left.append({"face": cs.indices[f], "reason": f"it is degenerate: its area {s.area:.3g} {cs.unit}^2 is "
                                                           f"below a thousandth of a panel"})
@@ -752,20 +859,28 @@ def _outlines(cs, panel_size, left, scale: float | None = None, small: bool = Fa
 MAX_PATCHES_PER_REGION = 40
 
 
-def _conforming_patches(cs, outlines, tol, left, rounds: int = 12):
+def _conforming_patches(cs, outlines, tol, left, rounds: int = 12, memo: dict | None = None, progress=None):
     """Patches whose sides meet whole: faces cut along Coons lines through every T-junction
     (propagated face to face); while some are still met in part after ``rounds``, the
-    smallest of those faces is left out and the rest matched again."""
+    smallest of those faces is left out and the rest matched again.
+
+    ``memo`` (``{"sides": {}, "pairs": {}}``, kept by the caller) holds each patch's sampled
+    sides and each comparison of two sides: a round, or a try without a face, samples and
+    compares only the patches that are new. ``progress(message)`` hears of every round."""
+    memo = {"sides": {}, "pairs": {}} if memo is None else memo
+    progress = progress or (lambda msg: None)
     while True:
         cuts = {r: ({0.0, 1.0}, {0.0, 1.0}) for r in outlines}
         for r, sides in outlines.items():  # the T-points of a face's own cuts (a slit continued)
             for sd in sides:
                 for f in sd.tpoints:
                     cuts[r][sd.k % 2].add(f if sd.k < 2 else 1.0 - f)
-        for _ in range(rounds):
+        for k in range(rounds):
             patches = _patches(outlines, cuts)
-            sides = {pid: _patch_sides(cs, pid, p) for pid, p in patches.items()}
-            pairs, partial, tcuts = match_sides(list(sides.values()), tol)
+            sides = {pid: _patch_sides(cs, pid, p, cache=memo["sides"]) for pid, p in patches.items()}
+            pairs, partial, tcuts = match_sides(list(sides.values()), tol, memo["pairs"])
+            progress(f"shell layout: {len(outlines)} region(s), round {k + 1}: {len(patches)} patch(es), "
+                     f"{len(pairs)} join(s), {len(partial)} met in part, {len(left)} face(s) left out")
             if not partial or not _add_cuts(cuts, tcuts, patches):
                 break
             if sum(len(a) * len(b) for a, b in cuts.values()) > MAX_PATCHES_PER_REGION * len(outlines):
@@ -782,7 +897,8 @@ def _conforming_patches(cs, outlines, tol, left, rounds: int = 12):
             return {}, {}, []
 
 
-def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, tol: float | None = None) -> ShellLayout:
+def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, tol: float | None = None,
+                 progress=None) -> ShellLayout:
     """The structured layout of a :class:`~pqcad.cad.compound.CompoundSurface` (module doc).
 
     Parameters
@@ -792,6 +908,8 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
     levels : int: subdivision levels (crude edge = panel x 2^levels)
     crease_deg : float: a join whose normals differ by more is a crease
     tol : float, optional: sides closer than this coincide (default the compound's ``tol``)
+    progress : callable, optional: ``progress(message)`` hears of each face outlined and each
+        matching round (a shell of hundreds of faces takes a while)
 
     Faces under ``MIN_FACE_PANELS`` panels (a keel's end caps) are laid first; where that
     leaves a bigger face out (their short sides cut it into strips that fold), they are
@@ -807,7 +925,7 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
     tol = cs.tol if tol is None else float(tol)
     small = any(1e-3 * panel_size ** 2 <= s.area < MIN_FACE_PANELS * panel_size ** 2 for s in cs.faces)
     try:
-        got = _shell_once(cs, panel_size, levels, crease_deg, tol, small)
+        got = _shell_once(cs, panel_size, levels, crease_deg, tol, small, progress)
     except LayoutError:
         if not small:
             raise
@@ -817,23 +935,24 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
         # a face under a quarter of a panel is one sliver panel; where its short sides cut a
         # big face beside it into strips that fold (a shaft's stubs at 4 m on the OptiWISE
         # stern), the small faces are left out instead
-        return _shell_once(cs, panel_size, levels, crease_deg, tol, False)
+        return _shell_once(cs, panel_size, levels, crease_deg, tol, False, progress)
     return got
 
 
-def _shell_once(cs, panel_size, levels, crease_deg, tol, small) -> ShellLayout:
+def _shell_once(cs, panel_size, levels, crease_deg, tol, small, progress=None) -> ShellLayout:
     """One try of :func:`shell_layout`, faces under a quarter of a panel kept if ``small``."""
     from pqcad.topology import crude_edge_length
     from pqcad.topology.quadmesh import LayoutError
 
     left = list(getattr(cs, "skipped", []))
     edge = crude_edge_length(panel_size, levels)
-    outlines = _outlines(cs, panel_size, left, 0.5 * edge, small)
+    outlines = _outlines(cs, panel_size, left, 0.5 * edge, small, progress)
+    memo = {"sides": {}, "pairs": {}}  # what a try without a face that folds need not do again
     while True:
         if not outlines:
             raise LayoutError("no face of the shell can be laid out: " +
                               "; ".join(f"face {x['face']}: {x['reason']}" for x in left), final=True)
-        patches, sides, pairs = _conforming_patches(cs, outlines, tol, left)
+        patches, sides, pairs = _conforming_patches(cs, outlines, tol, left, memo=memo, progress=progress)
         outlines = {r: o for r, o in outlines.items() if any(p.region == r for p in patches.values())}
         if not patches:
             continue
