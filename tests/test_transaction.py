@@ -316,6 +316,8 @@ def test_a_swap_cut_between_its_renames_is_put_back(tmp_path):
     (old / "a.txt").write_text("old run")
     (old / "report.json").write_text(json.dumps({"versions": {"pqcad": "x"}, "outputs": ["a.txt"]}))
     (tmp_path / "out.staging-999999").mkdir()
+    # the lock it left names both in its journal (pqcad.job: only what a journal names is cleaned)
+    (tmp_path / "out.lock").write_text("999999\nstaging out.staging-999999\nold out.old-999999\n")
     with pytest.raises(RuntimeError):
         with Job(tmp_path / "out"):
             assert (tmp_path / "out" / "a.txt").read_text() == "old run"  # put back on start-up
