@@ -24,6 +24,7 @@ from OCP.TopAbs import TopAbs_SOLID
 from pqcad import api, cli
 from pqcad.cad.xcaf import read_named_step
 from pqcad.mesh.io import read_obj, write_obj
+from pqcad.mesh.metrics import relative_planarity
 from conftest import ROOT, FIX, REAL  # noqa: E402  (shared test paths)
 
 WAVE = FIX / "wave_roof.step"
@@ -142,34 +143,23 @@ def test_panels_all_faces_bad_is_input_error(tmp_path, capfd, monkeypatch):
     assert not (tmp_path / "p.step").exists()
 
 
+@pytest.mark.slow
 def test_panelize_real_hull_degrades(tmp_path):
-    """The Wigley hull at 1/30 of its size: all panels, or the valid ones plus listed rejects."""
+    """The Wigley hull at 1/30 of its size, every other default: the job reaches 1 % (exit 0),
+    every face a valid panel solid, none rejected, no rejects file. (Rejects themselves, the
+    degraded end, are the bad mesh's above: the hull gives none.)"""
     out = tmp_path / "w"
     p = run("panelize", REAL / "dealii_wigley.step", "-o", out, "--panel-size", "0.0841m", "-q")
+    assert p.returncode == 0, p.stderr
     rep = json.loads((out / "report.json").read_text())
     rj = rep["rejects"]
-    mark = "" if rep["planarize"]["converged"] else ".NOT-REACHED"  # the guarded solver may stop short
-    items, unit = read_named_step(out / f"panels{mark}.step")
-    assert len(items) == rep["panels"]["count"] == rep["panels"]["faces"] - rj["count"]
+    assert rep["status"] == "ok" and rep["planarize"]["converged"] and rj["count"] == 0
+    assert not (out / "rejects.obj").exists() and not (out / "NOT-REACHED.txt").exists()
+    items, unit = read_named_step(out / "panels.step")
+    assert len(items) == rep["panels"]["count"] == rep["panels"]["faces"]
     assert all(BRepCheck_Analyzer(it.shape).IsValid() for it in items)
-    assert len(items) >= 0.98 * rep["panels"]["faces"]
-    if p.returncode == 0:
-        assert rep["status"] == "ok" and rj["count"] == 0 and not (out / "rejects.obj").exists()
-    elif rj["count"] == 0:
-        assert p.returncode == 3 and rep["status"] == "tolerance not reached", p.stderr
-    else:
-        assert p.returncode == 3 and rep["status"] in ("panels rejected", "tolerance not reached"), p.stderr
-        assert "Traceback" not in p.stderr and "Warning" not in p.stderr
-        line = [ln for ln in p.stderr.splitlines() if "faces rejected" in ln][-1]
-        assert f"{rj['count']} of {rep['panels']['faces']} faces rejected" in line and "rejects.obj" in line
-        Vr, Fr, u = read_obj(out / "rejects.obj", with_unit=True)
-        assert u == "m" and len(Fr) == rj["count"] == len(rj["faces"])
-        sched = json.loads((out / "schedule.json").read_text())
-        assert [r["face"] for r in sched["rejects"]] == [r["face"] for r in rj["faces"]]
-        planar_V, planar_F = read_obj(out / f"planar{mark}.obj")
-        for r, f in zip(rj["faces"], Fr):  # the centre listed is the centre of that planar-mesh face
-            np.testing.assert_allclose(r["centre"], planar_V[planar_F[r["face"]]].mean(axis=0), atol=1e-9)
-            np.testing.assert_allclose(Vr[f].mean(axis=0), r["centre"], atol=1e-9)
+    V, F = read_obj(out / "planar.obj")
+    assert len(F) == len(items) and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
 
 
 # ----------------------------------------------------------------------------- refusals before work
@@ -375,28 +365,51 @@ def test_build_panels_reject_reasons_and_ids():
 
 
 # ----------------------------------------------------------------------------- every real file ends with panels
-REAL_FAST = ["dealii_goteborg.step", "hullmod_rhino_hull.igs", "neumannkelvin_optiwise_hull.step",
-             "dealii_DTMB-5415_bulbous_bow.iges"]
+REAL_FILES = [pytest.param("dealii_goteborg.step", 0, marks=pytest.mark.slow),
+              pytest.param("hullmod_rhino_hull.igs", 0, marks=pytest.mark.slow),
+              pytest.param("neumannkelvin_optiwise_hull.step", 0, marks=pytest.mark.slow),
+              pytest.param("dealii_DTMB-5415_bulbous_bow.iges", 3, marks=pytest.mark.slow)]
 
 
-@pytest.mark.parametrize("name", REAL_FAST)
-def test_real_file_ends_with_panels_near_the_surface(tmp_path, name):
-    """Largest freeform face, panel 1/30 of its size, default layout: panels written (exit 0, or
-    3 with the shortfall or the rejects listed), >= 98 % of the faces valid solids, and the
-    mesh within 5 % of the panel size of the surface. (The slower files run in
-    scripts/bench_fixtures_real.py.)"""
+@pytest.mark.parametrize("name,code", REAL_FILES)
+def test_real_file_ends_with_panels_near_the_surface(tmp_path, name, code):
+    """Largest freeform face, panel 1/30 of its size, default layout, 1 %: every panel written
+    as a valid solid, none rejected, the mesh within 5 % of the panel size of the surface.
+
+    Gothenburg, hullmod and OptiWISE reach 1 % (exit 0; where no flat quad lies near the
+    surface, some quads are split into triangle pairs). The DTMB 5415 bow cannot: its largest
+    face (the bulb) ends at the bulb's nose in a degenerate corner (at ``(u1, v0)`` the
+    parameter lines meet, ``|Su x Sv|`` falls to 1e-7 and the radius of curvature to about
+    1e-6 m: a panel spans over 5 radians on 3.5 % of the face, over 1 radian on 15 %), the
+    crude grid's subdivided quads fold there (a negative corner sine) and no flat quad fits
+    them: exit 3, every panel still written under the NOT-REACHED names, no plain
+    ``planar.obj`` / ``panels.step``, and the shortfall listed: the faces beyond the tolerance
+    counted on stderr, flagged in the schedule, and NOT-REACHED.txt saying so. (The slower
+    files run in scripts/bench_fixtures_real.py.)"""
     from pqcad.cad import load_surface
 
     s = load_surface(REAL / name)
     panel = s.size / 30.0
     out = tmp_path / "o"
     p = run("panelize", REAL / name, "-o", out, "--panel-size", repr(panel), "-q")
-    assert p.returncode in (0, 3), p.stderr
+    assert p.returncode == code, p.stderr
     rep = json.loads((out / "report.json").read_text())
-    mark = "" if rep["planarize"]["converged"] else ".NOT-REACHED"
+    assert rep["rejects"]["count"] == 0 and not (out / "rejects.obj").exists(), rep["rejects"]
+    mark = "" if code == 0 else ".NOT-REACHED"
     items, _ = read_named_step(out / f"panels{mark}.step")
     assert all(BRepCheck_Analyzer(it.shape).IsValid() for it in items)
-    assert len(items) >= 0.98 * rep["panels"]["faces"]
+    assert len(items) == rep["panels"]["count"] == rep["panels"]["faces"]
     assert rep["planar"]["surface_distance"]["max"] <= 0.05 * panel
-    if p.returncode == 3:
-        assert ("NOT-REACHED" in mark) or rep["rejects"]["count"] > 0
+    V, F = read_obj(out / f"planar{mark}.obj")
+    rp = relative_planarity(V, F)
+    if code == 0:
+        assert rep["status"] == "ok" and rp.max() <= 0.01 * (1 + 1e-9)
+        assert not (out / "NOT-REACHED.txt").exists()
+        return
+    assert rep["status"] == "tolerance not reached" and not rep["planarize"]["converged"]
+    assert not (out / "planar.obj").exists() and not (out / "panels.step").exists()
+    assert "was not reached" in (out / "NOT-REACHED.txt").read_text()
+    beyond = int((rp > 0.01 * (1 + 1e-9)).sum())
+    assert beyond > 0 and f"{beyond} face(s) beyond the planarity tolerance" in p.stderr, p.stderr
+    rows = [r for r in csv.DictReader((out / "schedule.csv").read_text().splitlines()) if r["id"] != "TOTAL"]
+    assert len(rows) == len(F) and sum(r["flagged"] == "1" for r in rows) == beyond

@@ -200,6 +200,7 @@ def check_group(group, outdir, label="PQ panels", suffix="", status="ok"):
 
 
 # ----------------------------------------------------------------------------- headless
+@pytest.mark.slow
 def test_headless_in_process(tmp_path):
     """freecadcmd: a B-spline face in a document, the macro twice, checked in the same process.
 
@@ -308,6 +309,7 @@ def expected_colours(outdir, rel_tol=0.01):
     return {r["id"]: (1.0, 0.0, 0.0) if r.get("flagged") else ramp(r["planarity_rel"] / rel_tol) for r in rows}
 
 
+@pytest.mark.slow
 def test_headless_lone_face_and_rejects(tmp_path):
     """PQCAD_DOC=a one-face STEP (the hypar): the lone B-spline face (not in a shell) is found and panelled; the
     wave roof at 6 m (auto layout, one level): pqcad's rejects as red outlines in 'PQ rejects',
@@ -352,8 +354,11 @@ def test_headless_lone_face_and_rejects(tmp_path):
     rc, out, err, secs = run_fc([FREECADCMD, str(driver)], env, timeout=180)
     res = read_result(tmp_path, rc, out, err)
     assert res["lone_faces"] == 1
-    assert res["code1"] in (0, 3), tail(out) + tail(err)
+    # the hypar's grid quads lie between its rulings (its parameter lines), each a warped
+    # patch no flat quad fits to 1 % (rp ~12 %): exit 3, the NOT-REACHED panels still imported
+    assert res["code1"] == 3, tail(out) + tail(err)
     rep1 = json.loads((out1 / "report.json").read_text())
+    assert rep1["status"] == "tolerance not reached" and (out1 / "panels.NOT-REACHED.step").exists()
     assert res["group1"] is not None and len(res["group1"]["panels"]) == rep1["panels"]["count"] > 0
     assert res["group1"]["source"] == res["lone_label"] + ".Face1"
     rep2 = json.loads((out2 / "report.json").read_text())
@@ -380,6 +385,7 @@ def test_headless_lone_face_and_rejects(tmp_path):
     print(f"headless lone face + rejects: {secs:.1f} s")
 
 
+@pytest.mark.slow
 def test_open_panels_helper(tmp_path):
     """scripts/freecad/PQOpenPanels.py, the documented way to open panels.step in FreeCAD 0.20
     (no Import.insert crash): headless into a saved document, re-opened and checked, names in
@@ -519,6 +525,7 @@ def run_gui(tmp_path, body, timeout, **env):
     return read_result(tmp_path, rc, out, err), out, err, secs
 
 
+@pytest.mark.slow
 def test_gui_small_cases(tmp_path):
     """The GUI under Xvfb, one session: no selection (an error box, nothing added); pqcad
     missing (a clear message, nothing added); panel size 0 (refused, not remembered); Cancel
@@ -615,7 +622,12 @@ def test_gui_small_cases(tmp_path):
         assert max(abs(a - b) for a, b in zip(c, want[n])) < 1.5 / 255, (n, c, want[n])
     assert res["roof_visible"] is False
     assert res["undo_after"] == res["undo_before"] + 1 and res["after_undo"] == ["Roof"]
-    assert res["lone"]["code"] in (0, 3) and res["lone_group"]["panels"], res["lone"]
+    # the hypar's 2 m grid does not reach 1 % (its quads warped between the rulings): exit 3,
+    # the NOT-REACHED panels imported all the same
+    assert res["lone"]["code"] == 3 and res["lone_group"]["panels"], res["lone"]
+    rep_lone = json.loads((tmp_path / "lone" / "report.json").read_text())
+    assert rep_lone["status"] == "tolerance not reached"
+    assert len(res["lone_group"]["panels"]) == rep_lone["panels"]["count"]
     print(f"GUI small cases: {secs:.1f} s")
 
 

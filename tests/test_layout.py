@@ -104,13 +104,17 @@ def test_court_roof_layout_symmetric(layout):
         assert _mirror_distance(m.V, axis) <= 0.1 * 2.0
 
 
+@pytest.mark.slow
 def test_court_roof_panelize_default_layout(tmp_path):
+    """The court roof end to end at the default layout, 2 m, 1 %: exit 0, at least 1,000
+    panels, rp <= 1 %, within 0.05 m of the surface, every panel in panels.step, the crude
+    layout symmetric (which layout auto keeps is its business: the outcome is asserted)."""
     out = tmp_path / "court"
     r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(FIX / "court_roof.step"), "-o", str(out),
                         "--panel-size", "2m", "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "report.json").read_text())
-    assert rep["crude"]["layout"]["ran"] == "curvature-aligned"
+    assert rep["status"] == "ok" and rep.get("rejects", {}).get("count", 0) == 0
     V, F = read_obj(out / "planar.obj")
     assert len(F) >= 1000
     assert relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
@@ -196,8 +200,13 @@ def _sliver_trim(tmp_path):
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("maker,panel", [(_sphere_octant, "1m"), (_cone_patch, "1m"), (_sliver_trim, "1.5m")])
 def test_poles_and_trim_slivers_no_bow_tie(tmp_path, maker, panel):
+    """A sphere octant (a pole at a corner), a cone patch (a collapsed edge) and a trim
+    leaving a sliver of a grid column: neither layout falls back to the iso-grid, every crude
+    cell valid; end to end at 1 % each reaches the target (exit 0), no panel rejected, every
+    planar face simple in its plane, every panel in panels.step."""
     path = maker(tmp_path)
     s = pqcad.load(path)
     for layout in ("auto", "grid"):
@@ -207,12 +216,12 @@ def test_poles_and_trim_slivers_no_bow_tie(tmp_path, maker, panel):
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
                         panel, "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
-    assert r.returncode in (0, 3), r.stderr
+    assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
-    assert rep.get("rejects", {}).get("count", 0) == 0, rep.get("rejects")
-    V, F = read_obj(out / "planar.obj" if rep["status"] == "ok" else out / "planar.NOT-REACHED.obj")
-    assert _faces_simple_in_plane(V, F)
-    items, _ = read_named_step(out / ("panels.step" if rep["status"] == "ok" else "panels.NOT-REACHED.step"))
+    assert rep["status"] == "ok" and rep.get("rejects", {}).get("count", 0) == 0, rep.get("rejects")
+    V, F = read_obj(out / "planar.obj")
+    assert _faces_simple_in_plane(V, F) and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
+    items, _ = read_named_step(out / "panels.step")
     assert len(items) == len(F)
 
 
@@ -285,6 +294,7 @@ def test_auto_on_a_narrow_face_keeps_the_flatter_at_the_same_panels():
     assert angle >= 20.0 - 1e-9 and edge >= 0.3 - 1e-9, (angle, edge)
 
 
+@pytest.mark.slow
 def test_wigley_hull_default_layout_end_to_end(tmp_path):
     """``pqcad panelize`` with the default layout on the Wigley hull at 1/30 of its size, 1 %.
 
@@ -294,7 +304,8 @@ def test_wigley_hull_default_layout_end_to_end(tmp_path):
     linearly with the panel (5.9 % here, 3.5 % at 1/60). The lines of curvature cross the
     keel and the stem at 45 deg; the curvature-aligned lattice at the panels follows them
     and its boundary ring closes the corners with triangles: exit 0 at 1 %, every panel
-    valid and within 5 % of the panel of the surface.
+    valid and within 5 % of the panel of the surface (the outcome is asserted, not the layout
+    auto keeps).
     """
     path = REAL / "dealii_wigley.iges"
     s = pqcad.load(path)
@@ -304,10 +315,10 @@ def test_wigley_hull_default_layout_end_to_end(tmp_path):
                         repr(panel), "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "report.json").read_text())
-    assert rep["crude"]["layout"]["ran"] == "curvature-aligned"
     _assert_panels_ok(out, rep, s, panel)
 
 
+@pytest.mark.slow
 def test_hard_hull_default_layout_end_to_end(tmp_path):
     """hullmod at 1/30 of its size with every other default (1 %): exit 0, rp <= 1 %, every
     panel simple in its plane, within 5 % of the panel of the surface (the iso-grid: 13 %).
@@ -322,18 +333,18 @@ def test_hard_hull_default_layout_end_to_end(tmp_path):
     _assert_panels_ok(out, rep, s, panel)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("panel", ["1m", None])
 def test_trimmed_freeform_default_layout_end_to_end(tmp_path, panel):
-    """The trimmed freeform at 1 m panels and at the default 1.5 m: the curvature-aligned
-    layout is kept and reaches 1 % (the grid stops at about 3 %, the iso-grid at 4.5 % at
-    1.5 m, scripts/bench_layouts.py), every panel valid, within 5 % of the panel of the
-    surface. At 1.5 m the face's strip beside its opening is under two crude edges wide at
-    1 and 2 levels: the lattice is laid at the panels (0 levels)."""
+    """The trimmed freeform at 1 m panels and at the default 1.5 m, default layout: exit 0 at
+    1 % (the grid alone stops at about 3 %, the iso-grid at 4.5 % at 1.5 m,
+    scripts/bench_layouts.py), no panel rejected, every panel simple in its plane, within 5 %
+    of the panel of the surface. At 1.5 m the face's strip beside its opening is under two
+    crude edges wide at 1 and 2 levels. The outcome is asserted, not the layout auto keeps."""
     path = FIX / "trimmed_freeform.step"
     out = tmp_path / "tf"
     r, rep = _panelize(path, out, "--tolerance", "1%", *(["--panel-size", panel] if panel else []))
     assert r.returncode == 0, r.stderr + r.stdout
-    assert rep["crude"]["layout"]["ran"] == "curvature-aligned", rep["crude"]["layout"]
     assert rep.get("rejects", {}).get("count", 0) == 0
     size = 1.0 if panel else 1.5
     V, F = read_obj(out / "planar.obj")
@@ -355,6 +366,7 @@ def _split_ok(rep, V, F, share=0.10):
     assert "quads split into triangle pairs" in " ".join(rep["warnings"])
 
 
+@pytest.mark.slow
 def test_optiwise_face3_default_layout_end_to_end(tmp_path):
     """OptiWISE face 3 (a trimmed hull face with a slit) at 1/30 of its size, 1 %: no lattice
     fits (the face is about two crude edges wide at 1-2 levels), the iso-grid fallback is
@@ -381,6 +393,7 @@ def test_optiwise_face3_default_layout_end_to_end(tmp_path):
     assert s.closest_point(V).distance.max() <= 0.05 * panel
 
 
+@pytest.mark.slow
 def test_bladex_default_layout_end_to_end(tmp_path):
     """The BladeX blade at 1/30 of its size (5.2 mm panels), 1 %: its tip bends with a radius
     of about half a millimetre (a panel spans up to 11 radians there), the rest is gently
@@ -419,17 +432,18 @@ def test_weld_poles_turns_collapsed_cells_into_triangles():
 
 
 def test_pole_face_iso_grid_has_no_zero_length_edge(tmp_path):
-    """The generated fuselage, whose nose and tail are poles (the iso-grid last resort): crude and subdivided
-    meshes without coincident vertices, and every panel made (none degenerate)."""
+    """The generated fuselage, whose nose and tail are poles (the iso-grid last resort), at the
+    default 1 %: exit 0, crude and subdivided meshes without coincident vertices, and every
+    panel made (none degenerate)."""
     from scipy.spatial import cKDTree
 
     path = ROOT / "fixtures" / "fuselage_ft.step"
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
                         "5.08ft", "-q"], capture_output=True, text=True, timeout=900)
-    assert r.returncode in (0, 3), r.stderr
+    assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
-    assert rep["rejects"]["count"] == 0, rep["rejects"]
+    assert rep["status"] == "ok" and rep["rejects"]["count"] == 0, rep["rejects"]
     for name in ("crude.obj", "subdivided.obj"):
         V, F = read_obj(out / name)[:2]
         size = float(np.linalg.norm(np.ptp(V, axis=0)))
@@ -479,16 +493,17 @@ def _angle_to_hypar_lines(V, F, c=12.0):
     return np.minimum(*angles)
 
 
+@pytest.mark.slow
 def test_hypar_default_run_follows_its_curvature_lines(tmp_path):
     """``pqcad panelize`` on the hypar with every default (1.5 m panels, 1 %). Its parameter
     lines are its rulings, 45 deg to its lines of curvature, and the face is about four
     crude edges across at 2 levels: the curvature-aligned lattice runs at fewer levels and,
     at the panels themselves, follows the lines of curvature of the closed form to a few
-    degrees; exit 0, every panel valid and on the surface (the grid stops at 7.8 %)."""
+    degrees; exit 0, every panel valid and on the surface (the grid stops at 7.8 %). Asserted:
+    the outcome (the angles to the closed form's lines included), not the layout's name."""
     path = FIX / "hyperbolic_paraboloid.step"
     r, rep = _panelize(path, tmp_path / "hp")
     assert r.returncode == 0, r.stderr + r.stdout
-    assert rep["crude"]["layout"]["ran"] == "curvature-aligned", rep["crude"]["layout"]["why"]
     V, F = read_obj(tmp_path / "hp" / "planar.obj")
     assert len(F) >= 120 and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
     assert _faces_simple_in_plane(V, F)

@@ -132,7 +132,7 @@ def test_topology_auto_is_the_crude_mesh_of_panelize(tmp_path, capsys):
     assert cli.main(["topology", ROOF, "--panel-size", "6m", "--levels", "1", "--layout", "auto",
                      "-o", str(topo)]) == 0
     assert cli.main(["panelize", ROOF, "--panel-size", "6m", "--levels", "1", "-o", str(tmp_path / "run"),
-                     "-q"]) in (0, 3), capsys.readouterr().err
+                     "-q"]) == 0, capsys.readouterr().err  # the small roof job reaches 1 %
     Vt, Ft = read_obj(topo)
     Vp, Fp = read_obj(tmp_path / "run" / "crude.obj")
     assert np.array_equal(Vt, Vp) and np.array_equal(Ft, Fp)

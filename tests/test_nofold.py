@@ -257,6 +257,7 @@ def test_cli_planarize_exits_3_when_the_deviation_is_missed(tmp_path):
 
 
 @pytest.mark.skipif(not WAVE.exists(), reason=f"{WAVE} absent")
+@pytest.mark.slow
 def test_panelize_max_deviation_counts_as_not_reached(tmp_path):
     def run(out, *extra):
         p = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", "-o", str(out), "--panel-size", "6m",

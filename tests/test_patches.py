@@ -99,6 +99,7 @@ def test_a_face_the_graph_cannot_tile_is_refused_and_the_grid_laid():
     assert m.info["ran"] != "patches" and m.info["why"].startswith("patch layout: ")
 
 
+@pytest.mark.slow
 def test_ring_court_roof_default_panelize(tmp_path):
     """A courtyard roof whose curvature lines circle a hole 44 m across (over half its 73 m
     short side; four star umbilics, two lemons, symmetric), default panelize at 2 m and 1 %:
@@ -136,12 +137,14 @@ def _panelize_ok(tmp_path, name, panel, within):
     return rep
 
 
+@pytest.mark.slow
 def test_dome_with_a_pole_default_panelize(tmp_path):
     """Half an ellipsoid (20 x 14 x 5 m) on a periodic surface with a pole at its top and two
     lemons, 1.5 m panels, 1 %: exit 0, every panel valid, within 5 % of the panel."""
     _panelize_ok(tmp_path, "dome_pole", 1.5, 0.05)
 
 
+@pytest.mark.slow
 def test_l_roof_with_fourteen_umbilics_default_panelize(tmp_path):
     """The L-shaped roof (a reflex corner, waves, a dome; 14 umbilics, stars and lemons), 1.5 m
     panels, 1 %: exit 0, every panel valid, within 5 % of the panel."""

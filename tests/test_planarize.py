@@ -26,6 +26,7 @@ def roof_mesh():
     return s, mesh
 
 
+@pytest.mark.slow
 def test_fast_stays_on_the_surface_where_dr_leaves_it(roof_mesh):
     """About 2,300 subdivided wave-roof faces to rp 0.1 %: the fast solver's largest
     distance to the design surface is at most a fifth of the DR's."""

@@ -144,6 +144,7 @@ def test_paraboloid_boundary_fixed_planar():
     assert d[far].max() < 0.05 * d.max()
 
 
+@pytest.mark.slow
 def test_ellipsoid_drape_to_one_percent():
     V, F, fx = tm.ellipsoid_drape()
     res = relax(V, F, 0.01 * THESIS_TO_PQCAD, fixed=fx, continuity=False, max_cycles=30000)

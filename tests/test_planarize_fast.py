@@ -486,6 +486,7 @@ if __name__ == "__main__":  # pragma: no cover
         sys.exit(pytest.main([__file__, "-q"]))
 
 
+@pytest.mark.slow
 def test_a_start_beyond_the_deviation_is_not_left_farther_off():
     """OptiWISE's largest face at 1.5 m, the iso-grid at the panels: its cut cells, snapped to
     the trims, start beyond the solver's deviation (2.5 % of the mean edge) and the target

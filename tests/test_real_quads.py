@@ -16,6 +16,7 @@ from pqcad.mesh.metrics import relative_planarity
 from conftest import REAL  # noqa: E402  (shared test paths)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["hullmod_rhino_hull.igs"])
 def test_real_face_no_quad_split_at_one_percent(tmp_path, name):
     s = pqcad.load(REAL / name)

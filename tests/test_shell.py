@@ -159,6 +159,7 @@ def test_a_degenerate_face_is_listed_and_the_others_panelled(tmp_path):
     assert any("face 2" in w for w in rep["warnings"])
 
 
+@pytest.mark.slow
 def test_fuselage_one_closed_panel_mesh(tmp_path):
     """The fuselage's 8 faces (no shell in the file; poles at nose and tail): one closed mesh, every
     join covered from both sides, every panel valid, within 5 % of the panel of the surface. The
@@ -264,6 +265,7 @@ def test_t_junction_of_the_face_layout_is_propagated(tmp_path):
     assert np.min(np.linalg.norm(V[:, :2] - [5.0, 3.0], axis=1)) <= 1e-6 * 39.0  # the cut found on a 257-point side
 
 
+@pytest.mark.slow
 def test_face_all_on_a_one_face_file_is_the_one_face_job(tmp_path):
     out_a, out_b = tmp_path / "a", tmp_path / "b"
     for out, extra in ((out_a, ["--face", "all"]), (out_b, [])):
@@ -487,6 +489,7 @@ def test_optiwise_hull_faces_with_slits_one_mesh(panel):
         assert d.min() > 1e-6 * size, f"a crack along the join of faces {j['faces']}"
 
 
+@pytest.mark.slow
 def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
     """``pqcad panelize`` on the OptiWISE hull with ``--face all`` at the default 1.5 m: all
     12 faces panelled (the keel's 0.02 m^2 end caps, under a quarter of a panel, as sliver
@@ -495,7 +498,9 @@ def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
     against the surface, each a simple polygon in its plane); the planarised mesh within 5 %
     of the panel of the surface. The planarity target is not asked for: the bow and stern
     faces' grids follow their parameter lines (rp ~17 %); ``--split-quads 0`` keeps the
-    quads (splitting the warped ones takes rounds of solves on the whole hull)."""
+    quads (splitting the warped ones takes rounds of solves on the whole hull). So the run
+    ends at exit 3, every panel written under the NOT-REACHED names (no plain planar.obj or
+    panels.step), the faces beyond the 1 % default counted in the report's warnings."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -506,7 +511,17 @@ def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
     panel = 1.5
     path = REAL / "neumannkelvin_optiwise_hull.step"
     code, rep, V, F = _panelize(tmp_path, path, "--split-quads", "0")
-    assert code in (0, 3), rep.get("warnings")
+    assert code == 3, rep.get("warnings")
+    out = tmp_path / "out"
+    assert rep["status"] == "tolerance not reached" and (out / "NOT-REACHED.txt").exists()
+    assert not (out / "planar.obj").exists() and not (out / "panels.step").exists()
+    assert (out / "planar.NOT-REACHED.obj").exists() and (out / "panels.NOT-REACHED.step").exists()
+    assert len(F) == rep["panels"]["count"] == rep["panels"]["faces"]
+    from pqcad.mesh.metrics import relative_planarity
+
+    beyond = int((relative_planarity(V, F) > 0.01 * (1 + 1e-9)).sum())
+    assert beyond > 0 and any(w.startswith(f"{beyond} face(s) beyond the planarity tolerance")
+                              for w in rep["warnings"]), rep["warnings"]
     assert "split" not in rep["planarize"]
     sh = rep["shell"]
     assert sh["faces_used"] == list(range(12)) and not sh["left_out"], sh["left_out"]
@@ -532,6 +547,7 @@ def test_optiwise_hull_all_faces_panelled_end_to_end(tmp_path):
         assert d.min() > 1e-6 * size, f"a crack along the join of faces {j['faces']}"
 
 
+@pytest.mark.slow
 def test_small_faces_left_out_only_where_they_break_a_big_one():
     """The OptiWISE hull at 4 m: laid with its five faces under a quarter of a panel (the
     shaft's three stubs, the keel's end caps), the stern face's strips beside the shaft fold

@@ -151,6 +151,7 @@ def test_crude_mesh_from_a_user_obj(tmp_path, roof):
     assert list(rep["far"]) == [0] and rep["max_distance"] > 0.1 * roof.size
 
 
+@pytest.mark.slow
 def test_cli_topology_and_subdivide(tmp_path):
     crude, mesh, png = tmp_path / "crude.obj", tmp_path / "mesh.obj", tmp_path / "crude.png"
     run = lambda *a: subprocess.run([sys.executable, "-m", "pqcad.cli", *map(str, a)],  # noqa: E731

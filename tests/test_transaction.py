@@ -112,8 +112,15 @@ def start_and_signal(out, stage: int, sig):
     return proc.returncode, "".join(seen) + rest
 
 
-@pytest.mark.parametrize("stage", range(1, 7))
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["INT", "TERM", "KILL"])
+_SIGNALS = {"INT": signal.SIGINT, "TERM": signal.SIGTERM, "KILL": signal.SIGKILL}
+# each signal at each of the six stages; the fast tier (-m "not slow") keeps one signal a stage,
+# each signal twice (INT-1, TERM-2, KILL-3, INT-4, TERM-5, KILL-6)
+_FAST = {("INT", 1), ("TERM", 2), ("KILL", 3), ("INT", 4), ("TERM", 5), ("KILL", 6)}
+
+
+@pytest.mark.parametrize("sig,stage", [
+    pytest.param(sig, stage, id=f"{name}-{stage}", marks=() if (name, stage) in _FAST else pytest.mark.slow)
+    for name, sig in _SIGNALS.items() for stage in range(1, 7)])
 def test_interrupted_run_leaves_the_old_run(good, tmp_path, sig, stage):
     out = copy_of(good, tmp_path)
     code, err = start_and_signal(out, stage, sig)
@@ -136,6 +143,7 @@ def test_interrupted_run_leaves_the_old_run(good, tmp_path, sig, stage):
     assert leftovers(tmp_path) == [] and files(out) == good[1]
 
 
+@pytest.mark.slow
 def test_not_reached_replaces_the_whole_run(good, tmp_path):
     out = copy_of(good, tmp_path)
     p = run(out, "--tolerance", "0.0001%", "--max-iter", "1", "-q")

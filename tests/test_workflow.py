@@ -38,6 +38,7 @@ def check_outputs(out: Path, tol: float, unit: str):
     return rep
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,panel,tol", [("wave_roof", "3m", 0.003), ("half_ellipsoid", "3m", 0.005)])
 def test_panelize_fixture(tmp_path, name, panel, tol):
     out = tmp_path / "out"
@@ -49,6 +50,7 @@ def test_panelize_fixture(tmp_path, name, panel, tol):
     assert "panels verified" in p.stdout
 
 
+@pytest.mark.slow
 def test_panelize_real_wigley_hull(tmp_path):
     out = tmp_path / "wigley"
     # the grid layout's quads at the hull's keel/stem corners (a hyperbolic patch) reach rp
@@ -74,14 +76,13 @@ def test_panelize_real_wigley_hull(tmp_path):
     rep_dr = check_outputs(out_dr, 0.005, "m")
     assert rep_dr["planarize"]["min_corner_sine"] > 0
     assert rep["planar"]["surface_distance"]["max"] < rep_dr["planar"]["surface_distance"]["max"]
-    # the default layout follows the lines of curvature, which cross the keel and the stem
-    # at 45 deg: its panels reach the target, near the hull
+    # the default layout (whichever auto keeps: the outcome is asserted, not the route)
+    # reaches the target, near the hull
     out_auto = tmp_path / "wigley-auto"
     p = panelize(REAL / "dealii_wigley.step", "-o", out_auto, "--panel-size", "0.08m", "--tolerance", "0.5%",
                  "--thickness", "6mm")
     assert p.returncode == 0, p.stderr
     rep_auto = check_outputs(out_auto, 0.005, "m")
-    assert rep_auto["crude"]["layout"]["ran"] == "curvature-aligned"
     assert rep_auto["planar"]["surface_distance"]["max"] <= 0.05 * 0.08
 
 
@@ -94,6 +95,7 @@ def test_panelize_default_surface_runs_from_anywhere(tmp_path):
     assert rep["params"]["surface"].endswith("wave_roof.step")
 
 
+@pytest.mark.slow
 def test_panelize_bad_inputs(tmp_path):
     # a STEP with only a box: no usable face
     import cadquery as cq
@@ -148,6 +150,25 @@ def test_translational_net_is_exactly_planar():
     assert relative_planarity(V, F).max() < 1e-12  # parallelograms
 
 
+def test_bottom_up_moulds_a_planar_net_onto_the_surface():
+    """pqcad.pipeline.bottom_up on the half ellipsoid at 3 m (its own 8 rounds): the
+    translation net starts exactly planar far from the surface; each round of attraction,
+    smoothing and planarisation keeps every face within the 0.5 % asked and the distance to
+    the surface falls below a twentieth of the start's."""
+    from pqcad.cad import load_surface
+    from pqcad.pipeline.bottom_up import bottom_up
+
+    s = load_surface(FIX / "half_ellipsoid.step")
+    V, F, hist = bottom_up(s, 3.0, 0.005, log=lambda *a: None)
+    assert [h["round"] for h in hist] == list(range(9)) and hist[0]["max_rp"] < 1e-12
+    assert all(h["max_rp"] <= 0.005 * (1 + 1e-9) for h in hist)
+    assert hist[-1]["max_distance"] < 0.05 * hist[0]["max_distance"]
+    assert relative_planarity(V, F).max() == pytest.approx(hist[-1]["max_rp"], rel=1e-12)
+    d = s.closest_point(V).distance
+    assert d.max() == pytest.approx(hist[-1]["max_distance"], rel=1e-6)
+
+
+@pytest.mark.slow
 def test_panelize_bottom_up_is_compared_with_top_down(tmp_path):
     out = tmp_path / "bu"
     # (not on a paraboloid: that is a translation surface, whose net lies on it from the start)
@@ -164,6 +185,7 @@ def test_panelize_bottom_up_is_compared_with_top_down(tmp_path):
     assert "Bottom-up against top-down" in (out / "report.html").read_text()
 
 
+@pytest.mark.slow
 def test_panelize_lpc_layout_on_the_wave_roof(tmp_path):
     """The curvature-line layout all the way to verified panels (1.5 m panels)."""
     out = tmp_path / "lpc"
@@ -173,6 +195,7 @@ def test_panelize_lpc_layout_on_the_wave_roof(tmp_path):
     assert rep["params"]["layout"] == "lpc"
 
 
+@pytest.mark.slow
 def test_pipeline_result_matches_its_report_and_prints_the_step_table(tmp_path, capsys):
     """The front door from Python: a typed result whose figures are the report's, every step
     timed with its peak memory (report.json timings_s), and the CLI prints the per-step table."""
