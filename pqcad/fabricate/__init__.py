@@ -83,13 +83,12 @@ def _write_and_verify(P, outputs, unit, face, protect, times):
     return info, check
 
 
-def run_panels(mesh_path, V, F, outputs, thickness, unit, options=None, surface=None, surface_path=None,
-               progress=None, **legacy):
+def run_panels(V, F, outputs, thickness, unit, options=None, surface=None, inputs=(), progress=None, **legacy):
     """Build, write and verify the panels of a planar mesh (``pqcad panels`` and ``panelize``).
 
     Parameters
     ----------
-    mesh_path, surface_path : input files the outputs must never replace (or None)
+    inputs : input files the outputs must never replace (the mesh, the surface; None entries skipped)
     V, F : the planar mesh, (n, 3) float and (m, k) int padded with -1
     outputs : :class:`PanelOutputs`, or the STEP path (then ``schedule=``, ``schedule_json=``,
         ``dxf=``, ``rejects_obj=`` keywords, the old form)
@@ -126,9 +125,9 @@ def run_panels(mesh_path, V, F, outputs, thickness, unit, options=None, surface=
     rejects_obj = outputs.rejects_obj or step.with_name(step.stem + ".rejects.obj")
     P.rejects_file = None
     if P.rejects:
-        write_rejects_obj(rejects_obj, V, F, P.rejects, unit, protect=[mesh_path, surface_path])
+        write_rejects_obj(rejects_obj, V, F, P.rejects, unit, protect=list(inputs))
         P.rejects_file = str(rejects_obj)
-    protect = [p for p in (mesh_path, surface_path) if p]
+    protect = [p for p in inputs if p]
     face = surface.face if (surface is not None and opt.include_surface) else None
     info, check = _write_and_verify(P, outputs, unit, face, protect, times)
     if progress:
@@ -183,5 +182,5 @@ def write_panels(mesh, path, thickness, surface=None, unit=None, schedule=None, 
     t = parse_length(thickness, unit, "thickness")
     if "tolerance" not in kw and hasattr(mesh, "tolerance") and hasattr(mesh, "kind"):
         kw["tolerance"] = (mesh.kind, mesh.tolerance)  # a planarize result: flatten within its target
-    P, info, check, _ = run_panels(None, V, F, path, t, unit, surface=s, schedule=schedule, dxf=dxf, **kw)
+    P, info, check, _ = run_panels(V, F, path, t, unit, surface=s, schedule=schedule, dxf=dxf, **kw)
     return P, info, check

@@ -546,8 +546,8 @@ def _panels(run) -> None:
     # the job's tolerance either way: a missed target flattens and flags only the faces beyond it
     opts = panel_options(p.panel, run.unit, (run.kind, run.tol), not reached)
     files = PanelOutputs(out / name, out / "schedule.csv", out / "schedule.json", out / "flat.dxf", out / "rejects.obj")
-    P, info, check, ptimes = run_panels(None, res.V, res.F, files, run.thickness, run.unit, opts, surface=run.s,
-                                        surface_path=str(p.surface.path), progress=Ticker(run.log))
+    P, info, check, ptimes = run_panels(res.V, res.F, files, run.thickness, run.unit, opts, surface=run.s,
+                                        inputs=(str(p.surface.path),), progress=Ticker(run.log))
     if P.rejects:
         from pqcad.fabricate.panels import reject_summary
 

@@ -355,9 +355,8 @@ def panels(p, log=_quiet) -> PanelsResult:
     inputs = [x for x in (p.source.mesh, p.source.surface.path if p.source.surface else None) if x]
     with file_set(finals, protect=inputs) as tmp:  # the set lands whole, after the STEP verified
         P, _info, _check, _t = run_panels(
-            p.source.mesh, m.V, m.F, PanelOutputs(*(tmp.get(Path(x)) if x else None for x in finals)),
-            o.thickness.to(u), u, opts, surface=m.surface,
-            surface_path=p.source.surface.path if p.source.surface else None)
+            m.V, m.F, PanelOutputs(*(tmp.get(Path(x)) if x else None for x in finals)),
+            o.thickness.to(u), u, opts, surface=m.surface, inputs=inputs)
     P.rejects_file = str(rejects) if P.rejects else None
     written = [x for x in (p.output, p.schedule, p.json, p.dxf, P.rejects_file) if x]
     return PanelsResult(P, written, o.thickness.to(u), u, int(len(m.F)), time.perf_counter() - t0)
