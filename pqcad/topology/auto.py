@@ -512,6 +512,13 @@ def _twins(s, panel_size, cands) -> list:
     return [t for t in out if t is not None]
 
 
+#: a patch layout's subdivision ranks as if its 95th percentile of rp were this much higher:
+#: kept over a single chart only where clearly flatter (the ring court roof: 0.48 % against
+#: 2.0 % max), not for a few percent (the half-ellipsoid at 3 m: p95 4.03 % against 4.26 %,
+#: and 3.7 cm off the surface after step 4 where the chart stays within 3 cm)
+PATCH_MARGIN = 0.8
+
+
 def _pole_grids(s, panel_size, levels) -> list:
     """On a face with a pole (a collapsed edge: a dome's top on a periodic surface), the
     iso-parametric grid with the pole's fan welded, at ``levels`` and one level fewer (twice
@@ -626,7 +633,9 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     # it; a lattice at 0 levels is not subdivided, its cells valid by construction
     def rank(r):
         broken = r[1] > 1 / 3 and int(r[2].info.get("levels", levels)) > 0
-        return broken, tolerance is None or r[1] > tolerance, round(r[0], 6), r[1]
+        # irregular vertices cost fairness and node types: a patch layout must be clearly flatter
+        p95 = r[0] / PATCH_MARGIN if r[2].info.get("ran") == "patches" else r[0]
+        return broken, tolerance is None or r[1] > tolerance, round(p95, 6), r[1]
 
     ranked = sorted(scored, key=rank)  # stable: the first of equals, as listed
     best = ranked[0]
