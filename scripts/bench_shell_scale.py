@@ -42,16 +42,30 @@ def panel_for(n: int, m: int) -> float:
     return float(f"{p:.2g}")
 
 
-def run_job(step_file, panel: float, out, tolerance: str = "1%", code=None, timeout: float = 3600.0) -> dict:
-    """One ``pqcad panelize --face all`` in its own process: exit code, wall seconds, peak MB,
-    and from its report.json the step seconds, panels and max rp."""
+def job_env(code=None) -> dict:
+    """The environment of a job: this one, with ``code`` first on the path when given."""
     env = dict(os.environ)
     if code:
         env["PYTHONPATH"] = str(Path(code).resolve()) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def package_of(code, cwd) -> str:
+    """Where the jobs' pqcad package comes from (a check that ``--code`` took)."""
+    out = subprocess.run([sys.executable, "-c", "import pqcad; print(pqcad.__file__)"], env=job_env(code), cwd=cwd,
+                         capture_output=True, text=True)
+    return str(Path(out.stdout.strip()).parent) if out.returncode == 0 else f"(none: {out.stderr.strip()[-80:]})"
+
+
+def run_job(step_file, panel: float, out, tolerance: str = "1%", code=None, timeout: float = 3600.0) -> dict:
+    """One ``pqcad panelize --face all`` in its own process (started in the output's folder, so
+    that ``-m`` does not put this checkout first on the path): exit code, wall seconds, peak MB,
+    and from its report.json the step seconds, panels and max rp."""
     cmd = [sys.executable, "-m", "pqcad.cli", "panelize", str(step_file), "--face", "all",
            "--panel-size", f"{panel:g}m", "--tolerance", tolerance, "-o", str(out), "-q"]
     t = time.perf_counter()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(cmd, env=job_env(code), cwd=Path(out).parent, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
     deadline = t + timeout
     while True:
         pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
@@ -91,12 +105,12 @@ def main(argv=None):
     ap.add_argument("--tolerance", default="1%", help="the planarity target (default 1%%)")
     ap.add_argument("--timeout", type=float, default=3600.0, help="seconds per job before it is killed")
     a = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="pqcad-shell-scale-"))
     print(machine())
-    print(f"code: {a.code or 'this checkout'}; wave roof 120 m x 24 m{', staggered columns' if a.stagger else ''}; "
+    print(f"pqcad from {package_of(a.code, tmp)}; wave roof 120 m x 24 m{', staggered columns' if a.stagger else ''}; "
           f"tolerance {a.tolerance}")
     print("| patches | grid | panel | panels | max rp | " + " | ".join(STEPS) + " | total s | wall s | peak MB | exit |")
-    print("|---" * (len(STEPS) + 10) + "|")
-    tmp = Path(tempfile.mkdtemp(prefix="pqcad-shell-scale-"))
+    print("|---" * (len(STEPS) + 9) + "|")
     try:
         for count in a.sizes:
             n, m = grid_shape(count)

@@ -133,7 +133,8 @@ def test_closest_point_asks_few_faces_and_finds_what_asking_all_finds(staggered)
     got = cs.closest_point(P)
     n = len(P)
     best = (np.zeros((n, 3)), np.zeros((n, 3)), np.full(n, np.inf), np.ones(n, bool))
-    cs._try_faces(P, np.arange(n), range(len(cs.faces)), best, None, 40)
+    for k, face in enumerate(cs.faces):  # every face asked of every point, in order
+        cs._keep(np.arange(n), k, face.closest_point(P), best)
     assert np.array_equal(got.uv, best[0]) and np.array_equal(got.distance, best[2])
     assert np.array_equal(got.points, best[1])
 

@@ -130,9 +130,16 @@ class CompoundSurface:
         nearer than ``best`` (``fuv, S, d, onb``, updated; on a tie the face whose foot is inside wins)."""
         if not len(idx):
             return
+        d = best[2]
         for k in faces:
-            start = self.faces[k].seed_uv_near_boundary(P[idx]) if seeded else uv0
-            self._keep(idx, k, self.faces[k].closest_point(P[idx], uv0=start, tol=tol, max_iter=max_iter), best)
+            # a face farther than the best foot + tol cannot win (_keep): its box tells before Newton
+            near = np.flatnonzero(self.box_gap(k, P[idx]) <= d[idx] + self.tol)
+            if not len(near):
+                continue
+            start = self.faces[k].seed_uv_near_boundary(P[idx[near]]) if seeded else (
+                None if uv0 is None else np.asarray(uv0)[near])
+            cp = self.faces[k].closest_point(P[idx[near]], uv0=start, tol=tol, max_iter=max_iter)
+            self._keep(idx[near], k, cp, best)
 
     def _cold(self, P, best, tol, max_iter) -> None:
         """The search of every face in turn (:meth:`_try_faces` over all faces, in order) for
