@@ -1,9 +1,9 @@
 """The repository carries its data: no test, script or benchmark reads a path outside it.
 
-A clone on its own (no ``../shared`` beside it, no particular checkout path) must run every
+A clone on its own (no shared data folder beside it, no particular checkout path) must run every
 test. This scans the sources for the two ways a path leaves the repository: a parent of the
 project root (``ROOT.parent``, ``parents[2]``, ``".."``) and an absolute path to a checkout or
-shared folder (``/work/...``, ``/home/...``, ``shared/fixtures-real``).
+shared folder (``/work/...``, ``/home/...``, the shared real-file folder).
 """
 from __future__ import annotations
 
