@@ -36,7 +36,7 @@ from pqcad.topology.counts import solve_counts
 from pqcad.topology.auto import crude_mesh
 from pqcad.topology.quadmesh import LayoutError
 from pqcad.topology.registry import Layout, register
-from pqcad.topology.sizing import edge_profiles
+from pqcad.topology.sizing import edge_profiles, polyline_length
 
 #: the smoothing length of the field, in crude edges (at least ``1 / MIN_FIELD_SHARE`` of the face)
 FIELD_LENGTH = 1.0
@@ -61,8 +61,7 @@ def _sample(surface, uv, n: int, density=None) -> np.ndarray:
 
 def _edge_lengths(surface, edges) -> np.ndarray:
     """``(E,)`` the 3D length of every graph edge."""
-    return np.array([np.linalg.norm(np.diff(surface.evaluate(uv, 0)["S"], axis=0), axis=1).sum()
-                     for _, _, uv in edges])
+    return np.array([polyline_length(surface, uv) for _, _, uv in edges])
 
 
 def _node_starts(edges, walk) -> np.ndarray:
@@ -96,10 +95,11 @@ def patch_sides(surface, edges, patches, w: float) -> list:
 def split_short_patches(surface, edges, patches) -> list | None:
     """The graph with the longest edge of every patch of fewer than four nodes cut in two at
     its middle (by 3D arc length), or None when every patch has four nodes or more."""
-    cut = {max(walk, key=lambda h: _edge_lengths(surface, [edges[h[0]]])[0])[0]
-           for _, walk in patches if len(walk) < 4}
-    if not cut:
+    short = [walk for _, walk in patches if len(walk) < 4]
+    if not short:
         return None
+    L = _edge_lengths(surface, edges)
+    cut = {max(walk, key=lambda h: L[h[0]])[0] for walk in short}
     nodes = max(max(a, b) for a, b, _ in edges) + 1
     out = []
     for e, (a, b, uv) in enumerate(edges):

@@ -88,7 +88,7 @@ def edge_profiles(surface, edges, sides, panel: float, per: float, side_points, 
         ps, pt = patch_profiles(surface, polys, panel, per, m)
         for k, sd in enumerate(four):
             prof = (ps if k % 2 == 0 else pt) if k < 2 else (ps if k % 2 == 0 else pt)[::-1]
-            total = _length(surface, polys[k])
+            total = polyline_length(surface, polys[k])
             at = 0.0
             for e, sgn in sd:
                 uv = edges[e][2] if sgn == 0 else edges[e][2][::-1]
@@ -100,5 +100,6 @@ def edge_profiles(surface, edges, sides, panel: float, per: float, side_points, 
     return out
 
 
-def _length(surface, uv) -> float:
+def polyline_length(surface, uv) -> float:
+    """The 3D length of the polyline ``uv (m, 2)`` on ``surface``."""
     return float(np.linalg.norm(np.diff(surface.evaluate(uv, 0)["S"], axis=0), axis=1).sum())
