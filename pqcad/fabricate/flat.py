@@ -3,18 +3,32 @@
 Each panel's outline (:attr:`pqcad.fabricate.panels.Panels.outline`, the section in its reference
 plane) is taken in the panel's own plane frame (seen from outside), turned to its
 smallest bounding rectangle (lying landscape), and placed on sheets by simple shelf
-packing (next fit, decreasing height) with a margin around and between panels. The DXF
-(ezdxf, R2010) holds, in the model unit (header ``$INSUNITS`` set):
+packing (next fit, decreasing height) with a margin around and between panels. Parts are
+nested by group, one thickness and one material: a job has one thickness
+(:attr:`~pqcad.fabricate.panels.Panels.thickness`) and at most one material (the
+``material`` argument), so today the one group is all the panels. Sheet ``k`` lies at
+``x = (k - 1) * pitch`` (pitch: the sheet width and a spacing). The DXF (ezdxf, R2010)
+holds, in the model unit (header ``$INSUNITS`` set):
 
-* layer ``PANELS``: one closed ``LWPOLYLINE`` per panel;
-* layer ``LABELS``: one ``TEXT`` per panel, its id, at the outline's centroid;
-* layer ``SHEETS``: the sheet rectangles (closed ``LWPOLYLINE``) and their titles;
+* layers ``SHEET_1``, ``SHEET_2``, ...: one closed ``LWPOLYLINE`` per part, on the layer of
+  its sheet (a cutting program per sheet is a layer);
+* layer ``LABELS``: one ``TEXT`` per part at the outline's centroid: its panel id, or
+  ``"<id> / <type>"`` when panel types are given (congruent panels share a type name);
+* layer ``SHEETS``: the sheet rectangles (closed ``LWPOLYLINE``) and their titles above
+  them, ``"sheet 1 of 3, 24 mm, glass (3.21 x 6 m)"`` (the group: thickness, material);
+* layer ``QUANTITIES``: the quantity table, ``TEXT`` lines right-aligned left of the first
+  sheet (outside every sheet): a title, a header, and one line per type
+  ``"A | 12 | 2.25 | 27"`` (type, quantity, area of one part, total area, in the model
+  unit squared; the area of one part is its type's first panel's); without types one line
+  ``"all | <count> | - | <total area>"``;
 * layers ``CAP_OUT`` / ``CAP_IN`` (mitred panels with thickness only): the outer and inner
   faces of the panel, same placement, so the mitre can be ground.
 
-Written atomically (:func:`pqcad.io_util.atomic_file`), never over a protected input.
-Byte-stable: the same panels give the same file (header dates fixed at 2000-01-01, fixed
-GUIDs and CLASS order, handles in creation order).
+Bad input (sheet side zero, negative or not finite, negative margin, a part larger than
+the sheet, types not one name per panel) is an :class:`~pqcad.errors.InputError` raised
+before anything is written. Written atomically (:func:`pqcad.io_util.atomic_file`), never
+over a protected input. Byte-stable: the same panels give the same file (header dates
+fixed at 2000-01-01, fixed GUIDs and CLASS order, handles in creation order).
 """
 from __future__ import annotations
 
@@ -27,14 +41,21 @@ from pqcad.errors import InputError
 from pqcad.fabricate.panels import Panels, check_outputs
 from pqcad.units import METRES_PER_UNIT, canonical_unit, parse_length
 
-__all__ = ["DXF_INSUNITS", "nest", "write_dxf"]
+__all__ = ["DXF_INSUNITS", "LAYERS", "nest", "quantities", "sheet_layer", "write_dxf"]
 
 #: pqcad unit -> DXF $INSUNITS code
 DXF_INSUNITS = {"in": 1, "ft": 2, "mi": 3, "mm": 4, "cm": 5, "m": 6, "km": 7, "uin": 8,
                 "mil": 9, "yd": 10, "um": 13, "dm": 14}
 _IMPERIAL = {"in", "ft", "mi", "uin", "mil", "yd"}
 
-LAYERS = {"PANELS": 7, "LABELS": 3, "SHEETS": 8, "CAP_OUT": 1, "CAP_IN": 5}
+#: the fixed layers and their colours; the parts go on one layer per sheet (:func:`sheet_layer`)
+LAYERS = {"LABELS": 3, "SHEETS": 8, "CAP_OUT": 1, "CAP_IN": 5, "QUANTITIES": 2}
+PART_COLOR = 7
+
+
+def sheet_layer(sheet: int) -> str:
+    """The layer of the parts on sheet ``sheet`` (0-based, as in a placement): ``SHEET_1``, ..."""
+    return f"SHEET_{sheet + 1}"
 
 
 def _metres(x, what):
@@ -76,20 +97,13 @@ def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01):
     Each placement: ``id``, ``index``, ``sheet`` (0-based), ``x``, ``y`` (lower-left of the
     bounding box on the sheet), ``rotation_deg``, ``width``, ``height``, ``polys`` (the
     placed 2-D polygons, sheet coordinates, outline first).
+
+    Raises :class:`~pqcad.errors.InputError` (one line) for a sheet that is not two
+    lengths, a side that is zero, negative or not finite, a negative margin or one that
+    leaves no room, and parts larger than the sheet (the largest named, with its size).
     """
     u = canonical_unit(unit)
-    try:
-        sw, sh = sheet
-    except (TypeError, ValueError):
-        raise InputError(f"sheet must be (width, height), got {sheet!r}") from None
-    k = METRES_PER_UNIT[u]
-    W = _metres(sw, "sheet width") / k
-    H = _metres(sh, "sheet height") / k
-    gm = _metres(margin, "margin") / k
-    if not (W > 0 and H > 0):
-        raise InputError(f"sheet size must be positive, got {sheet!r}")
-    if gm < 0 or 2 * gm >= min(W, H):
-        raise InputError(f"margin must be >= 0 and leave room on the sheet, got {margin!r}")
+    W, H, gm = _sheet_size(sheet, margin, METRES_PER_UNIT[u])
     caps = panels.solid and panels.edges == "mitre"
     O2 = panels.coords2d("outline")
     T2 = panels.coords2d("top") if caps else None
@@ -102,12 +116,10 @@ def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01):
         ang, w, h = _orient(polys)  # landscape: w >= h
         fits = [(w <= uw and h <= uh), (h <= uw and w <= uh)]
         if not any(fits):
-            too_big.append(f"{panels.ids[i]} ({w:.4g} x {h:.4g})")
+            too_big.append((i, w, h))
         oriented.append((i, ang, w, h, polys, fits))
     if too_big:
-        more = f" +{len(too_big) - 5} more" if len(too_big) > 5 else ""
-        raise InputError(f"{len(too_big)} panel(s) do not fit on a {W:.4g} x {H:.4g} {u} sheet with "
-                         f"margin {gm:.4g}: {', '.join(too_big[:5])}{more}")
+        raise InputError(_too_big(too_big, panels.ids, W, H, gm, u))
     best = None
     for portrait in (False, True):  # lay all panels landscape, or all portrait; keep the better
         items = []
@@ -124,6 +136,41 @@ def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01):
     placements.sort(key=lambda p: p["index"])
     nsheets = (max(p["sheet"] for p in placements) + 1) if placements else 0
     return placements, W, H, gm, nsheets
+
+
+def _sheet_size(sheet, margin, k):
+    """Checked sheet ``(W, H)`` and margin in the model unit (``k`` metres per model unit).
+
+    Refused, one line each: a sheet that is not two lengths, a side that is zero, negative or
+    not finite, a negative margin, a margin that leaves no room on the sheet.
+    """
+    try:
+        sw, sh = sheet
+    except (TypeError, ValueError):
+        raise InputError(f"sheet must be (width, height), got {sheet!r}") from None
+    W = _metres(sw, "sheet width") / k
+    H = _metres(sh, "sheet height") / k
+    for what, v, given in (("width", W, sw), ("height", H, sh)):
+        if not (math.isfinite(v) and v > 0):
+            raise InputError(f"sheet {what} must be a positive finite length, got {given!r}")
+    gm = _metres(margin, "margin") / k
+    if not gm >= 0:
+        raise InputError(f"margin (border and gap between parts) must be >= 0, got {margin!r}")
+    if 2 * gm >= min(W, H):
+        raise InputError(f"margin {margin!r} leaves no room on a {W:.4g} x {H:.4g} sheet")
+    return W, H, gm
+
+
+def _too_big(too_big, ids, W, H, gm, u):
+    """One line naming the largest parts that fit on no sheet, their sizes against the sheet."""
+    too_big = sorted(too_big, key=lambda t: (-float(f"{t[1]:.9g}"), -float(f"{t[2]:.9g}"), t[0]))  # ties: panel order
+    i, w, h = too_big[0]
+    rest = [f"{ids[j]} ({a:.4g} x {b:.4g})" for j, a, b in too_big[1:5]]
+    more = f" +{len(too_big) - 5} more" if len(too_big) > 5 else ""
+    also = f"; also {', '.join(rest)}{more}" if rest else ""
+    return (f"{len(too_big)} panel(s) do not fit on a {W:.4g} x {H:.4g} {u} sheet "
+            f"({W - 2 * gm:.4g} x {H - 2 * gm:.4g} inside the margin {gm:.4g}): the largest, "
+            f"{ids[i]}, is {w:.4g} x {h:.4g} {u}{also}")
 
 
 def _shelves(items, ids, W, H, gm):
@@ -172,8 +219,142 @@ def _fixed_dxf_metadata():
         ezdxf.options.write_fixed_meta_data_for_testing = before
 
 
+def _check_name(x, what):
+    """A name written into a TEXT line: a non-empty one-line string."""
+    if not isinstance(x, str) or not x.strip() or any(ord(c) < 32 for c in x):
+        raise InputError(f"{what} must be a non-empty one-line string, got {x!r}")
+    return x
+
+
+def _check_types(types, count):
+    """``types`` as a list of ``count`` names (one per panel), or None."""
+    if types is None:
+        return None
+    if isinstance(types, (str, bytes)):
+        raise InputError(f"types must be a list of one type name per panel, got the string {types!r}")
+    try:
+        types = list(types)
+    except TypeError:
+        raise InputError(f"types must be a list of one type name per panel, got {types!r}") from None
+    if len(types) != count:
+        raise InputError(f"types must name every panel: {len(types)} type names for {count} panels")
+    for i, t in enumerate(types):
+        _check_name(t, f"types[{i}]")
+    return [str(t) for t in types]
+
+
+def quantities(panels: Panels, types=None) -> list:
+    """The quantity table: one row per panel type (``type``, ``quantity``, ``area``, ``total_area``).
+
+    Parameters
+    ----------
+    panels : :class:`pqcad.fabricate.panels.Panels`
+    types : list of str, optional: one type name per panel (congruent panels share one)
+
+    Returns
+    -------
+    list of dict : types in spreadsheet order (``A`` .. ``Z``, ``AA``, ...); ``area`` is the
+        area of one part (the type's first panel's, model unit squared), ``total_area`` the
+        sum over the type. Without types one row ``all`` (``area`` None: the parts differ).
+    """
+    area = np.asarray(panels.area, dtype=float)
+    if types is None:
+        return [{"type": "all", "quantity": int(panels.count), "area": None,
+                 "total_area": float(area.sum())}]
+    first, members = {}, {}
+    for i, t in enumerate(types):
+        first.setdefault(t, i)
+        members.setdefault(t, []).append(i)
+    return [{"type": t, "quantity": len(members[t]), "area": float(area[first[t]]),
+             "total_area": float(area[members[t]].sum())}
+            for t in sorted(members, key=lambda t: (len(t), t))]
+
+
+def _group_title(panels: Panels, u: str, material) -> str:
+    """The nesting group, as in the sheet titles: ``"24 mm, glass"`` (thickness in mm or in)."""
+    t = float(panels.thickness) * METRES_PER_UNIT[u]
+    if not (panels.solid and t > 0):
+        thick = "zero thickness"
+    elif u in _IMPERIAL:
+        thick = f"{t / METRES_PER_UNIT['in']:.4g} in"
+    else:
+        thick = f"{t * 1000:.4g} mm"
+    return thick if material is None else f"{thick}, {material}"
+
+
+def _new_doc(u, nsheets):
+    """An empty R2010 document in unit ``u`` with the fixed layers and ``SHEET_1`` .. ``SHEET_n``."""
+    import ezdxf
+
+    with _fixed_dxf_metadata():  # ezdxf stamps the creation time into the file otherwise
+        doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = DXF_INSUNITS[u]
+    doc.header["$MEASUREMENT"] = 0 if u in _IMPERIAL else 1
+    doc.header["$LUNITS"] = 2
+    layers = list(LAYERS.items()) + [(sheet_layer(k), PART_COLOR) for k in range(nsheets)]
+    for name, color in layers:
+        if name not in doc.layers:
+            doc.layers.add(name, color=color)
+    return doc
+
+
+def _draw_sheets(msp, nsheets, W, H, pitch, u, group):
+    """The sheet rectangles and their titles (layer ``SHEETS``)."""
+    from ezdxf.enums import TextEntityAlignment
+
+    th = 0.02 * min(W, H)
+    for si in range(nsheets):
+        x0 = si * pitch
+        msp.add_lwpolyline([(x0, 0.0), (x0 + W, 0.0), (x0 + W, H), (x0, H)], format="xy", close=True,
+                           dxfattribs={"layer": "SHEETS"})
+        msp.add_text(f"sheet {si + 1} of {nsheets}, {group} ({W:.6g} x {H:.6g} {u})",
+                     dxfattribs={"layer": "SHEETS", "height": th}).set_placement(
+            (x0, H + 0.5 * th), align=TextEntityAlignment.BOTTOM_LEFT)
+
+
+def _label(p, types):
+    """A part's label: its panel id, ``"<id> / <type>"`` with types."""
+    return p["id"] if types is None else f"{p['id']} / {types[p['index']]}"
+
+
+def _draw_parts(msp, placements, pitch, caps, types, label_height):
+    """Each part's outline on its sheet's layer, its caps (mitred), its label (``LABELS``)."""
+    from ezdxf.enums import TextEntityAlignment
+
+    for p in placements:
+        off = np.array([p["sheet"] * pitch, 0.0])
+        polys = [q + off for q in p["polys"]]
+        msp.add_lwpolyline([tuple(map(float, q)) for q in polys[0]], format="xy", close=True,
+                           dxfattribs={"layer": sheet_layer(p["sheet"])})
+        if caps:
+            msp.add_lwpolyline([tuple(map(float, q)) for q in polys[1]], format="xy", close=True,
+                               dxfattribs={"layer": "CAP_OUT"})
+            msp.add_lwpolyline([tuple(map(float, q)) for q in polys[2]], format="xy", close=True,
+                               dxfattribs={"layer": "CAP_IN"})
+        w, h = p["width"], p["height"]
+        name = _label(p, types)
+        hgt = label_height if label_height else min(0.15 * min(w, h), 0.8 * w / (0.7 * max(len(name), 1)))
+        c = _centroid(polys[0])
+        msp.add_text(name, dxfattribs={"layer": "LABELS", "height": float(hgt)}).set_placement(
+            (float(c[0]), float(c[1])), align=TextEntityAlignment.MIDDLE_CENTER)
+
+
+def _draw_quantities(msp, rows, H, space, th, u, group):
+    """The quantity table (layer ``QUANTITIES``): lines right-aligned ``space`` left of sheet 1."""
+    from ezdxf.enums import TextEntityAlignment
+
+    count = sum(r["quantity"] for r in rows)
+    lines = [f"quantities: {count} parts, {group}",
+             f"type | quantity | area of one part ({u}2) | total area ({u}2)"]
+    lines += [f"{r['type']} | {r['quantity']} | {'-' if r['area'] is None else format(r['area'], '.6g')}"
+              f" | {r['total_area']:.6g}" for r in rows]
+    for k, text in enumerate(lines):
+        msp.add_text(text, dxfattribs={"layer": "QUANTITIES", "height": th}).set_placement(
+            (-space, H - 1.6 * th * k), align=TextEntityAlignment.TOP_RIGHT)
+
+
 def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, protect=(),
-              label_height=None) -> dict:
+              label_height=None, types=None, material=None) -> dict:
     """Write the flat patterns of all panels, nested on sheets, to a DXF file.
 
     Parameters
@@ -185,63 +366,46 @@ def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, p
         default 3.21 x 6.0 m
     margin : border and spacing between panels, metres or with a unit; default 10 mm
     label_height : text height in the model unit (default: scaled to each panel)
+    types : list of str, optional: one type name per panel (congruent panels share one);
+        labels read ``"<id> / <type>"`` and the quantity table has a row per type
+    material : str, optional: the material, in the sheet titles and the quantity table
 
     Returns
     -------
     dict : ``path``, ``unit``, ``sheets``, ``sheet_size`` and ``margin`` (model units),
-        ``utilisation`` (panel area / sheet area), ``placements`` (id, sheet, x, y,
+        ``utilisation`` (panel area / sheet area), ``group`` (thickness, material),
+        ``quantities`` (:func:`quantities`), ``placements`` (id, sheet, layer, label, x, y,
         rotation_deg, width, height).
+
+    Raises
+    ------
+    InputError : before anything is written, for a bad path or unit, a sheet side that
+        is zero, negative or not finite, a negative margin, a part larger than the sheet,
+        types that are not one name per panel, a bad material or label height.
     """
-    import ezdxf
-    from ezdxf.enums import TextEntityAlignment
+    from pqcad.io_util import atomic_file
 
     (target,) = check_outputs([path], protect)
     try:
         u = canonical_unit(unit)
+        if u not in DXF_INSUNITS:
+            raise InputError(f"length unit {u} has no DXF $INSUNITS code")
+        types = _check_types(types, panels.count)
+        material = None if material is None else _check_name(material, "material")
+        if label_height is not None and not (isinstance(label_height, (int, float))
+                                             and math.isfinite(label_height) and label_height > 0):
+            raise InputError(f"label height must be a positive number, got {label_height!r}")
+        placements, W, H, gm, nsheets = nest(panels, u, sheet, margin)
     except InputError as exc:
         raise InputError(str(exc), path) from None
-    if u not in DXF_INSUNITS:
-        raise InputError(f"length unit {u} has no DXF $INSUNITS code", path)
-    placements, W, H, gm, nsheets = nest(panels, u, sheet, margin)
-
-    with _fixed_dxf_metadata():  # ezdxf stamps the creation time into the file otherwise
-        doc = ezdxf.new("R2010")
-    doc.header["$INSUNITS"] = DXF_INSUNITS[u]
-    doc.header["$MEASUREMENT"] = 0 if u in _IMPERIAL else 1
-    doc.header["$LUNITS"] = 2
-    for name, color in LAYERS.items():
-        if name not in doc.layers:
-            doc.layers.add(name, color=color)
+    group = _group_title(panels, u, material)
+    rows = quantities(panels, types)
+    doc = _new_doc(u, nsheets)
     msp = doc.modelspace()
     pitch = W + max(0.05 * W, 4 * gm)
-    for si in range(nsheets):
-        x0 = si * pitch
-        msp.add_lwpolyline([(x0, 0.0), (x0 + W, 0.0), (x0 + W, H), (x0, H)], format="xy", close=True,
-                           dxfattribs={"layer": "SHEETS"})
-        th = 0.02 * min(W, H)
-        msp.add_text(f"SHEET {si + 1} ({W:.6g} x {H:.6g} {u})",
-                     dxfattribs={"layer": "SHEETS", "height": th}).set_placement(
-            (x0, H + 0.5 * th), align=TextEntityAlignment.BOTTOM_LEFT)
-    caps = panels.solid and panels.edges == "mitre"
-    for p in placements:
-        off = np.array([p["sheet"] * pitch, 0.0])
-        polys = [q + off for q in p["polys"]]
-        msp.add_lwpolyline([tuple(map(float, q)) for q in polys[0]], format="xy", close=True,
-                           dxfattribs={"layer": "PANELS"})
-        if caps:
-            msp.add_lwpolyline([tuple(map(float, q)) for q in polys[1]], format="xy", close=True,
-                               dxfattribs={"layer": "CAP_OUT"})
-            msp.add_lwpolyline([tuple(map(float, q)) for q in polys[2]], format="xy", close=True,
-                               dxfattribs={"layer": "CAP_IN"})
-        w, h = p["width"], p["height"]
-        name = p["id"]
-        hgt = label_height if label_height else min(0.15 * min(w, h), 0.8 * w / (0.7 * max(len(name), 1)))
-        c = _centroid(polys[0])
-        msp.add_text(name, dxfattribs={"layer": "LABELS", "height": float(hgt)}).set_placement(
-            (float(c[0]), float(c[1])), align=TextEntityAlignment.MIDDLE_CENTER)
-
-    from pqcad.io_util import atomic_file
-
+    _draw_sheets(msp, nsheets, W, H, pitch, u, group)
+    _draw_parts(msp, placements, pitch, panels.solid and panels.edges == "mitre", types, label_height)
+    _draw_quantities(msp, rows, H, pitch - W, 0.02 * min(W, H), u, group)
     # ezdxf adds a CLASS per entity type in use in the order of a set (it changes with
     # PYTHONHASHSEED): register them in sorted order first
     for dxftype in sorted(doc.entitydb.dxf_types_in_use()):
@@ -249,8 +413,14 @@ def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, p
     with atomic_file(target, protect, suffix=".dxf") as tmp, _fixed_dxf_metadata():
         doc.saveas(tmp)
     area = float(panels.area.sum())
+    out = []
+    for p in placements:
+        q = {k: v for k, v in p.items() if k != "polys"}
+        q["layer"] = sheet_layer(p["sheet"])
+        q["label"] = _label(p, types)
+        out.append(q)
     return {
         "path": str(target), "unit": u, "sheets": nsheets, "sheet_size": [W, H], "margin": gm,
-        "utilisation": area / (nsheets * W * H) if nsheets else 0.0,
-        "placements": [{k: v for k, v in p.items() if k != "polys"} for p in placements],
+        "utilisation": area / (nsheets * W * H) if nsheets else 0.0, "group": group,
+        "quantities": rows, "placements": out,
     }
