@@ -356,10 +356,15 @@ def _add_panels(sub) -> None:
     s.add_argument("--include-surface", action="store_true", help="also write the design surface into the STEP")
     s.add_argument("--density", type=float, default=2500.0, help="kg/m^3 for the masses (glass 2500)")
     s.add_argument("--sheet", help="sheet size for the flat patterns, e.g. 3.21mx6m")
+    s.add_argument("--type-tolerance", metavar="LENGTH", help="panels within this of each other after a rigid motion "
+                   "(no mirror) are one type, in the schedule, report and IFC (default 2mm)")
+    s.add_argument("--members", metavar="WxD", help="also write an IfcMember along every mesh edge into the IFC, "
+                   "this section (width x depth, e.g. 60x120mm)")
     s.add_argument("-o", "--output", required=True, metavar="PANELS.step")
     s.add_argument("--schedule", metavar="PANELS.csv")
     s.add_argument("--json", metavar="PANELS.json", help="schedule as JSON")
     s.add_argument("--dxf", metavar="FLAT.dxf")
+    s.add_argument("--ifc", metavar="PANELS.ifc", help="the panels for BIM: IFC4, one IfcPlate per panel")
     s.add_argument("-q", "--quiet", action="store_true")
     s.set_defaults(func=cmd_panels)
 
@@ -390,6 +395,10 @@ def _add_panelize(sub) -> None:
     s.add_argument("--include-surface", action="store_true", help="also write the design surface into panels.step")
     s.add_argument("--density", type=float, default=2500.0, help="kg/m^3 for the schedule's masses (glass 2500)")
     s.add_argument("--sheet", help="sheet size for the flat patterns, e.g. 3.21mx6m")
+    s.add_argument("--type-tolerance", metavar="LENGTH", help="panels within this of each other after a rigid motion "
+                   "(no mirror) are one type, in the schedule, report and IFC (default 2mm)")
+    s.add_argument("--members", metavar="WxD", help="also write an IfcMember along every mesh edge into the IFC, "
+                   "this section (width x depth, e.g. 60x120mm)")
     s.add_argument("--gap", default="0", help="joint gap (default 0)")
     s.add_argument("--force", action="store_true",
                    help="run a job estimated beyond 200,000 panels or faces (refused otherwise)")

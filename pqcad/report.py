@@ -229,6 +229,18 @@ def plot_histogram(values, path, tolerance=None, title="panel planarity", label=
     return save_png(fig, path)
 
 
+def plot_type_sizes(sizes, path, title="panel types", top: int = 40) -> Path:
+    """Bar chart of how many panels each type has, largest first (at most ``top`` bars)."""
+    plt, fig = _figure(size=(8, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    v = np.sort(np.asarray(sizes, int))[::-1][:top]
+    ax.bar(np.arange(1, len(v) + 1), v, color="#4c72b0", edgecolor="white")
+    ax.set_xlabel(f"type (largest first{', the first ' + str(top) if len(sizes) > top else ''})")
+    ax.set_ylabel("panels")
+    ax.set_title(title)
+    return save_png(fig, path)
+
+
 def write_html(path, title: str, sections: list) -> Path:
     """A self-contained HTML report: sections of (heading, text, [png file names], table dict)."""
     import html

@@ -320,8 +320,8 @@ def test_schedule_csv_json(tmp_path, curved):
 def read_dxf_panels(path):
     doc = ezdxf.readfile(path)
     msp = doc.modelspace()
-    polys = [np.array([q[:2] for q in e.get_points()]) for e in msp.query('LWPOLYLINE[layer=="PANELS"]')]
-    closed = [e.closed for e in msp.query('LWPOLYLINE[layer=="PANELS"]')]
+    polys = [np.array([q[:2] for q in e.get_points()]) for e in msp.query('LWPOLYLINE[layer ? "SHEET_[0-9]+"]')]
+    closed = [e.closed for e in msp.query('LWPOLYLINE[layer ? "SHEET_[0-9]+"]')]
     labels = {}
     for t in msp.query('TEXT[layer=="LABELS"]'):
         labels[t.dxf.text] = np.array([t.dxf.align_point.x, t.dxf.align_point.y])

@@ -187,6 +187,39 @@ def test_fuselage_one_closed_panel_mesh(tmp_path):
     assert area == pytest.approx(sum(f["face_area"] for f in sh["per_face"]), rel=0.02)
     assert rep["rejects"]["count"] == 0
     assert rep["planar"]["surface_distance"]["max"] <= 0.05 * panel
+    _check_ifc_in_feet(tmp_path / "out")
+
+
+def _check_ifc_in_feet(out):
+    """panels.ifc of the shell (issue 29): valid, in feet, one plate per panel with the
+    schedule's ids, each of the STEP panel's volume (OpenCascade's, read back)."""
+    import ifcopenshell
+    import ifcopenshell.geom
+    import ifcopenshell.util.shape as ushape
+    import ifcopenshell.util.unit as uunit
+    import ifcopenshell.validate as ival
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
+    from pqcad.cad.xcaf import read_named_step
+
+    f = ifcopenshell.open(str(out / "panels.ifc"))
+    log = ival.json_logger()
+    ival.validate(f, log)
+    assert not [x for x in log.statements if x.get("level", "error") == "error"]
+    assert uunit.calculate_unit_scale(f) == pytest.approx(0.3048, rel=1e-12)
+    sched = [r["id"] for r in json.loads((out / "schedule.json").read_text())["panels"]]
+    plates = f.by_type("IfcPlate")
+    assert sorted(p.Tag for p in plates) == sorted(sched)
+    occ = {}
+    for it in read_named_step(out / "panels.step")[0]:
+        g = GProp_GProps()
+        BRepGProp.VolumeProperties_s(it.shape, g)
+        occ[it.name] = g.Mass()
+    s = ifcopenshell.geom.settings()
+    for p in plates[::7]:
+        vol_ft3 = ushape.get_volume(ifcopenshell.geom.create_shape(s, p).geometry) / 0.3048 ** 3
+        assert vol_ft3 == pytest.approx(occ[p.Tag], rel=1e-6)
 
 
 @pytest.mark.parametrize("text,want", [("all", "all"), ("0,2,5", (0, 2, 5)), (" 3 ", 3), ("4,", 4), (None, None)])

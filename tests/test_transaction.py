@@ -287,7 +287,7 @@ def test_dxf_is_byte_stable(tmp_path):
     for var in ("$TDCREATE", "$TDUPDATE"):  # the fixed date, 2000-01-01 (Julian day 2451545)
         assert lines[lines.index(var) + 2] == "2451545.0"
     doc = __import__("ezdxf").readfile(tmp_path / "1.dxf")
-    assert len(doc.modelspace().query("LWPOLYLINE[layer=='PANELS']")) == 2
+    assert len(doc.modelspace().query("LWPOLYLINE[layer ? 'SHEET_[0-9]+']")) == 2
 
 
 def test_two_runs_give_the_same_bytes(good, tmp_path):

@@ -4,6 +4,8 @@
   :class:`~pqcad.fabricate.panels.PanelOptions` holds the settings of a job;
 - :mod:`pqcad.fabricate.step_text`: the compact faceted STEP text of panel solids;
 - :mod:`pqcad.fabricate.flat`: flat cutting patterns nested on sheets (DXF);
+- :mod:`pqcad.fabricate.types`: congruent panel types, node types, edge-length spread;
+- :mod:`pqcad.fabricate.ifc`: the panels for BIM (IFC4 through IfcOpenShell);
 - :func:`run_panels`: build, write and verify the panels of a planar mesh, with rejects,
   into the files of a :class:`PanelOutputs`;
 - :func:`write_panels`: the same from Python, thickness and tolerance as a user types them.
@@ -32,6 +34,7 @@ class PanelOutputs:
     schedule_json: Path | None = None
     dxf: Path | None = None
     rejects_obj: Path | None = None
+    ifc: Path | None = None
 
 
 _OUTPUT_KEYS = {f.name for f in fields(PanelOutputs)} - {"step"}
@@ -119,6 +122,9 @@ def run_panels(V, F, outputs, thickness, unit, options=None, surface=None, input
         kw["surface_distance"] = lambda X: surface.closest_point(X).distance
     P = build_panels(V, F, thickness, opt, ids=ids, rejects=True, **kw)
     times["build"] = time.perf_counter() - t
+    t = time.perf_counter()
+    P.repetition = _repetition(P, unit, opt)
+    times["types"] = time.perf_counter() - t
     if progress:
         progress(f"panels: {len(F)} built in {times['build']:.0f} s, writing and verifying {Path(outputs.step).name}")
     step = Path(outputs.step)
@@ -138,8 +144,33 @@ def run_panels(V, F, outputs, thickness, unit, options=None, surface=None, input
         from pqcad.fabricate.flat import write_dxf
 
         sheet = opt.sheet if opt.sheet is not None else _default_sheet(P, unit)
-        write_dxf(outputs.dxf, P, unit, sheet=sheet, protect=protect)
+        write_dxf(outputs.dxf, P, unit, sheet=sheet, protect=protect, types=P.repetition.names)
+    if outputs.ifc:
+        check = {**check, "ifc": _write_ifc(P, outputs.ifc, unit, opt, protect, times)}
     return P, info, check, times
+
+
+def _repetition(P, unit, opt):
+    """The panel and node types of ``P`` at the option's tolerance (default 2 mm)."""
+    from pqcad.fabricate.types import DEFAULT_TYPE_TOLERANCE_M, repetition
+    from pqcad.units import METRES_PER_UNIT
+
+    tol = opt.type_tolerance if opt.type_tolerance is not None else DEFAULT_TYPE_TOLERANCE_M / METRES_PER_UNIT[unit]
+    return repetition(P, tol)
+
+
+def _write_ifc(P, path, unit, opt, protect, times) -> dict:
+    """panels.ifc, read back with IfcOpenShell: plates and ids, unit, every volume from its
+    geometry engine (the schema validation, a second per thousand panels, is the tests')."""
+    from pqcad.fabricate.ifc import verify_ifc, write_ifc
+
+    t = time.perf_counter()
+    info = write_ifc(path, P, unit, types=P.repetition.names, members=opt.members, protect=protect)
+    times["ifc_write"] = time.perf_counter() - t
+    t = time.perf_counter()
+    check = verify_ifc(path, P, unit, schema=False)
+    times["ifc_verify"] = time.perf_counter() - t
+    return {**check, "bytes": info["bytes"]}
 
 
 def write_rejects_obj(path, V, F, rejects, unit, protect=()):

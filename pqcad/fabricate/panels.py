@@ -149,6 +149,7 @@ class Panels:
     face_index: np.ndarray | None = None  # (m,) mesh face of each panel (rejects removed)
     rejects: list = field(default_factory=list)  # [{"face", "centre", "reason"}] faces left out
     rejects_file: str | None = None  # where the rejected faces were written (OBJ), if anywhere
+    repetition: object = None  # pqcad.fabricate.types.Repetition, set by run_panels
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -306,7 +307,9 @@ class PanelOptions:
     :func:`build_panels`. ``density`` (kg/m^3) for the schedule's masses, ``sheet``
     ((w, h) metres, default a 3.21 x 6 m glass sheet) for the DXF nesting,
     ``include_surface``: the design surface in the STEP (used by
-    :func:`pqcad.fabricate.run_panels`).
+    :func:`pqcad.fabricate.run_panels`); ``type_tolerance`` (model unit, default 2 mm) for
+    the congruent panel types (:mod:`pqcad.fabricate.types`); ``members`` ((width, depth),
+    model unit) for ``IfcMember`` s along the edges in the IFC, None for none.
     """
 
     side: str = "out"
@@ -318,6 +321,8 @@ class PanelOptions:
     density: float = 2500.0
     sheet: tuple | None = None
     include_surface: bool = False
+    type_tolerance: float | None = None
+    members: tuple | None = None
 
 
 def build_panels(V, F, thickness, options: PanelOptions | None = None, normals=None, surface_distance=None,
@@ -863,6 +868,7 @@ def schedule_rows(panels: Panels, unit: str, density: float = 2500.0) -> dict:
         raise InputError(f"density must be a finite number >= 0 (kg/m^3), got {density}")
     m3 = METRES_PER_UNIT[u] ** 3
     mass = panels.volume * m3 * density
+    names = panels.repetition.names if panels.repetition is not None else None
     rows = []
     for i in range(panels.count):
         s = int(panels.sizes[i])
@@ -885,6 +891,7 @@ def schedule_rows(panels: Panels, unit: str, density: float = 2500.0) -> dict:
             "thickness": panels.thickness,
             "volume": float(panels.volume[i]),
             "mass_kg": float(mass[i]),
+            "type": names[i] if names else None,
         })
     totals = {
         "panels": panels.count,
@@ -897,6 +904,7 @@ def schedule_rows(panels: Panels, unit: str, density: float = 2500.0) -> dict:
         "max_planarity_rel": float(panels.planarity_rel.max()),
         "max_flatten_move": float(panels.move.max()),
         "max_surface_distance": None if panels.surface_distance is None else float(panels.surface_distance.max()),
+        "panel_types": len(panels.repetition.panel_reps) if panels.repetition is not None else None,
     }
     nodes = []
     ok = np.flatnonzero(np.isfinite(panels.node_torsion))
@@ -934,6 +942,9 @@ def _csv_text(panels: Panels, data: dict) -> str:
     if has_sd:
         head.append(f"surface_distance_{u}")
     head += [f"thickness_{u}", f"volume_{u}3", "mass_kg"]
+    typed = panels.repetition is not None
+    if typed:
+        head.append("type")
 
     def f(x):
         return "" if x is None or (isinstance(x, float) and not math.isfinite(x)) else repr(float(x))
@@ -954,6 +965,8 @@ def _csv_text(panels: Panels, data: dict) -> str:
         if has_sd:
             row.append(f(r["surface_distance"]))
         row += [f(r["thickness"]), f(r["volume"]), f(r["mass_kg"])]
+        if typed:
+            row.append(r["type"])
         w.writerow(row)
     tot = data["totals"]
     row = ["TOTAL", "", tot["panels"]] + [""] * (3 * k) + [f(tot["area"])]
@@ -962,6 +975,8 @@ def _csv_text(panels: Panels, data: dict) -> str:
     if has_sd:
         row.append(f(tot["max_surface_distance"]))
     row += [f(panels.thickness), f(tot["volume"]), f(tot["mass_kg"])]
+    if typed:
+        row.append(f"{tot['panel_types']} types")
     w.writerow(row)
     if data.get("rejects"):  # a second table after a blank line: the faces left out
         w.writerow([])

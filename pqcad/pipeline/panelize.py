@@ -545,7 +545,8 @@ def _panels(run) -> None:
     name = "panels.step" if reached else "panels.NOT-REACHED.step"
     # the job's tolerance either way: a missed target flattens and flags only the faces beyond it
     opts = panel_options(p.panel, run.unit, (run.kind, run.tol), not reached)
-    files = PanelOutputs(out / name, out / "schedule.csv", out / "schedule.json", out / "flat.dxf", out / "rejects.obj")
+    files = PanelOutputs(out / name, out / "schedule.csv", out / "schedule.json", out / "flat.dxf", out / "rejects.obj",
+                         out / name.replace(".step", ".ifc"))
     P, info, check, ptimes = run_panels(res.V, res.F, files, run.thickness, run.unit, opts, surface=run.s,
                                         inputs=(str(p.surface.path),), progress=Ticker(run.log))
     if P.rejects:
@@ -579,6 +580,11 @@ def _pictures(run) -> None:
     rep.plot_convergence(res.history, out / "convergence.png", tolerance=run.tol,
                          title=f"{run.p.method}: max planarity per iteration")
     rep.plot_histogram(rp_pl, out / "planarity_hist.png", tolerance=run.tol if run.kind == "relative" else None)
+    R = d["P"].repetition
+    if R is not None:
+        rep.plot_type_sizes(np.bincount(R.panel_type), out / "types.png",
+                            title=f"{len(R.panel_reps)} panel types of {len(R.panel_type)} panels "
+                                  f"(within {R.tolerance:g} {run.unit})")
     d["rp_pl"] = rp_pl
 
 

@@ -66,6 +66,7 @@ def build_report(run, outputs) -> dict:
                    "verified": {**d["check"], "path": name}, "step": {**_scalars(d["step_info"]), "path": name},
                    "times_s": d["ptimes"], "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
         "rejects": rejects_section(P, len(res.F)),
+        "repetition": P.repetition.summary(P.ids, run.unit) if P.repetition is not None else None,
         "warnings": run.warnings + list(P.warnings),
         "outputs": sorted(set(outputs) | {"report.html", "report.json"}),
     }
@@ -125,8 +126,23 @@ def _sections(run, report) -> list:
          "top-down only (run with --layout bottom-up to compare)", [],
          {"bottom-up": {"max rp": float(rp_pl.max()), "max distance": float(d_pl.max())},
           "top-down": {"max rp": td["max_rp"], "max distance": td["max_surface_distance"]}} if td else None),
+        _repetition_section(report.get("repetition")),
         ("Outputs", ", ".join(report["outputs"]), [], None),
     ]
+
+
+def _repetition_section(r) -> tuple:
+    """report.html: unique panels and nodes, the largest types, the edge-length spread."""
+    if not r:
+        return ("Repetition", "not computed", [], None)
+    e = r["edge_lengths"]
+    text = (f"{r['panel_types']} panel types for {r['panels']} panels (congruent within {r['tolerance']:g} "
+            f"{r['unit']} after a rigid motion, mirror images apart); {r['node_types']} node types for {r['nodes']} "
+            f"nodes (edge stars within {r['node_angle_deg']:g} deg); edge lengths {e['min']:.4g}-{e['max']:.4g} "
+            f"{r['unit']}, {e['distinct']} distinct, spread (std / mean) {100 * e['cv']:.3g} %; the type of each "
+            "panel is in schedule.csv and panels.ifc")
+    table = {t["type"]: {"panels": t["count"], "example": t["example"]} for t in r["largest_types"]}
+    return ("Repetition: panel and node types", text, ["types.png"], table)
 
 
 def write_report(run, job) -> dict:

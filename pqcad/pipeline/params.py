@@ -317,19 +317,32 @@ class PanelSpec:
     density: float = 2500.0
     sheet: tuple | None = None  # (Length, Length) of the flat-pattern sheet
     include_surface: bool = False
+    type_tolerance: Length | None = None  # congruence of the panel types (default 2 mm)
+    members: tuple | None = None  # (Length, Length): IfcMember section along the edges, width x depth
 
     @classmethod
     def parse(cls, raw, default_thickness=None) -> "PanelSpec":
-        sheet = raw.get("sheet")
-        if sheet:
-            parts = str(sheet).lower().split("x")
-            if len(parts) != 2:
-                raise InputError(f"--sheet: give width x height, e.g. 3.21mx6m, got {sheet!r}")
-            sheet = tuple(Length.parse(x, "--sheet", positive=True) for x in parts)
+        sheet = _pair(raw.get("sheet"), "--sheet", "3.21mx6m")
+        members = _pair(raw.get("members"), "--members", "60x120mm")
+        tt = raw.get("type_tolerance")
         return cls(Length.parse(_get(raw, "thickness", default_thickness), "--thickness"),
                    choice(_get(raw, "side", "out"), "side"), choice(_get(raw, "edges", "square"), "edges"),
                    Length.parse(_get(raw, "gap", 0) or 0, "--gap"), number(_get(raw, "density", 2500.0), "--density", 0),
-                   sheet or None, bool(raw.get("include_surface")))
+                   sheet, bool(raw.get("include_surface")),
+                   Length.parse(tt, "--type-tolerance", positive=True) if tt is not None else None, members)
+
+
+def _pair(text, what: str, example: str):
+    """``"W x H"`` as two positive Lengths (a unit on the last applies to both), or None."""
+    if not text:
+        return None
+    parts = str(text).lower().replace(" ", "").split("x")
+    if len(parts) != 2 or not all(parts):
+        raise InputError(f"{what}: give width x height, e.g. {example}, got {text!r}")
+    first, last = (Length.parse(x, what, positive=True) for x in parts)
+    if first.unit is None and last.unit is not None:  # 3210x6000mm: both in mm
+        first = Length(first.value, last.unit, parts[0] + last.unit)
+    return first, last
 
 
 @dataclass(frozen=True)
@@ -342,12 +355,13 @@ class PanelsParams:
     schedule: Path | None = None
     json: Path | None = None
     dxf: Path | None = None
+    ifc: Path | None = None
 
     @classmethod
     def parse(cls, raw) -> "PanelsParams":
         src = MeshInput.parse(raw)
         tol = Tolerance.parse(raw["tolerance"]) if raw.get("tolerance") else None
-        out = [output_file(raw.get(k), src.inputs) for k in ("output", "schedule", "json", "dxf")]
+        out = [output_file(raw.get(k), src.inputs) for k in ("output", "schedule", "json", "dxf", "ifc")]
         return cls(src, PanelSpec.parse(raw), out[0], tol, bool(raw.get("allow_nonplanar")), *out[1:])
 
 

@@ -337,7 +337,9 @@ def panel_options(o, unit: str, tolerance, allow_nonplanar: bool):
 
     return PanelOptions(side=o.side, edges=o.edges, gap=o.gap.to(unit), allow_nonplanar=allow_nonplanar,
                         tolerance=tolerance, density=o.density, include_surface=o.include_surface,
-                        sheet=tuple(x.to("m") for x in o.sheet) if o.sheet else None)  # the nesting takes metres
+                        sheet=tuple(x.to("m") for x in o.sheet) if o.sheet else None,  # the nesting takes metres
+                        type_tolerance=o.type_tolerance.to(unit) if o.type_tolerance else None,
+                        members=tuple(x.to(unit) for x in o.members) if o.members else None)
 
 
 def panels(p, log=_quiet) -> PanelsResult:
@@ -351,12 +353,12 @@ def panels(p, log=_quiet) -> PanelsResult:
     u, o = m.unit, p.panel
     opts = panel_options(o, u, (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None, p.allow_nonplanar)
     rejects = p.output.with_name(p.output.stem + ".rejects.obj")
-    finals = (p.output, p.schedule, p.json, p.dxf, rejects)
+    finals = (p.output, p.schedule, p.json, p.dxf, rejects, p.ifc)
     inputs = [x for x in (p.source.mesh, p.source.surface.path if p.source.surface else None) if x]
     with file_set(finals, protect=inputs) as tmp:  # the set lands whole, after the STEP verified
         P, _info, _check, _t = run_panels(
             m.V, m.F, PanelOutputs(*(tmp.get(Path(x)) if x else None for x in finals)),
             o.thickness.to(u), u, opts, surface=m.surface, inputs=inputs)
     P.rejects_file = str(rejects) if P.rejects else None
-    written = [x for x in (p.output, p.schedule, p.json, p.dxf, P.rejects_file) if x]
+    written = [x for x in (p.output, p.schedule, p.json, p.dxf, P.rejects_file, p.ifc) if x]
     return PanelsResult(P, written, o.thickness.to(u), u, int(len(m.F)), time.perf_counter() - t0)

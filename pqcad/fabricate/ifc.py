@@ -1,0 +1,349 @@
+"""Panels for BIM: IFC4 through IfcOpenShell (issue 29).
+
+Revit, ArchiCAD, Tekla and BlenderBIM exchange IFC, not STEP. :func:`write_ifc` writes one
+``IfcPlate`` per panel, all in one ``IfcElementAssembly`` (``CURTAIN_WALL``) contained in
+a storey under ``IfcProject / IfcSite / IfcBuilding / IfcBuildingStorey``, with the model's
+length unit (SI with its prefix, or the foot, inch, yard, mile as conversion-based units):
+
+* square edges: an ``IfcExtrudedAreaSolid`` of the panel's exact planar outline (an
+  ``IfcArbitraryClosedProfileDef`` in the panel's own plane frame), extruded by the
+  thickness along the panel normal; mitred edges: an ``IfcFacetedBrep`` of the two caps and
+  the side faces; zero thickness: an ``IfcShellBasedSurfaceModel`` of the outline;
+* per panel the property set ``Pset_pqcadPanel`` (panel id as in the schedule, type,
+  relative planarity, mesh face, flagged) and the base quantities ``Qto_PlateBaseQuantities``
+  (width and length of the smallest bounding rectangle, perimeter, gross and net area and
+  volume);
+* optionally ``IfcMember`` s along the mesh edges (``members=(width, depth)``): a
+  rectangular section whose depth lies along the mean normal of the panels beside the edge.
+
+GlobalIds are derived from the panel ids (UUID 5), the header time stamp is fixed: the
+same panels give the same file. :func:`verify_ifc` reads the file back with IfcOpenShell:
+schema validation, element counts and ids, and each plate's volume from IfcOpenShell's own
+geometry engine against the panel's exact volume.
+"""
+from __future__ import annotations
+
+import math
+import uuid
+
+import numpy as np
+
+from pqcad.errors import InputError, InternalError
+from pqcad.fabricate.step_text import _name, _real, _refs
+from pqcad.io_util import write_text
+from pqcad.units import METRES_PER_UNIT, canonical_unit
+
+__all__ = ["IFC_UNITS", "verify_ifc", "write_ifc"]
+
+#: pqcad unit -> (SI prefix or None, or the IfcOpenShell name of a conversion-based unit)
+IFC_UNITS = {"m": ("si", None), "mm": ("si", "MILLI"), "cm": ("si", "CENTI"), "dm": ("si", "DECI"),
+             "km": ("si", "KILO"), "um": ("si", "MICRO"), "in": ("conv", "inch"), "ft": ("conv", "foot"),
+             "yd": ("conv", "yard"), "mi": ("conv", "mile"), "mil": ("conv", "thou")}
+_NS = uuid.uuid5(uuid.NAMESPACE_URL, "https://pqcad/ifc")
+_STAMP = "2000-01-01T00:00:00"
+
+
+def _guid(*parts) -> str:
+    import ifcopenshell.guid
+
+    return ifcopenshell.guid.compress(uuid.uuid5(_NS, "/".join(str(p) for p in parts)).hex)
+
+
+def _units(f, unit: str):
+    """Assign the model's length, area and volume units (and radians) to the project."""
+    import ifcopenshell.api.unit as U
+
+    kind, arg = IFC_UNITS[unit]
+    if kind == "si":
+        units = [U.add_si_unit(f, unit_type=t, prefix=arg) for t in ("LENGTHUNIT", "AREAUNIT", "VOLUMEUNIT")]
+    else:
+        units = [U.add_conversion_based_unit(f, name=n) for n in (arg, f"square {arg}", f"cubic {arg}")]
+    units.append(U.add_si_unit(f, unit_type="PLANEANGLEUNIT"))
+    f.by_type("IfcProject")[0].UnitsInContext = f.createIfcUnitAssignment(units)  # in this order: byte-stable
+
+
+def _frame(f, origin, z, x):
+    P = f.createIfcCartesianPoint
+    D = f.createIfcDirection
+    return f.createIfcAxis2Placement3D(P(tuple(map(float, origin))), D(tuple(map(float, z))), D(tuple(map(float, x))))
+
+
+def _spatial(f, name: str):
+    """Project, units, contexts, site, building, storey: ``(body context, storey, origin placement)``."""
+    proj = f.createIfcProject(_guid("project", name), None, name)
+    model = f.createIfcGeometricRepresentationContext(None, "Model", 3, 1e-9, _frame(f, (0, 0, 0), (0, 0, 1),
+                                                                                       (1, 0, 0)), None)
+    body = f.createIfcGeometricRepresentationSubContext("Body", "Model", None, None, None, None, model,
+                                                        None, "MODEL_VIEW", None)
+    proj.RepresentationContexts = [model]
+    place = f.createIfcLocalPlacement(None, _frame(f, (0, 0, 0), (0, 0, 1), (1, 0, 0)))
+    site = f.createIfcSite(_guid("site", name), None, "Site", None, None, place, None, None, "ELEMENT")
+    bldg = f.createIfcBuilding(_guid("building", name), None, "Building", None, None, place, None, None, "ELEMENT")
+    storey = f.createIfcBuildingStorey(_guid("storey", name), None, "Facade", None, None, place, None, None,
+                                       "ELEMENT", 0.0)
+    for parent, child in ((proj, site), (site, bldg), (bldg, storey)):
+        f.createIfcRelAggregates(_guid("agg", parent.Name, child.Name), None, None, None, parent, [child])
+    return body, storey, place
+
+
+def _min_rectangle(Q):
+    """``(length, width)`` of the smallest bounding rectangle of polygon ``Q (k, 2)``, length >= width."""
+    E = np.roll(Q, -1, axis=0) - Q
+    ang = np.arctan2(E[:, 1], E[:, 0])
+    c, s = np.cos(ang), np.sin(ang)
+    X = Q[None, :, 0] * c[:, None] + Q[None, :, 1] * s[:, None]
+    Y = -Q[None, :, 0] * s[:, None] + Q[None, :, 1] * c[:, None]
+    w, h = np.ptp(X, axis=1), np.ptp(Y, axis=1)
+    i = int(np.argmin(w * h))
+    return float(max(w[i], h[i])), float(min(w[i], h[i]))
+
+
+class _Text:
+    """IFC entity lines numbered after the ``base`` entities IfcOpenShell wrote."""
+
+    def __init__(self, first: int):
+        self.lines, self.next = [], first
+
+    def add(self, text: str) -> int:
+        self.lines.append(f"#{self.next}={text};\n")
+        self.next += 1
+        return self.next - 1
+
+
+def _r(x) -> str:
+    return _real(float(x), 17)
+
+
+def _pt(T, X) -> int:
+    return T.add("IFCCARTESIANPOINT((" + ",".join(_r(v) for v in X) + "))")
+
+
+def _dir(T, X) -> int:
+    return T.add("IFCDIRECTION((" + ",".join(_r(v) for v in X) + "))")
+
+
+def _s(text) -> str:
+    return "'" + _name(str(text)) + "'"
+
+
+def _face(T, ids) -> int:
+    loop = T.add("IFCPOLYLOOP(" + _refs(ids) + ")")
+    return T.add(f"IFCFACE((#{T.add(f'IFCFACEOUTERBOUND(#{loop},.T.)')}))")
+
+
+def _brep(T, B, Tp) -> int:
+    """An ``IFCFACETEDBREP`` of the caps ``B``, ``Tp (k, 3)`` (``Tp`` above ``B`` along the
+    normal, both counter-clockwise seen from above) and the side quads, corners shared."""
+    k = len(B)
+    b = [_pt(T, x) for x in B]
+    t = [_pt(T, x) for x in Tp]
+    faces = [_face(T, b[::-1]), _face(T, t)]
+    faces += [_face(T, [b[j], b[(j + 1) % k], t[(j + 1) % k], t[j]]) for j in range(k)]
+    return T.add("IFCFACETEDBREP(#" + str(T.add("IFCCLOSEDSHELL(" + _refs(faces) + ")")) + ")")
+
+
+def _plate_item(T, panels, i, zdir):
+    """The body item of panel ``i`` and its representation type."""
+    s = int(panels.sizes[i])
+    n, e1, e2 = panels.normal[i], panels.axes[i, 0], panels.axes[i, 1]
+    if not panels.solid:
+        face = _face(T, [_pt(T, x) for x in panels.outline[i, :s]])
+        shell = T.add(f"IFCOPENSHELL((#{face}))")
+        return T.add(f"IFCSHELLBASEDSURFACEMODEL((#{shell}))"), "SurfaceModel"
+    B, Tp = panels.bottom[i, :s], panels.top[i, :s]
+    c = B.mean(axis=0)
+    if float(np.cross(B - c, np.roll(B, -1, axis=0) - c).sum(axis=0) @ n) < 0:
+        B, Tp = B[::-1], Tp[::-1]
+    if panels.edges != "square":
+        return _brep(T, B, Tp), "Brep"
+    e2 = np.cross(n, e1)
+    pts = [T.add(f"IFCCARTESIANPOINT(({_r((p - c) @ e1)},{_r((p - c) @ e2)}))") for p in B]
+    poly = T.add("IFCPOLYLINE(" + _refs(pts + pts[:1]) + ")")
+    prof = T.add(f"IFCARBITRARYCLOSEDPROFILEDEF(.AREA.,$,#{poly})")
+    frame = T.add(f"IFCAXIS2PLACEMENT3D(#{_pt(T, c)},#{_dir(T, n)},#{_dir(T, e1)})")
+    depth = float(panels.levels[1] - panels.levels[0])
+    return T.add(f"IFCEXTRUDEDAREASOLID(#{prof},#{frame},#{zdir},{_r(depth)})"), "SweptSolid"
+
+
+def _properties(T, plate, panels, i, names, key, Q2):
+    """``Pset_pqcadPanel`` and ``Qto_PlateBaseQuantities`` of panel ``i`` on ``plate``
+    (``Q2``: the outlines in their plane frames, :meth:`Panels.coords2d`)."""
+    s = int(panels.sizes[i])
+    length, width = _min_rectangle(Q2[i, :s])
+    face = int(panels.face_index[i]) if panels.face_index is not None else i
+    vals = [("PanelId", f"IFCLABEL({_s(panels.ids[i])})"), ("Type", f"IFCLABEL({_s(names[i] if names else '')})"),
+            ("RelativePlanarity", f"IFCREAL({_r(panels.planarity_rel[i])})"), ("MeshFace", f"IFCINTEGER({face})"),
+            ("Flagged", f"IFCBOOLEAN({'.T.' if panels.flagged[i] else '.F.'})")]
+    props = [T.add(f"IFCPROPERTYSINGLEVALUE('{k}',$,{v},$)") for k, v in vals]
+    pset = T.add(f"IFCPROPERTYSET('{_guid(*key, 'pset')}',$,'Pset_pqcadPanel',$,{_refs(props)})")
+    area, vol = float(panels.area[i]), float(panels.volume[i])
+    q = [("LENGTH", "Width", width), ("LENGTH", "Length", length),
+         ("LENGTH", "Perimeter", float(np.nansum(panels.edge_lengths[i, :s]))),
+         ("LENGTH", "Depth", float(panels.thickness)), ("AREA", "GrossArea", area), ("AREA", "NetArea", area),
+         ("VOLUME", "GrossVolume", vol), ("VOLUME", "NetVolume", vol)]
+    qs = [T.add(f"IFCQUANTITY{kind}('{nm}',$,$,{_r(v)},$)") for kind, nm, v in q]
+    qto = T.add(f"IFCELEMENTQUANTITY('{_guid(*key, 'qto')}',$,'Qto_PlateBaseQuantities',$,'pqcad',{_refs(qs)})")
+    for d, nm in ((pset, "Pset_pqcadPanel"), (qto, "Qto_PlateBaseQuantities")):
+        T.add(f"IFCRELDEFINESBYPROPERTIES('{_guid(*key, nm)}',$,$,$,(#{plate}),#{d})")
+
+
+def _members(T, panels, ctx, section, name, zdir):
+    """``IfcMember`` s along the unique edges of the panels' mesh, ``section = (width, depth)``,
+    the depth along the mean normal of the panels beside the edge, below the edge."""
+    from pqcad.mesh import edges as mesh_edges
+
+    F = panels.F if panels.face_index is None else panels.F[panels.face_index]
+    V = panels.V
+    nrm = np.zeros((len(V), 3))
+    for fi, face in enumerate(F):
+        nrm[face[face >= 0]] += panels.normal[fi]
+    w, d = map(float, section)
+    c2 = T.add(f"IFCCARTESIANPOINT((0.,{_r(-0.5 * d)}))")
+    p2 = T.add(f"IFCAXIS2PLACEMENT2D(#{c2},$)")
+    prof = T.add(f"IFCRECTANGLEPROFILEDEF(.AREA.,$,#{p2},{_r(w)},{_r(d)})")
+    out = []
+    for a, b in mesh_edges(F):
+        t = V[b] - V[a]
+        L = float(np.linalg.norm(t))
+        up = nrm[a] + nrm[b]
+        up = up - (up @ t) * t / max(L * L, 1e-300)
+        if L <= 0 or np.linalg.norm(up) < 1e-12:
+            continue
+        t, up = t / L, up / np.linalg.norm(up)
+        frame = T.add(f"IFCAXIS2PLACEMENT3D(#{_pt(T, V[a])},#{_dir(T, t)},#{_dir(T, np.cross(up, t))})")
+        solid = T.add(f"IFCEXTRUDEDAREASOLID(#{prof},#{frame},#{zdir},{_r(L)})")
+        rep = T.add(f"IFCSHAPEREPRESENTATION(#{ctx['body']},'Body','SweptSolid',(#{solid}))")
+        pds = T.add(f"IFCPRODUCTDEFINITIONSHAPE($,$,(#{rep}))")
+        out.append(T.add(f"IFCMEMBER('{_guid(name, 'member', int(a), int(b))}',$,'edge {a}-{b}',$,$,"
+                         f"#{ctx['place']},#{pds},$,.MULLION.)"))
+    return out
+
+
+def _head(name: str, unit: str):
+    """IfcOpenShell's file of the project, units, contexts and spatial structure, and the
+    entity ids the panels refer to."""
+    import ifcopenshell
+
+    f = ifcopenshell.file(schema="IFC4")
+    f.header.file_name.name = name
+    f.header.file_name.time_stamp = _STAMP
+    f.header.file_name.preprocessor_version = "pqcad"
+    f.header.file_name.originating_system = "pqcad"
+    body, storey, place = _spatial(f, name)
+    _units(f, unit)
+    asm = f.createIfcElementAssembly(_guid(name, "assembly"), None, "Panels", None, "facade panels", place, None,
+                                     None, "FACTORY", "USERDEFINED")
+    f.createIfcRelContainedInSpatialStructure(_guid(name, "contains"), None, None, None, [asm], storey)
+    zdir = f.createIfcDirection((0.0, 0.0, 1.0))
+    ids = {"body": body.id(), "place": place.id(), "asm": asm.id(), "zdir": zdir.id()}
+    return f.to_string(), ids, max(e.id() for e in f)
+
+
+def ifc_text(panels, unit: str, types=None, members=None, name: str = "pqcad panels") -> str:
+    """The IFC4 text of ``panels`` (see the module notes). ``types``: one type name per panel
+    or None; ``members``: ``(width, depth)`` in the model unit, or None."""
+    u = canonical_unit(unit)
+    if u not in IFC_UNITS:
+        raise InputError(f"IFC output: no IFC unit for {u!r}")
+    head, ctx, last = _head(name, u)
+    T = _Text(last + 1)
+    plates = []
+    Q2 = panels.coords2d("outline")
+    for i in range(panels.count):
+        key = (name, "panel", panels.ids[i])
+        item, kind = _plate_item(T, panels, i, ctx["zdir"])
+        rep = T.add(f"IFCSHAPEREPRESENTATION(#{ctx['body']},'Body','{kind}',(#{item}))")
+        pds = T.add(f"IFCPRODUCTDEFINITIONSHAPE($,$,(#{rep}))")
+        tag = _s(panels.ids[i])
+        plate = T.add(f"IFCPLATE('{_guid(*key)}',$,{tag},$,{_s(types[i]) if types else '$'},#{ctx['place']},"
+                      f"#{pds},{tag},.CURTAIN_PANEL.)")
+        _properties(T, plate, panels, i, types, key, Q2)
+        plates.append(plate)
+    parts = plates + (_members(T, panels, ctx, members, name, ctx["zdir"]) if members else [])
+    T.add(f"IFCRELAGGREGATES('{_guid(name, 'parts')}',$,$,$,#{ctx['asm']},{_refs(parts)})")
+    cut = head.rindex("ENDSEC;", 0, head.index("END-ISO-10303-21"))
+    return head[:cut] + "".join(T.lines) + head[cut:]
+
+
+def write_ifc(path, panels, unit: str, types=None, members=None, protect=(), name: str = "pqcad panels") -> dict:
+    """Write :func:`ifc_text` atomically to ``path`` (never over a protected input).
+
+    Returns
+    -------
+    dict: ``path``, ``bytes``, ``plates``, ``members``
+    """
+    text = ifc_text(panels, unit, types=types, members=members, name=name)
+    write_text(path, text, protect=protect)
+    return {"path": str(path), "bytes": len(text.encode()), "plates": int(panels.count),
+            "members": int(text.count("IFCMEMBER("))}
+
+
+def _volumes(f, unit: str) -> dict:
+    """``{GlobalId: volume}`` of every plate from IfcOpenShell's geometry engine (its
+    iterator, on the cores there are), model unit^3."""
+    import os
+
+    import ifcopenshell.geom
+    import ifcopenshell.util.shape as shp
+
+    k = METRES_PER_UNIT[unit] ** 3
+    plates = f.by_type("IfcPlate")
+    it = ifcopenshell.geom.iterator(ifcopenshell.geom.settings(), f, max(1, min(4, os.cpu_count() or 1)),
+                                    include=plates)
+    out = {}
+    if plates and it.initialize():
+        while True:
+            sh = it.get()
+            out[sh.guid] = float(shp.get_volume(sh.geometry)) / k
+            if not it.next():
+                break
+    return out
+
+
+def verify_ifc(path, panels, unit: str, rtol: float = 1e-6, volumes: bool = True, schema: bool = True,
+               express_rules: bool = False) -> dict:
+    """Read ``path`` back with IfcOpenShell and check it against ``panels``.
+
+    Schema validation (``schema``: ``ifcopenshell.validate``, about 1.2 s per thousand panels;
+    with ``express_rules`` its WHERE rules too, slower) with no error, one ``IfcPlate`` per panel
+    with the panel's id as its ``Tag``, the project's length unit, and (``volumes``) every
+    plate's volume from IfcOpenShell's geometry within ``rtol`` (relative to the largest
+    panel volume) of the panel's exact volume.
+
+    Raises
+    ------
+    InternalError where the file pqcad wrote does not read back right
+    """
+    import ifcopenshell
+    import ifcopenshell.util.unit as uu
+    import ifcopenshell.validate as val
+
+    f = ifcopenshell.open(str(path))
+    log = val.json_logger()
+    if schema:
+        val.validate(f, log, express_rules=express_rules)
+    errors = [s for s in log.statements if s.get("level", "error") == "error"]
+    if errors:
+        raise InternalError(f"{path}: IFC validation: {errors[0].get('message', errors[0])} ({len(errors)} error(s))")
+    plates = f.by_type("IfcPlate")
+    tags = [p.Tag for p in plates]
+    if sorted(tags) != sorted(map(str, panels.ids)):
+        raise InternalError(f"{path}: {len(plates)} IfcPlate(s) for {panels.count} panels, or other ids")
+    scale = uu.calculate_unit_scale(f)
+    if not math.isclose(scale, METRES_PER_UNIT[canonical_unit(unit)], rel_tol=1e-9):
+        raise InternalError(f"{path}: length unit {scale} m, not the model's {unit}")
+    worst = 0.0
+    if volumes and panels.solid and panels.count:
+        got = _volumes(f, canonical_unit(unit))
+        if len(got) != len(plates):
+            raise InternalError(f"{path}: IfcOpenShell made the geometry of {len(got)} of {len(plates)} plates")
+        by_tag = {p.Tag: got[p.GlobalId] for p in plates}
+        ref = float(np.max(np.abs(panels.volume)))
+        dv = np.array([abs(by_tag[str(panels.ids[i])] - panels.volume[i]) for i in range(panels.count)])
+        worst = float(dv.max() / ref)
+        if worst > rtol:
+            i = int(np.argmax(dv))
+            raise InternalError(f"{path}: panel {panels.ids[i]}'s IFC volume is {by_tag[str(panels.ids[i])]:.9g}, "
+                                f"not {panels.volume[i]:.9g}")
+    return {"plates": len(plates), "members": len(f.by_type("IfcMember")), "schema_checked": bool(schema),
+            "max_volume_error": worst, "volumes_checked": bool(volumes and panels.solid)}
