@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pqcad.errors import InputError
+from pqcad.errors import InputError, PqcadError
 
 
 def _default(o):
@@ -192,6 +192,19 @@ def signals_held():
         signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
+def _name_finals(exc, temps) -> None:
+    """Rewrite the temporaries of ``temps`` (final -> temporary) in ``exc``'s message as their finals."""
+    def swap(text):
+        for final, tmp in temps.items():
+            text = text.replace(str(tmp), str(final))
+        return text
+
+    if exc.args:
+        exc.args = (swap(str(exc.args[0])),) + tuple(exc.args[1:])
+    if getattr(exc, "path", None):
+        exc.path = swap(exc.path)
+
+
 @contextlib.contextmanager
 def file_set(paths, protect=(), error=InputError):
     """The outputs of one command as one set: a temporary beside each of ``paths`` to write
@@ -221,7 +234,11 @@ def file_set(paths, protect=(), error=InputError):
                 raise error(f"cannot write file: {exc.strerror or exc}", p) from None
             os.close(fd)
             temps[p] = Path(tmp)
-        yield dict(temps)
+        try:
+            yield dict(temps)
+        except PqcadError as exc:  # a writer's message names its temporary: name the output instead
+            _name_finals(exc, temps)
+            raise
         with signals_held():
             for p, tmp in temps.items():
                 if os.path.exists(tmp) and os.path.getsize(tmp) > 0:

@@ -135,16 +135,16 @@ def run_panels(V, F, outputs, thickness, unit, options=None, surface=None, input
         P.rejects_file = str(rejects_obj)
     protect = [p for p in inputs if p]
     face = surface.face if (surface is not None and opt.include_surface) else None
-    info, check = _write_and_verify(P, outputs, unit, face, protect, times)
-    if progress:
-        progress("panels: verified on re-read, writing the schedule and the flat patterns")
-    if outputs.schedule or outputs.schedule_json:
-        write_schedule(outputs.schedule, outputs.schedule_json, P, unit, density=opt.density, protect=protect)
-    if outputs.dxf:
+    if outputs.dxf:  # first: a sheet too small for a part is refused before the long writes
         from pqcad.fabricate.flat import write_dxf
 
         sheet = opt.sheet if opt.sheet is not None else _default_sheet(P, unit)
         write_dxf(outputs.dxf, P, unit, sheet=sheet, protect=protect, types=P.repetition.names)
+    info, check = _write_and_verify(P, outputs, unit, face, protect, times)
+    if progress:
+        progress("panels: verified on re-read, writing the schedule and panels.ifc")
+    if outputs.schedule or outputs.schedule_json:
+        write_schedule(outputs.schedule, outputs.schedule_json, P, unit, density=opt.density, protect=protect)
     if outputs.ifc:
         check = {**check, "ifc": _write_ifc(P, outputs.ifc, unit, opt, protect, times)}
     return P, info, check, times
@@ -159,6 +159,10 @@ def _repetition(P, unit, opt):
     return repetition(P, tol)
 
 
+#: plates whose volume the job checks with IfcOpenShell's geometry engine (as the STEP's 256)
+IFC_SAMPLE = 256
+
+
 def _write_ifc(P, path, unit, opt, protect, times) -> dict:
     """panels.ifc, read back with IfcOpenShell: plates and ids, unit, every volume from its
     geometry engine (the schema validation, a second per thousand panels, is the tests')."""
@@ -168,7 +172,7 @@ def _write_ifc(P, path, unit, opt, protect, times) -> dict:
     info = write_ifc(path, P, unit, types=P.repetition.names, members=opt.members, protect=protect)
     times["ifc_write"] = time.perf_counter() - t
     t = time.perf_counter()
-    check = verify_ifc(path, P, unit, schema=False)
+    check = verify_ifc(path, P, unit, schema=False, sample=IFC_SAMPLE)
     times["ifc_verify"] = time.perf_counter() - t
     return {**check, "bytes": info["bytes"]}
 

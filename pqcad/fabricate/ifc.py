@@ -86,16 +86,37 @@ def _spatial(f, name: str):
     return body, storey, place
 
 
-def _min_rectangle(Q):
-    """``(length, width)`` of the smallest bounding rectangle of polygon ``Q (k, 2)``, length >= width."""
-    E = np.roll(Q, -1, axis=0) - Q
-    ang = np.arctan2(E[:, 1], E[:, 0])
-    c, s = np.cos(ang), np.sin(ang)
-    X = Q[None, :, 0] * c[:, None] + Q[None, :, 1] * s[:, None]
-    Y = -Q[None, :, 0] * s[:, None] + Q[None, :, 1] * c[:, None]
-    w, h = np.ptp(X, axis=1), np.ptp(Y, axis=1)
-    i = int(np.argmin(w * h))
-    return float(max(w[i], h[i])), float(min(w[i], h[i]))
+def _min_rectangles(Q, sizes):
+    """``(m, 2)`` length and width (length >= width) of the smallest bounding rectangle of each
+    polygon ``Q (m, k, 2)`` (``sizes`` corners valid), over the directions of its edges."""
+    out = np.zeros((len(Q), 2))
+    for k in np.unique(sizes):
+        i = np.flatnonzero(sizes == k)
+        P = Q[i, :k]
+        E = np.roll(P, -1, axis=1) - P
+        ang = np.arctan2(E[..., 1], E[..., 0])  # (n, k) candidate directions
+        c, s = np.cos(ang)[:, :, None], np.sin(ang)[:, :, None]
+        X = P[:, None, :, 0] * c + P[:, None, :, 1] * s
+        Y = -P[:, None, :, 0] * s + P[:, None, :, 1] * c
+        w, h = np.ptp(X, axis=2), np.ptp(Y, axis=2)
+        j = np.argmin(w * h, axis=1)
+        w, h = w[np.arange(len(i)), j], h[np.arange(len(i)), j]
+        out[i] = np.c_[np.maximum(w, h), np.minimum(w, h)]
+    return out
+
+
+def _frames(panels):
+    """Per panel, for the writer: ``flip (m,)`` (the caps run clockwise round the outward
+    normal), ``e2 (m, 3)`` = normal x e1, ``centre (m, 3)`` of the bottom cap, ``rect (m, 2)``."""
+    B, n, sz = panels.bottom, panels.normal, panels.sizes
+    valid = np.arange(B.shape[1])[None, :] < sz[:, None]
+    Bz = np.where(valid[..., None], B, 0.0)
+    centre = Bz.sum(axis=1) / sz[:, None]
+    nxt = np.where(valid[..., None], np.take_along_axis(
+        Bz, ((np.arange(B.shape[1])[None, :] + 1) % sz[:, None])[..., None].repeat(3, 2), axis=1), 0.0)
+    turn = np.einsum("mki,mi->m", np.cross(Bz - centre[:, None], nxt - centre[:, None]) * valid[..., None], n)
+    return {"flip": turn < 0, "e2": np.cross(n, panels.axes[:, 0]), "centre": centre,
+            "rect": _min_rectangles(panels.coords2d("outline"), sz)}
 
 
 class _Text:
@@ -142,22 +163,22 @@ def _brep(T, B, Tp) -> int:
     return T.add("IFCFACETEDBREP(#" + str(T.add("IFCCLOSEDSHELL(" + _refs(faces) + ")")) + ")")
 
 
-def _plate_item(T, panels, i, zdir):
-    """The body item of panel ``i`` and its representation type."""
+def _plate_item(T, panels, i, zdir, fr):
+    """The body item of panel ``i`` and its representation type (``fr``: :func:`_frames`)."""
     s = int(panels.sizes[i])
-    n, e1, e2 = panels.normal[i], panels.axes[i, 0], panels.axes[i, 1]
+    n, e1 = panels.normal[i], panels.axes[i, 0]
     if not panels.solid:
         face = _face(T, [_pt(T, x) for x in panels.outline[i, :s]])
         shell = T.add(f"IFCOPENSHELL((#{face}))")
         return T.add(f"IFCSHELLBASEDSURFACEMODEL((#{shell}))"), "SurfaceModel"
     B, Tp = panels.bottom[i, :s], panels.top[i, :s]
-    c = B.mean(axis=0)
-    if float(np.cross(B - c, np.roll(B, -1, axis=0) - c).sum(axis=0) @ n) < 0:
+    if fr["flip"][i]:
         B, Tp = B[::-1], Tp[::-1]
     if panels.edges != "square":
         return _brep(T, B, Tp), "Brep"
-    e2 = np.cross(n, e1)
-    pts = [T.add(f"IFCCARTESIANPOINT(({_r((p - c) @ e1)},{_r((p - c) @ e2)}))") for p in B]
+    c, e2 = fr["centre"][i], fr["e2"][i]
+    D = B - c
+    pts = [T.add(f"IFCCARTESIANPOINT(({_r(x)},{_r(y)}))") for x, y in zip(D @ e1, D @ e2)]
     poly = T.add("IFCPOLYLINE(" + _refs(pts + pts[:1]) + ")")
     prof = T.add(f"IFCARBITRARYCLOSEDPROFILEDEF(.AREA.,$,#{poly})")
     frame = T.add(f"IFCAXIS2PLACEMENT3D(#{_pt(T, c)},#{_dir(T, n)},#{_dir(T, e1)})")
@@ -165,11 +186,11 @@ def _plate_item(T, panels, i, zdir):
     return T.add(f"IFCEXTRUDEDAREASOLID(#{prof},#{frame},#{zdir},{_r(depth)})"), "SweptSolid"
 
 
-def _properties(T, plate, panels, i, names, key, Q2):
+def _properties(T, plate, panels, i, names, key, fr):
     """``Pset_pqcadPanel`` and ``Qto_PlateBaseQuantities`` of panel ``i`` on ``plate``
-    (``Q2``: the outlines in their plane frames, :meth:`Panels.coords2d`)."""
+    (``fr``: :func:`_frames`)."""
     s = int(panels.sizes[i])
-    length, width = _min_rectangle(Q2[i, :s])
+    length, width = fr["rect"][i]
     face = int(panels.face_index[i]) if panels.face_index is not None else i
     vals = [("PanelId", f"IFCLABEL({_s(panels.ids[i])})"), ("Type", f"IFCLABEL({_s(names[i] if names else '')})"),
             ("RelativePlanarity", f"IFCREAL({_r(panels.planarity_rel[i])})"), ("MeshFace", f"IFCINTEGER({face})"),
@@ -248,16 +269,16 @@ def ifc_text(panels, unit: str, types=None, members=None, name: str = "pqcad pan
     head, ctx, last = _head(name, u)
     T = _Text(last + 1)
     plates = []
-    Q2 = panels.coords2d("outline")
+    fr = _frames(panels)
     for i in range(panels.count):
         key = (name, "panel", panels.ids[i])
-        item, kind = _plate_item(T, panels, i, ctx["zdir"])
+        item, kind = _plate_item(T, panels, i, ctx["zdir"], fr)
         rep = T.add(f"IFCSHAPEREPRESENTATION(#{ctx['body']},'Body','{kind}',(#{item}))")
         pds = T.add(f"IFCPRODUCTDEFINITIONSHAPE($,$,(#{rep}))")
         tag = _s(panels.ids[i])
         plate = T.add(f"IFCPLATE('{_guid(*key)}',$,{tag},$,{_s(types[i]) if types else '$'},#{ctx['place']},"
                       f"#{pds},{tag},.CURTAIN_PANEL.)")
-        _properties(T, plate, panels, i, types, key, Q2)
+        _properties(T, plate, panels, i, types, key, fr)
         plates.append(plate)
     parts = plates + (_members(T, panels, ctx, members, name, ctx["zdir"]) if members else [])
     T.add(f"IFCRELAGGREGATES('{_guid(name, 'parts')}',$,$,$,#{ctx['asm']},{_refs(parts)})")
@@ -278,8 +299,8 @@ def write_ifc(path, panels, unit: str, types=None, members=None, protect=(), nam
             "members": int(text.count("IFCMEMBER("))}
 
 
-def _volumes(f, unit: str) -> dict:
-    """``{GlobalId: volume}`` of every plate from IfcOpenShell's geometry engine (its
+def _volumes(f, unit: str, plates) -> dict:
+    """``{GlobalId: volume}`` of ``plates`` from IfcOpenShell's geometry engine (its
     iterator, on the cores there are), model unit^3."""
     import os
 
@@ -287,7 +308,6 @@ def _volumes(f, unit: str) -> dict:
     import ifcopenshell.util.shape as shp
 
     k = METRES_PER_UNIT[unit] ** 3
-    plates = f.by_type("IfcPlate")
     it = ifcopenshell.geom.iterator(ifcopenshell.geom.settings(), f, max(1, min(4, os.cpu_count() or 1)),
                                     include=plates)
     out = {}
@@ -301,14 +321,16 @@ def _volumes(f, unit: str) -> dict:
 
 
 def verify_ifc(path, panels, unit: str, rtol: float = 1e-6, volumes: bool = True, schema: bool = True,
-               express_rules: bool = False) -> dict:
+               express_rules: bool = False, sample: int | None = None) -> dict:
     """Read ``path`` back with IfcOpenShell and check it against ``panels``.
 
     Schema validation (``schema``: ``ifcopenshell.validate``, about 1.2 s per thousand panels;
     with ``express_rules`` its WHERE rules too, slower) with no error, one ``IfcPlate`` per panel
     with the panel's id as its ``Tag``, the project's length unit, and (``volumes``) every
     plate's volume from IfcOpenShell's geometry within ``rtol`` (relative to the largest
-    panel volume) of the panel's exact volume.
+    panel volume) of the panel's exact volume: of every plate, or of ``sample`` plates spread
+    over the file (the job's check, as the STEP's OpenCascade checks: the engine takes about
+    a millisecond a plate).
 
     Raises
     ------
@@ -332,18 +354,21 @@ def verify_ifc(path, panels, unit: str, rtol: float = 1e-6, volumes: bool = True
     scale = uu.calculate_unit_scale(f)
     if not math.isclose(scale, METRES_PER_UNIT[canonical_unit(unit)], rel_tol=1e-9):
         raise InternalError(f"{path}: length unit {scale} m, not the model's {unit}")
-    worst = 0.0
+    worst, checked = 0.0, 0
     if volumes and panels.solid and panels.count:
-        got = _volumes(f, canonical_unit(unit))
-        if len(got) != len(plates):
-            raise InternalError(f"{path}: IfcOpenShell made the geometry of {len(got)} of {len(plates)} plates")
-        by_tag = {p.Tag: got[p.GlobalId] for p in plates}
+        pick = plates if sample is None or sample >= len(plates) else [
+            plates[j] for j in np.unique(np.linspace(0, len(plates) - 1, sample).round().astype(int))]
+        got = _volumes(f, canonical_unit(unit), pick)
+        if len(got) != len(pick):
+            raise InternalError(f"{path}: IfcOpenShell made the geometry of {len(got)} of {len(pick)} plates")
+        exact = {str(t): float(v) for t, v in zip(panels.ids, panels.volume)}
         ref = float(np.max(np.abs(panels.volume)))
-        dv = np.array([abs(by_tag[str(panels.ids[i])] - panels.volume[i]) for i in range(panels.count)])
-        worst = float(dv.max() / ref)
+        dv = {p.Tag: abs(got[p.GlobalId] - exact[p.Tag]) for p in pick}
+        tag = max(dv, key=dv.get)
+        worst = dv[tag] / ref
         if worst > rtol:
-            i = int(np.argmax(dv))
-            raise InternalError(f"{path}: panel {panels.ids[i]}'s IFC volume is {by_tag[str(panels.ids[i])]:.9g}, "
-                                f"not {panels.volume[i]:.9g}")
+            raise InternalError(f"{path}: panel {tag}'s IFC volume is {got[next(p.GlobalId for p in pick if p.Tag == tag)]:.9g}, "
+                                f"not {exact[tag]:.9g}")
+        checked = len(pick)
     return {"plates": len(plates), "members": len(f.by_type("IfcMember")), "schema_checked": bool(schema),
-            "max_volume_error": worst, "volumes_checked": bool(volumes and panels.solid)}
+            "max_volume_error": worst, "volumes_checked": checked}

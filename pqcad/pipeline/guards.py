@@ -80,6 +80,18 @@ def check_proportions(surface, panel, thickness, kind, tol) -> list:
     return warnings
 
 
+def check_sheet(sheet, panel: float, unit: str) -> None:
+    """Refuse, before any work, a ``--sheet`` whose shorter side is below the panel size
+    (``sheet``: two :class:`pqcad.units.Length` or None): no panel of the job would fit on it.
+    (The exact check, every part against the sheet, runs where the flat patterns are nested.)"""
+    if not sheet:
+        return
+    w, h = (x.to(unit) for x in sheet)
+    if min(w, h) < panel:
+        raise InputError(f"--sheet {sheet[0].text} x {sheet[1].text} is smaller than a panel ({panel:g} {unit}): "
+                         f"no panel would fit on it")
+
+
 def check_job_size(est, unit, force, path) -> None:
     """Refuse a job estimated beyond :data:`MAX_PANELS` panels or faces unless ``force``."""
     if not force and max(est["panels"], est["faces"]) > MAX_PANELS:

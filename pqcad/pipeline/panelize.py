@@ -115,7 +115,7 @@ def panelize(p, log=None) -> PanelizeResult:
 def _load(run) -> None:
     """Read the surface, convert the lengths to its unit, refuse a job out of proportion."""
     from pqcad.mesh.io import read_obj
-    from pqcad.pipeline.guards import check_job_size, check_proportions, describe_estimate, estimate_job
+    from pqcad.pipeline.guards import check_sheet, check_job_size, check_proportions, describe_estimate, estimate_job
 
     p = run.p
     run.s = s = p.surface.load(Ticker(run.log)) if p.surface.several else p.surface.load()
@@ -136,6 +136,7 @@ def _load(run) -> None:
     run.log(f"      estimate: {describe_estimate(est, u)}")
     check_job_size(est, u, p.force, p.surface.path)
     run.warnings = check_proportions(s, run.panel, run.thickness, run.kind, run.tol)
+    check_sheet(p.panel.sheet, run.panel, u)
     for w in run.warnings:
         run.log(f"      warning: {w}")
     run.max_dev = p.max_deviation.to(u, run.panel) if p.max_deviation else None  # None: the solver's default
