@@ -1,7 +1,8 @@
 """Flat patterns nested on sheets (pqcad.fabricate.flat), read back with ezdxf: one layer
 per sheet, labels with panel types, the quantity table, sheet titles by group (thickness,
 material), parts inside their sheets and never overlapping (exact polygon test), and bad
-input refused before anything is written."""
+input refused before anything is written; the MaxRects nesting (the default) against the
+shelf packer (``method="shelf"``) on panels of varied sizes."""
 from __future__ import annotations
 
 import collections
@@ -18,7 +19,7 @@ from ezdxf import bbox
 from matplotlib.path import Path as MplPath
 
 from pqcad.errors import InputError
-from pqcad.fabricate.flat import nest, sheet_layer, write_dxf
+from pqcad.fabricate.flat import METHODS, nest, sheet_layer, write_dxf
 from pqcad.fabricate.panels import build_panels
 
 T = 0.024  # 24 mm glass, metres
@@ -264,10 +265,124 @@ def test_bad_input_refused_before_writing(tmp_path, kw, message):
     assert path.read_bytes() == before and os.listdir(tmp_path) == ["out.dxf"] and good["sheets"] == 1
 
 
-def test_nest_refuses_the_same_sheets(flat_typed):
+@pytest.mark.parametrize("method", METHODS)
+def test_nest_refuses_the_same_sheets(flat_typed, method):
     p, _ = flat_typed
     with pytest.raises(InputError, match=r"8 panel\(s\) do not fit .*: the largest, R00-C00, is 1 x 0\.8 m; also R00-C01 .* \+3 more$"):
-        nest(p, "m", sheet=(0.85, 0.85))
+        nest(p, "m", sheet=(0.85, 0.85), method=method)
     with pytest.raises(InputError, match="must be >= 0"):
-        nest(p, "m", margin=-1e-3)
+        nest(p, "m", margin=-1e-3, method=method)
     assert re.fullmatch(r"R0\d-C0\d", p.ids[0])
+
+
+@pytest.fixture(scope="module")
+def varied():
+    """35 flat quads of varied sizes (0.35 to 1.85 m wide, 0.4 to 1.6 m high) and shapes: a
+    grid of uneven columns and rows whose inner vertices are moved up to 8 cm in the plane."""
+    xs = np.cumsum([0, 0.45, 1.3, 0.7, 1.85, 0.35, 1.1, 0.6])
+    ys = np.cumsum([0, 0.55, 1.2, 0.4, 0.9, 1.6])
+    V, F, rc = grid_mesh(xs, ys)
+    inner = (V[:, 0] > 0) & (V[:, 0] < xs[-1]) & (V[:, 1] > 0) & (V[:, 1] < ys[-1])
+    V[inner, :2] += np.random.default_rng(29).uniform(-0.08, 0.08, (int(inner.sum()), 2))
+    return build_panels(V, F, T, ids=rc)
+
+
+def check_nest(placements, p, W, H, gm=MARGIN):
+    """``nest()``'s placements: every panel once in panel order, its bounding box as given and
+    inside the sheet within the margin, the boxes grown by the margin never overlapping on a
+    sheet, the parts at least the margin apart (exact polygon test), true shape kept."""
+    assert [q["index"] for q in placements] == list(range(p.count))
+    assert [q["id"] for q in placements] == list(p.ids)
+    eps = 1e-12 * max(W, H)
+    O2 = p.coords2d("outline")
+    for q in placements:
+        P = q["polys"][0]
+        np.testing.assert_allclose(P.min(axis=0), [q["x"], q["y"]], rtol=0, atol=eps)
+        np.testing.assert_allclose(np.ptp(P, axis=0), [q["width"], q["height"]], rtol=1e-12)
+        assert q["x"] >= gm - eps and q["x"] + q["width"] <= W - gm + eps
+        assert q["y"] >= gm - eps and q["y"] + q["height"] <= H - gm + eps
+        Q = O2[q["index"], : p.sizes[q["index"]]]
+        L = lambda A: np.linalg.norm(np.roll(A, -1, axis=0) - A, axis=1)  # noqa: E731
+        np.testing.assert_allclose(L(P), L(Q), rtol=1e-12)
+    for a in range(len(placements)):
+        for b in range(a + 1, len(placements)):
+            A, B = placements[a], placements[b]
+            if A["sheet"] != B["sheet"]:
+                continue
+            apart = (A["x"] + A["width"] + gm <= B["x"] + eps or B["x"] + B["width"] + gm <= A["x"] + eps
+                     or A["y"] + A["height"] + gm <= B["y"] + eps or B["y"] + B["height"] + gm <= A["y"] + eps)
+            assert apart, (A["id"], B["id"])
+            assert separation(A["polys"][0], B["polys"][0]) >= gm * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("sheet", [(3.21, 6.0), (2.5, 2.5), (2.0, 2.5), (2.2, 1.8)])
+def test_maxrects_apart_inside_each_once_and_fewer_sheets_than_shelves(varied, sheet):
+    p = varied
+    placements, W, H, gm, n = nest(p, "m", sheet=sheet)
+    check_nest(placements, p, W, H, gm)
+    assert n == max(q["sheet"] for q in placements) + 1 and {q["sheet"] for q in placements} == set(range(n))
+    assert any(q["height"] > q["width"] for q in placements)  # turned by 90 deg (all lie landscape first)
+    shelf, _, _, _, n_shelf = nest(p, "m", sheet=sheet, method="shelf")
+    check_nest(shelf, p, W, H, gm)
+    assert n <= n_shelf
+    if sheet == (3.21, 6.0):
+        assert (n, n_shelf) == (2, 3)  # 29.5 m2 of glass: two 19.3 m2 sheets, where shelves need three
+
+
+def test_maxrects_is_deterministic_and_written_apart(tmp_path, varied):
+    p = varied
+    a, b = nest(p, "m", sheet=(2.2, 1.8)), nest(p, "m", sheet=(2.2, 1.8))
+    key = lambda pl: [(q["sheet"], q["x"], q["y"], q["rotation_deg"]) for q in pl]  # noqa: E731
+    assert key(a[0]) == key(b[0])
+    info = write_dxf(tmp_path / "a.dxf", p, "m", sheet=(2.2, 1.8))
+    write_dxf(tmp_path / "b.dxf", p, "m", sheet=(2.2, 1.8))
+    assert (tmp_path / "a.dxf").read_bytes() == (tmp_path / "b.dxf").read_bytes()
+    assert info["sheets"] == a[4]
+    check_layout(tmp_path / "a.dxf", info, p, 2.2, 1.8)  # read back: inside, apart, labels in parts
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_part_the_size_of_the_usable_sheet_fits(method):
+    """A 1.18 x 2.98 m panel on a 1.2 x 3 m sheet with a 10 mm margin fits, lying either way
+    (its measured side, 1.1800000000000002, is an ulp over the usable 1.18); one 1 mm more is
+    refused."""
+    for xs, ys in (([0.0, 1.18], [0.0, 2.98]), ([0.3, 3.28], [0.7, 1.88])):
+        V, F, rc = grid_mesh(np.array(xs), np.array(ys))
+        p = build_panels(V, F, T, ids=rc)
+        placements, W, H, gm, n = nest(p, "m", sheet=(1.2, 3.0), method=method)
+        assert n == 1 and (placements[0]["x"], placements[0]["y"]) == pytest.approx((gm, gm), abs=1e-15)
+        assert (placements[0]["width"], placements[0]["height"]) == pytest.approx((1.18, 2.98))
+        check_nest(placements, p, W, H, gm)
+    V, F, rc = grid_mesh(np.array([0.0, 1.18, 2.36]), np.array([0.0, 2.98]))  # two: one a sheet
+    placements, _, _, _, n = nest(build_panels(V, F, T, ids=rc), "m", sheet=(1.2, 3.0), method=method)
+    assert n == 2 and sorted(q["sheet"] for q in placements) == [0, 1]
+    V, F, rc = grid_mesh(np.array([0.0, 1.181]), np.array([0.0, 2.98]))
+    with pytest.raises(InputError, match=r"1 panel\(s\) do not fit on a 1\.2 x 3 m sheet .* is 2\.98 x 1\.181 m$"):
+        nest(build_panels(V, F, T, ids=rc), "m", sheet=(1.2, 3.0), method=method)
+
+
+def test_unknown_method_refused(flat_typed):
+    with pytest.raises(InputError, match=r"nesting method must be one of maxrects, shelf, got 'guess'"):
+        nest(flat_typed[0], "m", method="guess")
+
+
+def test_maxrects_places_as_rectpacks_own_packer(varied):
+    """nest() drives rectpack's MaxRectsBssf sheets itself (closing a sheet that can hold
+    none of the parts left): the placements of rectpack's own offline bin-best-fit packer."""
+    import rectpack
+
+    from pqcad.fabricate.flat import _Grid, _orient
+
+    p = varied
+    placements, W, H, gm, n = nest(p, "m", sheet=(2.2, 1.8))
+    O2 = p.coords2d("outline")
+    grid = _Grid(W, H, gm, [_orient([O2[i, : p.sizes[i]]])[1:] for i in range(p.count)])
+    packer = rectpack.newPacker(mode=rectpack.PackingMode.Offline, bin_algo=rectpack.PackingBin.BBF,
+                                pack_algo=rectpack.MaxRectsBssf, sort_algo=rectpack.SORT_AREA, rotation=True)
+    for k, (wi, hi) in enumerate(grid.sizes):
+        packer.add_rect(wi, hi, rid=k)
+    packer.add_bin(*grid.bin, count=float("inf"))
+    packer.pack()
+    theirs = sorted((k, b, grid.at(x), grid.at(y), (w, h) != grid.sizes[k]) for b, x, y, w, h, k in packer.rect_list())
+    ours = [(q["index"], q["sheet"], q["x"], q["y"], q["height"] > q["width"]) for q in placements]
+    assert ours == theirs and len(packer) == n

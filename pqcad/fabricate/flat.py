@@ -2,9 +2,15 @@
 
 Each panel's outline (:attr:`pqcad.fabricate.panels.Panels.outline`, the section in its reference
 plane) is taken in the panel's own plane frame (seen from outside), turned to its
-smallest bounding rectangle (lying landscape), and placed on sheets by simple shelf
-packing (next fit, decreasing height) with a margin around and between panels. Parts are
-nested by group, one thickness and one material: a job has one thickness
+smallest bounding rectangle (lying landscape), and the rectangles placed on sheets with a
+margin around and between panels (:func:`nest`): by default MaxRects (rectpack's
+``MaxRectsBssf``, offline, largest area first, each part in the sheet where it fits best,
+turned by 90 deg where that fits better), on exact integers (every length times one power
+of two, no rounding: parts keep the margin between them exactly); ``method="shelf"`` is the
+simple shelf packing (next fit, decreasing height) it replaced, kept for comparison
+(``scripts/bench_nesting.py``). Both keep parts inside the sheet less the margin within
+``1e-12`` of the sheet (a part the size of the usable sheet fits). Parts are nested by
+group, one thickness and one material: a job has one thickness
 (:attr:`~pqcad.fabricate.panels.Panels.thickness`) and at most one material (the
 ``material`` argument), so today the one group is all the panels. Sheet ``k`` lies at
 ``x = (k - 1) * pitch`` (pitch: the sheet width and a spacing). The DXF (ezdxf, R2010)
@@ -41,7 +47,7 @@ from pqcad.errors import InputError
 from pqcad.fabricate.panels import Panels, check_outputs
 from pqcad.units import METRES_PER_UNIT, canonical_unit, parse_length
 
-__all__ = ["DXF_INSUNITS", "LAYERS", "nest", "quantities", "sheet_layer", "write_dxf"]
+__all__ = ["DXF_INSUNITS", "LAYERS", "METHODS", "nest", "quantities", "sheet_layer", "write_dxf"]
 
 #: pqcad unit -> DXF $INSUNITS code
 DXF_INSUNITS = {"in": 1, "ft": 2, "mi": 3, "mm": 4, "cm": 5, "m": 6, "km": 7, "uin": 8,
@@ -90,52 +96,169 @@ def _orient(polys):
     return ang, w, h
 
 
-def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01):
-    """Place the panels on sheets (shelf packing). Returns ``(placements, W, H, gapm, nsheets)``.
+#: the nesting methods of :func:`nest`: MaxRects (rectpack, the default) and next-fit shelves
+METHODS = ("maxrects", "shelf")
 
-    ``sheet`` (width, height) and ``margin`` are in metres (numbers) or carry a unit.
-    Each placement: ``id``, ``index``, ``sheet`` (0-based), ``x``, ``y`` (lower-left of the
-    bounding box on the sheet), ``rotation_deg``, ``width``, ``height``, ``polys`` (the
-    placed 2-D polygons, sheet coordinates, outline first).
 
-    Raises :class:`~pqcad.errors.InputError` (one line) for a sheet that is not two
-    lengths, a side that is zero, negative or not finite, a negative margin or one that
-    leaves no room, and parts larger than the sheet (the largest named, with its size).
+def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, method="maxrects"):
+    """Place the panels on sheets. Returns ``(placements, W, H, gapm, nsheets)``.
+
+    Parameters
+    ----------
+    panels : :class:`pqcad.fabricate.panels.Panels`
+    unit : the model unit (``W``, ``H``, the margin and the placements are in it)
+    sheet : (width, height) in metres (numbers) or with a unit; default 3.21 x 6 m
+    margin : border and gap between parts, metres or with a unit; default 10 mm
+    method : ``"maxrects"`` (default: rectpack's MaxRects, best short side fit, offline,
+        largest area first, parts turned by 90 deg where that packs better) or ``"shelf"``
+        (next-fit shelves of decreasing height, all parts landscape or all portrait,
+        the better of the two; the packer before MaxRects, kept for comparison)
+
+    Returns
+    -------
+    placements : list of dict, in panel order: ``id``, ``index``, ``sheet`` (0-based),
+        ``x``, ``y`` (lower-left of the bounding box on the sheet), ``rotation_deg``,
+        ``width``, ``height``, ``polys`` (the placed 2-D polygons, sheet coordinates,
+        outline first)
+    W, H, gapm : the sheet and the margin in the model unit
+    nsheets : int
+
+    Raises
+    ------
+    InputError : (one line) an unknown method, a sheet that is not two lengths, a side
+        that is zero, negative or not finite, a negative margin or one that leaves no
+        room, and parts larger than the sheet (the largest named, with its size).
     """
+    if method not in METHODS:
+        raise InputError(f"nesting method must be one of {', '.join(METHODS)}, got {method!r}")
     u = canonical_unit(unit)
     W, H, gm = _sheet_size(sheet, margin, METRES_PER_UNIT[u])
     caps = panels.solid and panels.edges == "mitre"
     O2 = panels.coords2d("outline")
     T2 = panels.coords2d("top") if caps else None
     B2 = panels.coords2d("bottom") if caps else None
-    uw, uh = W - 2 * gm, H - 2 * gm
-    oriented, too_big = [], []
+    oriented = []
     for i in range(panels.count):
         s = int(panels.sizes[i])
         polys = [O2[i, :s]] + ([T2[i, :s], B2[i, :s]] if caps else [])
         ang, w, h = _orient(polys)  # landscape: w >= h
-        fits = [(w <= uw and h <= uh), (h <= uw and w <= uh)]
-        if not any(fits):
-            too_big.append((i, w, h))
-        oriented.append((i, ang, w, h, polys, fits))
+        oriented.append((i, ang, w, h, polys))
+    grid = _Grid(W, H, gm, [(w, h) for _, _, w, h, _ in oriented])
+    fits = [grid.fits(k) for k in range(len(oriented))]
+    too_big = [(i, w, h) for (i, _, w, h, _), f in zip(oriented, fits) if not any(f)]
     if too_big:
         raise InputError(_too_big(too_big, panels.ids, W, H, gm, u))
+    if method == "shelf":
+        placements = _nest_shelf(oriented, fits, panels.ids, W, H, gm)
+    else:
+        placements = _maxrects(oriented, grid, panels.ids)
+    placements.sort(key=lambda p: p["index"])
+    nsheets = (max(p["sheet"] for p in placements) + 1) if placements else 0
+    return placements, W, H, gm, nsheets
+
+
+class _Grid:
+    """The nesting's lengths as exact integers: every float is a dyadic rational
+    (``m * 2**e``), so all of them times one power of two ``K`` are integers, with no
+    rounding. The bin is the sheet less the margin, ``(W - gm) * K`` (plus the slack
+    ``tol``, the power of two at most ``1e-12`` of the sheet's shorter side, so a part the
+    size of the usable sheet fits although its measured size is an ulp over); each part
+    grows by the margin, ``(w + gm) * K``: parts placed apart in the bin keep the margin
+    between them exactly, and lie inside the sheet less the margin within ``tol``.
+    """
+
+    def __init__(self, W, H, gm, sizes):
+        self.tol = math.ldexp(1.0, math.floor(math.log2(1e-12 * min(W, H))))
+        vals = [W, H, gm, self.tol] + [v for wh in sizes for v in wh]
+        self.K = max(float(v).as_integer_ratio()[1] for v in vals)  # a power of two
+        self.gm = gm
+        self.bin = (self.exact(W) - self.exact(gm) + self.exact(self.tol),
+                    self.exact(H) - self.exact(gm) + self.exact(self.tol))
+        self.sizes = [(self.exact(w) + self.exact(gm), self.exact(h) + self.exact(gm)) for w, h in sizes]
+
+    def exact(self, v):
+        """``v * K`` as an exact integer."""
+        n, d = float(v).as_integer_ratio()
+        return n * (self.K // d)
+
+    def fits(self, k):
+        """Part ``k`` fits on an empty sheet (as it lies, turned by 90 deg)."""
+        (wi, hi), (bw, bh) = self.sizes[k], self.bin
+        return [wi <= bw and hi <= bh, hi <= bw and wi <= bh]
+
+    def at(self, X):
+        """The sheet coordinate of the integer bin coordinate ``X`` (nearest float)."""
+        return self.gm + X / self.K
+
+
+def _place(i, ang, x, y, w, h, polys, ids, sheet_i):
+    """The placement of panel ``i``: its polygons turned by ``ang``, bounding box at ``(x, y)``."""
+    R = [_rotate(p, ang) for p in polys]
+    lo = np.concatenate(R).min(axis=0)
+    placed = [r - lo + np.array([x, y]) for r in R]
+    return {"id": ids[i], "index": i, "sheet": sheet_i, "x": float(x), "y": float(y),
+            "rotation_deg": math.degrees(ang) % 360.0, "width": float(w),
+            "height": float(h), "polys": placed}
+
+
+def _maxrects(oriented, grid, ids):
+    """MaxRects nesting of the ``(i, angle, w, h, polys)`` parts on :class:`_Grid` integers.
+
+    rectpack's offline bin-best-fit packing with ``MaxRectsBssf`` sheets, as its
+    ``newPacker(bin_algo=PackingBin.BBF, pack_algo=MaxRectsBssf, sort_algo=SORT_AREA)``:
+    the parts by decreasing area (ties in panel order), each into the open sheet where it
+    fits best (the first of equals), turned by 90 deg where that fits better, else onto a
+    new sheet. The same placements, but a sheet that can hold none of the parts left is
+    closed, where rectpack keeps trying every sheet for every part (quadratic: 2.7 s for
+    5,120 panels of the wave roof, 0.3 s so). Deterministic: the sheets are numbered in
+    the order they were opened.
+    """
+    from rectpack import MaxRectsBssf
+
+    order = sorted(range(len(oriented)), key=lambda k: -grid.sizes[k][0] * grid.sizes[k][1])
+    # the shortest short side and long side of the parts left after the j-th: a sheet that
+    # cannot hold that rectangle (either way round) can hold none of them
+    left = [(math.inf, math.inf)] * (len(order) + 1)
+    for j in range(len(order) - 1, -1, -1):
+        wi, hi = grid.sizes[order[j]]
+        left[j] = (min(left[j + 1][0], wi, hi), min(left[j + 1][1], max(wi, hi)))
+    sheets, open_ = [], []  # open_: (sheet number, bin), in the order opened
+    placements = []
+    for j, k in enumerate(order):
+        wi, hi = grid.sizes[k]
+        fit = [(f, n) for n, (_, b) in enumerate(open_) if (f := b.fitness(wi, hi)) is not None]
+        if fit:
+            at = min(fit, key=lambda t: t[0])[1]  # the first of equals
+        else:
+            sheets.append(MaxRectsBssf(*grid.bin, rot=True))
+            open_.append((len(sheets) - 1, sheets[-1]))
+            at = len(open_) - 1
+        sheet_i, b = open_[at]
+        r = b.add_rect(wi, hi, rid=k)
+        if j + 1 < len(order) and b.fitness(*left[j + 1]) is None:
+            del open_[at]
+        i, ang, w, h, polys = oriented[k]
+        if r.width != wi:  # turned by 90 deg (a square grown part never is)
+            ang, w, h = ang + math.pi / 2, h, w
+        placements.append(_place(i, ang, grid.at(r.x), grid.at(r.y), w, h, polys, ids, sheet_i))
+    return placements
+
+
+def _nest_shelf(oriented, fits, ids, W, H, gm):
+    """Shelf nesting: all parts landscape, or all portrait (where they fit so), the better."""
     best = None
     for portrait in (False, True):  # lay all panels landscape, or all portrait; keep the better
         items = []
-        for i, ang, w, h, polys, fits in oriented:
-            turn = (portrait and fits[1]) or not fits[0]
+        for (i, ang, w, h, polys), fit in zip(oriented, fits):
+            turn = (portrait and fit[1]) or not fit[0]
             items.append((i, ang + math.pi / 2, h, w, polys) if turn else (i, ang, w, h, polys))
-        placements = _shelves(items, panels.ids, W, H, gm)
+        placements = _shelves(items, ids, W, H, gm)
         nsh = max(p["sheet"] for p in placements) + 1 if placements else 0
         last = sum(p["width"] * p["height"] for p in placements if p["sheet"] == nsh - 1)
         key = (nsh, last)
         if best is None or key < best[0]:
             best = (key, placements)
-    placements = best[1]
-    placements.sort(key=lambda p: p["index"])
-    nsheets = (max(p["sheet"] for p in placements) + 1) if placements else 0
-    return placements, W, H, gm, nsheets
+    return best[1]
 
 
 def _sheet_size(sheet, margin, k):
@@ -185,12 +308,7 @@ def _shelves(items, ids, W, H, gm):
         if y + h > H - gm + 1e-12 * H:
             sheet_i += 1
             x, y, shelf_h = gm, gm, 0.0
-        R = [_rotate(p, ang) for p in polys]
-        lo = np.concatenate(R).min(axis=0)
-        placed = [r - lo + np.array([x, y]) for r in R]
-        placements.append({"id": ids[i], "index": i, "sheet": sheet_i, "x": float(x), "y": float(y),
-                           "rotation_deg": math.degrees(ang) % 360.0, "width": float(w),
-                           "height": float(h), "polys": placed})
+        placements.append(_place(i, ang, x, y, w, h, polys, ids, sheet_i))
         x += w + gm
         shelf_h = max(shelf_h, h)
     return placements
