@@ -362,7 +362,7 @@ def test_part_the_size_of_the_usable_sheet_fits(method):
 
 
 def test_unknown_method_refused(flat_typed):
-    with pytest.raises(InputError, match=r"nesting method must be one of maxrects, shelf, got 'guess'"):
+    with pytest.raises(InputError, match=r"nesting method must be one of auto, maxrects, shelf, got 'guess'"):
         nest(flat_typed[0], "m", method="guess")
 
 
@@ -386,3 +386,14 @@ def test_maxrects_places_as_rectpacks_own_packer(varied):
     theirs = sorted((k, b, grid.at(x), grid.at(y), (w, h) != grid.sizes[k]) for b, x, y, w, h, k in packer.rect_list())
     ours = [(q["index"], q["sheet"], q["x"], q["y"], q["height"] > q["width"]) for q in placements]
     assert ours == theirs and len(packer) == n
+
+
+def test_many_small_parts_on_one_sheet_are_nested_apart_inside_and_once():
+    """225 parts of 0.1 m on a 2 x 2 m sheet (about 330 by area): ``auto`` takes the shelves
+    there (MaxRects' free list grows with the parts on a sheet), every part apart, inside,
+    once, on one sheet."""
+    V, F, rc = grid_mesh(np.arange(16) * 0.1, np.arange(16) * 0.1)
+    p = build_panels(V, F, 0.0, ids=rc)
+    placements, W, H, gm, n = nest(p, "m", sheet=(2.0, 2.0))
+    check_nest(placements, p, W, H, gm)
+    assert n == 1

@@ -33,11 +33,12 @@ def test_density_sheet_and_design_surface_reach_the_panels(tmp_path):
 
 
 def test_a_sheet_too_small_for_the_panels_is_refused_with_nothing_written(tmp_path):
-    """A 4 x 8 m sheet cannot take a 6 m panel with its margin: exit 2, one line naming the
-    sheet, no job folder left."""
+    """A 4 x 8 m sheet cannot take a 6 m panel: exit 2 before any work (issue 29), one line
+    naming the sheet, no job folder left."""
     out = tmp_path / "small"
     r = _panelize(out, "--sheet", "4mx8m")
     assert r.returncode == 2
     line = r.stderr.strip().splitlines()[-1]
-    assert line.startswith("pqcad: ") and "4 x 8 m sheet" in line and "Traceback" not in r.stderr
+    assert line.startswith("pqcad: ") and "--sheet 4m x 8m" in line and "smaller than a panel" in line
+    assert "Traceback" not in r.stderr
     assert not out.exists()

@@ -155,6 +155,10 @@ def _as_shape(obj):
     raise InputError(f"design surface must be an OpenCascade shape, got {type(obj).__name__}")
 
 
+#: relative rounding of a coordinate in a STEP file (OpenCascade writes 13 significant digits)
+COORD_ROUNDING = 1e-12
+
+
 def expected_from_panels(panels: Panels, unit: str) -> dict:
     """What :func:`verify_step` checks a re-read file against (JSON-able)."""
     return {
@@ -169,6 +173,7 @@ def expected_from_panels(panels: Panels, unit: str) -> dict:
         "areas": [float(a) for a in panels.area],
         "volumes": [float(v) for v in panels.volume] if panels.solid else [0.0] * panels.count,
         "size": float(np.linalg.norm(np.diff(panels.bbox(), axis=0))),
+        "reach": float(np.abs(panels.bbox()).max()),  # the coordinates' magnitude (site coordinates)
     }
 
 
@@ -526,7 +531,7 @@ def verify_step(path, expected, unit=None, raise_on_fail=True, rel_tol=1e-9, vol
 
     Checks: declared unit; panel count; names (same, same order); per panel one solid with
     ``s + 2`` faces (one face for ``t = 0``), validity, every face planar (its vertices within
-    ``rel_tol x size`` of its plane and of their best-fit plane), volume within ``vol_tol``
+    ``rel_tol x size`` (plus :data:`COORD_ROUNDING` of the largest coordinate) of its plane and of their best-fit plane), volume within ``vol_tol``
     relative, with :class:`Panels` every corner within ``rel_tol x size`` of a vertex.
     Faceted files (:mod:`pqcad.fabricate.step_text`): OpenCascade parses the whole file, every
     panel is checked from a streamed parse (closed, outward, consistently oriented
@@ -543,7 +548,9 @@ def verify_step(path, expected, unit=None, raise_on_fail=True, rel_tol=1e-9, vol
     with open(path, "rb") as fh:
         faceted = is_faceted_panels(fh.read(512).decode("latin-1"))
     panels, exp = _expected(expected, unit)
-    tol = rel_tol * float(exp.get("size") or 1.0)
+    # relative to the model's size, plus the rounding of coordinates far from the origin (a
+    # georeferenced model 1e6 m out): OpenCascade's STEP writer keeps 13 significant digits
+    tol = rel_tol * float(exp.get("size") or 1.0) + COORD_ROUNDING * float(exp.get("reach") or 0.0)
     judge = _Judge(exp, panels, tol, vol_tol)
     if faceted:
         file_unit, count, surf, invalid, occt_n, failures = _verify_faceted(path, exp, judge, sample)

@@ -96,11 +96,16 @@ def _orient(polys):
     return ang, w, h
 
 
-#: the nesting methods of :func:`nest`: MaxRects (rectpack, the default) and next-fit shelves
-METHODS = ("maxrects", "shelf")
+#: the nesting methods of :func:`nest`: MaxRects (rectpack), next-fit shelves, and ``auto``
+#: (the default): MaxRects unless more than :data:`MAXRECTS_PARTS` parts fit a sheet by area
+METHODS = ("auto", "maxrects", "shelf")
+#: MaxRects keeps a list of free rectangles that grows with the parts on a sheet and is
+#: pruned pairwise: 1,280 small parts on one sheet took 150 s. Beyond this many parts per
+#: sheet (by area) the shelves are used: with so many small parts they fill a sheet as well.
+MAXRECTS_PARTS = 60
 
 
-def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, method="maxrects"):
+def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, method="auto"):
     """Place the panels on sheets. Returns ``(placements, W, H, gapm, nsheets)``.
 
     Parameters
@@ -109,7 +114,8 @@ def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, method="maxr
     unit : the model unit (``W``, ``H``, the margin and the placements are in it)
     sheet : (width, height) in metres (numbers) or with a unit; default 3.21 x 6 m
     margin : border and gap between parts, metres or with a unit; default 10 mm
-    method : ``"maxrects"`` (default: rectpack's MaxRects, best short side fit, offline,
+    method : ``"auto"`` (default: ``maxrects`` unless more than :data:`MAXRECTS_PARTS`
+        parts fit a sheet by area, then ``shelf``), ``"maxrects"`` (rectpack's MaxRects, best short side fit, offline,
         largest area first, parts turned by 90 deg where that packs better) or ``"shelf"``
         (next-fit shelves of decreasing height, all parts landscape or all portrait,
         the better of the two; the packer before MaxRects, kept for comparison)
@@ -148,6 +154,9 @@ def nest(panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, method="maxr
     too_big = [(i, w, h) for (i, _, w, h, _), f in zip(oriented, fits) if not any(f)]
     if too_big:
         raise InputError(_too_big(too_big, panels.ids, W, H, gm, u))
+    if method == "auto":
+        per_sheet = (W * H) / max(float(np.mean([(w + gm) * (h + gm) for _, _, w, h, _ in oriented])), 1e-300)
+        method = "shelf" if per_sheet > MAXRECTS_PARTS else "maxrects"
     if method == "shelf":
         placements = _nest_shelf(oriented, fits, panels.ids, W, H, gm)
     else:

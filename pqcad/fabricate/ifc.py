@@ -5,9 +5,11 @@ Revit, ArchiCAD, Tekla and BlenderBIM exchange IFC, not STEP. :func:`write_ifc` 
 a storey under ``IfcProject / IfcSite / IfcBuilding / IfcBuildingStorey``, with the model's
 length unit (SI with its prefix, or the foot, inch, yard, mile as conversion-based units):
 
-* square edges: an ``IfcExtrudedAreaSolid`` of the panel's exact planar outline (an
-  ``IfcArbitraryClosedProfileDef`` in the panel's own plane frame), extruded by the
-  thickness along the panel normal; mitred edges: an ``IfcFacetedBrep`` of the two caps and
+* each plate placed at its bottom cap's centre in its own plane frame (x along the first
+  edge, z the outward normal; its geometry in small local coordinates, so a georeferenced
+  model 1e6 m from the origin keeps its precision); square edges: an
+  ``IfcExtrudedAreaSolid`` of the panel's exact planar outline (an
+  ``IfcArbitraryClosedProfileDef``), extruded by the thickness along the normal; mitred edges: an ``IfcFacetedBrep`` of the two caps and
   the side faces; zero thickness: an ``IfcShellBasedSurfaceModel`` of the outline;
 * per panel the property set ``Pset_pqcadPanel`` (panel id as in the schedule, type,
   relative planarity, mesh face, flagged) and the base quantities ``Qto_PlateBaseQuantities``
@@ -163,27 +165,34 @@ def _brep(T, B, Tp) -> int:
     return T.add("IFCFACETEDBREP(#" + str(T.add("IFCCLOSEDSHELL(" + _refs(faces) + ")")) + ")")
 
 
-def _plate_item(T, panels, i, zdir, fr):
-    """The body item of panel ``i`` and its representation type (``fr``: :func:`_frames`)."""
+def _plate_item(T, panels, i, ctx, fr):
+    """The placement of panel ``i`` (its bottom cap's centre, its own plane frame: the
+    coordinates stay small in a georeferenced model), its body item in that frame and the
+    representation type (``fr``: :func:`_frames`)."""
     s = int(panels.sizes[i])
-    n, e1 = panels.normal[i], panels.axes[i, 0]
+    n, e1, e2, c = panels.normal[i], panels.axes[i, 0], fr["e2"][i], fr["centre"][i]
+    frame = T.add(f"IFCAXIS2PLACEMENT3D(#{_pt(T, c)},#{_dir(T, n)},#{_dir(T, e1)})")
+    place = T.add(f"IFCLOCALPLACEMENT(#{ctx['place']},#{frame})")
+
+    def local(X):
+        D = X - c
+        return np.c_[D @ e1, D @ e2, D @ n]
+
     if not panels.solid:
-        face = _face(T, [_pt(T, x) for x in panels.outline[i, :s]])
+        face = _face(T, [_pt(T, x) for x in local(panels.outline[i, :s])])
         shell = T.add(f"IFCOPENSHELL((#{face}))")
-        return T.add(f"IFCSHELLBASEDSURFACEMODEL((#{shell}))"), "SurfaceModel"
-    B, Tp = panels.bottom[i, :s], panels.top[i, :s]
+        return place, T.add(f"IFCSHELLBASEDSURFACEMODEL((#{shell}))"), "SurfaceModel"
+    B, Tp = local(panels.bottom[i, :s]), local(panels.top[i, :s])
     if fr["flip"][i]:
         B, Tp = B[::-1], Tp[::-1]
     if panels.edges != "square":
-        return _brep(T, B, Tp), "Brep"
-    c, e2 = fr["centre"][i], fr["e2"][i]
-    D = B - c
-    pts = [T.add(f"IFCCARTESIANPOINT(({_r(x)},{_r(y)}))") for x, y in zip(D @ e1, D @ e2)]
+        return place, _brep(T, B, Tp), "Brep"
+    pts = [T.add(f"IFCCARTESIANPOINT(({_r(x)},{_r(y)}))") for x, y in B[:, :2]]
     poly = T.add("IFCPOLYLINE(" + _refs(pts + pts[:1]) + ")")
     prof = T.add(f"IFCARBITRARYCLOSEDPROFILEDEF(.AREA.,$,#{poly})")
-    frame = T.add(f"IFCAXIS2PLACEMENT3D(#{_pt(T, c)},#{_dir(T, n)},#{_dir(T, e1)})")
     depth = float(panels.levels[1] - panels.levels[0])
-    return T.add(f"IFCEXTRUDEDAREASOLID(#{prof},#{frame},#{zdir},{_r(depth)})"), "SweptSolid"
+    solid = T.add(f"IFCEXTRUDEDAREASOLID(#{prof},#{ctx['ident']},#{ctx['zdir']},{_r(depth)})")
+    return place, solid, "SweptSolid"
 
 
 def _properties(T, plate, panels, i, names, key, fr):
@@ -232,11 +241,12 @@ def _members(T, panels, ctx, section, name, zdir):
             continue
         t, up = t / L, up / np.linalg.norm(up)
         frame = T.add(f"IFCAXIS2PLACEMENT3D(#{_pt(T, V[a])},#{_dir(T, t)},#{_dir(T, np.cross(up, t))})")
-        solid = T.add(f"IFCEXTRUDEDAREASOLID(#{prof},#{frame},#{zdir},{_r(L)})")
+        place = T.add(f"IFCLOCALPLACEMENT(#{ctx['place']},#{frame})")
+        solid = T.add(f"IFCEXTRUDEDAREASOLID(#{prof},#{ctx['ident']},#{zdir},{_r(L)})")
         rep = T.add(f"IFCSHAPEREPRESENTATION(#{ctx['body']},'Body','SweptSolid',(#{solid}))")
         pds = T.add(f"IFCPRODUCTDEFINITIONSHAPE($,$,(#{rep}))")
         out.append(T.add(f"IFCMEMBER('{_guid(name, 'member', int(a), int(b))}',$,'edge {a}-{b}',$,$,"
-                         f"#{ctx['place']},#{pds},$,.MULLION.)"))
+                         f"#{place},#{pds},$,.MULLION.)"))
     return out
 
 
@@ -256,7 +266,8 @@ def _head(name: str, unit: str):
                                      None, "FACTORY", "USERDEFINED")
     f.createIfcRelContainedInSpatialStructure(_guid(name, "contains"), None, None, None, [asm], storey)
     zdir = f.createIfcDirection((0.0, 0.0, 1.0))
-    ids = {"body": body.id(), "place": place.id(), "asm": asm.id(), "zdir": zdir.id()}
+    ident = f.createIfcAxis2Placement3D(f.createIfcCartesianPoint((0.0, 0.0, 0.0)), None, None)
+    ids = {"body": body.id(), "place": place.id(), "asm": asm.id(), "zdir": zdir.id(), "ident": ident.id()}
     return f.to_string(), ids, max(e.id() for e in f)
 
 
@@ -272,11 +283,11 @@ def ifc_text(panels, unit: str, types=None, members=None, name: str = "pqcad pan
     fr = _frames(panels)
     for i in range(panels.count):
         key = (name, "panel", panels.ids[i])
-        item, kind = _plate_item(T, panels, i, ctx["zdir"], fr)
+        lp, item, kind = _plate_item(T, panels, i, ctx, fr)
         rep = T.add(f"IFCSHAPEREPRESENTATION(#{ctx['body']},'Body','{kind}',(#{item}))")
         pds = T.add(f"IFCPRODUCTDEFINITIONSHAPE($,$,(#{rep}))")
         tag = _s(panels.ids[i])
-        plate = T.add(f"IFCPLATE('{_guid(*key)}',$,{tag},$,{_s(types[i]) if types else '$'},#{ctx['place']},"
+        plate = T.add(f"IFCPLATE('{_guid(*key)}',$,{tag},$,{_s(types[i]) if types else '$'},#{lp},"
                       f"#{pds},{tag},.CURTAIN_PANEL.)")
         _properties(T, plate, panels, i, types, key, fr)
         plates.append(plate)

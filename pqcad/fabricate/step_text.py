@@ -112,8 +112,8 @@ def _style(L: _Lines, rgb) -> int:
 def _solid(L: _Lines, bot, top, normal, side_normal) -> int:
     """The FACETED_BREP of one panel (caps ``(s, 3)``, outward normals); returns its id."""
     s = len(bot)
-    cb = [L.add(f"CARTESIAN_POINT('',{_triple(p, 13)})") for p in bot]
-    ct = [L.add(f"CARTESIAN_POINT('',{_triple(p, 13)})") for p in top]
+    cb = [L.add(f"CARTESIAN_POINT('',{_triple(p, 17)})") for p in bot]
+    ct = [L.add(f"CARTESIAN_POINT('',{_triple(p, 17)})") for p in top]
     dn = L.add(f"DIRECTION('',{_triple(normal, 13)})")
     edge = [L.add(f"DIRECTION('',{_triple(_unit_direction(bot[(j + 1) % s] - bot[j]), 13)})")
             for j in range(s)]
