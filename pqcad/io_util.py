@@ -205,8 +205,34 @@ def _name_finals(exc, temps) -> None:
         exc.path = swap(exc.path)
 
 
+def check_set(paths, protect=(), error=InputError, names=None) -> list:
+    """The outputs of one command checked as a set, before any work: every path as
+    :func:`check_target` (absent or a regular file in an existing folder, not an input) and
+    no two naming one file (resolved path, so ``x.obj``, ``./x.obj`` and ``d/../x.obj`` are
+    one; two outputs on one file would overwrite each other). Returns the paths (None
+    entries dropped) as :class:`~pathlib.Path`.
+
+    ``names``: a label for each of ``paths`` (its flag, e.g. ``"-o"``, ``"--png"``), named
+    in the message; default the paths alone.
+    """
+    paths = list(paths)
+    names = list(names) if names is not None else [None] * len(paths)
+    finals, seen = [], {}
+    for p, name in zip(paths, names):
+        if p is None:
+            continue
+        p = check_target(p, protect, error)
+        label = f"{name} {p}" if name else str(p)
+        key = os.path.realpath(os.path.abspath(p))
+        if key in seen:
+            raise error(f"two outputs name one file ({seen[key]} and {label})", p)
+        seen[key] = label
+        finals.append(p)
+    return finals
+
+
 @contextlib.contextmanager
-def file_set(paths, protect=(), error=InputError):
+def file_set(paths, protect=(), error=InputError, names=None):
     """The outputs of one command as one set: a temporary beside each of ``paths`` to write
     into (``dict`` final path -> temporary); when the block ends without error every
     temporary that was written lands on its path (renamed, with SIGINT and SIGTERM held),
@@ -215,15 +241,10 @@ def file_set(paths, protect=(), error=InputError):
 
     ``paths``: the final paths (None entries are skipped); a temporary left empty (its writer
     did not run, e.g. no rejects) is not renamed. Two paths naming one file are refused
-    before any work (one output would overwrite the other).
+    before any work (one output would overwrite the other; :func:`check_set`, ``names``
+    its labels): call :func:`check_set` first when the work comes before the writing.
     """
-    finals = [check_target(p, protect, error) for p in paths if p is not None]
-    seen = {}
-    for p in finals:
-        key = os.path.realpath(p)
-        if key in seen:
-            raise error(f"two outputs name one file ({seen[key]} and {p})", p)
-        seen[key] = p
+    finals = check_set(paths, protect, error, names)
     temps = {}
     try:
         for p in finals:
@@ -240,11 +261,12 @@ def file_set(paths, protect=(), error=InputError):
             _name_finals(exc, temps)
             raise
         with signals_held():
-            for p, tmp in temps.items():
-                if os.path.exists(tmp) and os.path.getsize(tmp) > 0:
-                    os.chmod(tmp, _mode())
-                    check_target(p, protect, error)
-                    os.replace(tmp, p)
+            written = {p: tmp for p, tmp in temps.items() if os.path.exists(tmp) and os.path.getsize(tmp) > 0}
+            for p, tmp in written.items():  # every target still fine before the first rename
+                os.chmod(tmp, _mode())
+                check_target(p, protect, error)
+            for p, tmp in written.items():
+                os.replace(tmp, p)
             for folder in {p.parent for p in temps}:
                 _fsync_dir(folder if str(folder) else ".")
     except OSError as exc:

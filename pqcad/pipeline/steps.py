@@ -3,15 +3,22 @@
 Every function takes the frozen parameters of :mod:`pqcad.pipeline.params` (already
 checked) and an optional ``log(message)`` for progress lines; it returns a result object
 and prints nothing.
+
+Every step that writes writes its outputs as one set (:func:`pqcad.io_util.file_set`):
+checked together before any work (two flags naming one file are refused, exit 2), written
+to temporaries beside them and renamed together at the end, so an error (bad input found
+late, a failed verification, a full disk, an interruption) leaves every previous file as
+it was and no temporary behind.
 """
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from pqcad.errors import InputError
-from pqcad.io_util import file_set
+from pqcad.io_util import check_set, file_set
 from pqcad.mesh import Mesh
 from pqcad.pipeline.inputs import NEAR_FRACTION, read_controls, read_mesh, read_seed_file
 from pqcad.topology.layouts import job_crude
@@ -117,6 +124,8 @@ def lpc(p, log=_quiet) -> LpcResult:
     from pqcad.sketch import lpc as lpc_mod
 
     t0 = time.perf_counter()
+    paths, names = _sketch_outputs(p)
+    check_set(paths, _lpc_inputs(p), names=names)  # before any work
     surf = p.surface.load()
     u = surf.unit
     seeds = read_seed_file(p.seeds) if p.seeds else None
@@ -140,24 +149,32 @@ def lpc(p, log=_quiet) -> LpcResult:
     return LpcResult(sk, sk.umbilics, _write_sketch(p, sk, surf), time.perf_counter() - t0)
 
 
+def _lpc_inputs(p) -> list:
+    return [p.surface.path, p.seeds]
+
+
+def _sketch_outputs(p) -> tuple:
+    """``(paths, flags)`` of ``pqcad lpc``'s outputs."""
+    return (p.output, p.json, p.png), ("-o", "--json", "--png")
+
+
 def _write_sketch(p, sk, surf) -> list:
-    written = []
-    if p.output:
-        from pqcad.cad.curves import write_sketch_step
+    """The STEP, JSON and PNG of a sketch as one set: all of them land or none."""
+    paths, names = _sketch_outputs(p)
+    with file_set(paths, protect=_lpc_inputs(p), names=names) as tmp:
+        if p.output:
+            from pqcad.cad.curves import write_sketch_step
 
-        write_sketch_step(p.output, sk, protect=[p.surface.path])
-        written.append(p.output)
-    if p.json:
-        from pqcad.io_util import write_json
+            write_sketch_step(tmp[Path(p.output)], sk)
+        if p.json:
+            from pqcad.io_util import write_json
 
-        write_json(p.json, sk.to_dict())
-        written.append(p.json)
-    if p.png:
-        from pqcad.report import plot_sketch
+            write_json(tmp[Path(p.json)], sk.to_dict())
+        if p.png:
+            from pqcad.report import plot_sketch
 
-        plot_sketch(sk, surf, p.png)
-        written.append(p.png)
-    return written
+            plot_sketch(sk, surf, tmp[Path(p.png)])
+    return [x for x in paths if x]
 
 
 @dataclass
@@ -186,13 +203,55 @@ class TopologyResult:
     panel_size: float
     unit: str
     seconds: float
+    levels: int = 0  # the subdivision levels the crude mesh is laid for (the layout may fall back)
+    levels_asked: int = 0  # --levels
+
+    @property
+    def levels_fell_back(self) -> bool:
+        return self.levels != self.levels_asked
+
+
+#: the machine-readable header line of a topology mesh (``pqcad subdivide`` reads it back):
+#: ``# pqcad topology: levels 0 (1 asked), panel size 6 m``
+_TOPOLOGY_LINE = re.compile(r"^#\s*pqcad topology: levels (\d+)(?: \((\d+) asked\))?, panel size (\S+) (\S+)\s*$")
+
+
+def topology_line(levels: int, asked: int, panel: float, unit: str) -> str:
+    """The header line of a topology mesh naming the levels it is laid for (and those asked
+    when the layout fell back), and its panel size."""
+    return (f"pqcad topology: levels {levels}" + (f" ({asked} asked)" if asked != levels else "")
+            + f", panel size {panel:g} {unit}")
+
+
+def read_topology_line(path) -> dict | None:
+    """The levels and panel size a ``pqcad topology`` OBJ header names (its leading comment
+    lines), ``{"levels", "asked", "panel_size", "unit"}``, or None (another OBJ)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            for k, line in enumerate(fh):
+                if not line.startswith("#") or k > 50:
+                    return None
+                m = _TOPOLOGY_LINE.match(line.strip())
+                if m:
+                    lev = int(m.group(1))
+                    return {"levels": lev, "asked": int(m.group(2)) if m.group(2) else lev,
+                            "panel_size": float(m.group(3)), "unit": m.group(4)}
+    except (OSError, ValueError):
+        return None
+    return None
 
 
 def topology(p, log=_quiet) -> TopologyResult:
-    """``pqcad topology``: the crude mesh for a panel size (step 2)."""
+    """``pqcad topology``: the crude mesh for a panel size (step 2).
+
+    The layout may lay the crude mesh for fewer levels than asked (no crude cell fits, or a
+    flatter candidate at fewer levels): the result, the log and the OBJ header say the
+    levels it is laid for (:func:`topology_line`)."""
     from pqcad.mesh.io import write_obj
 
     t0 = time.perf_counter()
+    outs, names, protect = (p.output, p.png), ("-o", "--png"), [p.surface.path]
+    check_set(outs, protect, names=names)  # before any work
     surf = p.surface.load()
     panel = p.panel_size.to(surf.unit)
     if p.surface.several:  # one shell grid across the faces
@@ -204,22 +263,29 @@ def topology(p, log=_quiet) -> TopologyResult:
             log(f"warning: face {x['face']} is not laid out: {x['reason']}")
     else:
         crude = job_crude(p.layout, surf, panel, p.levels)[0]  # as pqcad panelize's step 2 (auto: compared)
-    write_obj(p.output, crude.V, crude.F, header=[
-        f"pqcad topology mesh ({p.layout} layout) of {p.surface.path}, unit {surf.unit}",
-        f"panel size {panel:g} {surf.unit}, levels {p.levels}, crude edge {crude.info['crude_edge']:g}"],
-        protect=[p.surface.path], unit=surf.unit)
-    if p.png and p.surface.several:
-        from pqcad.report import plot_face_values
+    used = int(crude.info.get("levels", p.levels))
+    asked = f" ({p.levels} asked)" if used != p.levels else ""
+    if used != p.levels:
+        log(f"warning: the {crude.info.get('ran', p.layout)} layout is laid out for {used} subdivision level(s), "
+            f"not the {p.levels} asked: subdivide {p.output} with --levels {used} for {panel:g} {surf.unit} panels")
+    with file_set(outs, protect, names=names) as tmp:
+        write_obj(tmp[Path(p.output)], crude.V, crude.F, header=[
+            f"pqcad topology mesh ({p.layout} layout) of {p.surface.path}, unit {surf.unit}",
+            f"panel size {panel:g} {surf.unit}, levels {used}{asked}, crude edge {crude.info['crude_edge']:g}",
+            topology_line(used, p.levels, panel, surf.unit)], unit=surf.unit)
+        if p.png and p.surface.several:
+            from pqcad.report import plot_face_values
 
-        plot_face_values(crude.V, crude.F, lay.crude_face.astype(float), p.png, title=f"shell layout by face: {surf.name}",
-                         label="face", cmap="tab10")
-    elif p.png:
-        from pqcad.report import plot_sketch
-        from pqcad.sketch.lpc import Sketch
+            plot_face_values(crude.V, crude.F, lay.crude_face.astype(float), tmp[Path(p.png)],
+                             title=f"shell layout by face: {surf.name}", label="face", cmap="tab10")
+        elif p.png:
+            from pqcad.report import plot_sketch
+            from pqcad.sketch.lpc import Sketch
 
-        plot_sketch(Sketch([], [], {}, surf.unit, surf.name), surf, p.png, mesh=(crude.V, crude.F, crude.uv),
-                    title=f"topology mesh ({p.layout}): {surf.name}", singular=crude.info.get("singularities"))
-    return TopologyResult(crude, panel, surf.unit, time.perf_counter() - t0)
+            plot_sketch(Sketch([], [], {}, surf.unit, surf.name), surf, tmp[Path(p.png)],
+                        mesh=(crude.V, crude.F, crude.uv), title=f"topology mesh ({p.layout}): {surf.name}",
+                        singular=crude.info.get("singularities"))
+    return TopologyResult(crude, panel, surf.unit, time.perf_counter() - t0, used, p.levels)
 
 
 @dataclass
@@ -230,13 +296,28 @@ class SubdivideResult:
     max_surface_distance: float | None
     max_relative_planarity: float
     seconds: float
+    warnings: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         d = {"mesh": str(self.output), "n_vertices": int(len(self.mesh.V)), "n_faces": int(len(self.mesh.F)),
              "seconds": round(self.seconds, 3), "max_relative_planarity": self.max_relative_planarity}
         if self.max_surface_distance is not None:
             d["max_surface_distance"] = self.max_surface_distance
+        if self.warnings:
+            d["warnings"] = list(self.warnings)
         return d
+
+
+def levels_warning(mesh, levels: int) -> str | None:
+    """A warning when ``mesh``'s ``pqcad topology`` header names other levels than ``levels``
+    (the panels will not have the size it was laid out for), else None."""
+    t = read_topology_line(mesh)
+    if t is None or t["levels"] == levels:
+        return None
+    size = t["panel_size"] * 2.0 ** (t["levels"] - levels)
+    return (f"warning: {mesh} is laid out for {t['levels']} subdivision level(s) (its pqcad topology header), "
+            f"--levels {levels} given: panels of about {size:.4g} {t['unit']}, not {t['panel_size']:g} {t['unit']} "
+            f"(use --levels {t['levels']})")
 
 
 def subdivide(p, log=_quiet) -> SubdivideResult:
@@ -247,20 +328,25 @@ def subdivide(p, log=_quiet) -> SubdivideResult:
     from pqcad.subdivision import onto_surface
 
     t0 = time.perf_counter()
-    m = read_mesh(p.source, near=NEAR_FRACTION)
+    src = p.source
+    check_set([p.output], src.inputs, names=["-o"])  # before any work
+    m = read_mesh(src, near=NEAR_FRACTION)
     if m.note:
         log(m.note)
+    warnings = [w for w in [levels_warning(src.mesh, p.levels)] if w]
+    for w in warnings:
+        log(w)
     check_subdivision_size(m.F, p.levels, p.force, p.source.mesh)
     controls = read_controls(p.source.controls, m.unit)
     mesh = onto_surface((m.V, m.F), m.surface, levels=p.levels, smooth=p.smooth, naked=p.naked, controls=controls,
                         callback=lambda step, res: log(f"  level {step}: {len(res.F)} faces"))
-    src = p.source
-    write_obj(p.output, mesh.V, mesh.F, header=[
-        f"pqcad subdivision of {src.mesh}: levels {p.levels}, smooth {p.smooth}, naked {p.naked}"
-        + (f", on {src.surface.path}" if src.surface else "")], protect=src.inputs, unit=m.unit)
+    with file_set([p.output], src.inputs, names=["-o"]) as tmp:
+        write_obj(tmp[Path(p.output)], mesh.V, mesh.F, header=[
+            f"pqcad subdivision of {src.mesh}: levels {p.levels}, smooth {p.smooth}, naked {p.naked}"
+            + (f", on {src.surface.path}" if src.surface else "")], unit=m.unit)
     dist = float(m.surface.closest_point(mesh.V, uv0=mesh.uv).distance.max()) if m.surface is not None else None
     return SubdivideResult(mesh, p.output, m.unit, dist, float(metrics.relative_planarity(mesh.V, mesh.F).max()),
-                           time.perf_counter() - t0)
+                           time.perf_counter() - t0, warnings)
 
 
 # ----------------------------------------------------------------------------- planarize
@@ -287,11 +373,17 @@ class PlanarizeOutcome:
 
 def planarize(p, log=_quiet) -> PlanarizeOutcome:
     """``pqcad planarize``: make the quads planar (step 4), keeping to the surface when given."""
+    from pqcad.io_util import same_file
     from pqcad.mesh import metrics
     from pqcad.mesh.io import write_obj
-    from pqcad.planarize import mean_edge, planarize as solve
+    from pqcad.planarize import mean_edge, planarize as solve, write_log
 
     t0 = time.perf_counter()
+    protect, nr = p.source.inputs, not_reached_name(p.output)
+    # before any work: the outputs, and the not-reached name unless it is an input (planarize
+    # x.NOT-REACHED.obj -o x.obj again: refused only if the target is missed again, as before)
+    first = nr if not any(q is not None and same_file(nr, q) for q in protect) else None
+    check_set((p.output, first, p.log, p.png), protect, names=("-o", "-o (not reached)", "--log", "--png"))
     m = read_mesh(p.source, near=NEAR_FRACTION)
     if m.note:
         log(m.note)
@@ -302,18 +394,22 @@ def planarize(p, log=_quiet) -> PlanarizeOutcome:
     dev = p.max_deviation.to(m.unit, mean_edge(m.V, m.F)) if p.max_deviation else None
     every = max(1, (p.max_iter or 100) // 20)
     res = solve(m.V, m.F, tol, kind=p.tolerance.kind, method=p.method, surface=m.surface, controls=controls,
-                max_iter=p.max_iter, log=p.log, max_deviation=dev,
+                max_iter=p.max_iter, max_deviation=dev,  # the log is written with the set, below
                 progress=lambda it, *a: (it % every == 0 and log(f"  iteration {it}")) or True)
-    out = p.output if res.converged else not_reached_name(p.output)
-    write_obj(out, res.V, res.F, header=[
-        f"pqcad planarize ({p.method}) of {p.source.mesh}: {p.tolerance.kind} tolerance {tol:g}, "
-        + ("reached" if res.converged else f"NOT reached ({res.reason})")], protect=p.source.inputs, unit=m.unit)
+    out = p.output if res.converged else nr
     d1 = m.surface.closest_point(res.V).distance if m.surface is not None else None
     after = metrics.mesh_report(res.V, res.F, V_ref=m.V if len(res.V) == len(m.V) else None, surface_distance=d1)
-    if p.png:
-        from pqcad.report import plot_convergence
+    with file_set((out, p.log, p.png), protect, names=("-o" if res.converged else "-o (not reached)", "--log",
+                                                        "--png")) as tmp:
+        write_obj(tmp[Path(out)], res.V, res.F, header=[
+            f"pqcad planarize ({p.method}) of {p.source.mesh}: {p.tolerance.kind} tolerance {tol:g}, "
+            + ("reached" if res.converged else f"NOT reached ({res.reason})")], unit=m.unit)
+        if p.log:
+            write_log(tmp[Path(p.log)], res.log_rows)
+        if p.png:
+            from pqcad.report import plot_convergence
 
-        plot_convergence(res.history, p.png, tolerance=tol, title=f"{p.method}: {p.source.mesh}")
+            plot_convergence(res.history, tmp[Path(p.png)], tolerance=tol, title=f"{p.method}: {p.source.mesh}")
     return PlanarizeOutcome(res, out, p.tolerance.kind, tol, before, after, time.perf_counter() - t0)
 
 
@@ -347,15 +443,17 @@ def panels(p, log=_quiet) -> PanelsResult:
     from pqcad.fabricate import PanelOutputs, run_panels
 
     t0 = time.perf_counter()
-    m = read_mesh(p.source)
+    rejects = p.output.with_name(p.output.stem + ".rejects.obj")
+    finals = (p.output, p.schedule, p.json, p.dxf, rejects, p.ifc)
+    names = ("-o", "--schedule", "--json", "--dxf", "-o (rejects)", "--ifc")
+    inputs = [x for x in (p.source.mesh, p.source.surface.path if p.source.surface else None) if x]
+    check_set(finals, inputs, names=names)  # before any work
+    m = read_mesh(p.source, near=NEAR_FRACTION)  # with --surface: the mesh must lie on it (wrong face or unit)
     if m.note:
         log(m.note)
     u, o = m.unit, p.panel
     opts = panel_options(o, u, (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None, p.allow_nonplanar)
-    rejects = p.output.with_name(p.output.stem + ".rejects.obj")
-    finals = (p.output, p.schedule, p.json, p.dxf, rejects, p.ifc)
-    inputs = [x for x in (p.source.mesh, p.source.surface.path if p.source.surface else None) if x]
-    with file_set(finals, protect=inputs) as tmp:  # the set lands whole, after the STEP verified
+    with file_set(finals, protect=inputs, names=names) as tmp:  # the set lands whole, after the STEP verified
         P, _info, _check, _t = run_panels(
             m.V, m.F, PanelOutputs(*(tmp.get(Path(x)) if x else None for x in finals)),
             o.thickness.to(u), u, opts, surface=m.surface, inputs=inputs)
