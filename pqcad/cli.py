@@ -15,7 +15,6 @@ import sys
 
 from pqcad import __version__
 from pqcad.errors import PqcadError
-from pqcad.topology.layouts import LAYOUTS, layout_names
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_REACHED = 0, 1, 2, 3
 
@@ -283,6 +282,8 @@ def _add_lpc(sub) -> None:
 def _add_layout(s, topology: bool = False) -> None:
     """``--layout``: the registered layouts (:mod:`pqcad.topology.layouts`), each one's help line;
     ``topology``: those ``pqcad topology`` makes (no panelize method)."""
+    from pqcad.topology.layouts import LAYOUTS, layout_names  # the registry (numpy, scipy): after main's handlers
+
     names = layout_names(topology=topology)
     text = "; ".join(f"{n}: {LAYOUTS[n].help}" for n in names).replace("%", "%%")
     s.add_argument("--layout", choices=names, default="auto",
@@ -424,7 +425,28 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _record_early_signals() -> list:
+    """SIGINT / SIGTERM before the job's handlers are in (while numpy, scipy and the registry
+    load) are recorded, not raised: an exception inside a C extension's import becomes an
+    ImportError. Returns the list they land in."""
+    import signal
+
+    early = []
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda signum, frame: early.append(signum))
+    except ValueError:  # not the main thread
+        pass
+    return early
+
+
+def _interrupted(code: int) -> int:
+    print("pqcad: terminated" if code == 143 else "pqcad: interrupted", file=sys.stderr)
+    return code
+
+
 def main(argv=None) -> int:
+    early = _record_early_signals()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -437,20 +459,25 @@ def main(argv=None) -> int:
 
     # numpy's RuntimeWarnings (NaN at a degenerate point, handled where it matters) are not for users
     warnings.simplefilter("ignore", RuntimeWarning)
-    from pqcad.job import handle_signals
+    from pqcad.job import Interrupted, handle_signals, pending_signal
 
     try:
         with handle_signals():  # SIGINT/SIGTERM raise, so staging folders and temporaries are removed
-            return int(args.func(args) or 0)
+            if early:
+                raise Interrupted(early[0])
+            try:
+                return int(args.func(args) or 0)
+            except Exception:
+                if pending_signal():  # the interruption surfaced as another error (an import cut in half)
+                    raise Interrupted(pending_signal()) from None
+                raise
     except PqcadError as exc:
         if os.environ.get("PQCAD_DEBUG"):
             raise
         print(f"pqcad: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt as exc:  # SIGINT: 130, SIGTERM: 143 (pqcad.job.Interrupted)
-        code = getattr(exc, "exit_code", 130)
-        print("pqcad: terminated" if code == 143 else "pqcad: interrupted", file=sys.stderr)
-        return code
+        return _interrupted(getattr(exc, "exit_code", 130))
     except BrokenPipeError:
         return EXIT_OK
     except Exception as exc:  # a bug in pqcad: still one line, but say so
@@ -459,6 +486,20 @@ def main(argv=None) -> int:
         print(f"pqcad: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
               "(set PQCAD_DEBUG=1 for a traceback)", file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        _quiet_after_the_run()
+
+
+def _quiet_after_the_run() -> None:
+    """The run is over (its outputs landed or were removed): a signal from now on cannot
+    change its exit status."""
+    import signal
+
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+    except ValueError:
+        pass
 
 
 if __name__ == "__main__":

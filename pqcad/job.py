@@ -39,6 +39,7 @@ import sys
 from pathlib import Path
 
 from pqcad.errors import InputError
+from pqcad.run_state import LANDED
 from pqcad.io_util import signals_held as _signals_held
 
 STAGING, OLD, LOCK = ".staging-", ".old-", ".lock"
@@ -66,6 +67,8 @@ def handle_signals():
     on; such a swallowed :class:`Interrupted` is kept (no traceback printed) and raised again
     by :func:`check_interrupted`: at the next step, and before a job's outputs land."""
     def raise_interrupted(signum, frame):
+        if LANDED:  # the outputs are in place: the run is finished, whatever comes now
+            return
         _PENDING.append(signum)
         raise Interrupted(signum)
 
@@ -76,6 +79,7 @@ def handle_signals():
             default_hook(u)
 
     old = {}
+    LANDED.clear()
     try:
         for sig in (signal.SIGINT, signal.SIGTERM):
             old[sig] = signal.signal(sig, raise_interrupted)
@@ -91,6 +95,11 @@ def handle_signals():
         if old:
             sys.unraisablehook = default_hook
             _PENDING.clear()
+
+
+def pending_signal() -> int | None:
+    """The first SIGINT / SIGTERM raised inside :func:`handle_signals`, or None."""
+    return _PENDING[0] if _PENDING else None
 
 
 def check_interrupted() -> None:
@@ -296,6 +305,7 @@ class Job:
                 except OSError as e:
                     self._cleanup()
                     raise InputError(f"cannot replace the output folder: {e.strerror or e}", self.final) from None
+                LANDED.append(True)  # signals held until here: none can turn the finished run into "interrupted"
             self._cleanup()
         if exc_type is None:
             check_interrupted()

@@ -8,6 +8,7 @@ set both the session unit and the file unit to the model unit, so metres in give
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -91,12 +92,13 @@ def _check_complete(path: Path, fmt: str) -> None:
         if b"END-ISO-10303-21" not in tail:
             raise InputError("truncated STEP file: it does not end with END-ISO-10303-21; "
                              "(cut off while copying or downloading?)", path)
+        _check_references(path)
         return
     first = head.split(b"\n", 1)[0].rstrip(b"\r")
     if len(first) < 73 or first[72:73] not in (b"S", b"G"):
         return  # not a fixed-format IGES file: the reader says so
-    with open(path, "rb") as fh:
-        lines = [ln.rstrip(b"\r\n") for ln in fh.read().splitlines()]
+    with open(path, "rb") as fh:  # a DOS end-of-file byte (Ctrl-Z) after the last record is no content
+        lines = [ln.rstrip(b"\r\n\x1a") for ln in fh.read().rstrip(b"\x1a\r\n \t").splitlines()]
     lines = [ln for ln in lines if ln.strip()]
     if not lines or len(lines[-1]) < 73 or lines[-1][72:73] != b"T":
         raise InputError("truncated IGES file: no terminate (T) section at its end "
@@ -113,6 +115,27 @@ def _check_complete(path: Path, fmt: str) -> None:
         if letter in "SGDP" and number.isdigit() and int(number) != counts.get(letter.encode(), 0):
             raise InputError(f"truncated or damaged IGES file: the terminate section announces {int(number)} "
                              f"{letter} records, the file holds {counts.get(letter.encode(), 0)}", path)
+
+
+_STEP_STRING = re.compile(rb"'(?:[^']|'')*'")
+_STEP_DEFINED = re.compile(rb"#(\d+)\s*=")
+_STEP_REFERENCE = re.compile(rb"#(\d+)")
+
+
+def _check_references(path: Path) -> None:
+    """Refuse a STEP file whose entities refer to entities it does not hold: a block lost in
+    the middle (an editor or a copy that dropped lines) reads as a model with parts missing,
+    often "0 faces", without a word from the reader."""
+    data = _STEP_STRING.sub(b"''", path.read_bytes())  # a '#' inside a name is no reference
+    start = data.upper().find(b"DATA;")
+    body = data[start:] if start >= 0 else data
+    defined = set(_STEP_DEFINED.findall(body))
+    missing = set(_STEP_REFERENCE.findall(body)) - defined
+    if missing:
+        first = sorted(int(x) for x in missing)[:5]
+        raise InputError(f"damaged STEP file: {len(missing)} entit{'y' if len(missing) == 1 else 'ies'} referred to "
+                         f"but missing ({', '.join(f'#{n}' for n in first)}{' ...' if len(missing) > 5 else ''}): "
+                         "a block of the file was lost (cut while editing or copying?)", path)
 
 
 def _step_unit(reader: STEPControl_Reader, path: Path) -> str:
