@@ -161,7 +161,8 @@ def cmd_topology(args) -> int:
     c, u = r.crude, r.unit
     quads = int((face_sizes(c.F) == 4).sum())
     print(f"{args.output}: {len(c.V)} vertices, {len(c.F)} faces ({quads} quads), crude edge "
-          f"{c.info['crude_edge']:.4g} {u} for {r.panel_size:g} {u} panels after {p.levels} levels ({r.seconds:.1f} s)")
+          f"{c.info['crude_edge']:.4g} {u} for {r.panel_size:g} {u} panels after {r.levels} levels"
+          + (f" ({p.levels} asked)" if r.levels != p.levels else "") + f" ({r.seconds:.1f} s)")
     return EXIT_OK
 
 

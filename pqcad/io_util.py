@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from pqcad.errors import InputError, PqcadError
+from pqcad.run_state import LANDED
 
 
 def _default(o):
@@ -269,6 +270,7 @@ def file_set(paths, protect=(), error=InputError, names=None):
                 os.replace(tmp, p)
             for folder in {p.parent for p in temps}:
                 _fsync_dir(folder if str(folder) else ".")
+            LANDED.append(True)  # the set is in place: a signal from now on cannot undo the run
     except OSError as exc:
         raise error(f"cannot write file: {exc.strerror or exc}") from None
     finally:

@@ -122,7 +122,7 @@ def _read_report(folder: Path):
 def check_outdir(outdir, inputs=()) -> Path:
     """Refuse an output folder pqcad must not replace; nothing is created (exit 2).
 
-    Refused: a file, a device or other special file, a symbolic link, a folder holding
+    Refused: a file, a device or other special file, a symbolic link, a mount point, a folder holding
     files that are not one pqcad run (no pqcad ``report.json``, or files it does not list),
     a folder holding one of the ``inputs``, a path below a file, a parent not writable.
     """
@@ -140,6 +140,9 @@ def check_outdir(outdir, inputs=()) -> Path:
             raise InputError("the output folder is a file", out)
         if not stat.S_ISDIR(st.st_mode):
             raise InputError("the output folder is a device or special file, not a folder", out)
+        if os.path.ismount(out):  # the swap renames the folder: a mount point cannot be renamed
+            raise InputError("the output folder is a mount point, which pqcad cannot replace as a whole: "
+                             "give a folder inside it", out)
         _check_replaceable(out)
     real = os.path.realpath(os.path.abspath(out))
     for q in inputs:
