@@ -81,3 +81,12 @@ def test_a_signal_after_the_outputs_landed_keeps_the_exit_status(tmp_path):
     p.communicate(timeout=300)
     assert p.returncode == 0
     assert (out / "panels.step").exists() and (out / "report.json").exists()
+
+
+def test_an_output_folder_that_is_a_mount_point_is_refused_before_work(tmp_path):
+    """Case 15: the job swaps its folder in by renaming, which a mount point refuses; said at
+    once, not after the job (``/`` is a mount point on every machine)."""
+    r = _pqcad("panelize", "-o", "/", "--panel-size", "6m", cwd=tmp_path)
+    errors = [x for x in r.stderr.splitlines() if x.startswith("pqcad:")]
+    assert r.returncode == 2 and len(errors) == 1 and "mount point" in errors[0]
+    assert "[1/6]" not in r.stderr  # before step 0
