@@ -254,6 +254,8 @@ def motorcycle_graph(surface, fs: FieldSampler, sings, h: float, max_len: float,
             near_s = [i for i in range(len(S)) if ("singularity", i) != L.start
                       and np.linalg.norm(S[i] - P) <= h]
             hit = _meets(tree, owner, idx, n, lines, len(L.uv) - 3, P, MEET * h)
+            if hit is not None and hit[1] >= len(lines[hit[0]].uv):  # a point of a line cut back (head on)
+                hit = None  # earlier this round: the tree is rebuilt next round
             if near_s:
                 i = near_s[0]
                 L.uv.append(np.asarray(sings[i].uv, float))
