@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pqcad.errors import InputError
 
@@ -137,28 +137,45 @@ class Length:
     """A length as a user typed it, read once: ``value`` in ``unit`` (None: the model unit).
 
     ``Length.parse("24mm")`` is ``Length(24.0, "mm", "24mm")``; :meth:`to` gives it in the
-    model unit once the surface (and so its unit) is known.
+    model unit once the surface (and so its unit) is known, and refuses a length that is not
+    finite there, a positive length that is zero there, or one beyond ``max_m`` metres.
+    ``what`` (the flag) and ``max_m`` do not take part in comparisons.
     """
 
     value: float
     unit: str | None
     text: str
+    what: str = field(default="length", compare=False)
+    max_m: float | None = field(default=None, compare=False)
 
     @classmethod
-    def parse(cls, text, what: str = "length", positive: bool = False) -> "Length":
+    def parse(cls, text, what: str = "length", positive: bool = False, max_m: float | None = None) -> "Length":
         """Read ``text`` (``"24mm"``, ``1.5``); refuse a value that is not finite, an unknown
-        unit, a negative value and, when ``positive``, zero."""
+        unit, a negative value and, when ``positive``, zero. With ``max_m``: refuse a length
+        beyond ``max_m`` metres (a bare number: one beyond it in every unit, here; the rest
+        when :meth:`to` knows the model unit)."""
         value, unit = _read_length(text, what)
         if not math.isfinite(value):
             raise InputError(f"{what} must be a finite length, got {text!r}")
         if value < 0 or (positive and value == 0):
             need = "positive" if positive else "zero or more"
             raise InputError(f"{what} must be {need}, got {text!r}")
-        return cls(value, unit, str(text))
+        least = value * (METRES_PER_UNIT[unit] if unit else min(METRES_PER_UNIT.values()))
+        if max_m is not None and not least <= max_m:
+            raise InputError(f"{what} {str(text).strip()} is larger than {max_m:g} m"
+                             + ("" if unit else " in any unit") + ": check the value and its unit")
+        return cls(value, unit, str(text), what, max_m)
 
     def to(self, unit: str) -> float:
         """The length in ``unit`` (a bare number is taken in ``unit`` already)."""
-        return self.value if self.unit is None else self.value * scale(self.unit, unit)
+        v = self.value if self.unit is None else self.value * scale(self.unit, unit)
+        if not math.isfinite(v) or (v == 0 and self.value > 0):
+            raise InputError(f"{self.what} {self.text.strip()} is {v:g} {unit} in the model unit: "
+                             f"not a usable length")
+        if self.max_m is not None and not v * METRES_PER_UNIT[canonical_unit(unit)] <= self.max_m:
+            raise InputError(f"{self.what} {self.text.strip()} is {v:g} {unit}, larger than {self.max_m:g} m: "
+                             f"check the value and its unit")
+        return v
 
 
 @dataclass(frozen=True)
@@ -188,25 +205,52 @@ class Share:
         return self.percent / 100.0 * float(reference) if self.length is None else self.length.to(unit)
 
 
+#: ``--measure`` -> the kind of a :class:`Tolerance`
+MEASURE_KIND = {"rp": "relative", "ap": "absolute", "diagonal": "diagonal"}
+
+
 @dataclass(frozen=True)
 class Tolerance:
-    """A planarity target: relative (thesis rp, ``"1%"``) or absolute (thesis ap, a length)."""
+    """A planarity target: relative (thesis rp, ``"1%"``), absolute (thesis ap, a length) or
+    diagonal (relative distance of the diagonals, a share)."""
 
     kind: str  # "relative", "absolute" or "diagonal"
     share: Share
 
     @classmethod
     def parse(cls, text, what: str = "--tolerance", measure: str | None = None) -> "Tolerance":
-        """Read ``"1%"`` or ``"2mm"``; ``measure`` ("rp", "ap", "diagonal") overrides the kind."""
+        """Read ``"1%"`` or ``"2mm"``; ``measure`` ("rp", "ap", "diagonal") sets the kind.
+
+        The tolerance and the measure must agree: a length with a unit is an absolute
+        planarity (``ap``), a percentage a share (``rp``, ``diagonal``); anything else is
+        refused. Only a bare number is read in the measure's own terms (a fraction for
+        ``rp``/``diagonal``: ``0.01`` is 1 %; a length in the model unit for ``ap``).
+        """
         share = Share.parse(text, what)
         kind = "relative" if share.length is None else "absolute"
         if measure:
-            kind = {"rp": "relative", "ap": "absolute", "diagonal": "diagonal"}[measure]
+            if measure not in MEASURE_KIND:
+                raise InputError(f"--measure must be one of {', '.join(MEASURE_KIND)}, got {measure!r}")
+            kind = MEASURE_KIND[measure]
+            if kind == "absolute" and share.length is None:
+                raise InputError(f"{what} {share.text} is a percentage but --measure ap is an absolute planarity "
+                                 f"(a length): the tolerance and the measure disagree; give a length (2mm) "
+                                 f"or --measure rp")
+            if kind != "absolute" and share.length is not None and share.length.unit is not None:
+                raise InputError(f"{what} {share.text} is a length but --measure {measure} is a relative planarity "
+                                 f"(a share): the tolerance and the measure disagree; give a percentage (1%) "
+                                 f"or --measure ap")
         return cls(kind, share)
 
     def value(self, unit: str) -> float:
         """The target in the measure :attr:`kind` (a fraction, or a length in ``unit``)."""
         if self.share.length is None:
+            if self.kind == "absolute":
+                raise InputError(f"--tolerance {self.share.text} is a percentage, not an absolute planarity")
             return self.share.percent / 100.0
         v = self.share.length
-        return v.to(unit) if self.kind == "absolute" else v.value
+        if self.kind == "absolute":
+            return v.to(unit)
+        if v.unit is not None:
+            raise InputError(f"--tolerance {self.share.text} is a length, not a {self.kind} planarity")
+        return v.value

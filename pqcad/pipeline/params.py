@@ -6,17 +6,22 @@ model unit) and either returns a frozen object or raises :class:`pqcad.errors.In
 (exit 2) naming the parameter or file. Checked there, before any step runs: syntax, units,
 ranges and choices of every value; input files exist and are readable regular files;
 every output can be written (its folder exists, it is absent or a regular file, it is not
-an input). Lengths stay :class:`pqcad.units.Length` until the surface's unit is known.
+an input); the work each size-like flag asks for (:mod:`pqcad.pipeline.guards`). Lengths stay
+:class:`pqcad.units.Length` until the surface's unit is known; the checks that need the
+surface (a panel size against its size, the steps of a sketch) ride on the
+:class:`SurfaceRef` and run as soon as :meth:`SurfaceRef.load` has read it, before any work.
 """
 from __future__ import annotations
 
 import math
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 from pqcad.errors import InputError
+from pqcad.pipeline import guards
 from pqcad.topology.layouts import LAYOUTS
 from pqcad.units import Length, Share, Tolerance
 
@@ -81,9 +86,25 @@ def choice(value, what: str) -> str:
     return value
 
 
-def length(value, what: str, positive: bool = False) -> Length | None:
+def length(value, what: str, positive: bool = False, max_m: float | None = None) -> Length | None:
     """:meth:`pqcad.units.Length.parse`, None and "" stay None."""
-    return None if value is None or value == "" else Length.parse(value, what, positive=positive)
+    return None if value is None or value == "" else Length.parse(value, what, positive=positive, max_m=max_m)
+
+
+def levels(raw, default: int = 2) -> int:
+    """``--levels``: a whole number from 0 to :data:`pqcad.pipeline.guards.MAX_LEVELS`."""
+    n = whole(_get(raw, "levels", default), "--levels", 0, False)
+    guards.check_levels(n)
+    return n
+
+
+def tolerance(text, measure=None, what: str = "--tolerance") -> Tolerance:
+    """A planarity tolerance whose measure agrees with it, relative at most 20 %
+    (:func:`pqcad.pipeline.guards.check_tolerance`; an absolute one is checked against the
+    panel size or the mesh once known)."""
+    tol = Tolerance.parse(text, what, choice(measure, "measure") if measure else None)
+    guards.check_tolerance(tol, what)
+    return tol
 
 
 @dataclass(frozen=True)
@@ -93,6 +114,9 @@ class SurfaceRef:
 
     path: Path
     face: int | str | tuple | None = None
+    #: checks ``check(surface)`` run by :meth:`load` on the surface just read (the parameters
+    #: that need the surface's size or unit, :mod:`pqcad.pipeline.guards`)
+    checks: tuple = field(default=(), compare=False, repr=False)
 
     @classmethod
     def parse(cls, raw, key: str = "surface", default: Path | None = None, several: bool = False) -> "SurfaceRef | None":
@@ -108,13 +132,19 @@ class SurfaceRef:
 
     def load(self, progress=None):
         """The surface, or the compound of several faces (``progress(message)`` hears of each
-        face read, :func:`pqcad.cad.faces.load_compound`)."""
+        face read, :func:`pqcad.cad.faces.load_compound`), once :attr:`checks` accept it."""
         from pqcad.cad import load_surface
         from pqcad.cad.faces import load_compound
 
-        if self.several:
-            return load_compound(self.path, self.face, progress=progress)
-        return load_surface(self.path, self.face)
+        surf = load_compound(self.path, self.face, progress=progress) if self.several \
+            else load_surface(self.path, self.face)
+        for check in self.checks:
+            check(surf)
+        return surf
+
+    def checked(self, *checks) -> "SurfaceRef":
+        """This reference with ``checks`` (each ``check(surface)``) run on every :meth:`load`."""
+        return replace(self, checks=self.checks + tuple(checks))
 
 
 def faces(value):
@@ -199,19 +229,39 @@ class LpcParams:
     output: Path | None = None
     png: Path | None = None
     json: Path | None = None
+    force: bool = False
 
     @classmethod
     def parse(cls, raw) -> "LpcParams":
+        """Also the work: ``--seed-grid``, ``--steps`` here; ``--step``, ``--spacing`` and the
+        tracer's nodes against the surface once it is read
+        (:func:`pqcad.pipeline.guards.check_lpc_job`). ``force`` (``--force`` where the
+        command line has it) lifts the surface checks."""
         s = SurfaceRef.parse(raw)
         seeds = input_file(raw.get("seeds"), "seed file")
         ins = (s.path, seeds)
-        return cls(s, seeds, whole(_get(raw, "seed_grid", 5), "--seed-grid", 2, False),
-                   length(raw.get("step"), "--step", True), whole(raw.get("steps"), "--steps", 1),
-                   whole(_get(raw, "grow", 0), "--grow", 0, False), choice(_get(raw, "grow_dir", "max"), "grow_dir"),
-                   length(raw.get("grow_h"), "--grow-h", True), number(_get(raw, "grow_alpha", 0.0), "--grow-alpha", 0),
-                   length(raw.get("spacing"), "--spacing", True), not raw.get("no_umbilics"),
-                   output_file(raw.get("output"), ins), output_file(raw.get("png"), ins),
-                   output_file(raw.get("json"), ins))
+        force = bool(raw.get("force"))
+        p = cls(s, seeds, whole(_get(raw, "seed_grid", 5), "--seed-grid", 2, False),
+                length(raw.get("step"), "--step", True), whole(raw.get("steps"), "--steps", 1),
+                whole(_get(raw, "grow", 0), "--grow", 0, False), choice(_get(raw, "grow_dir", "max"), "grow_dir"),
+                length(raw.get("grow_h"), "--grow-h", True), number(_get(raw, "grow_alpha", 0.0), "--grow-alpha", 0),
+                length(raw.get("spacing"), "--spacing", True), not raw.get("no_umbilics"),
+                output_file(raw.get("output"), ins), output_file(raw.get("png"), ins),
+                output_file(raw.get("json"), ins), force)
+        if not force:
+            guards.check_lpc_counts(None if seeds else p.seed_grid, p.steps, p.grow)
+        job = partial(guards.check_lpc_job, seed_grid=p.seed_grid, step=p.step, steps=p.steps, spacing=p.spacing,
+                      grow=p.grow, grow_h=p.grow_h, grow_alpha=p.grow_alpha,
+                      n_seeds=_count_seeds(seeds) if seeds else None,
+                      force=force if "force" in raw else None)  # None: no --force to suggest
+        return replace(p, surface=s.checked(job))
+
+
+def _count_seeds(path) -> int:
+    """The points of a seed file (:func:`pqcad.pipeline.inputs.read_seed_file`; its errors too)."""
+    from pqcad.pipeline.inputs import read_seed_file
+
+    return len(read_seed_file(path))
 
 
 @dataclass(frozen=True)
@@ -238,8 +288,12 @@ class TopologyParams:
         name = _get(raw, "layout", "auto")
         if isinstance(name, str) and name in LAYOUTS and LAYOUTS[name].bottom_up:
             raise InputError(f"--layout {name} is a panelize method, not a topology layout")
-        return cls(s, length(raw.get("panel_size"), "--panel-size", True), output_file(raw.get("output"), [s.path]),
-                   whole(_get(raw, "levels", 2), "--levels", 0, False), choice(_get(raw, "layout", "auto"), "layout"),
+        panel, n = length(raw.get("panel_size"), "--panel-size", True), levels(raw)
+        if panel is None:
+            raise InputError("--panel-size is required (a length, e.g. 1.5m)")
+        # the panel size against the surface (as panelize), the crude cells: once the surface is read
+        return cls(s.checked(partial(guards.check_topology, panel_size=panel, levels=n)), panel,
+                   output_file(raw.get("output"), [s.path]), n, choice(_get(raw, "layout", "auto"), "layout"),
                    output_file(raw.get("png"), [s.path]))
 
 
@@ -277,9 +331,11 @@ class SubdivideParams:
     @classmethod
     def parse(cls, raw) -> "SubdivideParams":
         src = MeshInput.parse(raw)
-        return cls(src, output_file(raw.get("output"), src.inputs), whole(_get(raw, "levels", 2), "--levels", 0, False),
-                   whole(raw.get("smooth"), "--smooth", 0), choice(_get(raw, "naked", "fixed"), "naked"),
-                   bool(raw.get("force")))
+        force = bool(raw.get("force"))
+        smooth = whole(raw.get("smooth"), "--smooth", 0)
+        guards.check_smooth(smooth, force)
+        return cls(src, output_file(raw.get("output"), src.inputs), levels(raw), smooth,
+                   choice(_get(raw, "naked", "fixed"), "naked"), force)
 
 
 @dataclass(frozen=True)
@@ -296,8 +352,7 @@ class PlanarizeParams:
     @classmethod
     def parse(cls, raw) -> "PlanarizeParams":
         src = MeshInput.parse(raw)
-        measure = raw.get("measure")
-        tol = Tolerance.parse(raw.get("tolerance"), "--tolerance", choice(measure, "measure") if measure else None)
+        tol = tolerance(raw.get("tolerance"), raw.get("measure"))
         dev = Share.parse(raw["max_deviation"], "--max-deviation") if raw.get("max_deviation") is not None else None
         if dev is not None and src.surface is None:
             raise InputError("--max-deviation needs --surface (the distance is to the design surface)")
@@ -325,11 +380,12 @@ class PanelSpec:
         sheet = _pair(raw.get("sheet"), "--sheet", "3.21mx6m")
         members = _pair(raw.get("members"), "--members", "60x120mm")
         tt = raw.get("type_tolerance")
-        return cls(Length.parse(_get(raw, "thickness", default_thickness), "--thickness"),
+        big = guards.MAX_LENGTH_M  # beyond it: a unit mistake, refused here or once the model unit is known
+        return cls(Length.parse(_get(raw, "thickness", default_thickness), "--thickness", max_m=big),
                    choice(_get(raw, "side", "out"), "side"), choice(_get(raw, "edges", "square"), "edges"),
-                   Length.parse(_get(raw, "gap", 0) or 0, "--gap"), number(_get(raw, "density", 2500.0), "--density", 0),
-                   sheet, bool(raw.get("include_surface")),
-                   Length.parse(tt, "--type-tolerance", positive=True) if tt is not None else None, members)
+                   Length.parse(_get(raw, "gap", 0) or 0, "--gap", max_m=big),
+                   number(_get(raw, "density", 2500.0), "--density", 0), sheet, bool(raw.get("include_surface")),
+                   Length.parse(tt, "--type-tolerance", positive=True, max_m=big) if tt is not None else None, members)
 
 
 def _pair(text, what: str, example: str):
@@ -339,9 +395,9 @@ def _pair(text, what: str, example: str):
     parts = str(text).lower().replace(" ", "").split("x")
     if len(parts) != 2 or not all(parts):
         raise InputError(f"{what}: give width x height, e.g. {example}, got {text!r}")
-    first, last = (Length.parse(x, what, positive=True) for x in parts)
+    first, last = (Length.parse(x, what, positive=True, max_m=guards.MAX_LENGTH_M) for x in parts)
     if first.unit is None and last.unit is not None:  # 3210x6000mm: both in mm
-        first = Length(first.value, last.unit, parts[0] + last.unit)
+        first = Length.parse(parts[0] + last.unit, what, positive=True, max_m=guards.MAX_LENGTH_M)
     return first, last
 
 
@@ -360,7 +416,7 @@ class PanelsParams:
     @classmethod
     def parse(cls, raw) -> "PanelsParams":
         src = MeshInput.parse(raw)
-        tol = Tolerance.parse(raw["tolerance"]) if raw.get("tolerance") else None
+        tol = tolerance(raw["tolerance"]) if raw.get("tolerance") else None
         out = [output_file(raw.get(k), src.inputs) for k in ("output", "schedule", "json", "dxf", "ifc")]
         return cls(src, PanelSpec.parse(raw), out[0], tol, bool(raw.get("allow_nonplanar")), *out[1:])
 
@@ -390,11 +446,15 @@ class PanelizeParams:
 
         s = SurfaceRef.parse(raw, default=DEFAULT_SURFACE, several=True)
         topo = input_file(raw.get("topology"), "topology mesh")
+        layout = choice(_get(raw, "layout", "auto"), "layout")
+        if topo is not None and layout != "auto":  # the user's topology mesh is the layout
+            raise InputError(f"--topology {raw.get('topology')} and --layout {layout} both give the topology "
+                             f"mesh: give one of them")
         dev = raw.get("max_deviation")
         p = cls(s, Path(_get(raw, "outdir", "pqcad-out")), Length.parse(_get(raw, "panel_size", "1.5m"), "--panel-size",
                                                                         positive=True),
-                Tolerance.parse(_get(raw, "tolerance", "1%")), PanelSpec.parse(raw, "24mm"),
-                choice(_get(raw, "layout", "auto"), "layout"), topo, whole(_get(raw, "levels", 2), "--levels", 0, False),
+                tolerance(_get(raw, "tolerance", "1%")), PanelSpec.parse(raw, "24mm"),
+                layout, topo, levels(raw),
                 choice(_get(raw, "method", "fast"), "method"), whole(raw.get("max_iter"), "--max-iter", 1),
                 Share.parse(dev, "--max-deviation") if dev is not None else None, bool(raw.get("force")),
                 _crease(raw), _split_share(raw))
