@@ -183,3 +183,22 @@ def test_the_default_job_writes_panels_ifc_that_validates(tmp_path):
     r = rep["repetition"]
     assert 1 <= r["panel_types"] <= r["panels"] == rep["panels"]["count"] and r["node_types"] >= 1
     assert (out / "types.png").stat().st_size > 0
+
+
+def test_a_mesh_with_rejected_faces_gives_one_plate_per_accepted_panel(tmp_path):
+    """Faces that cannot become panels (tests/test_degrade.py's mesh: a degenerate face and a
+    bow-tie) are left out of the IFC as of the STEP; its members follow the accepted faces."""
+    import sys as _sys
+
+    _sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    from test_degrade import bad_mesh
+
+    V, F, expect = bad_mesh()
+    P = build_panels(V, F, 0.01, rejects=True)
+    assert P.count == len(F) - len(expect)
+    ifc = tmp_path / "p.ifc"
+    write_ifc(ifc, P, "m", members=(0.05, 0.1))
+    f = ifcopenshell.open(str(ifc))
+    assert sorted(p.Tag for p in f.by_type("IfcPlate")) == sorted(P.ids)
+    assert len(f.by_type("IfcMember")) == len(edges(P.F))
+    assert verify_ifc(ifc, P, "m")["volumes_checked"] == P.count and not _strict_errors(ifc)

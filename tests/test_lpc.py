@@ -294,7 +294,9 @@ def test_fit_polyline_few_nodes_within_tolerance():
     assert d.max() <= tol + 1e-4  # the dense sampling is 1e-4 apart at most
     # a polyline needs more nodes (chord sagitta kappa h^2 / 8: 210 evenly spaced at 1e-2)
     keep = lpc.polyline_nodes(P, 1e-2, max_points=1000)
-    dev, _ = lpc._chord_deviation(P, keep)
+    from pqcad.geometry.polyline_fit import _chord_deviation
+
+    dev, _ = _chord_deviation(P, keep)
     assert dev.max() <= 1e-2 and 210 <= len(keep) < 2 * 210
     assert len(lpc.polyline_nodes(P, 1e-3, max_points=64)) == 64
 

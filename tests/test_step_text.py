@@ -1,4 +1,4 @@
-"""The compact faceted STEP text (pqcad.fabricate.step_text) and its parser, without OCP.
+"""The compact faceted STEP text (pqcad.cad.step_text) and its parser, without OCP.
 
 Panels are built from a small mesh (a 3 x 2 grid of planar quads folded along two lines,
 and a pentagon), written as text and parsed back: names in order, every panel's corner points those of its
@@ -12,7 +12,7 @@ import pytest
 
 from pqcad.errors import InputError
 from pqcad.fabricate.panels import build_panels
-from pqcad.fabricate.step_text import faceted_step_text, is_faceted_panels, parse_panels
+from pqcad.cad.step_text import faceted_step_text, is_faceted_panels, parse_panels
 
 
 def _folded_mesh():

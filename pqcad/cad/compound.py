@@ -20,6 +20,7 @@ from scipy.spatial import cKDTree
 
 from pqcad.cad.surface import ClosestPoint
 from pqcad.geometry import spread
+from pqcad.geometry.segments import closest_on_segments
 
 
 @dataclass
@@ -293,8 +294,6 @@ class CompoundSurface:
     def closest_boundary_point(self, P):
         """Closest points on the free edges: ``points (N, 3), face parameters (N, 3), distance (N,)``
         (NaN parameters and infinite distances when the compound is closed)."""
-        from pqcad.subdivision.controls import closest_on_segments
-
         P = np.asarray(P, float).reshape(-1, 3)
         if not self.free_edges:
             return np.full_like(P, np.nan), np.full((len(P), 3), np.nan), np.full(len(P), np.inf)

@@ -8,8 +8,9 @@ from OCP.GeomAPI import GeomAPI_PointsToBSpline, GeomAPI_ProjectPointOnCurve
 from OCP.gp import gp_Pnt
 from OCP.TColgp import TColgp_Array1OfPnt
 
-from pqcad.errors import InputError
 from pqcad.cad.xcaf import Item, write_named_step
+from pqcad.errors import InputError
+from pqcad.geometry.polyline_fit import fit_polyline, polyline_nodes
 
 LPC_COLOURS = {"max": (0.85, 0.1, 0.1), "min": (0.1, 0.3, 0.9)}  # the thesis bakes red max, blue min
 UMBILIC_COLOURS = {"lemon": (0.1, 0.65, 0.1), "star": (1.0, 0.55, 0.0), "monstar": (0.6, 0.2, 0.8),
@@ -88,10 +89,8 @@ def bspline_curve(degree: int, knots, poles):
 def line_shape(points, tol: float, polyline: bool = False, max_points: int = SKETCH_MAX_POINTS):
     """One traced line as an edge (cubic B-spline) or a wire (polyline) within ``tol`` of
     every traced node, through a few dozen to a few hundred of them, not thousands
-    (:func:`pqcad.sketch.lpc.fit_polyline`, :func:`pqcad.sketch.lpc.polyline_nodes`)."""
+    (:func:`pqcad.geometry.polyline_fit.fit_polyline`, :func:`pqcad.geometry.polyline_fit.polyline_nodes`)."""
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakePolygon
-
-    from pqcad.sketch.lpc import fit_polyline, polyline_nodes
 
     if not polyline:
         fit = fit_polyline(points, tol, max_points)

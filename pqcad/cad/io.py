@@ -117,6 +117,19 @@ def _check_complete(path: Path, fmt: str) -> None:
                              f"{letter} records, the file holds {counts.get(letter.encode(), 0)}", path)
 
 
+FIXED_TIMESTAMP = "2000-01-01T00:00:00"
+_FILE_NAME_DATE = re.compile(r"(FILE_NAME\('(?:[^']|'')*',')\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(')")
+
+
+def fixed_timestamp(text: str) -> str:
+    """The STEP text with the writer's date in ``FILE_NAME`` set to :data:`FIXED_TIMESTAMP`.
+
+    The same shapes then give the same bytes (the date is only informative; the file's
+    modification time says when it was written).
+    """
+    return _FILE_NAME_DATE.sub(lambda m: m.group(1) + FIXED_TIMESTAMP + m.group(2), text, count=1)
+
+
 _STEP_STRING = re.compile(rb"'(?:[^']|'')*'")
 _STEP_DEFINED = re.compile(rb"#(\d+)\s*=")
 _STEP_REFERENCE = re.compile(rb"#(\d+)")
@@ -341,7 +354,6 @@ def write_step(path, shape, unit: str = "mm", protect=()) -> None:
             status = writer.Write(str(tmp))
             if status != IFSelect_ReturnStatus.IFSelect_RetDone:
                 raise InputError("the STEP writer failed", path)
-            from pqcad.cad.xcaf import fixed_timestamp
 
             tmp.write_bytes(fixed_timestamp(tmp.read_bytes().decode("latin-1")).encode("latin-1"))
         finally:

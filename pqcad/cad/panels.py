@@ -12,7 +12,7 @@ its corner arrays into B-rep:
 
 :func:`write_panels_step` writes one named (``P-0001`` / ``R03-C07``) solid per panel,
 coloured by planarity (green -> yellow -> red), on the layer ``"panels"``: solids in an SI
-unit as compact faceted B-rep (:mod:`pqcad.fabricate.step_text`, ~3.5 KB a panel: each corner
+unit as compact faceted B-rep (:mod:`pqcad.cad.step_text`, ~3.5 KB a panel: each corner
 once, one plane per face), otherwise (faces, other units, with the design surface on the
 layer ``"design surface"``) through :func:`pqcad.cad.xcaf.write_named_step` (AP214, atomic,
 never over an input). :func:`verify_step` reads the file back and checks counts, names,
@@ -53,14 +53,14 @@ from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
 from OCP.TopTools import TopTools_IndexedMapOfShape
 
-from pqcad.errors import InputError
-from pqcad.fabricate.panels import Panels, planarity_rgb
-from pqcad.fabricate.step_text import FACETED_UNITS, faceted_step_text, is_faceted_panels, parse_panels
-from pqcad.io_util import open_atomic
-from pqcad.units import canonical_unit
 from pqcad.cad._ocp import static
 from pqcad.cad.io import _check_complete, _check_readable, _occt_code, _step_unit
+from pqcad.cad.step_text import FACETED_UNITS, faceted_step_text, is_faceted_panels, parse_panels
 from pqcad.cad.xcaf import Item, read_named_step, write_named_step
+from pqcad.errors import InputError
+from pqcad.io_util import open_atomic
+from pqcad.mesh.metrics import planarity_colors
+from pqcad.units import canonical_unit
 
 __all__ = ["expected_from_panels", "panel_shape", "panel_shapes", "verify_step", "write_panels_step"]
 
@@ -121,7 +121,7 @@ def _mitred_solid(bot, top, n, S):
     return solid
 
 
-def panel_shape(panels: Panels, i: int) -> TopoDS_Shape:
+def panel_shape(panels, i: int) -> TopoDS_Shape:
     """The B-rep of panel ``i``: a solid, or a planar face for zero thickness."""
     s = int(panels.sizes[i])
     n = panels.normal[i]
@@ -135,7 +135,7 @@ def panel_shape(panels: Panels, i: int) -> TopoDS_Shape:
     return _mitred_solid(panels.bottom[i, :s], panels.top[i, :s], n, panels.side_normal[i, :s])
 
 
-def panel_shapes(panels: Panels) -> list:
+def panel_shapes(panels) -> list:
     """All panel shapes, in panel order."""
     return [panel_shape(panels, i) for i in range(panels.count)]
 
@@ -159,7 +159,17 @@ def _as_shape(obj):
 COORD_ROUNDING = 1e-12
 
 
-def expected_from_panels(panels: Panels, unit: str) -> dict:
+def planarity_rgb(panels) -> np.ndarray:
+    """``(m, 3)`` sRGB colours 0..1 of a :class:`pqcad.fabricate.panels.Panels` set: green
+    (planar) -> yellow (half the tolerance) -> red (at or beyond the tolerance; flagged
+    panels are red)."""
+    r = np.asarray(panels.planarity_ratio, dtype=np.float64)
+    C = planarity_colors(np.nan_to_num(r, posinf=10.0), 1.0).astype(np.float64) / 255.0
+    C[panels.flagged] = (1.0, 0.0, 0.0)
+    return C
+
+
+def expected_from_panels(panels, unit: str) -> dict:
     """What :func:`verify_step` checks a re-read file against (JSON-able)."""
     return {
         "unit": canonical_unit(unit),
@@ -189,7 +199,7 @@ def write_panels_step(path, panels: Panels, unit: str, surface_face=None, protec
     """Write one named, planarity-coloured solid (or face, for ``t = 0``) per panel to STEP.
 
     Solids in an SI unit, inches or feet, with ASCII names, are written as compact faceted B-rep
-    (:func:`pqcad.fabricate.step_text.faceted_step_text`, ~3.4 KB a quad panel; the design
+    (:func:`pqcad.cad.step_text.faceted_step_text`, ~3.4 KB a quad panel; the design
     surface, written by OpenCascade, appended); faces, other units or other names go through OpenCascade's XCAF writer
     (:func:`pqcad.cad.xcaf.write_named_step`, ~10 KB a panel).
 
@@ -346,7 +356,7 @@ def _parsed_read(pp, s) -> _Read:
 
 
 def _expected(expected, unit):
-    panels = expected if isinstance(expected, Panels) else None
+    panels = expected if hasattr(expected, "coords2d") else None  # a Panels set (pqcad.fabricate.panels)
     if panels is not None:
         exp = expected_from_panels(panels, unit or "m")
         exp["unit"] = canonical_unit(unit) if unit else None  # None: the file's unit
@@ -533,7 +543,7 @@ def verify_step(path, expected, unit=None, raise_on_fail=True, rel_tol=1e-9, vol
     ``s + 2`` faces (one face for ``t = 0``), validity, every face planar (its vertices within
     ``rel_tol x size`` (plus :data:`COORD_ROUNDING` of the largest coordinate) of its plane and of their best-fit plane), volume within ``vol_tol``
     relative, with :class:`Panels` every corner within ``rel_tol x size`` of a vertex.
-    Faceted files (:mod:`pqcad.fabricate.step_text`): OpenCascade parses the whole file, every
+    Faceted files (:mod:`pqcad.cad.step_text`): OpenCascade parses the whole file, every
     panel is checked from a streamed parse (closed, outward, consistently oriented
     polyhedron; layer and colour present) and ``sample`` panels are transferred through
     OpenCascade (BRepCheck, planes, volume, corners). Other files: an XCAF re-read with

@@ -35,7 +35,7 @@ FACETED_UNITS = SI_UNITS + tuple(_CONVERTED)
 _E_ = "''"  # the empty STEP string
 
 
-def _real(x: float, digits: int) -> str:
+def step_real(x: float, digits: int) -> str:
     s = f"{x:.{digits}G}"
     if "." not in s:
         mant, e, exp = s.partition("E")
@@ -44,10 +44,10 @@ def _real(x: float, digits: int) -> str:
 
 
 def _triple(P, digits) -> str:
-    return "(" + ",".join(_real(float(v), digits) for v in P) + ")"
+    return "(" + ",".join(step_real(float(v), digits) for v in P) + ")"
 
 
-def _name(s: str) -> str:
+def step_string(s: str) -> str:
     if any(ord(c) > 126 for c in s):
         raise InputError(f"panel name {s!r}: only ASCII names can be written to STEP by pqcad")
     return s.replace("\\", "\\\\").replace("'", "''")
@@ -69,7 +69,7 @@ class _Lines:
         return len(self.lines)
 
 
-def _refs(ids) -> str:
+def step_refs(ids) -> str:
     return "(" + ",".join(f"#{i}" for i in ids) + ")"
 
 
@@ -83,7 +83,7 @@ def _context(L: _Lines, unit: str):
     else:
         base = L.add("( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT(.MILLI.,.METRE.) )")
         mm = 1000.0 * METRES_PER_UNIT[unit]
-        measure = L.add(f"LENGTH_MEASURE_WITH_UNIT(LENGTH_MEASURE({_real(mm, 15)}),#{base})")
+        measure = L.add(f"LENGTH_MEASURE_WITH_UNIT(LENGTH_MEASURE({step_real(mm, 15)}),#{base})")
         dims = L.add("DIMENSIONAL_EXPONENTS(1.,0.,0.,0.,0.,0.,0.)")
         lu = L.add(f"( CONVERSION_BASED_UNIT('{_CONVERTED[unit]}',#{measure}) LENGTH_UNIT() NAMED_UNIT(#{dims}) )")
     au = L.add("( NAMED_UNIT(*) PLANE_ANGLE_UNIT() SI_UNIT($,.RADIAN.) )")
@@ -101,7 +101,7 @@ def _context(L: _Lines, unit: str):
 
 def _style(L: _Lines, rgb) -> int:
     """One style chain for an sRGB colour; returns its PRESENTATION_STYLE_ASSIGNMENT."""
-    col = L.add("COLOUR_RGB(''," + ",".join(_real(float(c), 10) for c in rgb) + ")")
+    col = L.add("COLOUR_RGB(''," + ",".join(step_real(float(c), 10) for c in rgb) + ")")
     font = L.add("DRAUGHTING_PRE_DEFINED_CURVE_FONT('continuous')")
     curve = L.add(f"CURVE_STYLE('',#{font},POSITIVE_LENGTH_MEASURE(0.1),#{col})")
     fill = L.add(f"FILL_AREA_STYLE('',(#{L.add(f'FILL_AREA_STYLE_COLOUR({_E_},#{col})')}))")
@@ -120,7 +120,7 @@ def _solid(L: _Lines, bot, top, normal, side_normal) -> int:
     faces = []
 
     def face(loop, axis, ref, sense):
-        bound = L.add(f"FACE_OUTER_BOUND('',#{L.add('POLY_LOOP(' + _E_ + ',' + _refs(loop) + ')')},.T.)")
+        bound = L.add(f"FACE_OUTER_BOUND('',#{L.add('POLY_LOOP(' + _E_ + ',' + step_refs(loop) + ')')},.T.)")
         plane = L.add(f"PLANE('',#{L.add(f'AXIS2_PLACEMENT_3D({_E_},#{loop[0]},#{axis},#{ref})')})")
         faces.append(L.add(f"FACE_SURFACE('',(#{bound}),#{plane},{sense})"))
 
@@ -130,11 +130,11 @@ def _solid(L: _Lines, bot, top, normal, side_normal) -> int:
     for j in range(s):
         k = (j + 1) % s
         face([cb[j], cb[k], ct[k], ct[j]], L.add(f"DIRECTION('',{_triple(side_normal[j], 13)})"), edge[j], ".T.")
-    return L.add(f"FACETED_BREP('',#{L.add('CLOSED_SHELL(' + _E_ + ',' + _refs(faces) + ')')})")
+    return L.add(f"FACETED_BREP('',#{L.add('CLOSED_SHELL(' + _E_ + ',' + step_refs(faces) + ')')})")
 
 
 def _product(L: _Lines, name, rep, pc, pdc) -> None:
-    nm = _name(name)
+    nm = step_string(name)
     prod = L.add(f"PRODUCT('{nm}','{nm}','',(#{pc}))")
     L.add(f"PRODUCT_RELATED_PRODUCT_CATEGORY('part',$,(#{prod}))")
     pdf = L.add(f"PRODUCT_DEFINITION_FORMATION('','',#{prod})")
@@ -189,8 +189,8 @@ def faceted_step_text(panels, unit: str, colors, layer: str = "panels", extra: s
             styles[key] = _style(L, key)
         styled.append(L.add(f"STYLED_ITEM('color',(#{styles[key]}),#{brep})"))
         breps.append(brep)
-    L.add(f"MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION('',{_refs(styled)},#{ctx})")
-    L.add(f"PRESENTATION_LAYER_ASSIGNMENT('{_name(layer)}','visible',{_refs(breps)})")
+    L.add(f"MECHANICAL_DESIGN_GEOMETRIC_PRESENTATION_REPRESENTATION('',{step_refs(styled)},#{ctx})")
+    L.add(f"PRESENTATION_LAYER_ASSIGNMENT('{step_string(layer)}','visible',{step_refs(breps)})")
     if extra:
         _append_step(L, extra)
     head = ("ISO-10303-21;\nHEADER;\n"

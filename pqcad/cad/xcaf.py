@@ -27,7 +27,7 @@ from pqcad.errors import InputError
 from pqcad.io_util import atomic_file
 from pqcad.units import METRES_PER_UNIT, canonical_unit
 from pqcad.cad._ocp import static
-from pqcad.cad.io import _check_readable, _occt_code, _step_unit
+from pqcad.cad.io import FIXED_TIMESTAMP, _check_readable, _occt_code, _step_unit, fixed_timestamp  # noqa: F401
 
 _COLOR_TYPES = (XCAFDoc_ColorType.XCAFDoc_ColorGen, XCAFDoc_ColorType.XCAFDoc_ColorSurf,
                 XCAFDoc_ColorType.XCAFDoc_ColorCurv)
@@ -100,19 +100,6 @@ def write_named_step(path, items, unit: str, protect=()) -> None:
             Interface_Static.SetIVal_s("write.surfacecurve.mode", 1)
         text = tmp.read_bytes().decode("latin-1")
         tmp.write_bytes(fixed_timestamp(canonical_style_order(text)).encode("latin-1"))
-
-
-FIXED_TIMESTAMP = "2000-01-01T00:00:00"
-_FILE_NAME_DATE = re.compile(r"(FILE_NAME\('(?:[^']|'')*',')\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(')")
-
-
-def fixed_timestamp(text: str) -> str:
-    """The STEP text with the writer's date in ``FILE_NAME`` set to :data:`FIXED_TIMESTAMP`.
-
-    The same shapes then give the same bytes (the date is only informative; the file's
-    modification time says when it was written).
-    """
-    return _FILE_NAME_DATE.sub(lambda m: m.group(1) + FIXED_TIMESTAMP + m.group(2), text, count=1)
 
 
 _REF = re.compile(r"#(\d+)")

@@ -2,7 +2,6 @@
 
 - :mod:`pqcad.fabricate.panels`: panels from a planar mesh (offset, edges, gaps), schedule;
   :class:`~pqcad.fabricate.panels.PanelOptions` holds the settings of a job;
-- :mod:`pqcad.fabricate.step_text`: the compact faceted STEP text of panel solids;
 - :mod:`pqcad.fabricate.flat`: flat cutting patterns nested on sheets (DXF);
 - :mod:`pqcad.fabricate.types`: congruent panel types, node types, edge-length spread;
 - :mod:`pqcad.fabricate.ifc`: the panels for BIM (IFC4 through IfcOpenShell);

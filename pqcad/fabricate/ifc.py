@@ -31,7 +31,7 @@ import uuid
 import numpy as np
 
 from pqcad.errors import InputError, InternalError
-from pqcad.fabricate.step_text import _name, _real, _refs
+from pqcad.cad.step_text import step_real, step_refs, step_string
 from pqcad.io_util import write_text
 from pqcad.units import METRES_PER_UNIT, canonical_unit
 
@@ -134,7 +134,7 @@ class _Text:
 
 
 def _r(x) -> str:
-    return _real(float(x), 17)
+    return step_real(float(x), 17)
 
 
 def _pt(T, X) -> int:
@@ -146,11 +146,11 @@ def _dir(T, X) -> int:
 
 
 def _s(text) -> str:
-    return "'" + _name(str(text)) + "'"
+    return "'" + step_string(str(text)) + "'"
 
 
 def _face(T, ids) -> int:
-    loop = T.add("IFCPOLYLOOP(" + _refs(ids) + ")")
+    loop = T.add("IFCPOLYLOOP(" + step_refs(ids) + ")")
     return T.add(f"IFCFACE((#{T.add(f'IFCFACEOUTERBOUND(#{loop},.T.)')}))")
 
 
@@ -162,7 +162,7 @@ def _brep(T, B, Tp) -> int:
     t = [_pt(T, x) for x in Tp]
     faces = [_face(T, b[::-1]), _face(T, t)]
     faces += [_face(T, [b[j], b[(j + 1) % k], t[(j + 1) % k], t[j]]) for j in range(k)]
-    return T.add("IFCFACETEDBREP(#" + str(T.add("IFCCLOSEDSHELL(" + _refs(faces) + ")")) + ")")
+    return T.add("IFCFACETEDBREP(#" + str(T.add("IFCCLOSEDSHELL(" + step_refs(faces) + ")")) + ")")
 
 
 def _plate_item(T, panels, i, ctx, fr):
@@ -188,7 +188,7 @@ def _plate_item(T, panels, i, ctx, fr):
     if panels.edges != "square":
         return place, _brep(T, B, Tp), "Brep"
     pts = [T.add(f"IFCCARTESIANPOINT(({_r(x)},{_r(y)}))") for x, y in B[:, :2]]
-    poly = T.add("IFCPOLYLINE(" + _refs(pts + pts[:1]) + ")")
+    poly = T.add("IFCPOLYLINE(" + step_refs(pts + pts[:1]) + ")")
     prof = T.add(f"IFCARBITRARYCLOSEDPROFILEDEF(.AREA.,$,#{poly})")
     depth = float(panels.levels[1] - panels.levels[0])
     solid = T.add(f"IFCEXTRUDEDAREASOLID(#{prof},#{ctx['ident']},#{ctx['zdir']},{_r(depth)})")
@@ -205,14 +205,14 @@ def _properties(T, plate, panels, i, names, key, fr):
             ("RelativePlanarity", f"IFCREAL({_r(panels.planarity_rel[i])})"), ("MeshFace", f"IFCINTEGER({face})"),
             ("Flagged", f"IFCBOOLEAN({'.T.' if panels.flagged[i] else '.F.'})")]
     props = [T.add(f"IFCPROPERTYSINGLEVALUE('{k}',$,{v},$)") for k, v in vals]
-    pset = T.add(f"IFCPROPERTYSET('{_guid(*key, 'pset')}',$,'Pset_pqcadPanel',$,{_refs(props)})")
+    pset = T.add(f"IFCPROPERTYSET('{_guid(*key, 'pset')}',$,'Pset_pqcadPanel',$,{step_refs(props)})")
     area, vol = float(panels.area[i]), float(panels.volume[i])
     q = [("LENGTH", "Width", width), ("LENGTH", "Length", length),
          ("LENGTH", "Perimeter", float(np.nansum(panels.edge_lengths[i, :s]))),
          ("LENGTH", "Depth", float(panels.thickness)), ("AREA", "GrossArea", area), ("AREA", "NetArea", area),
          ("VOLUME", "GrossVolume", vol), ("VOLUME", "NetVolume", vol)]
     qs = [T.add(f"IFCQUANTITY{kind}('{nm}',$,$,{_r(v)},$)") for kind, nm, v in q]
-    qto = T.add(f"IFCELEMENTQUANTITY('{_guid(*key, 'qto')}',$,'Qto_PlateBaseQuantities',$,'pqcad',{_refs(qs)})")
+    qto = T.add(f"IFCELEMENTQUANTITY('{_guid(*key, 'qto')}',$,'Qto_PlateBaseQuantities',$,'pqcad',{step_refs(qs)})")
     for d, nm in ((pset, "Pset_pqcadPanel"), (qto, "Qto_PlateBaseQuantities")):
         T.add(f"IFCRELDEFINESBYPROPERTIES('{_guid(*key, nm)}',$,$,$,(#{plate}),#{d})")
 
@@ -222,7 +222,7 @@ def _members(T, panels, ctx, section, name, zdir):
     the depth along the mean normal of the panels beside the edge, below the edge."""
     from pqcad.mesh import edges as mesh_edges
 
-    F = panels.F if panels.face_index is None else panels.F[panels.face_index]
+    F = panels.F  # the panels' own faces (rejected ones are not in it)
     V = panels.V
     nrm = np.zeros((len(V), 3))
     for fi, face in enumerate(F):
@@ -292,7 +292,7 @@ def ifc_text(panels, unit: str, types=None, members=None, name: str = "pqcad pan
         _properties(T, plate, panels, i, types, key, fr)
         plates.append(plate)
     parts = plates + (_members(T, panels, ctx, members, name, ctx["zdir"]) if members else [])
-    T.add(f"IFCRELAGGREGATES('{_guid(name, 'parts')}',$,$,$,#{ctx['asm']},{_refs(parts)})")
+    T.add(f"IFCRELAGGREGATES('{_guid(name, 'parts')}',$,$,$,#{ctx['asm']},{step_refs(parts)})")
     cut = head.rindex("ENDSEC;", 0, head.index("END-ISO-10303-21"))
     return head[:cut] + "".join(T.lines) + head[cut:]
 

@@ -57,7 +57,7 @@ import numpy as np
 
 from pqcad.errors import InputError
 from pqcad.mesh import _faces, _vertices, face_sizes, half_edges, validate
-from pqcad.mesh.metrics import absolute_planarity, planarity_colors, relative_planarity
+from pqcad.mesh.metrics import absolute_planarity, relative_planarity
 from pqcad.units import METRES_PER_UNIT, canonical_unit
 
 __all__ = [
@@ -67,7 +67,6 @@ __all__ = [
     "build_panels",
     "check_outputs",
     "grid_ids",
-    "planarity_rgb",
     "schedule_rows",
     "write_schedule",
 ]
@@ -811,18 +810,6 @@ def _node_torsion(H, hface, prim, sb, interior, n, F):
         tdeg[uv[sel]] = np.degrees(np.arcsin(np.clip(np.abs(np.einsum("vci,vi->vc", Mx, a)), 0, 1)).max(axis=1))
         axis[uv[sel]] = a
     return torsion, tdeg, axis
-
-
-# ----------------------------------------------------------------------------------------
-# colours
-# ----------------------------------------------------------------------------------------
-def planarity_rgb(panels: Panels) -> np.ndarray:
-    """``(m, 3)`` sRGB colours 0..1: green (planar) -> yellow (half the tolerance) -> red
-    (at or beyond the tolerance; flagged panels are red)."""
-    r = np.asarray(panels.planarity_ratio, dtype=np.float64)
-    C = planarity_colors(np.nan_to_num(r, posinf=10.0), 1.0).astype(np.float64) / 255.0
-    C[panels.flagged] = (1.0, 0.0, 0.0)
-    return C
 
 
 # ----------------------------------------------------------------------------------------

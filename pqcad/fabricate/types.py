@@ -144,6 +144,8 @@ def _stars(V, F):
         nbr[a].append(b)
         nbr[b].append(a)
     for v in range(n):
+        if not nbr[v]:  # a vertex of no panel (of rejected faces only)
+            continue
         d = V[nbr[v]] - V[v]
         d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
         t = d - np.outer(d @ nrm[v], nrm[v])
@@ -267,7 +269,7 @@ def repetition(panels, tolerance: float, node_angle_deg: float = NODE_ANGLE_DEG)
     """The :class:`Repetition` of :class:`pqcad.fabricate.panels.Panels` (outlines as cut,
     the nodes of the planar mesh they came from)."""
     lab, reps = polygon_types(panels.coords2d("outline"), panels.sizes, tolerance)
-    F = panels.F if panels.face_index is None else panels.F[panels.face_index]
+    F = panels.F  # the panels' own faces (rejected ones are not in it)
     nl, nr = node_types(panels.V, F, node_angle_deg)
     return Repetition(lab, reps, nl, nr, edge_length_spread(panels.V, F, tolerance), float(tolerance),
                       float(node_angle_deg))

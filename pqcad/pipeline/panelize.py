@@ -512,7 +512,8 @@ def _split_alternates(run, res, mesh):
 
 def _crease_controls(run, mesh) -> list:
     """Curve controls keeping the mesh vertices of a shell's creases on the crease curves."""
-    from pqcad.subdivision.controls import PolylineControl, closest_on_segments
+    from pqcad.geometry.segments import closest_on_segments
+    from pqcad.subdivision.controls import PolylineControl
 
     lay = run.data.get("shell")
     lines = [j["polyline"] for j in lay.joins if j["crease"]] if lay is not None else []

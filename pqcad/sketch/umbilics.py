@@ -47,10 +47,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pqcad.geometry.differential import shape_operator
-from pqcad.sketch.lpc import greedy_apart
-
 from pqcad.errors import InputError, UmbilicEverywhere
+from pqcad.geometry.differential import shape_operator
+from pqcad.geometry.thinning import greedy_apart
 
 __all__ = ["Umbilic", "UmbilicRegion", "UmbilicSearch", "classify", "classify_cubic", "collapsed_edges",
            "curvature_scale", "find", "find_all", "local_monge", "periodic_directions", "pole_umbilics", "refine",

@@ -1,7 +1,8 @@
 """Step 2 front: the crude mesh for a panel size, by layout (``auto``, ``grid``, ``lpc``).
 
-:func:`crude_mesh` builds one layout of the registry (:mod:`pqcad.topology.layouts`, whose
-built-in entries call :func:`lattice_crude` and :func:`lpc_crude` here);
+:func:`~pqcad.topology.registry.crude_mesh` builds one layout of the registry
+(:mod:`pqcad.topology.layouts`, whose built-in entries call :func:`lattice_crude` and
+:func:`lpc_crude` here);
 :func:`auto_topology` (``--layout auto``, the ``auto`` entry's choice) builds the
 curvature-aligned lattice (or, on a face with one interior star umbilic, the star sectors of
 :mod:`pqcad.topology.star`) and the grid, subdivides both onto the surface and keeps the flatter.
@@ -12,40 +13,13 @@ import numpy as np
 
 from pqcad.errors import InputError
 from pqcad.mesh import Mesh
+from pqcad.topology.registry import crude_mesh  # noqa: F401 (step 2's front door, here as before)
 
 
 def _surface(surface):
     from pqcad.cad import as_surface
 
     return as_surface(surface)
-
-
-def crude_mesh(surface, panel_size: float, levels: int, layout: str = "auto", umbilics="auto",
-             lines=None) -> Mesh:
-    """Step 2: an automatic crude mesh for ``panel_size`` after ``levels`` subdivisions, built
-    by the registered layout ``layout`` (:data:`pqcad.topology.layouts.LAYOUTS`).
-
-    Parameters
-    ----------
-    layout : "auto" (curvature-aligned lattice, :func:`pqcad.topology.aligned_layout`,
-        falling back to the grid where it cannot be made valid, saying why in ``info``),
-        "grid" (iso-parametric, :func:`pqcad.topology.grid_layout`), "lpc" (crossings of
-        traced curvature lines, :func:`pqcad.topology.lpc_layout`), "bottom-up" (its
-        start, the grid) or any other registered name; an unknown one is an InputError
-    umbilics : "auto", a list of :class:`pqcad.sketch.umbilics.Umbilic`, or None (lpc layout)
-    lines : optional evenly spaced curvature lines (spacing = the crude edge) to reuse
-    """
-    from pqcad import topology as topo
-    # the registry's built-in entries call this module's code: it is reached when called,
-    # not at the top, so that neither module needs the other while it loads
-    from pqcad.topology.layouts import layout_named
-
-    entry = layout_named(layout)
-    s = _surface(surface)
-    info = {"layout": layout, "panel_size": panel_size, "levels": levels,
-            "crude_edge": topo.crude_edge_length(panel_size, levels)}
-    crude = entry.build(s, panel_size, levels, umbilics=umbilics, lines=lines)
-    return Mesh(crude.V, crude.F, crude.uv, {**info, **(crude.info or {})})
 
 
 def lattice_crude(surface, panel_size: float, levels: int, kind: str = "auto", umbilics="auto", **_) -> Mesh:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pqcad.topology.auto import _signed_area
-from pqcad.topology.shell import Side, _unit
+from pqcad.topology.sides import Side, _unit
 
 #: a turn of at least this (deg) at the crude edge's scale is a corner of a region
 CONVEX_DEG = 45.0

@@ -33,7 +33,7 @@ from pqcad.topology import separatrices as sp
 from pqcad.topology import singularities as sg
 from pqcad.topology.coons import transfinite
 from pqcad.topology.counts import solve_counts
-from pqcad.topology.auto import crude_mesh
+from pqcad.topology.registry import crude_mesh
 from pqcad.topology.quadmesh import LayoutError
 from pqcad.topology.registry import Layout, register
 from pqcad.topology.sizing import edge_profiles, polyline_length

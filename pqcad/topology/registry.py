@@ -6,10 +6,12 @@ layout code, so that no module imports one that imports it back.
 """
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from typing import Callable
 
 from pqcad.errors import InputError
+from pqcad.mesh import Mesh
 
 
 @dataclass(frozen=True)
@@ -76,8 +78,21 @@ def unregister(name: str) -> Layout:
     return LAYOUTS.pop(name)
 
 
+#: the module whose import registers the built-in layouts (it imports this one: loaded by
+#: name, at the first lookup, so that this module imports no layout code)
+BUILTINS = "pqcad.topology.layouts"
+_LOADED: list = []
+
+
+def _load_builtins() -> None:
+    if not _LOADED:
+        _LOADED.append(True)
+        importlib.import_module(BUILTINS)
+
+
 def layout_names(topology: bool = False) -> tuple[str, ...]:
     """The registered names; ``topology``: only those ``pqcad topology`` offers (no bottom-up method)."""
+    _load_builtins()
     return tuple(n for n, lay in LAYOUTS.items() if not (topology and lay.bottom_up))
 
 
@@ -90,7 +105,34 @@ def _listed(names) -> str:
 def layout_named(name) -> Layout:
     """The registered layout ``name``; :class:`~pqcad.errors.InputError` (exit 2) naming the
     registered ones if there is none of that name."""
+    _load_builtins()
     lay = LAYOUTS.get(name) if isinstance(name, str) else None
     if lay is None:
         raise InputError(f"unknown layout {name!r} ({_listed(LAYOUTS) if LAYOUTS else 'none registered'})")
     return lay
+
+
+def crude_mesh(surface, panel_size: float, levels: int, layout: str = "auto", umbilics="auto",
+               lines=None) -> Mesh:
+    """Step 2: an automatic crude mesh for ``panel_size`` after ``levels`` subdivisions, built
+    by the registered layout ``layout`` (:data:`LAYOUTS`).
+
+    Parameters
+    ----------
+    layout : "auto" (curvature-aligned lattice, :func:`pqcad.topology.aligned_layout`,
+        falling back to the grid where it cannot be made valid, saying why in ``info``),
+        "grid" (iso-parametric, :func:`pqcad.topology.grid_layout`), "lpc" (crossings of
+        traced curvature lines, :func:`pqcad.topology.lpc_layout`), "bottom-up" (its
+        start, the grid) or any other registered name; an unknown one is an InputError
+    umbilics : "auto", a list of :class:`pqcad.sketch.umbilics.Umbilic`, or None (lpc layout)
+    lines : optional evenly spaced curvature lines (spacing = the crude edge) to reuse
+    """
+    from pqcad.cad import as_surface  # the kernel's door: loaded when a layout runs, not with the registry
+    from pqcad.topology import crude_edge_length
+
+    entry = layout_named(layout)
+    s = as_surface(surface)
+    info = {"layout": layout, "panel_size": panel_size, "levels": levels,
+            "crude_edge": crude_edge_length(panel_size, levels)}
+    crude = entry.build(s, panel_size, levels, umbilics=umbilics, lines=lines)
+    return Mesh(crude.V, crude.F, crude.uv, {**info, **(crude.info or {})})

@@ -32,47 +32,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pqcad.geometry import spread
 from pqcad.topology.coons import transfinite
+from pqcad.topology.sides import Side, _unit  # noqa: F401 (Side: part of this module's API)
 from pqcad.mesh import Mesh, pad_faces
 
 CORNER_DEG = 20.0
-
-
-@dataclass
-class Side:
-    """One side of a four-sided face: dense samples in wire order."""
-
-    face: int  # position in the compound
-    k: int  # 0..3 along the outer wire
-    uv: np.ndarray  # (m, 2)
-    P: np.ndarray  # (m, 3)
-    length: float
-    degenerate: bool
-    param: np.ndarray | None = None  # (m,) Coons coordinate of each sample (a patch's side: uniform)
-    axis: int = 0  # the Coons coordinate that varies along it: 0 s, 1 t
-    tpoints: tuple = ()  # arc-length fractions where the layout has a T-point (a cut's end)
-    key: tuple = ()  # a patch's side: (region, s, t, k), the same samples wherever the key is the same
-    _probe: tuple = field(default=(), repr=False, compare=False)  # (17 samples, box lo, box hi), once known
-
-    def probe(self) -> tuple:
-        """17 samples spread along the side (its ends kept) and its box ``lo, hi (3,)``, for matching."""
-        if not self._probe:
-            self._probe = (spread(self.P, 17), self.P.min(axis=0), self.P.max(axis=0))
-        return self._probe
-
-    def at(self, frac, space: str = "uv") -> np.ndarray:
-        """``(u, v)`` (or the 3D points, ``space="3d"``) at fractions ``frac (q,)``: of the arc
-        length on a face's side (uv length on a collapsed one), of the Coons coordinate on a
-        patch's side."""
-        if self.param is not None:
-            s = np.linspace(0.0, 1.0, len(self.uv))
-        else:
-            d = np.linalg.norm(np.diff(self.uv if self.degenerate else self.P, axis=0), axis=1)
-            s = np.concatenate([[0.0], np.cumsum(d)])
-            s = s / s[-1] if s[-1] > 0 else np.linspace(0.0, 1.0, len(s))
-        X = self.uv if space == "uv" else self.P
-        return np.column_stack([np.interp(frac, s, X[:, i]) for i in range(X.shape[1])])
 
 
 @dataclass
@@ -301,11 +265,6 @@ def _corner_before(prev, cur) -> bool:
     return prev.degenerated or cur.degenerated or _turn(prev, cur) > math.radians(CORNER_DEG)
 
 
-def _unit(x):
-    n = np.linalg.norm(x)
-    return x / n if n > 0 else x
-
-
 def match_sides(sides, tol: float, memo: dict | None = None):
     """Joins between sides of different patches, and where partly met sides must be cut.
 
@@ -443,7 +402,7 @@ def _far_from_ends(p, a, b, tol) -> np.ndarray:
 
 def _t_points(a, b, tol) -> list:
     """The ends of side ``b`` that lie inside side ``a`` (not at its ends): ``(a, coordinate)``."""
-    from pqcad.subdivision.controls import closest_on_segments
+    from pqcad.geometry.segments import closest_on_segments
 
     if a.param is None:
         return []
