@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.pipeline.guards import check_coordinates
 
 NEAR_FRACTION = 0.10  # a mesh farther than this fraction of its mean edge from --surface is refused
 
@@ -31,6 +32,7 @@ def read_mesh(src, near: float | None = None) -> LoadedMesh:
     from pqcad.mesh.io import read_obj
 
     V, F, obj_unit = read_obj(src.mesh, with_unit=True)
+    check_coordinates(V, obj_unit or src.unit or "m", src.mesh)
     if src.unit and obj_unit and src.unit != obj_unit:
         raise InputError(f"the OBJ declares unit {obj_unit} ('# unit: {obj_unit}'), --unit says {src.unit}", src.mesh)
     if src.surface is None:

@@ -115,7 +115,8 @@ def panelize(p, log=None) -> PanelizeResult:
 def _load(run) -> None:
     """Read the surface, convert the lengths to its unit, refuse a job out of proportion."""
     from pqcad.mesh.io import read_obj
-    from pqcad.pipeline.guards import check_sheet, check_job_size, check_proportions, describe_estimate, estimate_job
+    from pqcad.pipeline.guards import (check_coordinates, check_job_size, check_proportions, check_sheet,
+                                       describe_estimate, estimate_job)
 
     p = run.p
     run.s = s = p.surface.load(Ticker(run.log)) if p.surface.several else p.surface.load()
@@ -132,6 +133,8 @@ def _load(run) -> None:
     run.kind, run.tol = p.tolerance.kind, p.tolerance.value(u)
     run.levels = p.levels
     run.user_crude = read_obj(p.topology, with_unit=True) if p.topology is not None else None
+    if run.user_crude is not None:
+        check_coordinates(run.user_crude[0], run.user_crude[2] or u, p.topology)
     est = estimate_job(s, run.panel, p.levels, None if run.user_crude is None else run.user_crude[1])
     run.log(f"      estimate: {describe_estimate(est, u)}")
     check_job_size(est, u, p.force, p.surface.path)

@@ -20,7 +20,9 @@ from pathlib import Path
 from pqcad.errors import InputError
 from pqcad.io_util import check_set, file_set
 from pqcad.mesh import Mesh
+from pqcad.pipeline.guards import check_mesh_tolerance
 from pqcad.pipeline.inputs import NEAR_FRACTION, read_controls, read_mesh, read_seed_file
+from pqcad.planarize import mean_edge
 from pqcad.topology.layouts import job_crude
 
 
@@ -336,7 +338,7 @@ def subdivide(p, log=_quiet) -> SubdivideResult:
     warnings = [w for w in [levels_warning(src.mesh, p.levels)] if w]
     for w in warnings:
         log(w)
-    check_subdivision_size(m.F, p.levels, p.force, p.source.mesh)
+    check_subdivision_size(m.F, p.levels, p.force, p.source.mesh, smooth=p.smooth)
     controls = read_controls(p.source.controls, m.unit)
     mesh = onto_surface((m.V, m.F), m.surface, levels=p.levels, smooth=p.smooth, naked=p.naked, controls=controls,
                         callback=lambda step, res: log(f"  level {step}: {len(res.F)} faces"))
@@ -376,7 +378,7 @@ def planarize(p, log=_quiet) -> PlanarizeOutcome:
     from pqcad.io_util import same_file
     from pqcad.mesh import metrics
     from pqcad.mesh.io import write_obj
-    from pqcad.planarize import mean_edge, planarize as solve, write_log
+    from pqcad.planarize import planarize as solve, write_log
 
     t0 = time.perf_counter()
     protect, nr = p.source.inputs, not_reached_name(p.output)
@@ -388,6 +390,7 @@ def planarize(p, log=_quiet) -> PlanarizeOutcome:
     if m.note:
         log(m.note)
     tol = p.tolerance.value(m.unit)
+    check_mesh_tolerance(p.tolerance, m.unit, mean_edge(m.V, m.F), p.source.mesh)
     controls = read_controls(p.source.controls, m.unit)
     cp0 = m.foot  # the closest points of the input, from the check that it lies on the surface
     before = metrics.mesh_report(m.V, m.F, surface_distance=cp0.distance if cp0 is not None else None)
@@ -452,6 +455,7 @@ def panels(p, log=_quiet) -> PanelsResult:
     if m.note:
         log(m.note)
     u, o = m.unit, p.panel
+    check_mesh_tolerance(p.tolerance, u, mean_edge(m.V, m.F), p.source.mesh)
     opts = panel_options(o, u, (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None, p.allow_nonplanar)
     with file_set(finals, protect=inputs, names=names) as tmp:  # the set lands whole, after the STEP verified
         P, _info, _check, _t = run_panels(
