@@ -58,6 +58,12 @@ def check_near(src, V, F, surf, fraction):
     """Refuse a mesh that does not lie on the surface: max distance > ``fraction`` of the mean edge.
 
     Returns the closest points of ``V`` (:class:`pqcad.cad.ClosestPoint`), for reuse."""
+    return mesh_on_surface(V, F, surf, fraction, src.mesh, src.surface.path)
+
+
+def mesh_on_surface(V, F, surf, fraction, mesh_path, surface_path):
+    """:func:`check_near` for any mesh ``V (n, 3)``, ``F (m, k)`` (a user's topology mesh too),
+    naming ``mesh_path`` and ``surface_path``."""
     from pqcad.mesh import edges
 
     E = edges(F)
@@ -65,9 +71,9 @@ def check_near(src, V, F, surf, fraction):
     foot = surf.closest_point(V)
     d = float(foot.distance.max())
     if d > fraction * mean_edge:
-        raise InputError(f"the mesh lies up to {d:.4g} {surf.unit} from the surface {src.surface.path} "
+        raise InputError(f"the mesh lies up to {d:.4g} {surf.unit} from the surface {surface_path} "
                          f"({d / mean_edge:.3g} of its mean edge {mean_edge:.4g} {surf.unit}; at most "
-                         f"{100 * fraction:g}% allowed): wrong surface, face or unit?", src.mesh)
+                         f"{100 * fraction:g}% allowed): wrong surface, face or unit?", mesh_path)
     return foot
 
 

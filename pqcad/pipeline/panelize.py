@@ -117,6 +117,7 @@ def _load(run) -> None:
     from pqcad.mesh.io import read_obj
     from pqcad.pipeline.guards import (check_coordinates, check_job_size, check_proportions, check_sheet,
                                        describe_estimate, estimate_job)
+    from pqcad.pipeline.inputs import NEAR_FRACTION, in_unit, mesh_on_surface
 
     p = run.p
     run.s = s = p.surface.load(Ticker(run.log)) if p.surface.several else p.surface.load()
@@ -133,8 +134,10 @@ def _load(run) -> None:
     run.kind, run.tol = p.tolerance.kind, p.tolerance.value(u)
     run.levels = p.levels
     run.user_crude = read_obj(p.topology, with_unit=True) if p.topology is not None else None
-    if run.user_crude is not None:
+    if run.user_crude is not None:  # in the surface's unit, on the surface (as subdivide asks), before any work
         check_coordinates(run.user_crude[0], run.user_crude[2] or u, p.topology)
+        V0, _ = in_unit(run.user_crude[0], run.user_crude[2], u, p.topology)
+        mesh_on_surface(V0, run.user_crude[1], s, NEAR_FRACTION, p.topology, p.surface.path)
     est = estimate_job(s, run.panel, p.levels, None if run.user_crude is None else run.user_crude[1])
     run.log(f"      estimate: {describe_estimate(est, u)}")
     check_job_size(est, u, p.force, p.surface.path)
