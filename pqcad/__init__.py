@@ -24,3 +24,13 @@ def load(path, face=None):
 # The steps as functions live in pqcad.api (pqcad.api.lpc, .topology, .subdivide, ...):
 # names here must not shadow the subpackages pqcad.sketch, pqcad.topology, pqcad.planarize, ...
 
+
+
+def __getattr__(name):
+    """``pqcad.study``, the design studies (``pqcad.study.run_study(...)``, :mod:`pqcad.study`),
+    imported when first used (it is not a step, and Dask loads only then)."""
+    if name == "study":
+        import importlib
+
+        return importlib.import_module("pqcad.study")
+    raise AttributeError(f"module 'pqcad' has no attribute {name!r}")

@@ -235,6 +235,76 @@ def cmd_panelize(args) -> int:
     return EXIT_OK if r.ok else EXIT_NOT_REACHED
 
 
+# ----------------------------------------------------------------------------- study
+def cmd_study(args) -> int:
+    import time
+
+    from pqcad.study import OUTPUTS, exit_code, run_study
+
+    options = {k: getattr(args, k) for k in ("thickness", "levels", "method", "max_deviation", "split_quads", "crease",
+                                              "type_tolerance", "force")}
+    progress = _StudyProgressLine() if not args.quiet else None
+    t0 = time.monotonic()
+    try:
+        rows = run_study(args.files or None, args.panel_size, args.tolerance, args.layout, args.output, args.face,
+                         args.scheduler, args.workers, options, progress)
+    finally:
+        if progress:
+            progress.end()
+    for r in rows:
+        how = "" if r.ran else ", reused"
+        if r.failed:
+            print(f"  {r.job}: FAILED (exit {r.exit_code}{how}): {r.message}")
+        else:
+            print(f"  {r.job}: {r.status}{how}; {r.panels} panels, max rp {100 * r.max_rp:.3g}%, max distance "
+                  f"{r.max_distance:.3g} {r.unit}" + (f", {r.quads_split} quads split" if r.quads_split else "")
+                  + (f" ({r.seconds:.1f} s)" if r.seconds is not None else ""))
+    n_ok, n_failed = sum(r.reached for r in rows), sum(r.failed for r in rows)
+    print(f"{args.output}: {len(rows)} job(s), {n_ok} reached, {len(rows) - n_ok - n_failed} missed, {n_failed} failed "
+          f"({sum(r.ran for r in rows)} ran, {sum(not r.ran for r in rows)} reused); wrote {', '.join(OUTPUTS)} "
+          f"({time.monotonic() - t0:.1f} s)")
+    return exit_code(rows)
+
+
+class _StudyProgressLine:
+    """``study: 3 of 8 done, 2 running, 1 failed, about 40 s left`` on stderr: one line
+    rewritten in place on a terminal, a line per update otherwise."""
+
+    def __init__(self):
+        self.tty = sys.stderr.isatty()
+        self.shown = False
+
+    def __call__(self, p) -> None:
+        left = "" if p.seconds_left is None or p.done == p.total else (
+            f", about {p.seconds_left:.0f} s left" if p.seconds_left < 90 else
+            f", about {p.seconds_left // 60:.0f} min {p.seconds_left % 60:.0f} s left")
+        line = (f"study: {p.done} of {p.total} done" + (f" ({p.reused} reused)" if p.reused else "")
+                + f", {p.running} running, {p.failed} failed{left}")
+        sys.stderr.write(f"\r{line}\x1b[K" if self.tty else f"{line}\n")
+        sys.stderr.flush()
+        self.shown = True
+
+    def end(self) -> None:
+        if self.tty and self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+class _StudyParser(_Parser):
+    """``study``'s parser: the input files may stand before, between and after the options."""
+
+    _inner = False
+
+    def parse_known_args(self, args=None, namespace=None):
+        if self._inner:
+            return super().parse_known_args(args, namespace)
+        self._inner = True
+        try:
+            return self.parse_known_intermixed_args(args, namespace)
+        finally:
+            self._inner = False
+
+
 # ----------------------------------------------------------------------------- main
 def _add_info(sub) -> None:
     s = sub.add_parser("info", help="faces of a STEP/IGES file and their properties")
@@ -408,6 +478,36 @@ def _add_panelize(sub) -> None:
     s.set_defaults(func=cmd_panelize)
 
 
+def _add_study(sub) -> None:
+    s = sub.add_parser("study", help="a design study: a grid of panelize jobs (panel sizes x tolerances x layouts x "
+                       "files) on a local Dask cluster or a running one, one table and picture of them all")
+    s.__class__ = _StudyParser
+    s.add_argument("files", nargs="*", metavar="FILE",
+                   help="STEP/IGES design surfaces, one grid each (default: the bundled wave roof)")
+    s.add_argument("-o", "--output", default="study", metavar="STUDYDIR",
+                   help="the study folder: one panelize job folder per job, study.csv/.json/.png/.html (default study)")
+    s.add_argument("--panel-size", default="1.5m", metavar="L,L,...",
+                   help="panel sizes, e.g. 1.2m,1.5m,1.8m (default 1.5m)")
+    s.add_argument("--tolerance", default="1%", metavar="T,T,...", help="planarity targets, e.g. 1%%,2%% (default 1%%)")
+    s.add_argument("--layout", default="auto", metavar="NAME,...", help="layouts, e.g. auto,grid (default auto)")
+    s.add_argument("--face", metavar="N|all|N,M,...", help="the design face(s) of every job, as panelize's --face")
+    s.add_argument("--scheduler", metavar="tcp://HOST:8786", help="send the jobs to this running Dask scheduler "
+                   "(default $DASK_SCHEDULER_ADDRESS, else a local cluster on 127.0.0.1, closed at the end)")
+    s.add_argument("-j", "--workers", type=int, metavar="N", help="worker processes of the local cluster "
+                   "(default one per core, at most one per job)")
+    g = s.add_argument_group("passed to every job (as pqcad panelize)")
+    g.add_argument("--thickness")
+    g.add_argument("--levels")
+    g.add_argument("--method", choices=["fast", "dr"])
+    g.add_argument("--max-deviation", metavar="D")
+    g.add_argument("--split-quads", metavar="SHARE")
+    g.add_argument("--crease", metavar="DEG")
+    g.add_argument("--type-tolerance", metavar="LENGTH")
+    g.add_argument("--force", action="store_true")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress line")
+    s.set_defaults(func=cmd_study)
+
+
 def _add_umbilics(sub) -> None:
     s = sub.add_parser("umbilics", help="umbilics of a surface and their type (lemon, star, monstar)")
     s.add_argument("surface", help="design surface (STEP/IGES)")
@@ -421,7 +521,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"pqcad {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for add in (_add_info, _add_check, _add_lpc, _add_topology, _add_subdivide, _add_planarize, _add_panels,
-                _add_panelize, _add_umbilics):
+                _add_panelize, _add_study, _add_umbilics):
         add(sub)
     return p
 
