@@ -9,6 +9,7 @@ and no traceback; set ``PQCAD_DEBUG=1`` to see tracebacks.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import sys
@@ -347,6 +348,8 @@ def _add_lpc(sub) -> None:
     s.add_argument("--png", help="picture of the sketch")
     s.add_argument("--json", help="JSON of lines, umbilics and parameters")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    s.add_argument("--force", action="store_true",
+                   help="trace a sketch estimated beyond the limits (2e7 traced nodes; refused otherwise)")
     s.set_defaults(func=cmd_lpc)
 
 
@@ -526,6 +529,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: errors of the file system about a path the user gave: bad input (exit 2), not a pqcad bug
+_USER_OS_ERRORS = {errno.ENAMETOOLONG, errno.ENOTDIR, errno.EISDIR, errno.EACCES, errno.EPERM, errno.EROFS,
+                   errno.ENOSPC, errno.EDQUOT, errno.ELOOP, errno.ENOENT}
+
+
 def _record_early_signals() -> list:
     """SIGINT / SIGTERM before the job's handlers are in (while numpy, scipy and the registry
     load) are recorded, not raised: an exception inside a C extension's import becomes an
@@ -581,6 +589,12 @@ def main(argv=None) -> int:
         return _interrupted(getattr(exc, "exit_code", 130))
     except BrokenPipeError:
         return EXIT_OK
+    except OSError as exc:
+        if exc.errno not in _USER_OS_ERRORS or os.environ.get("PQCAD_DEBUG"):
+            raise
+        # a path the user gave that the system refuses (too long, not a folder, read-only, full)
+        print(f"pqcad: {exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT
     except Exception as exc:  # a bug in pqcad: still one line, but say so
         if os.environ.get("PQCAD_DEBUG"):
             raise

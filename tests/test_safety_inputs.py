@@ -90,3 +90,35 @@ def test_an_output_folder_that_is_a_mount_point_is_refused_before_work(tmp_path)
     errors = [x for x in r.stderr.splitlines() if x.startswith("pqcad:")]
     assert r.returncode == 2 and len(errors) == 1 and "mount point" in errors[0]
     assert "[1/6]" not in r.stderr  # before step 0
+
+
+@pytest.mark.parametrize("how", ["100 m off", "in mm, no unit line"])
+def test_a_topology_mesh_off_the_surface_is_refused_before_work(tmp_path, how):
+    """Case 9: ``panelize --topology`` with a crude mesh that does not lie on the surface (the
+    wrong file, or mm read as m): refused as ``subdivide`` refuses it, before step 1."""
+    crude = tmp_path / "crude.obj"
+    assert _pqcad("topology", FIX / "wave_roof.step", "--panel-size", "6m", "--levels", "0", "-o", crude).returncode == 0
+    rows = []
+    for line in crude.read_text().splitlines():
+        if line.startswith("v "):
+            x, y, z = map(float, line.split()[1:4])
+            x, y, z = (x, y, z + 100.0) if how == "100 m off" else (1000 * x, 1000 * y, 1000 * z)
+            rows.append(f"v {x!r} {y!r} {z!r}")
+        elif not line.startswith("# unit"):
+            rows.append(line)
+    crude.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "out"
+    r = _pqcad("panelize", FIX / "wave_roof.step", "--topology", crude, "-o", out, "--panel-size", "6m", "--levels", "0")
+    errors = [x for x in r.stderr.splitlines() if x.startswith("pqcad:")]
+    assert r.returncode == 2 and len(errors) == 1 and "crude.obj" in errors[0] and "from the surface" in errors[0]
+    assert "[2/6]" not in r.stderr and not out.exists()
+
+
+def test_a_file_name_the_system_refuses_is_bad_input(tmp_path):
+    """Case 13: a 300-character name (beyond the file system's 255): exit 2, one line, not an internal error."""
+    long = tmp_path / ("a" * 300)
+    for cmd in (["info", f"{long}.step"], ["panelize", "-o", long, "--panel-size", "6m"]):
+        r = _pqcad(*cmd)
+        errors = [x for x in r.stderr.splitlines() if x.startswith("pqcad:")]
+        assert r.returncode == 2 and len(errors) == 1 and "internal error" not in r.stderr and "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []
