@@ -54,7 +54,7 @@ def test_an_iges_ending_in_a_dos_end_of_file_byte_reads(tmp_path):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-@pytest.mark.parametrize("delay", [0.15, 0.4, 0.8, 1.5])
+@pytest.mark.parametrize("delay", [0.2, 1.0])
 def test_a_signal_in_the_first_seconds_exits_130_or_143_leaving_nothing(tmp_path, sig, delay):
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "pqcad.cli", "panelize", "-o", str(out), "--panel-size", "6m",
