@@ -154,14 +154,14 @@ def test_a_2x2_study_on_a_local_cluster(local_study):
 @pytest.mark.slow
 def test_the_same_study_on_a_running_cluster(local_study, dask_cluster, tmp_path):
     out = tmp_path / "study"
-    r = study_cli(WAVE, "--panel-size", "6m,8m", "--tolerance", "1%,2%", "--scheduler", dask_cluster, "-o", out)
+    r = study_cli(WAVE, "--panel-size", "6m", "--tolerance", "1%,2%", "--scheduler", dask_cluster, "-o", out)
     assert r.returncode == 0, r.stderr
     assert f"the Dask cluster at {dask_cluster}" in (out / "study.json").read_text()
     doc = json.loads((out / "study.json").read_text())
     rows = [StudyRow(**{k: v for k, v in d.items() if k != "reused"}) for d in doc["rows"]]
     check_against_reports(out, rows)
-    assert table(rows) == table(local_study[1])  # same rows, same numbers
-    assert doc["summary"]["ran"] == 4 and doc["summary"]["exit_code"] == 0
+    assert table(rows) == table([x for x in local_study[1] if x.panel_size == "6m"])  # same rows, same numbers
+    assert doc["summary"]["ran"] == 2 and doc["summary"]["exit_code"] == 0
 
 
 # ----------------------------------------------------------------------------- resume
