@@ -365,9 +365,9 @@ def test_build_panels_reject_reasons_and_ids():
 
 
 # ----------------------------------------------------------------------------- every real file ends with panels
+# (OptiWISE's largest face is its face 3: tests/test_layout.py's end-to-end run of it checks the same)
 REAL_FILES = [pytest.param("dealii_goteborg.step", 0, marks=pytest.mark.slow),
               pytest.param("hullmod_rhino_hull.igs", 0, marks=pytest.mark.slow),
-              pytest.param("neumannkelvin_optiwise_hull.step", 0, marks=pytest.mark.slow),
               pytest.param("dealii_DTMB-5415_bulbous_bow.iges", 3, marks=pytest.mark.slow)]
 
 
@@ -376,7 +376,7 @@ def test_real_file_ends_with_panels_near_the_surface(tmp_path, name, code):
     """Largest freeform face, panel 1/30 of its size, default layout, 1 %: every panel written
     as a valid solid, none rejected, the mesh within 5 % of the panel size of the surface.
 
-    Gothenburg, hullmod and OptiWISE reach 1 % (exit 0; where no flat quad lies near the
+    Gothenburg and hullmod reach 1 % (exit 0; where no flat quad lies near the
     surface, some quads are split into triangle pairs). The DTMB 5415 bow cannot: its largest
     face (the bulb) ends at the bulb's nose in a degenerate corner (at ``(u1, v0)`` the
     parameter lines meet, ``|Su x Sv|`` falls to 1e-7 and the radius of curvature to about

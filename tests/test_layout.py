@@ -223,6 +223,9 @@ def test_poles_and_trim_slivers_no_bow_tie(tmp_path, maker, panel):
     assert _faces_simple_in_plane(V, F) and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
     items, _ = read_named_step(out / "panels.step")
     assert len(items) == len(F)
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    assert all(BRepCheck_Analyzer(it.shape).IsValid() for it in items)  # every solid valid in OpenCascade
 
 
 def test_auto_layout_is_unit_free(tmp_path):
@@ -454,7 +457,8 @@ def test_pole_face_iso_grid_has_no_zero_length_edge(tmp_path):
 
 def _assert_panels_ok(out, rep, s, panel, fewest=100):
     """A reached run: no rejected panel, at least ``fewest``, rp <= 1 %, every panel simple in
-    its plane, within 5 % of the panel of the surface ``s``, panels.step read back whole."""
+    its plane, within 5 % of the panel of the surface ``s``, panels.step read back whole, every
+    solid valid."""
     assert rep.get("rejects", {}).get("count", 0) == 0
     V, F = read_obj(out / "planar.obj")
     assert len(F) >= fewest and relative_planarity(V, F).max() <= 0.01 * (1 + 1e-9)
@@ -462,6 +466,9 @@ def _assert_panels_ok(out, rep, s, panel, fewest=100):
     assert s.closest_point(V).distance.max() <= 0.05 * panel
     items, _ = read_named_step(out / "panels.step")
     assert len(items) == len(F)
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    assert all(BRepCheck_Analyzer(it.shape).IsValid() for it in items)  # every solid valid in OpenCascade
 
 def _panelize(path, out, *args):
     r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "-q", *args],
