@@ -415,6 +415,14 @@ def _add_planarize(sub) -> None:
     s.set_defaults(func=cmd_planarize)
 
 
+def _add_trade_options(s) -> None:
+    """The options of what the trades downstream take (``panels`` and ``panelize``): types, members."""
+    s.add_argument("--type-tolerance", metavar="LENGTH", help="panels within this of each other after a rigid motion "
+                   "(no mirror) are one type, in the schedule, report and IFC (default 2mm)")
+    s.add_argument("--members", metavar="WxD", help="also write an IfcMember along every mesh edge into the IFC, "
+                   "this section (width x depth, e.g. 60x120mm)")
+
+
 def _add_panels(sub) -> None:
     s = sub.add_parser("panels", help="fabrication output: STEP panel solids, schedule, flat DXF patterns")
     s.add_argument("mesh", help="planar quad mesh (OBJ)")
@@ -431,10 +439,7 @@ def _add_panels(sub) -> None:
     s.add_argument("--include-surface", action="store_true", help="also write the design surface into the STEP")
     s.add_argument("--density", type=float, default=2500.0, help="kg/m^3 for the masses (glass 2500)")
     s.add_argument("--sheet", help="sheet size for the flat patterns, e.g. 3.21mx6m")
-    s.add_argument("--type-tolerance", metavar="LENGTH", help="panels within this of each other after a rigid motion "
-                   "(no mirror) are one type, in the schedule, report and IFC (default 2mm)")
-    s.add_argument("--members", metavar="WxD", help="also write an IfcMember along every mesh edge into the IFC, "
-                   "this section (width x depth, e.g. 60x120mm)")
+    _add_trade_options(s)
     s.add_argument("-o", "--output", required=True, metavar="PANELS.step")
     s.add_argument("--schedule", metavar="PANELS.csv")
     s.add_argument("--json", metavar="PANELS.json", help="schedule as JSON")
@@ -470,10 +475,7 @@ def _add_panelize(sub) -> None:
     s.add_argument("--include-surface", action="store_true", help="also write the design surface into panels.step")
     s.add_argument("--density", type=float, default=2500.0, help="kg/m^3 for the schedule's masses (glass 2500)")
     s.add_argument("--sheet", help="sheet size for the flat patterns, e.g. 3.21mx6m")
-    s.add_argument("--type-tolerance", metavar="LENGTH", help="panels within this of each other after a rigid motion "
-                   "(no mirror) are one type, in the schedule, report and IFC (default 2mm)")
-    s.add_argument("--members", metavar="WxD", help="also write an IfcMember along every mesh edge into the IFC, "
-                   "this section (width x depth, e.g. 60x120mm)")
+    _add_trade_options(s)
     s.add_argument("--gap", default="0", help="joint gap (default 0)")
     s.add_argument("--force", action="store_true",
                    help="run a job estimated beyond 200,000 panels or faces (refused otherwise)")
