@@ -353,9 +353,19 @@ def _add_lpc(sub) -> None:
     s.set_defaults(func=cmd_lpc)
 
 
-def _add_layout(s, topology: bool = False) -> None:
+#: the subcommands whose ``--layout`` lists the registry's layouts; the others' parsers are
+#: built without loading it (the registry imports the layouts: about 0.9 s of numpy, scipy and
+#: umbilic code that ``pqcad planarize`` or ``pqcad info`` never run)
+_LAYOUT_COMMANDS = ("topology", "panelize")
+
+
+def _add_layout(s, topology: bool = False, registry: bool = True) -> None:
     """``--layout``: the registered layouts (:mod:`pqcad.topology.layouts`), each one's help line;
-    ``topology``: those ``pqcad topology`` makes (no panelize method)."""
+    ``topology``: those ``pqcad topology`` makes (no panelize method); without ``registry``
+    a plain option (the parser of a subcommand that is not the one run)."""
+    if not registry:
+        s.add_argument("--layout", default="auto", help="the topology (crude mesh) layout (default auto)")
+        return
     from pqcad.topology.layouts import LAYOUTS, layout_names  # the registry (numpy, scipy): after main's handlers
 
     names = layout_names(topology=topology)
@@ -364,14 +374,14 @@ def _add_layout(s, topology: bool = False) -> None:
                    help=f"the topology (crude mesh) layout (default auto). {text}")
 
 
-def _add_topology(sub) -> None:
+def _add_topology(sub, registry: bool = True) -> None:
     s = sub.add_parser("topology", help="step 2: an automatic topology (crude) mesh")
     s.add_argument("surface", help="design surface (STEP/IGES)")
     s.add_argument("--face", metavar="N|all|N,M,...", help="face of the surface file (default: the largest freeform); "
                    "'all' or a list: several faces as one shell")
     s.add_argument("--panel-size", required=True, help="target panel edge, e.g. 1.5 or 1500mm")
     s.add_argument("--levels", type=int, default=2, help="subdivision levels to come (default 2)")
-    _add_layout(s, topology=True)
+    _add_layout(s, topology=True, registry=registry)
     s.add_argument("-o", "--output", required=True, metavar="CRUDE.obj")
     s.add_argument("--png", help="picture of the crude mesh")
     s.set_defaults(func=cmd_topology)
@@ -449,7 +459,7 @@ def _add_panels(sub) -> None:
     s.set_defaults(func=cmd_panels)
 
 
-def _add_panelize(sub) -> None:
+def _add_panelize(sub, registry: bool = True) -> None:
     s = sub.add_parser("panelize", help="the whole job: surface in, verified STEP panels out")
     s.add_argument("surface", nargs="?", help="STEP/IGES design surface (default: the bundled wave roof)")
     s.add_argument("-o", "--output", default="pqcad-out", metavar="OUTDIR", help="output folder (default pqcad-out)")
@@ -460,7 +470,7 @@ def _add_panelize(sub) -> None:
     s.add_argument("--panel-size", default="1.5m", help="target panel edge (default 1.5m)")
     s.add_argument("--tolerance", default="1%", help="planarity target: 1%% (rp) or a length (default 1%%)")
     s.add_argument("--thickness", default="24mm", help="panel thickness (default 24mm)")
-    _add_layout(s)
+    _add_layout(s, registry=registry)
     s.add_argument("--topology", metavar="CRUDE.obj", help="your own topology mesh instead of an automatic one")
     s.add_argument("--levels", type=int, default=2)
     s.add_argument("--method", choices=["fast", "dr"], default="fast")
@@ -521,13 +531,20 @@ def _add_umbilics(sub) -> None:
     s.set_defaults(func=cmd_umbilics)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The parser of every subcommand. ``argv`` (the arguments to parse): the layout registry is
+    loaded only when they name a subcommand whose ``--layout`` lists it, or none (``--help``)."""
     p = _Parser(prog="pqcad", description="Planar quad panels from freeform surfaces.")
     p.add_argument("--version", action="version", version=f"pqcad {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    command = next((a for a in (argv or []) if not a.startswith("-")), None) if argv is not None else None
+    registry = command is None or command in _LAYOUT_COMMANDS
     for add in (_add_info, _add_check, _add_lpc, _add_topology, _add_subdivide, _add_planarize, _add_panels,
                 _add_panelize, _add_study, _add_umbilics):
-        add(sub)
+        if add in (_add_topology, _add_panelize):
+            add(sub, registry=registry)
+        else:
+            add(sub)
     return p
 
 
@@ -558,7 +575,8 @@ def _interrupted(code: int) -> int:
 
 def main(argv=None) -> int:
     early = _record_early_signals()
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # a usage error (exit 2, one line printed), --help or --version (0)

@@ -604,3 +604,10 @@ def _result(run, report, outdir) -> PanelizeResult:
         rejects_file=rj["file"], max_rp=float(np.max(d["rp_pl"])) if len(d["rp_pl"]) else 0.0,
         max_distance=float(d["d_pl"].max()), seconds=float(run.clock.total), steps_table=run.clock.table(),
         warnings=list(report.get("warnings", [])), report=report)
+
+
+def panelize_files(surface=None, outdir="pqcad-out", log=None, **options) -> PanelizeResult:
+    """:func:`panelize` from keywords as a user types them (``panel_size="1.5m"``, ``face=3``)."""
+    from pqcad.pipeline.params import PanelizeParams
+
+    return panelize(PanelizeParams.parse({"surface": surface, "outdir": outdir, **options}), log=log)

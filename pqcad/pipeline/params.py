@@ -22,7 +22,7 @@ from pathlib import Path
 
 from pqcad.errors import InputError
 from pqcad.pipeline import guards
-from pqcad.topology.layouts import LAYOUTS
+from pqcad.topology.registry import LAYOUTS, layout_names
 from pqcad.units import Length, Share, Tolerance
 
 DEFAULT_SURFACE = Path(__file__).resolve().parents[2] / "fixtures" / "wave_roof.step"
@@ -80,7 +80,9 @@ def number(value, what: str, low: float | None = None) -> float:
 
 
 def choice(value, what: str) -> str:
-    """One of :data:`CHOICES` ``[what]``."""
+    """One of :data:`CHOICES` ``[what]`` (``layout``: the built-in layouts are loaded first)."""
+    if what == "layout":
+        layout_names()
     if not isinstance(value, str) or value not in CHOICES[what]:
         raise InputError(f"--{what.replace('_', '-')} must be one of {', '.join(CHOICES[what])}, got {value!r}")
     return value
@@ -286,7 +288,7 @@ class TopologyParams:
     def parse(cls, raw) -> "TopologyParams":
         s = SurfaceRef.parse(raw, several=True)
         name = _get(raw, "layout", "auto")
-        if isinstance(name, str) and name in LAYOUTS and LAYOUTS[name].bottom_up:
+        if isinstance(name, str) and name in layout_names() and LAYOUTS[name].bottom_up:
             raise InputError(f"--layout {name} is a panelize method, not a topology layout")
         panel, n = length(raw.get("panel_size"), "--panel-size", True), levels(raw)
         if panel is None:
