@@ -209,8 +209,10 @@ def test_planarize_wrapper_reports_deviation_for_dr():
     s = load_surface(WAVE)
     m = api.subdivide(api.topology(s, 6.0, 1), s, levels=1)
     res = planarize_any(m.V, m.F, 0.002, method="dr", surface=s, max_deviation=1e-6, max_iter=3000)
-    assert res.max_deviation == 1e-6 and not res.deviation_reached and not res.converged
-    assert "max distance to the surface" in res.reason
+    # the limit stops DR at its first cycle beyond it: the start (on the surface) is returned
+    assert res.max_deviation == 1e-6 and not res.converged and not res.planarity_reached
+    assert res.deviation_reached and s.closest_point(res.V).distance.max() <= 1e-6
+    assert "a vertex left the deviation" in res.reason and res.iterations < 3000
     assert res.min_edge_ratio >= 0.3 and res.min_corner_sine > 0
 
 

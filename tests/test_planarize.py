@@ -1,6 +1,7 @@
 """Step 4 through its one entry point and its command: fast against DR on a real roof."""
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -33,7 +34,8 @@ def test_fast_stays_on_the_surface_where_dr_leaves_it(roof_mesh):
     s, mesh = roof_mesh
     assert 1800 <= len(mesh.F) <= 2800
     fast = planarize(mesh.V, mesh.F, 1e-3, method="fast", surface=s)
-    dr = planarize(mesh.V, mesh.F, 1e-3, method="dr", surface=s, max_iter=20000)
+    # DR without a deviation limit (by default it stops where it leaves the surface)
+    dr = planarize(mesh.V, mesh.F, 1e-3, method="dr", surface=s, max_iter=20000, max_deviation=math.inf)
     for r in (fast, dr):
         assert r.converged and relative_planarity(r.V, r.F).max() <= 1e-3 * (1 + 1e-9)
     print(f"max distance: fast {fast.max_surface_distance:.4g} m ({fast.iterations} it, {fast.seconds:.2f} s), "

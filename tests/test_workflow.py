@@ -69,9 +69,10 @@ def test_panelize_real_wigley_hull(tmp_path):
     assert rep["planar"]["surface_distance"]["max"] <= pl["max_deviation"] < 0.025 * 0.09
     assert (out / "planar.NOT-REACHED.obj").exists() and (out / "NOT-REACHED.txt").exists()
     # the thesis's DR reaches the target without folding too, but leaves the hull further
+    # (without a deviation limit: by default DR stops where it leaves the 2.5 % of the panel)
     out_dr = tmp_path / "wigley-dr"
     p = panelize(REAL / "dealii_wigley.step", "-o", out_dr, "--panel-size", "0.08m", "--tolerance", "0.5%",
-                 "--thickness", "6mm", "--method", "dr", "--layout", "grid")
+                 "--thickness", "6mm", "--method", "dr", "--layout", "grid", "--max-deviation", "1m")
     assert p.returncode == 0, p.stderr
     rep_dr = check_outputs(out_dr, 0.005, "m")
     assert rep_dr["planarize"]["min_corner_sine"] > 0

@@ -16,28 +16,13 @@ results into lines.
 """
 from __future__ import annotations
 
-import importlib
-
-#: every name this package exports and the module it comes from: loaded at first use (PEP 562),
-#: so that ``pqcad planarize`` does not load the layouts ``pqcad panelize`` needs
-_EXPORTS = {
-    **dict.fromkeys(("PanelizeResult", "panelize", "panelize_files"), "pqcad.pipeline.panelize"),
-    **dict.fromkeys(("CheckParams", "InfoParams", "LpcParams", "PanelizeParams", "PanelsParams", "PlanarizeParams",
-                     "SubdivideParams", "TopologyParams", "UmbilicsParams"), "pqcad.pipeline.params"),
-    **dict.fromkeys(("check", "info", "lpc", "panels", "planarize", "subdivide", "topology", "umbilics"),
-                    "pqcad.pipeline.steps"),
-}
-__all__ = sorted(_EXPORTS)
+from pqcad.pipeline.panelize import PanelizeResult, panelize  # noqa: F401
+from pqcad.pipeline.params import (  # noqa: F401
+    CheckParams, InfoParams, LpcParams, PanelizeParams, PanelsParams, PlanarizeParams, SubdivideParams,
+    TopologyParams, UmbilicsParams)
+from pqcad.pipeline.steps import check, info, lpc, panels, planarize, subdivide, topology, umbilics  # noqa: F401
 
 
-def __getattr__(name):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'pqcad.pipeline' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+def panelize_files(surface=None, outdir="pqcad-out", log=None, **options) -> PanelizeResult:
+    """:func:`panelize` from keywords as a user types them (``panel_size="1.5m"``, ``face=3``)."""
+    return panelize(PanelizeParams.parse({"surface": surface, "outdir": outdir, **options}), log=log)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pqcad.pipeline.record import StepClock, Ticker
-from pqcad.topology.layouts import LAYOUTS, job_crude
+from pqcad.topology.registry import LAYOUTS, job_crude
 
 N_STAGES = 6
 
@@ -261,7 +261,7 @@ def _topology_shell(run):
 
 
 def _topology(run) -> None:
-    """Step 2: the user's crude mesh, or the layout asked for (:func:`pqcad.topology.layouts.job_crude`;
+    """Step 2: the user's crude mesh, or the layout asked for (:func:`pqcad.topology.registry.job_crude`;
     auto: aligned against the grid, judged after subdivision)."""
     p, s = run.p, run.s
     mesh = None  # the subdivided mesh, when step 2 already made it
@@ -605,9 +605,3 @@ def _result(run, report, outdir) -> PanelizeResult:
         max_distance=float(d["d_pl"].max()), seconds=float(run.clock.total), steps_table=run.clock.table(),
         warnings=list(report.get("warnings", [])), report=report)
 
-
-def panelize_files(surface=None, outdir="pqcad-out", log=None, **options) -> PanelizeResult:
-    """:func:`panelize` from keywords as a user types them (``panel_size="1.5m"``, ``face=3``)."""
-    from pqcad.pipeline.params import PanelizeParams
-
-    return panelize(PanelizeParams.parse({"surface": surface, "outdir": outdir, **options}), log=log)

@@ -33,8 +33,12 @@ def _params(run) -> dict:
 
 
 def _planarize_section(res) -> dict:
+    """Step 4 in report.json; ``returned_iteration``: the iterate the panels are made of (a run
+    that missed its target returns its flattest one within the deviation, not its last)."""
+    returned = int(res.returned_iteration)
     return {"method": res.method, "converged": bool(res.converged), "reason": res.reason,
             "iterations": int(res.iterations), "seconds": float(res.seconds),
+            "returned_iteration": int(res.iterations) if returned < 0 else returned,
             "max_deviation": float(res.max_deviation) if np.isfinite(res.max_deviation) else None,
             "planarity_reached": bool(res.planarity_reached), "deviation_reached": bool(res.deviation_reached),
             "min_edge_ratio": float(res.min_edge_ratio), "min_corner_sine": float(res.min_corner_sine)}

@@ -23,6 +23,7 @@ from pqcad.mesh import Mesh
 from pqcad.pipeline.guards import check_mesh_tolerance
 from pqcad.pipeline.inputs import NEAR_FRACTION, read_controls, read_mesh, read_seed_file
 from pqcad.planarize import mean_edge
+from pqcad.topology.registry import job_crude
 
 
 def _quiet(_msg) -> None:
@@ -263,8 +264,6 @@ def topology(p, log=_quiet) -> TopologyResult:
         for x in lay.left_out:
             log(f"warning: face {x['face']} is not laid out: {x['reason']}")
     else:
-        from pqcad.topology.layouts import job_crude  # the layouts load only for the step that runs one
-
         crude = job_crude(p.layout, surf, panel, p.levels)[0]  # as pqcad panelize's step 2 (auto: compared)
     used = int(crude.info.get("levels", p.levels))
     asked = f" ({p.levels} asked)" if used != p.levels else ""

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.planarize.deviation import DEFAULT_DEVIATION, DeviationWatch
 from pqcad.planarize.nofold import FoldSummary, TargetOutcome, carried
 
 METHODS = ("fast", "dr", "shapeup")
@@ -80,6 +81,7 @@ class Request:
     max_iter: int | None = None
     max_deviation: float | None = None
     progress: object = None
+    surface: object = None  # the design surface, for every method's deviation limit
 
 
 class Strategy:
@@ -133,7 +135,8 @@ class FastStrategy(Strategy):
             # no iterate flatter than the input stayed within the deviation (a hard, strongly
             # curved face: hullmod at 1/30 of its size): once more with the deviation term ten
             # times stronger from the start, kept if flatter (still within the deviation)
-            retry = fast.solve(pb, replace(opts, deviation_weight=10.0 * opts.deviation_weight), req.progress)
+            retry = fast.solve(pb, replace(opts, deviation_weight=10.0 * opts.deviation_weight,
+                                           deviation_from_start=True), req.progress)
             if retry.max_planarity < res.max_planarity and (retry.deviation_reached or not res.deviation_reached):
                 retry.reason = f"{retry.reason} (deviation weight x10: no flatter iterate stayed near the surface)"
                 res = retry
@@ -159,13 +162,23 @@ class _RelaxationStrategy(Strategy):
 
     limit = "max_iter"
 
-    def run(self, req, options):  # pragma: no cover - interface
+    def run(self, req, options, watch):  # pragma: no cover - interface
         raise NotImplementedError
+
+    @staticmethod
+    def watch(req):
+        """The deviation limit as a stopping rule (:class:`DeviationWatch`): with a surface, the
+        given limit or, as for the fast solver, :data:`DEFAULT_DEVIATION` of the mean edge."""
+        if req.surface is None:
+            return None
+        limit = req.max_deviation if req.max_deviation is not None else DEFAULT_DEVIATION * mean_edge(req.V, req.F)
+        return DeviationWatch(req.surface, limit, req.V, _measure(req.V, req.F, req.kind))
 
     def solve(self, req, options):
         if req.max_iter:
             options[self.limit] = req.max_iter
-        res = self.run(req, options)
+        watch = self.watch(req)
+        res = self.run(req, options, watch)
         key = {"relative": "max_rp", "absolute": "max_ap", "diagonal": "max_dp"}[req.kind]
         hist = {"planarity": [r.get(key, math.nan) for r in res.log_rows]}
         for k in ("min_edge_ratio", "min_corner_sine"):
@@ -173,10 +186,18 @@ class _RelaxationStrategy(Strategy):
                 hist[k] = [r.get(k, math.nan) for r in res.log_rows]
         ignored = getattr(res, "ignored_faces", np.zeros(0, np.int64))
         # all quads: the last log row holds the final maximum already
-        pmax = res.log_rows[-1][key] if len(ignored) == 0 and res.log_rows else _measure(res.V, res.F, req.kind)
-        out = PlanarizeResult(res.V, res.F, self.name, req.kind, req.tolerance, res.converged, res.reason,
+        best_effort = watch is not None and not res.converged and watch.best_iteration != res.iterations
+        pmax = res.log_rows[-1][key] if len(ignored) == 0 and res.log_rows and not best_effort \
+            else _measure(res.V, res.F, req.kind)
+        reason = res.reason
+        if watch is not None and not res.converged:
+            reason = f"{reason}: {watch.describe(_MEASURES[req.kind])}"
+        out = PlanarizeResult(res.V, res.F, self.name, req.kind, req.tolerance, res.converged, reason,
                               res.iterations, res.seconds, hist, float(pmax), math.nan, ignored, list(res.log_rows))
         out.planarity_reached = bool(res.converged)
+        out.returned_iteration = watch.best_iteration if best_effort else res.iterations
+        if watch is not None:
+            out.max_deviation = watch.limit
         for k, v in carried(res, FoldSummary).items():
             setattr(out, k, float(v))
         return out
@@ -187,11 +208,11 @@ class DRStrategy(_RelaxationStrategy):
 
     name, limit = "dr", "max_cycles"
 
-    def run(self, req, options):
+    def run(self, req, options, watch):
         from pqcad.planarize.dr import relax
 
         return relax(req.V, req.F, req.tolerance, kind=req.kind, fixed=req.fixed, controls=req.controls,
-                     progress=req.progress, **options)
+                     progress=req.progress, watch=watch, **options)
 
 
 class ShapeUpStrategy(_RelaxationStrategy):
@@ -199,14 +220,18 @@ class ShapeUpStrategy(_RelaxationStrategy):
 
     name = "shapeup"
 
-    def run(self, req, options):
+    def run(self, req, options, watch):
         from pqcad.planarize.shapeup import shapeup
 
         options.pop("guard", None)  # the baseline has no guard
-        return shapeup(req.V, req.F, req.tolerance, kind=req.kind, fixed=req.fixed, progress=req.progress, **options)
+        return shapeup(req.V, req.F, req.tolerance, kind=req.kind, fixed=req.fixed, progress=req.progress,
+                       watch=watch, **options)
 
 
 STRATEGIES = {s.name: s for s in (FastStrategy(), DRStrategy(), ShapeUpStrategy())}
+
+#: the planarity measure of each tolerance kind, as the reasons name it
+_MEASURES = {"relative": "max rp", "absolute": "max ap", "diagonal": "max diagonal planarity"}
 
 
 def _call_arguments(args, options):
@@ -268,7 +293,7 @@ def _request(V, F, tolerance, kind, method, surface, call) -> Request:
     if md is not None and not (isinstance(md, (int, float)) and md > 0):
         raise InputError(f"max_deviation must be a positive length, got {md!r}")
     return Request(V, F, float(tolerance), kind, mask, tuple(call["controls"] or ()), surf_ctrl, bnd_ctrl,
-                   call["max_iter"], md, _progress_adapter(call["progress"]))
+                   call["max_iter"], md, _progress_adapter(call["progress"]), surface)
 
 
 def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fast", surface=None,
@@ -297,9 +322,12 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
     max_deviation : float, optional
         Largest distance of a vertex to ``surface`` (model units), part of the target:
         ``converged`` only when both planarity and deviation hold (``planarity_reached``,
-        ``deviation_reached``, and ``reason`` says which one failed). Default for the fast
-        solver: 2.5 % of the mean edge length of the input; for DR and ShapeUp (which do not
-        keep to the surface) only a given value is a target.
+        ``deviation_reached``, and ``reason`` says which one failed). Default: 2.5 % of the
+        mean edge length of the input (:data:`DEFAULT_DEVIATION`), for every method. DR and
+        ShapeUp (which do not keep to the surface) take it as a stopping rule
+        (:class:`~pqcad.planarize.deviation.DeviationWatch`): they stop at the first iterate
+        beyond it. A run that misses its target returns its flattest iterate within the
+        deviation (``returned_iteration``; best effort).
     options : the method's settings: keywords of its options dataclass
         (:class:`~pqcad.planarize.fast.FastOptions`, :class:`~pqcad.planarize.dr.DROptions`,
         :class:`~pqcad.planarize.shapeup.ShapeUpOptions`, e.g. ``fairness``, ``damping``,
@@ -311,8 +339,8 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
     out = STRATEGIES[method].solve(req, options)
     if surface is not None:
         out.max_surface_distance = float(surface.closest_point(out.V).distance.max())
-        if method != "fast" and req.max_deviation is not None:
-            _deviation_target(out, float(req.max_deviation))
+        if method != "fast":
+            _deviation_target(out, float(out.max_deviation))
     if call["log"] is not None:
         write_log(call["log"], out.log_rows)
     return out

@@ -566,7 +566,7 @@ def _with_diagonal(row, kind, V, Fq):
 
 @np.errstate(over="ignore", invalid="ignore")
 def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), options: DROptions | None = None,
-          log=None, progress=None, **settings):
+          log=None, progress=None, watch=None, **settings):
     """Planarise the quads of a mesh by dynamic relaxation (thesis 4.5, "Planar Rlx").
 
     Parameters
@@ -590,6 +590,10 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), options: DR
     progress : callable(row) -> None, optional
         Called after every cycle with the log row; returning ``False`` aborts (reason
         ``"aborted"``).
+    watch : :class:`pqcad.planarize.deviation.DeviationWatch`, optional
+        The deviation limit as a stopping rule: called after every cycle; the run stops
+        (reason ``"deviation"``) at the first cycle with a vertex beyond the limit, and a run
+        that misses the target returns the watch's flattest iterate within the limit.
     **settings
         Any :class:`DROptions` field by keyword (``max_cycles``, ``damping``,
         ``continuity``, ``guard``, ...), overriding ``options``.
@@ -608,16 +612,32 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), options: DR
     o = DROptions.merged(options, settings)
     V, F, quads, ignored, fx, tol = prepare_mesh(V, F, tolerance, kind, fixed)
     run = _Relaxation(V, F, quads, fx, o.checked(), kind, tol, controls)
-    rows, reason, it = run.loop(progress)
-    res = DRResult(V=run.V, iterations=it, converged=reason == "tolerance", reason=reason,
+    rows, reason, it = run.loop(progress, watch)
+    Vout, max_rp, max_ap = returned_iterate(run.V, rows[-1], watch, reason, it, run.Fq)
+    res = DRResult(V=Vout, iterations=it, converged=reason == "tolerance", reason=reason,
                    log_rows=rows, F=run.F, fixed=run.fx, ignored_faces=ignored.copy(),
-                   max_rp=rows[-1]["max_rp"], max_ap=rows[-1]["max_ap"], time_step=run.dt)
+                   max_rp=max_rp, max_ap=max_ap, time_step=run.dt)
     grd = run.grd if run.grd is not None else Guard(run.V0, run.Fq, edges(run.F), FoldGuard())
-    res.min_edge_ratio, res.min_corner_sine, res.min_signed_area_ratio = grd.summary(run.V)
+    res.min_edge_ratio, res.min_corner_sine, res.min_signed_area_ratio = grd.summary(Vout)
     if log is not None:
         write_log_csv(log, rows)
     res.seconds = time.perf_counter() - t0
     return res
+
+
+def returned_iterate(V, last_row, watch, reason, iterations, Fq):
+    """What a relaxation returns: its last iterate, or (a :class:`DeviationWatch` ``watch``
+    given and the target missed) the watch's flattest iterate within the deviation.
+
+    Returns
+    -------
+    V : (n, 3) float
+    max_rp, max_ap : float: its largest relative and absolute planarity
+    """
+    if watch is None or reason == "tolerance" or watch.best_iteration == iterations:
+        return V, last_row["max_rp"], last_row["max_ap"]
+    rp, ap = quad_planarity(watch.best_V, Fq)
+    return watch.best_V, float(rp.max()), float(ap.max())
 
 
 class _Relaxation:
@@ -681,7 +701,7 @@ class _Relaxation:
             row.update(extra)
         return row
 
-    def loop(self, progress):
+    def loop(self, progress, watch=None):
         """Cycles until a stop; returns ``(log rows, reason, cycles)``."""
         rp_, ap_, self.f_cur = self.ev(self.V)
         rows = [self._row(0, math.nan, rp_, ap_)]
@@ -704,6 +724,9 @@ class _Relaxation:
             rows.append(row)
             if progress is not None and progress(row) is False:
                 reason = "aborted"
+                break
+            if watch is not None and not watch(self.V, target_value(self.kind, row), it):
+                reason = "deviation"
                 break
             if target_value(self.kind, row) <= self.tol:
                 reason = "tolerance"

@@ -130,6 +130,7 @@ from pqcad import mesh as _mesh
 from pqcad.errors import InputError
 from pqcad.geometry.differential import cross
 from pqcad.mesh.metrics import absolute_planarity, diagonal_planarity, relative_planarity
+from pqcad.planarize.deviation import DEFAULT_DEVIATION
 from pqcad.planarize.sweep import SweepOptions, presweep
 from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome, corner_sines
 
@@ -149,7 +150,6 @@ _LM_TRIES = 8  # step attempts (damping x 10 each) before giving up
 _REF_ANCHOR = 0.1  # without a surface: pull to the input positions, relative to closeness
 _MAX_STEP = 0.5  # largest vertex move per step, in mean edge lengths
 _CORNER_DEG = 30.0  # boundary turning angle above which a boundary vertex is a corner
-DEFAULT_DEVIATION = 0.025  # default max distance to the surface, as a fraction of the mean edge
 _SWEEP_FROM = 2.0  # projection sweeps run when the input is farther than this times the tolerance from planar
 _SWEPT_SOFT = 1.0  # after the sweeps the soft terms weigh this times the planarity term left
 _HALVINGS = 30  # step halvings before a step that folds a quad is given up
@@ -184,6 +184,10 @@ class FastOptions:
         farther than 0.8 of it back to their tangent planes; it joins once the planarity
         is met (or stalls) with the mesh off the surface (from the start it would hold the
         mesh from the detours that lead it back).
+    deviation_from_start : bool
+        The deviation term from the first step (a hard band round the surface): the best
+        effort of a run whose every iterate left the deviation (its flattest iterate within
+        the band, not the start).
     guard : FoldGuard
         The no-fold guard (:mod:`pqcad.planarize.nofold`): corner sines and edge-length floor.
     deviation_weight : float > 0
@@ -226,6 +230,7 @@ class FastOptions:
     cg_max_iter: int = 200
     soft_start: float = 1.0
     sweeps: int = 60
+    deviation_from_start: bool = False
 
     @classmethod
     def merged(cls, options, settings: dict) -> "FastOptions":
@@ -882,7 +887,7 @@ class _Run:
                 math.inf if md == math.inf else _check_positive(md, "max_deviation")
         self.tau_d = _MARGIN * self.maxdev / pb.h  # dead zone of the deviation term, scaled units
         self.w_dev = _check_positive(o.deviation_weight, "deviation_weight")
-        self.dev_on = False
+        self.dev_on = bool(o.deviation_from_start)
         self.notes = list(pb.notes)
         self.st = {}
         self.soft, self.lm = o.soft_start, 1.0  # soft-term weight (continuation), LM damping multiplier
@@ -1092,7 +1097,7 @@ class _Run:
             since_best = 0 if sc < best_sc * 0.99 else since_best + 1
             best_sc = min(best_sc, sc)
             if self.rank() < best[0]:
-                best = (self.rank(), self._snapshot())
+                best = (self.rank(), self._snapshot(it))
             if self.progress is not None and self.progress(entry) is False:
                 reason = "stopped by progress"
                 break
@@ -1149,13 +1154,14 @@ class _Run:
         if off_surface and self.dev_on:
             self.w_dev = min(2.0 * self.w_dev, 1e3 * self.o.deviation_weight)  # the deviation term stiffens
 
-    def _snapshot(self):
-        return (self.X, self.g, self.pv, self.pmax, self.dmax, self.exact)
+    def _snapshot(self, it=0):
+        return (self.X, self.g, self.pv, self.pmax, self.dmax, self.exact, it)
 
     def _result(self, reason, it, history, best):
         pb = self.pb
+        returned = it
         if reason != "target reached" and best[0] < self.rank():
-            self.X, self.g, self.pv, self.pmax, self.dmax, self.exact = best[1]
+            self.X, self.g, self.pv, self.pmax, self.dmax, self.exact, returned = best[1]
             self.notes.append(f"stopped ({reason}) without reaching the target: returning the flattest iterate "
                               f"within the deviation (max planarity {self.pmax:.3g}, max distance {self.dmax:.3g})")
         V = pb.to_model(self.X)
@@ -1179,7 +1185,7 @@ class _Run:
             max_planarity=self.pmax, max_surface_distance=self.dmax, planarity=pv_full,
             surface_distance=None if dist is None else dist.copy(),
             skipped_faces=pb.skipped, notes=self.notes, surface_state=self.st.get("surface"), stop=stop,
-            max_deviation=self.maxdev, planarity_reached=p_ok, deviation_reached=d_ok,
+            max_deviation=self.maxdev, planarity_reached=p_ok, deviation_reached=d_ok, returned_iteration=returned,
             min_edge_ratio=summ[0], min_corner_sine=summ[1], min_signed_area_ratio=summ[2])
 
 

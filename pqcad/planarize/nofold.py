@@ -58,6 +58,9 @@ class TargetOutcome(FoldSummary):
     max_deviation: float = math.inf
     planarity_reached: bool = False
     deviation_reached: bool = True
+    #: the iteration whose iterate is returned (-1: the last one); a run that misses its
+    #: target returns its flattest iterate within the deviation (best effort)
+    returned_iteration: int = -1
 
 
 def carried(result, kind=TargetOutcome) -> dict:

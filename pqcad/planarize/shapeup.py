@@ -28,7 +28,7 @@ import numpy as np
 
 from pqcad.errors import InputError
 from pqcad.planarize.dr import (DROptions, DRResult, PlanarityMonitor, _int, _num, _QuadEval, _scatter,
-                                _with_diagonal, prepare_mesh, target_value, write_log_csv)
+                                _with_diagonal, prepare_mesh, returned_iterate, target_value, write_log_csv)
 
 __all__ = ["ShapeUpOptions", "project_quads", "shapeup"]
 
@@ -80,7 +80,7 @@ class ShapeUpOptions:
 
 @np.errstate(over="ignore", invalid="ignore")
 def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOptions | None = None,
-            log=None, progress=None, **settings):
+            log=None, progress=None, watch=None, **settings):
     """Planarise the quads with local (plane projection) / global (averaging) steps.
 
     Parameters
@@ -98,6 +98,8 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOption
         Write the per-iteration CSV log (same columns as :func:`pqcad.planarize.dr.relax`).
     progress : callable(row), optional
         Called after every iteration; returning ``False`` aborts.
+    watch : :class:`pqcad.planarize.deviation.DeviationWatch`, optional
+        The deviation limit as a stopping rule, as in :func:`pqcad.planarize.dr.relax`.
     **settings
         :class:`ShapeUpOptions` fields by keyword (``max_iter``, ``residual``, ``continuity``).
 
@@ -148,15 +150,20 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOption
         if progress is not None and progress(row) is False:
             reason = "aborted"
             break
+        if watch is not None and not watch(V, target_value(kind, row), it):
+            reason = "deviation"
+            break
         if target_value(kind, row) <= tol:
             reason = "tolerance"
             break
         if o.residual > 0 and R < o.residual:
             reason = "residual"
             break
+    V, max_rp, max_ap = returned_iterate(V, {"max_rp": float(rp.max()), "max_ap": float(ap.max())}, watch, reason,
+                                         it, Fq)
     res = DRResult(V=V, iterations=it, converged=reason == "tolerance", reason=reason,
                    log_rows=rows, F=F, fixed=fx, ignored_faces=ignored,
-                   max_rp=float(rp.max()), max_ap=float(ap.max()), time_step=math.nan)
+                   max_rp=max_rp, max_ap=max_ap, time_step=math.nan)
     if log is not None:
         write_log_csv(log, rows)
     res.seconds = time.perf_counter() - t0

@@ -42,7 +42,7 @@ import importlib
 from functools import partial
 
 from pqcad.topology import auto
-from pqcad.topology.registry import LAYOUTS, Layout, layout_named, layout_names, register, unregister
+from pqcad.topology.registry import LAYOUTS, Layout, job_crude, layout_named, layout_names, register, unregister
 
 __all__ = ["BUILTIN_MODULES", "LAYOUTS", "Layout", "job_crude", "layout_named", "layout_names", "register",
            "unregister"]
@@ -62,32 +62,6 @@ register(Layout("lpc", "crossings of an evenly spaced network of traced curvatur
                 network=True))
 register(Layout("bottom-up", "the thesis's bottom-up method (5.8), compared with the top-down result",
                 _bottom_up_start, bottom_up=True))
-
-def job_crude(name: str, surface, panel_size: float, levels: int, *, umbilics=None, lines=None, alternates=None,
-              tolerance=None):
-    """Step 2 of ``pqcad topology`` and ``pqcad panelize`` on one face with the layout ``name``.
-
-    The layout's ``choose`` where it has one (``auto``: the candidates compared after
-    subdivision, :func:`pqcad.topology.auto.auto_topology`), else its crude mesh
-    (:func:`pqcad.topology.auto.crude_mesh`).
-
-    Parameters
-    ----------
-    umbilics : the face's umbilics when known (step 1), else None (found where needed)
-    lines : step 1's evenly spaced curvature lines, handed to a ``network`` layout only
-    alternates, tolerance : as :func:`pqcad.topology.auto.auto_topology` (``choose`` only)
-
-    Returns
-    -------
-    crude : Mesh, mesh : Mesh or None (the crude mesh subdivided, when ``choose`` made it)
-    """
-    lay = layout_named(name)
-    if lay.choose is not None:
-        return lay.choose(surface, panel_size, levels, umbilics=umbilics, alternates=alternates, tolerance=tolerance)
-    crude = auto.crude_mesh(surface, panel_size, levels, layout=name, umbilics="auto" if umbilics is None else umbilics,
-                            lines=lines if lay.network else None)
-    return crude, None
-
 
 #: the modules of the other built-in layouts, each registering its layout(s) when imported
 #: (last in this module: everything above is defined when they load)

@@ -136,3 +136,29 @@ def crude_mesh(surface, panel_size: float, levels: int, layout: str = "auto", um
             "crude_edge": crude_edge_length(panel_size, levels)}
     crude = entry.build(s, panel_size, levels, umbilics=umbilics, lines=lines)
     return Mesh(crude.V, crude.F, crude.uv, {**info, **(crude.info or {})})
+
+
+def job_crude(name: str, surface, panel_size: float, levels: int, *, umbilics=None, lines=None, alternates=None,
+              tolerance=None):
+    """Step 2 of ``pqcad topology`` and ``pqcad panelize`` on one face with the layout ``name``.
+
+    The layout's ``choose`` where it has one (``auto``: the candidates compared after
+    subdivision, :func:`pqcad.topology.auto.auto_topology`), else its crude mesh
+    (:func:`pqcad.topology.auto.crude_mesh`).
+
+    Parameters
+    ----------
+    umbilics : the face's umbilics when known (step 1), else None (found where needed)
+    lines : step 1's evenly spaced curvature lines, handed to a ``network`` layout only
+    alternates, tolerance : as :func:`pqcad.topology.auto.auto_topology` (``choose`` only)
+
+    Returns
+    -------
+    crude : Mesh, mesh : Mesh or None (the crude mesh subdivided, when ``choose`` made it)
+    """
+    lay = layout_named(name)
+    if lay.choose is not None:
+        return lay.choose(surface, panel_size, levels, umbilics=umbilics, alternates=alternates, tolerance=tolerance)
+    crude = crude_mesh(surface, panel_size, levels, layout=name, umbilics="auto" if umbilics is None else umbilics,
+                            lines=lines if lay.network else None)
+    return crude, None
