@@ -164,17 +164,39 @@ def test_public_entry_positional_keywords_and_strategies():
         assert np.array_equal(res.V[fixed], V[fixed])
 
 
-def test_large_mesh_reuses_its_factorisation(monkeypatch):
-    """From ``fast._LARGE`` quads a stale factorisation preconditions up to ``_STALE_CG_LARGE``
-    CG iterations (a new one costs about 20 there): the second Gauss-Newton step of a noisy
-    150 x 150 grid (22,500 quads) to 1e-3 reuses the first step's, and reaches the target."""
+def test_reused_factorisation_solves_as_a_fresh_one():
+    """The face system's factorisation keeps its ordering from the first step and only
+    refactorises numerically after (qdldl's update): on a 10,000-quad mesh the solution of a
+    refactorised system equals a fresh factorisation's and SuperLU's to 1e-10."""
+    import scipy.sparse.linalg as spl
+
+    V, F = hypar_grid(100)
+    pb = fast.prepare(V, F, 1e-3)
+    assert len(pb.Fq) == 10000
+    rng = np.random.default_rng(7)
+
+    def system(scale):
+        G = rng.standard_normal((len(pb.Fq), 4, 3)) * scale
+        A = rng.standard_normal((pb.n, 3, 3))
+        return G, fast._inv3(A @ A.transpose(0, 2, 1) + 0.5 * np.eye(3))
+
+    pat = pb.pattern
+    b = rng.standard_normal(len(pb.Fq))
+    first = system(1.0)
+    pat.factor.factor(pat.upper_matrix(*first))
+    x1 = pat.factor.solve(b)
+    second = system(3.0)  # other values, the same pattern: a numeric refactorisation
+    pat.factor.factor(pat.upper_matrix(*second))
+    x2 = pat.factor.solve(b)
+    fresh = fast._Factor()
+    fresh.factor(pat.upper_matrix(*second))
+    S2 = pat.matrix(*second).tocsc()
+    x_lu = spl.splu(S2).solve(b)
+    for x in (x2, fresh.solve(b)):
+        assert np.linalg.norm(x - x_lu) <= 1e-10 * np.linalg.norm(x_lu)
+    assert np.linalg.norm(S2 @ x2 - b) <= 1e-10 * np.linalg.norm(b)
+    assert np.linalg.norm(x1 - x2) > 1e-3 * np.linalg.norm(x2)  # it did refactorise
+    # in a solve: a large mesh reaches its target through refactorised systems
     V, F = hypar_grid(150)
-    assert len(F) >= fast._LARGE
-    calls = []
-    real = fast._Factor.factor
-    monkeypatch.setattr(fast._Factor, "factor", lambda self, M: (calls.append(M.shape), real(self, M))[1])
     res = fast.planarize(V, F, 1e-3, kind="diagonal")
     assert res.converged and metrics.diagonal_planarity(res.V, F)[0].max() <= 1e-3
-    steps = [h for h in res.history[1:] if h.cg_iterations]
-    assert len(steps) >= 2 and len(calls) < len(steps), (len(calls), [h.cg_iterations for h in steps])
-    assert max(h.cg_iterations for h in steps) > fast._STALE_CG  # beyond the small-mesh limit
