@@ -153,6 +153,12 @@ _CORNER_DEG = 30.0  # boundary turning angle above which a boundary vertex is a 
 _SWEEP_FROM = 2.0  # projection sweeps run when the input is farther than this times the tolerance from planar
 _SWEPT_SOFT = 1.0  # after the sweeps the soft terms weigh this times the planarity term left
 _HALVINGS = 30  # step halvings before a step that folds a quad is given up
+#: the smallest scale of a quad's residual, times its diagonals' length sum to the power of the
+#: measure's dimension: a quad with a corner of under about 0.01 degree (three corners nearly
+#: on a line, a subdivided pole) is measured with the floored scale, so that its row of the
+#: Jacobian stays within about 1e5 of the others (unfloored, one such quad on the hullmod hull gave a
+#: row of 3e10 and a CG that diverged: a step that a 1e-12 change of the input turned around)
+_SCALE_FLOOR = 1e-5
 _LINE_SEARCH = 1  # step lengths tried (1, 1/4, 1/16, ...) before the damping grows
 
 
@@ -836,9 +842,9 @@ class Problem:
                 ca, cb, cc, cd = ca * L1, cb * L2, cc * L1, cd * L2
             sc = np.minimum(np.minimum(ca, cb), np.minimum(cc, cd))
         size = L1 + L2 + 1e-300
-        floor = 1e-9 * size ** (2 if self.kind == "absolute" else 3)
+        floor = _SCALE_FLOOR * size ** (2 if self.kind == "absolute" else 3)
         exact = bool(np.all(sc > floor))
-        sc = np.maximum(sc, 1e-3 * floor)
+        sc = np.maximum(sc, floor)
         inv = 1.0 / sc
         G = np.empty((len(sc), 4, 3))
         for k in range(3):
