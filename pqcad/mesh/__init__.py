@@ -33,6 +33,7 @@ Validation failures raise :class:`pqcad.errors.MeshError` with one-line messages
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -334,8 +335,33 @@ def half_edges(F):
     return np.stack([cur, nxt], axis=1), face, pos
 
 
+#: the last few edge maps by face array content (:func:`_edge_map`): a step's checks, its
+#: boundary and its solver ask for the same faces' edges, a hash costs a tenth of a map
+_EDGE_MAPS: dict = {}
+_EDGE_MAPS_KEPT = 4
+
+
 def _edge_map(F):
-    """Unique undirected edges and, for each half-edge, the index of its edge."""
+    """Unique undirected edges and, for each half-edge, the index of its edge.
+
+    Returns ``(E, inv, H, face, pos)``, read-only arrays (kept for the same faces' next call)."""
+    F = _faces(F)
+    key = (F.shape, hashlib.blake2b(np.ascontiguousarray(F).view(np.uint8), digest_size=16).digest())
+    hit = _EDGE_MAPS.get(key)
+    if hit is None:
+        hit = tuple(_readonly(a) for a in _build_edge_map(F))
+        if len(_EDGE_MAPS) >= _EDGE_MAPS_KEPT:
+            _EDGE_MAPS.pop(next(iter(_EDGE_MAPS)))
+        _EDGE_MAPS[key] = hit
+    return hit
+
+
+def _readonly(a):
+    a.setflags(write=False)
+    return a
+
+
+def _build_edge_map(F):
     H, face, pos = half_edges(F)
     if H.shape[0] == 0:
         return np.zeros((0, 2), np.int64), np.zeros(0, np.int64), H, face, pos

@@ -506,6 +506,10 @@ class DROptions:
         ``min_corner_sine`` (in the tangent planes of the previous cycle) and ``held``
         (vertices held in that cycle). With ``merge_tol`` (merging collapses edges on
         purpose) the default is no guard.
+    watch : :class:`pqcad.planarize.deviation.DeviationWatch`, optional
+        The deviation limit as a stopping rule: called after every cycle; the run stops
+        (reason ``"deviation"``) at the first cycle with a vertex beyond the limit, and a run
+        that misses the target returns the watch's flattest iterate within the limit.
     """
 
     max_cycles: int = 20000
@@ -523,6 +527,7 @@ class DROptions:
     continuity: bool = True
     control_kind: np.ndarray | None = None
     guard: FoldGuard | None = None
+    watch: object = None
 
     @classmethod
     def merged(cls, options, settings: dict):
@@ -566,7 +571,7 @@ def _with_diagonal(row, kind, V, Fq):
 
 @np.errstate(over="ignore", invalid="ignore")
 def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), options: DROptions | None = None,
-          log=None, progress=None, watch=None, **settings):
+          log=None, progress=None, **settings):
     """Planarise the quads of a mesh by dynamic relaxation (thesis 4.5, "Planar Rlx").
 
     Parameters
@@ -590,10 +595,6 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), options: DR
     progress : callable(row) -> None, optional
         Called after every cycle with the log row; returning ``False`` aborts (reason
         ``"aborted"``).
-    watch : :class:`pqcad.planarize.deviation.DeviationWatch`, optional
-        The deviation limit as a stopping rule: called after every cycle; the run stops
-        (reason ``"deviation"``) at the first cycle with a vertex beyond the limit, and a run
-        that misses the target returns the watch's flattest iterate within the limit.
     **settings
         Any :class:`DROptions` field by keyword (``max_cycles``, ``damping``,
         ``continuity``, ``guard``, ...), overriding ``options``.
@@ -612,8 +613,8 @@ def relax(V, F, tolerance, kind="relative", fixed=None, controls=(), options: DR
     o = DROptions.merged(options, settings)
     V, F, quads, ignored, fx, tol = prepare_mesh(V, F, tolerance, kind, fixed)
     run = _Relaxation(V, F, quads, fx, o.checked(), kind, tol, controls)
-    rows, reason, it = run.loop(progress, watch)
-    Vout, max_rp, max_ap = returned_iterate(run.V, rows[-1], watch, reason, it, run.Fq)
+    rows, reason, it = run.loop(progress, o.watch)
+    Vout, max_rp, max_ap = returned_iterate(run.V, rows[-1], o.watch, reason, it, run.Fq)
     res = DRResult(V=Vout, iterations=it, converged=reason == "tolerance", reason=reason,
                    log_rows=rows, F=run.F, fixed=run.fx, ignored_faces=ignored.copy(),
                    max_rp=max_rp, max_ap=max_ap, time_step=run.dt)

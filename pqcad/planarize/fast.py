@@ -674,9 +674,7 @@ class Problem:
     def _topology(self):
         n, Fq, F = self.n, self.Fq, self.F
         bnb = self.bnb
-        self.Lf = _fairness_operator(F, Fq, n, self.kindv, self.E, bnb)
-        self.LtL = (self.Lf.T @ self.Lf).tocsr()
-        self.dL = self.LtL.diagonal()
+        self._fair = None  # the fairness operator, built at the first Gauss-Newton step
         mq = len(Fq)
         # vertex-quad incidence (n, mq): a vertex's sum over its quads
         self.Bvf = sp.csr_matrix((np.ones(4 * mq), (Fq.ravel(), np.repeat(np.arange(mq), 4))), shape=(n, mq))
@@ -704,6 +702,27 @@ class Problem:
         out = self.V + (Xs - self.X0) * self.h
         out[self.fixed] = self.V[self.fixed]
         return out
+
+    def _fairness(self):
+        if self._fair is None:
+            Lf = _fairness_operator(self.F, self.Fq, self.n, self.kindv, self.E, self.bnb)
+            LtL = (Lf.T @ Lf).tocsr()
+            self._fair = (Lf, LtL, LtL.diagonal())
+        return self._fair
+
+    @property
+    def Lf(self):
+        """Second differences along mesh polylines (k, n) CSR (:func:`_fairness_operator`);
+        built when first needed: a run that the projection sweeps finish never needs it."""
+        return self._fairness()[0]
+
+    @property
+    def LtL(self):
+        return self._fairness()[1]
+
+    @property
+    def dL(self):
+        return self._fairness()[2]
 
     @property
     def pattern(self) -> _FacePattern:
@@ -1072,6 +1091,8 @@ class _Run:
         pb, o = self.pb, self.o
         decay = min(1.0, max(0.01, (self.pmax - pb.tol) / (self.p0 - pb.tol))) if self.p0 > pb.tol else 0.01
         w_f = o.fairness * self.soft * decay
+        if self.mparts is None:
+            self.mparts = _merit_parts(self.X, self.g, self.r, pb.tau, pb.Lf)
         phi0 = self._phi(self.mparts, w_f, self.rows, self._dev(self.X, self.g))
         sy = self._system(w_f)
         accepted, halvings, ncg = False, 0, 0
@@ -1105,7 +1126,7 @@ class _Run:
         pb, o = self.pb, self.o
         g = pb.start(o, self.st)
         self._set(pb.X0.copy(), g, pb.planarity_model(pb.X0))
-        self.mparts = _merit_parts(self.X, g, self.r, pb.tau, pb.Lf)
+        self.mparts = None  # the objective's parts at X: at the first step (the sweeps may end the run)
         self._presweep()
         self.p0, self.d_start = self.pmax, self.dmax
         summ = self._summary()
@@ -1166,8 +1187,8 @@ class _Run:
         if float(np.max(pv)) >= self.pmax:
             return
         self._set(Y, pb.refresh(Y, self.st, o), model, chk, rows)
-        self.mparts = _merit_parts(self.X, self.g, self.r, pb.tau, pb.Lf)
-        e, soft_part, _ = self.mparts
+        self.mparts = None
+        e, soft_part, _ = _merit_parts(self.X, self.g, self.r, pb.tau, None)
         # the soft terms still hold the input: weigh them so that they do not outweigh the
         # planarity left (else the first step pulls the swept mesh back)
         self.soft = min(self.soft, max(_SWEPT_SOFT * e / max(soft_part, 1e-300), _SOFT_MIN))
@@ -1363,6 +1384,8 @@ def _merit_parts(X, g, r, tau, Lf):
     soft += float(np.sum(g["beta"] * _dot(bd, bd)))
     kd = X - g["ktar"]
     soft += float(np.sum(g["kap"] * _dot(kd, kd)))
+    if Lf is None:  # the fairness part not asked for
+        return e, soft, math.nan
     LX = Lf @ X
     return e, soft, float(np.sum(LX * LX))
 

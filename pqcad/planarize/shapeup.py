@@ -66,11 +66,14 @@ class ShapeUpOptions:
         Stop when the sum of vertex moves of an iteration drops below this (0 = off).
     continuity : bool
         Compute the continuity log columns.
+    watch : :class:`pqcad.planarize.deviation.DeviationWatch`, optional
+        The deviation limit as a stopping rule, as in :class:`pqcad.planarize.dr.DROptions`.
     """
 
     max_iter: int = 10000
     residual: float = 0.0
     continuity: bool = True
+    watch: object = None
 
     merged = classmethod(DROptions.merged.__func__)
 
@@ -80,7 +83,7 @@ class ShapeUpOptions:
 
 @np.errstate(over="ignore", invalid="ignore")
 def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOptions | None = None,
-            log=None, progress=None, watch=None, **settings):
+            log=None, progress=None, **settings):
     """Planarise the quads with local (plane projection) / global (averaging) steps.
 
     Parameters
@@ -98,8 +101,6 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOption
         Write the per-iteration CSV log (same columns as :func:`pqcad.planarize.dr.relax`).
     progress : callable(row), optional
         Called after every iteration; returning ``False`` aborts.
-    watch : :class:`pqcad.planarize.deviation.DeviationWatch`, optional
-        The deviation limit as a stopping rule, as in :func:`pqcad.planarize.dr.relax`.
     **settings
         :class:`ShapeUpOptions` fields by keyword (``max_iter``, ``residual``, ``continuity``).
 
@@ -150,7 +151,7 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOption
         if progress is not None and progress(row) is False:
             reason = "aborted"
             break
-        if watch is not None and not watch(V, target_value(kind, row), it):
+        if o.watch is not None and not o.watch(V, target_value(kind, row), it):
             reason = "deviation"
             break
         if target_value(kind, row) <= tol:
@@ -159,8 +160,8 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOption
         if o.residual > 0 and R < o.residual:
             reason = "residual"
             break
-    V, max_rp, max_ap = returned_iterate(V, {"max_rp": float(rp.max()), "max_ap": float(ap.max())}, watch, reason,
-                                         it, Fq)
+    V, max_rp, max_ap = returned_iterate(V, {"max_rp": float(rp.max()), "max_ap": float(ap.max())}, o.watch,
+                                         reason, it, Fq)
     res = DRResult(V=V, iterations=it, converged=reason == "tolerance", reason=reason,
                    log_rows=rows, F=F, fixed=fx, ignored_faces=ignored,
                    max_rp=max_rp, max_ap=max_ap, time_step=math.nan)
