@@ -374,6 +374,16 @@ def _add_layout(s, topology: bool = False, registry: bool = True) -> None:
                    help=f"the topology (crude mesh) layout (default auto). {text}")
 
 
+def _add_method(s, panelize: bool = False, default="fast") -> None:
+    """``--method``: the registered planarisation methods (:data:`pqcad.planarize.STRATEGIES`);
+    ``panelize``: those ``pqcad panelize`` offers."""
+    from pqcad.planarize import STRATEGIES, method_names  # numpy: after main's handlers
+
+    names = method_names(panelize=panelize)
+    text = "; ".join(f"{n}: {STRATEGIES[n].help}" for n in names).replace("%", "%%")
+    s.add_argument("--method", choices=names, default=default, help=f"step 4's method. {text}")
+
+
 def _add_topology(sub, registry: bool = True) -> None:
     s = sub.add_parser("topology", help="step 2: an automatic topology (crude) mesh")
     s.add_argument("surface", help="design surface (STEP/IGES)")
@@ -413,10 +423,11 @@ def _add_planarize(sub) -> None:
                    "'all' or a list: several faces as one shell")
     s.add_argument("--tolerance", required=True, help="1%% (relative, thesis rp) or a length such as 2mm")
     s.add_argument("--measure", choices=["rp", "ap", "diagonal"], help="override the measure of --tolerance")
-    s.add_argument("--method", choices=["fast", "dr", "shapeup"], default="fast")
+    _add_method(s)
     s.add_argument("--controls", metavar="FILE", help="JSON list of control objects")
     s.add_argument("--max-deviation", metavar="D", help="largest distance to --surface, part of the target: a length "
-                   "(2cm) or a percentage of the mean edge (2.5%%, the fast solver's default)")
+                   "(2cm) or a percentage of the mean edge (default 2.5%%, for every method: DR and ShapeUp stop "
+                   "where a vertex would pass it)")
     s.add_argument("--max-iter", type=int, help="iteration (DR: cycle) limit")
     s.add_argument("--log", metavar="LOG.csv", help="per-iteration log")
     s.add_argument("--png", help="convergence plot")
@@ -473,10 +484,10 @@ def _add_panelize(sub, registry: bool = True) -> None:
     _add_layout(s, registry=registry)
     s.add_argument("--topology", metavar="CRUDE.obj", help="your own topology mesh instead of an automatic one")
     s.add_argument("--levels", type=int, default=2)
-    s.add_argument("--method", choices=["fast", "dr"], default="fast")
+    _add_method(s, panelize=True)
     s.add_argument("--max-iter", type=int)
     s.add_argument("--max-deviation", metavar="D", help="largest distance of the panels to the surface, part of the "
-                   "target: a length (2cm) or a percentage of the panel size (default 2.5%% with the fast solver)")
+                   "target: a length (2cm) or a percentage of the panel size (default 2.5%%, for every method)")
     s.add_argument("--split-quads", metavar="SHARE", default="10%", help="where the target is missed, up to this "
                    "share of the quads (the most warped: a bend far tighter than a panel) may be split into triangle "
                    "pairs, which are flat, and the rest solved again; 0: quads only (default 10%%)")
@@ -513,7 +524,7 @@ def _add_study(sub) -> None:
     g = s.add_argument_group("passed to every job (as pqcad panelize)")
     g.add_argument("--thickness")
     g.add_argument("--levels")
-    g.add_argument("--method", choices=["fast", "dr"])
+    _add_method(g, panelize=True, default=None)
     g.add_argument("--max-deviation", metavar="D")
     g.add_argument("--split-quads", metavar="SHARE")
     g.add_argument("--crease", metavar="DEG")

@@ -164,6 +164,36 @@ def test_public_entry_positional_keywords_and_strategies():
         assert np.array_equal(res.V[fixed], V[fixed])
 
 
+def test_a_registered_method_is_offered_everywhere():
+    """The method registry (issue 28): a method registered once is a ``planarize`` method, a
+    ``--method`` choice of the commands (``panelize`` only if it says so) and a valid parameter."""
+    from pqcad import cli
+    from pqcad.pipeline.params import choice
+    from pqcad.planarize import Strategy, method_names, register_method
+
+    class Toy(Strategy):
+        name, help, panelize = "toy", "moves nothing", False
+
+        def solve(self, req, options):
+            return STRATEGIES["fast"].solve(req, options)
+
+    def choices(argv):
+        sub = next(a for a in cli.build_parser(argv)._actions if a.dest == "command").choices[argv[0]]
+        return next(a for a in sub._actions if a.dest == "method").choices
+
+    register_method(Toy())
+    try:
+        with pytest.raises(ValueError):
+            register_method(Toy())
+        V, F = hypar_grid(6)
+        assert planarize_any(V, F, 1e-2, kind="diagonal", method="toy").method == "fast"
+        assert "toy" in choices(["planarize"]) and "toy" not in choices(["panelize"])
+        assert choice("toy", "method") == "toy" and method_names() == ("fast", "dr", "shapeup", "toy")
+    finally:
+        STRATEGIES.pop("toy")
+    assert method_names(panelize=True) == ("fast", "dr")
+
+
 def test_reused_factorisation_solves_as_a_fresh_one():
     """The face system's factorisation keeps its ordering from the first step and only
     refactorises numerically after (qdldl's update): on a 10,000-quad mesh the solution of a

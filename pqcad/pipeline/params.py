@@ -22,14 +22,15 @@ from pathlib import Path
 
 from pqcad.errors import InputError
 from pqcad.pipeline import guards
+from pqcad.planarize import STRATEGIES
 from pqcad.topology.registry import LAYOUTS, layout_names
 from pqcad.units import Length, Share, Tolerance
 
 DEFAULT_SURFACE = Path(__file__).resolve().parents[2] / "fixtures" / "wave_roof.step"
 
-#: the allowed values by parameter; ``layout``: the registry's names (a live view: a layout
-#: registered later is allowed too)
-CHOICES = {"layout": LAYOUTS.keys(), "method": ("fast", "dr", "shapeup"),
+#: the allowed values by parameter; ``layout`` and ``method``: the registries' names (live
+#: views: a layout or method registered later is allowed too)
+CHOICES = {"layout": LAYOUTS.keys(), "method": STRATEGIES.keys(),
            "side": ("out", "in", "mid"), "edges": ("square", "mitre"), "naked": ("loose", "tight", "fixed", "crease"),
            "grow_dir": ("max", "min"), "measure": ("rp", "ap", "diagonal")}
 

@@ -28,7 +28,6 @@ from pqcad.errors import InputError
 from pqcad.planarize.deviation import DEFAULT_DEVIATION, DeviationWatch
 from pqcad.planarize.nofold import FoldSummary, TargetOutcome, carried
 
-METHODS = ("fast", "dr", "shapeup")
 
 
 @dataclass
@@ -88,9 +87,19 @@ class Strategy:
     """One planarisation method behind :func:`planarize`: ``solve(request, options)``
     returns a :class:`PlanarizeResult`; ``options`` are the caller's method settings
     (keywords of the method's options dataclass, ``options=`` an instance of it,
-    ``guard=``)."""
+    ``guard=``).
+
+    Attributes
+    ----------
+    name : the ``--method`` value
+    help : one line for ``--help``
+    panelize : offered by ``pqcad panelize`` and ``pqcad study`` (a baseline is offered by
+        ``pqcad planarize`` only)
+    """
 
     name = ""
+    help = ""
+    panelize = True
 
     def solve(self, req: Request, options: dict) -> PlanarizeResult:  # pragma: no cover - interface
         raise NotImplementedError
@@ -101,6 +110,7 @@ class FastStrategy(Strategy):
     solved again with less fairness when the first run stagnates."""
 
     name = "fast"
+    help = "Gauss-Newton guided projection that keeps the mesh on the design surface (default)"
 
     def solve(self, req, options):
         from dataclasses import replace
@@ -207,6 +217,7 @@ class DRStrategy(_RelaxationStrategy):
     """:func:`pqcad.planarize.dr.relax` (``max_iter`` is its cycle limit)."""
 
     name, limit = "dr", "max_cycles"
+    help = "the thesis's dynamic relaxation"
 
     def run(self, req, options, watch):
         from pqcad.planarize.dr import relax
@@ -219,6 +230,8 @@ class ShapeUpStrategy(_RelaxationStrategy):
     """:func:`pqcad.planarize.shapeup.shapeup` (the baseline: no controls, no guard)."""
 
     name = "shapeup"
+    help = "the local-global ShapeUp baseline"
+    panelize = False
 
     def run(self, req, options, watch):
         from pqcad.planarize.shapeup import shapeup
@@ -228,7 +241,28 @@ class ShapeUpStrategy(_RelaxationStrategy):
                        watch=watch, **options)
 
 
-STRATEGIES = {s.name: s for s in (FastStrategy(), DRStrategy(), ShapeUpStrategy())}
+#: every registered method by name, in the order registered (:func:`register_method`)
+STRATEGIES: dict[str, Strategy] = {}
+
+
+def register_method(strategy: Strategy) -> Strategy:
+    """Add a planarisation method (a :class:`Strategy` instance) to :data:`STRATEGIES`: the
+    ``--method`` choices, help and parameter checks of ``pqcad planarize`` (and, with
+    ``panelize`` set, of ``pqcad panelize`` and ``pqcad study``) read it. Returns it."""
+    if not isinstance(strategy, Strategy) or not strategy.name or strategy.name in STRATEGIES:
+        raise ValueError(f"a method needs a new name, got {getattr(strategy, 'name', strategy)!r}")
+    STRATEGIES[strategy.name] = strategy
+    return strategy
+
+
+def method_names(panelize: bool = False) -> tuple[str, ...]:
+    """The registered methods; ``panelize``: those ``pqcad panelize`` offers."""
+    return tuple(n for n, m in STRATEGIES.items() if m.panelize or not panelize)
+
+
+for _method in (FastStrategy(), DRStrategy(), ShapeUpStrategy()):
+    register_method(_method)
+METHODS = method_names()  # the built-in methods
 
 #: the planarity measure of each tolerance kind, as the reasons name it
 _MEASURES = {"relative": "max rp", "absolute": "max ap", "diagonal": "max diagonal planarity"}
@@ -269,7 +303,7 @@ def _request(V, F, tolerance, kind, method, surface, call) -> Request:
     from pqcad.mesh import corner_vertices
 
     if method not in STRATEGIES:
-        raise InputError(f"unknown method {method!r} (one of {', '.join(METHODS)})")
+        raise InputError(f"unknown method {method!r} (one of {', '.join(STRATEGIES)})")
     if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance > 0):
         raise InputError(f"tolerance must be a positive number, got {tolerance!r}")
     V = np.asarray(V, float)
