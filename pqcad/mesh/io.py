@@ -104,6 +104,11 @@ def read_obj(path, with_unit=False):
     """
     p = os.fspath(path)
     text = _read_text(p)
+    fast = _read_obj_plain(text, p)
+    if fast is not None:
+        V, F, unit = fast
+        validate(V, F, p)
+        return (V, F, unit) if with_unit else (V, F)
     verts = []
     faces = []
     face_lines = []
@@ -175,6 +180,41 @@ def read_obj(path, with_unit=False):
 _UNIT_RE = re.compile(r"^\s*#\s*unit\s*[:=]\s*(\S+)\s*$", re.IGNORECASE)
 
 
+def _read_obj_plain(text, path):
+    """:func:`read_obj` for the plain OBJ pqcad and most tools write, in a few array
+    operations: every ``v`` line three numbers, every ``f`` line the same number of positive
+    indices without ``/``, no continuation, no statement indented or with a comment after it.
+    ``(V, F, unit)``, or None for any other file (the line-by-line reader then reads it and
+    names the line of any fault)."""
+    if "\\" in text or "\t" in text or "\n " in text or text.startswith(" "):  # continued, tabbed, indented
+        return None
+    lines = text.split("\n")
+    vl = [ln[2:] for ln in lines if ln.startswith("v ")]
+    fl = [ln[2:] for ln in lines if ln.startswith("f ")]
+    if not vl or not fl:
+        return None
+    sizes = set(map(len, map(str.split, fl)))
+    if set(map(len, map(str.split, vl))) != {3} or len(sizes) != 1 or min(sizes) < 3:
+        return None
+    try:
+        V = np.fromstring(" ".join(vl), dtype=np.float64, sep=" ")
+        Fi = np.fromstring(" ".join(fl), dtype=np.int64, sep=" ")
+    except ValueError:  # a '/', a '#', a word
+        return None
+    if not np.isfinite(V).all():
+        return None
+    F = Fi.reshape(len(fl), -1) - 1
+    if F.min() < 0 or F.max() >= len(vl):
+        return None
+    unit = None
+    for lineno, raw in enumerate(lines, start=1):
+        if raw.lstrip().startswith("#"):
+            unit = _unit_comment(raw, lineno, path)
+            if unit is not None:
+                break
+    return V.reshape(-1, 3), F, unit
+
+
 def _unit_comment(raw, lineno, path):
     """The unit of a ``# unit: m`` comment line, or None for any other comment."""
     mt = _UNIT_RE.match(raw)
@@ -226,6 +266,21 @@ def _header_lines(header, prefix):
     return [f"{prefix}{line}".rstrip() + "\n" for line in str(header).splitlines()]
 
 
+def _face_rows(F):
+    """``f`` lines of padded faces, 1-based: by face size, one format per size (no Python loop
+    over a face's indices)."""
+    F1 = F + 1
+    s = (F >= 0).sum(axis=1)
+    out = [""] * len(F)
+    for k in np.unique(s):
+        rows = np.flatnonzero(s == k)
+        fmt = "f " + " ".join(["{}"] * int(k)) + "\n"
+        block = F1[rows][:, :k] if k else F1[rows][:, :0]
+        for i, line in zip(rows.tolist(), map(fmt.format, *block.T.tolist())):
+            out[i] = line
+    return "".join(out)
+
+
 def _vertex_rows(V, prefix):
     for x, y, z in V.tolist():
         yield f"{prefix}{x!r} {y!r} {z!r}\n"
@@ -269,10 +324,7 @@ def write_obj(path, V, F, header=None, protect=None, unit=None):
             yield f"# unit: {unit}\n"
         yield "".join(_header_lines(header, "# "))
         yield "".join(_vertex_rows(V, "v "))
-        out = []
-        for row in (F + 1).tolist():
-            out.append("f " + " ".join(str(i) for i in row if i > 0) + "\n")
-        yield "".join(out)
+        yield _face_rows(F)
 
     _atomic_write(p, chunks(), protect)
 

@@ -525,6 +525,32 @@ def mesh_report(V, F, V_ref=None, surface_distance=None):
     }
 
 
+def planarity_report(V, F, V_ref=None, surface_distance=None):
+    """The planarity part of :func:`mesh_report` (what ``pqcad planarize`` prints): the same
+    ``metrics`` entries for ``absolute_planarity``, ``relative_planarity``,
+    ``diagonal_planarity_absolute``, ``diagonal_planarity_relative`` and, when given,
+    ``displacement`` and ``surface_distance``, without the continuity, length, area and
+    angle measures (a tenth of the time on 100,000 quads).
+
+    Returns
+    -------
+    dict: ``n_vertices``, ``n_faces`` and ``metrics``: name -> :func:`summary`
+    """
+    V, F = _vertices(V), _faces(F)
+    s = face_sizes(F)
+    poly, quad = s >= 4, s == 4
+    rel_d, abs_d = diagonal_planarity(V, F)
+    metrics = {"absolute_planarity": summary(absolute_planarity(V, F)[poly]),
+               "relative_planarity": summary(relative_planarity(V, F)[poly]),
+               "diagonal_planarity_absolute": summary(abs_d[quad]),
+               "diagonal_planarity_relative": summary(rel_d[quad])}
+    if V_ref is not None:
+        metrics["displacement"] = summary(displacement(V, V_ref))
+    if surface_distance is not None:
+        metrics["surface_distance"] = summary(surface_distance)
+    return {"n_vertices": int(len(V)), "n_faces": int(len(F)), "metrics": metrics}
+
+
 def planarity_colors(values, tol):
     """Per-face colour ramp for planarity values (PLY output).
 

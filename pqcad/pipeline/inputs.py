@@ -100,13 +100,13 @@ def read_seed_file(path) -> np.ndarray:
 
 def read_controls(path, unit) -> list:
     """The control objects of a JSON controls file (:func:`pqcad.subdivision.controls.load_controls`)."""
+    if path is None:  # before the imports: the controls' code (scipy.spatial) loads only for a controls file
+        return []
     from pathlib import Path
 
     from pqcad.subdivision.controls import load_controls
     from pqcad.subdivision.surface_controls import control_resolver
 
-    if path is None:
-        return []
     try:
         spec = json.loads(Path(path).read_text())
     except json.JSONDecodeError as exc:

@@ -364,8 +364,8 @@ class PlanarizeOutcome:
     output: Path
     kind: str
     tolerance: float
-    before: dict  # mesh_report of the input
-    after: dict  # mesh_report of the result
+    before: dict  # planarity_report of the input (pqcad.mesh.metrics)
+    after: dict  # planarity_report of the result
     seconds: float
 
     @property
@@ -393,7 +393,7 @@ def planarize(p, log=_quiet) -> PlanarizeOutcome:
     check_mesh_tolerance(p.tolerance, m.unit, mean_edge(m.V, m.F), p.source.mesh)
     controls = read_controls(p.source.controls, m.unit)
     cp0 = m.foot  # the closest points of the input, from the check that it lies on the surface
-    before = metrics.mesh_report(m.V, m.F, surface_distance=cp0.distance if cp0 is not None else None)
+    before = metrics.planarity_report(m.V, m.F, surface_distance=cp0.distance if cp0 is not None else None)
     dev = p.max_deviation.to(m.unit, mean_edge(m.V, m.F)) if p.max_deviation else None
     every = max(1, (p.max_iter or 100) // 20)
     res = solve(m.V, m.F, tol, kind=p.tolerance.kind, method=p.method, surface=m.surface, controls=controls,
@@ -401,7 +401,8 @@ def planarize(p, log=_quiet) -> PlanarizeOutcome:
                 progress=lambda it, *a: (it % every == 0 and log(f"  iteration {it}")) or True)
     out = p.output if res.converged else nr
     d1 = m.surface.closest_point(res.V).distance if m.surface is not None else None
-    after = metrics.mesh_report(res.V, res.F, V_ref=m.V if len(res.V) == len(m.V) else None, surface_distance=d1)
+    after = metrics.planarity_report(res.V, res.F, V_ref=m.V if len(res.V) == len(m.V) else None,
+                                     surface_distance=d1)
     with file_set((out, p.log, p.png), protect, names=("-o" if res.converged else "-o (not reached)", "--log",
                                                         "--png")) as tmp:
         write_obj(tmp[Path(out)], res.V, res.F, header=[
