@@ -185,3 +185,29 @@ def test_ply_without_colours_and_errors(tmp_path):
         meshio.read_ply(t)
     with pytest.raises(MeshError, match="refusing"):
         meshio.write_ply(p, V, F, protect=[p])
+
+
+def test_plain_obj_fast_read_equals_the_line_reader(tmp_path):
+    """A plain OBJ (pqcad's own) is read by a few array operations; the same file with one
+    line indented goes line by line: both give the same arrays and unit."""
+    rng = np.random.default_rng(4)
+    k = 30
+    idx = np.arange((k + 1) ** 2).reshape(k + 1, k + 1)
+    F = np.stack([idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]], -1).reshape(-1, 4)
+    V = rng.standard_normal(((k + 1) ** 2, 3)) * 1e3
+    plain = tmp_path / "plain.obj"
+    meshio.write_obj(plain, V, F, header="a grid", unit="mm")
+    text = plain.read_text()
+    assert meshio._read_obj_plain(text, plain) is not None
+    indented = tmp_path / "indented.obj"
+    indented.write_text(text.replace("\nv ", "\n  v ", 1))
+    assert meshio._read_obj_plain(indented.read_text(), indented) is None
+    a, b = meshio.read_obj(plain, with_unit=True), meshio.read_obj(indented, with_unit=True)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2] == "mm"
+    assert np.array_equal(a[0], V) and np.array_equal(a[1], F)
+    # mixed face sizes, slashes, a comment after a statement: line by line, the same meaning
+    mixed = tmp_path / "mixed.obj"
+    mixed.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3 4\nf 2/1 5/2 3/3 # tri\n")
+    assert meshio._read_obj_plain(mixed.read_text(), mixed) is None
+    Vm, Fm = meshio.read_obj(mixed)
+    assert Fm.tolist() == [[0, 1, 2, 3], [1, 4, 2, -1]]
