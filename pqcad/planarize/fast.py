@@ -131,7 +131,7 @@ from pqcad.errors import InputError
 from pqcad.geometry.differential import cross
 from pqcad.mesh.metrics import absolute_planarity, diagonal_planarity, relative_planarity
 from pqcad.planarize.deviation import DEFAULT_DEVIATION
-from pqcad.planarize.sweep import SweepOptions, presweep
+from pqcad.planarize.sweep import SweepOptions, diagonal_gaps, presweep
 from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome, corner_sines
 
 __all__ = ["planarize", "prepare", "solve", "Problem", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry",
@@ -151,6 +151,7 @@ _REF_ANCHOR = 0.1  # without a surface: pull to the input positions, relative to
 _MAX_STEP = 0.5  # largest vertex move per step, in mean edge lengths
 _CORNER_DEG = 30.0  # boundary turning angle above which a boundary vertex is a corner
 _SWEEP_FROM = 2.0  # projection sweeps run when the input is farther than this times the tolerance from planar
+_SWEEP_ESTIMATE = 0.95  # the sweeps' target on an estimated measure (relative planarity), times the tolerance
 _SWEPT_SOFT = 1.0  # after the sweeps the soft terms weigh this times the planarity term left
 _HALVINGS = 30  # step halvings before a step that folds a quad is given up
 #: the smallest scale of a quad's residual, times its diagonals' length sum to the power of the
@@ -1174,8 +1175,14 @@ class _Run:
         if o.sweeps <= 0 or pb.surface is not None or pb.boundary is not None or pb.controls \
                 or self.pmax <= _SWEEP_FROM * pb.tol or pb.kind == "absolute":
             return
-        target = _MARGIN * pb.tol if pb.kind == "diagonal" else 0.0
-        Y, k, _ = presweep(self.X, pb.Fq, pb.freef, target, SweepOptions(max_sweeps=int(o.sweeps)))
+        # the sweeps stop at the target (the run's check confirms it with the metrics): on the
+        # diagonal planarity they close, or on the relative planarity estimated from it
+        ratio = None
+        if pb.kind == "relative":
+            dp = diagonal_gaps(self.X, pb.Fq)[2]
+            ratio = np.divide(self.pv, dp, out=np.ones_like(dp), where=dp > 0)
+        target = (1.0 if pb.kind == "diagonal" else _SWEEP_ESTIMATE) * pb.tol
+        Y, k, _ = presweep(self.X, pb.Fq, pb.freef, target, SweepOptions(max_sweeps=int(o.sweeps)), ratio)
         if k == 0:
             return
         chk, rows = self.guard.assess(Y) if self.guard.enabled else (None, [])

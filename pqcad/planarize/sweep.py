@@ -17,6 +17,7 @@ planarity; the fast planariser therefore runs them only when there is no design 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,12 +36,15 @@ class SweepOptions:
     omega : float in (0, 2): over-relaxation of the averaged moves
     stall : float in (0, 1): stop when ``stall_every`` sweeps lower the max gap by less than this share
     stall_every : int
+    finish : int: past a stall, sweeps go on when their rate says the target is at most this
+        many sweeps away
     """
 
     max_sweeps: int = 60
     omega: float = 1.6
     stall: float = 0.15
     stall_every: int = 4
+    finish: int = 12
 
 
 def diagonal_gaps(X, Fq):
@@ -95,8 +99,8 @@ def sweep_operator(Fq, free, n):
     return sp.csr_matrix((data, (idx, np.repeat(np.arange(m), 4))), shape=(n, m))
 
 
-def presweep(X, Fq, free, target, options: SweepOptions | None = None):
-    """Sweep ``X`` until its max diagonal planarity is at most ``target`` or stalls.
+def presweep(X, Fq, free, target, options: SweepOptions | None = None, ratio=None):
+    """Sweep ``X`` until its max diagonal planarity (times ``ratio``) is at most ``target`` or stalls.
 
     Parameters
     ----------
@@ -105,24 +109,37 @@ def presweep(X, Fq, free, target, options: SweepOptions | None = None):
     free : (n,) float: 1 where a vertex may move, 0 where it is held
     target : float: stop once the max diagonal planarity is at most this
     options : SweepOptions, optional
+    ratio : (m,) float, optional: per quad, the run's measure over the diagonal planarity (the
+        relative planarity's, at the start): the sweeps then stop on that measure's estimate
 
     Returns
     -------
     Y : (n, 3) float: the swept positions
     sweeps : int: sweeps done
-    history : list of float: the max diagonal planarity before each sweep and at the end
+    history : list of float: the max diagonal planarity (times ``ratio``) before each sweep and at the end
     """
     o = options if options is not None else SweepOptions()
     Y = np.array(X, dtype=float, copy=True)
     B = sweep_operator(Fq, np.asarray(free, float), len(Y)) * o.omega
+    w = 1.0 if ratio is None else np.asarray(ratio, float)
     s, N, pl = diagonal_gaps(Y, Fq)
-    hist = [float(pl.max(initial=0.0))]
+    hist = [float((pl * w).max(initial=0.0))]
     k = 0
     while k < o.max_sweeps and hist[-1] > target:
         Y += B @ ((0.5 * s)[:, None] * N)
         s, N, pl = diagonal_gaps(Y, Fq)
-        hist.append(float(pl.max(initial=0.0)))
+        hist.append(float((pl * w).max(initial=0.0)))
         k += 1
-        if k >= o.stall_every and hist[-1] > (1.0 - o.stall) * hist[-1 - o.stall_every]:
+        if k >= o.stall_every and hist[-1] > (1.0 - o.stall) * hist[-1 - o.stall_every] \
+                and not _finishing(hist, target, o):
             break
     return Y, k, hist
+
+
+def _finishing(hist, target, o):
+    """Slow sweeps go on when their last rate says they reach ``target`` within
+    ``o.finish`` more: a few array operations each, against a Gauss-Newton step."""
+    q = (hist[-1] / hist[-1 - o.stall_every]) ** (1.0 / o.stall_every) if hist[-1 - o.stall_every] > 0 else 1.0
+    if not (0.0 < q < 1.0) or not (target > 0.0):
+        return False
+    return math.log(target / hist[-1]) / math.log(q) <= o.finish
