@@ -14,13 +14,17 @@ UMBILIC_MARKERS = {"lemon": ("o", "#2ca02c"), "star": ("*", "#ff7f0e"), "monstar
                    "unknown": ("x", "black")}
 
 
-def _figure(ncols=2, size=(13, 6)):
+def figure(ncols=2, size=(13, 6)):
+    """``(pyplot, a new figure of size inches)`` on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
     return plt, plt.figure(figsize=size)
+
+
+_figure = figure  # the name inside the package
 
 
 def save_png(fig, path, protect=()) -> Path:

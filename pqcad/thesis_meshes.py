@@ -71,7 +71,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pqcad.mesh.metrics import _quad_corner_distances
+from pqcad.mesh.metrics import quad_corner_distances
 
 __all__ = [
     "THESIS_ITERATIONS",
@@ -118,7 +118,7 @@ def thesis_relative_planarity(V, F):
     if len(q) == 0:
         return rp
     P = V[F[q, :4]]
-    d = _quad_corner_distances(P)
+    d = quad_corner_distances(P)
     d02 = np.linalg.norm(P[:, 2] - P[:, 0], axis=1)
     d13 = np.linalg.norm(P[:, 3] - P[:, 1], axis=1)
     other = 0.5 * np.stack([d13, d02, d13, d02], axis=1)

@@ -121,3 +121,32 @@ def test_the_contract_fails_on_a_wrong_import(tmp_path, wrong):
     assert any(b.startswith("pqcad.cad.io imports") for b in breaches), breaches
     (pkg / "cad" / "io.py").write_text("def read():\n    return 1\n")
     assert not contract_breaches(import_graph(pkg))
+
+
+def private_imports(root: Path, package: str = "pqcad") -> list:
+    """``module: name`` for every private name (``_x``) a module imports from another top-level
+    package of ``package`` (a package's private names are its own)."""
+    out = []
+    for p in sorted(root.rglob("*.py")):
+        mod = _module_name(p, root, package)
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and \
+                    node.module.startswith(package + ".") and _top(node.module) != _top(mod):
+                out += [f"{mod}: {node.module}.{a.name}" for a in node.names
+                        if a.name.startswith("_") and not a.name.startswith("__")]
+    return out
+
+
+def test_no_private_name_crosses_a_package():
+    assert private_imports(ROOT / "pqcad") == []
+
+
+def test_the_private_check_fails_on_a_private_import(tmp_path):
+    pkg = tmp_path / "pqcad"
+    (pkg / "mesh").mkdir(parents=True)
+    (pkg / "fabricate").mkdir()
+    for f in ("__init__.py", "mesh/__init__.py", "fabricate/__init__.py"):
+        (pkg / f).write_text("")
+    (pkg / "fabricate" / "panels.py").write_text("def f():\n    from pqcad.mesh import _faces, edges\n")
+    (pkg / "mesh" / "io.py").write_text("from pqcad.mesh import _faces\n")  # its own package: allowed
+    assert private_imports(pkg) == ["pqcad.fabricate.panels: pqcad.mesh._faces"]

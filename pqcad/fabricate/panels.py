@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from pqcad.errors import InputError
-from pqcad.mesh import _faces, _vertices, face_sizes, half_edges, validate
+from pqcad.mesh import as_faces, as_vertices, face_sizes, half_edges, validate
 from pqcad.mesh.metrics import absolute_planarity, relative_planarity
 from pqcad.units import METRES_PER_UNIT, canonical_unit
 
@@ -381,7 +381,7 @@ def build_panels(V, F, thickness, options: PanelOptions | None = None, normals=N
     opt = options or PanelOptions()
     if legacy:
         opt = PanelOptions(**{**opt.__dict__, **legacy})
-    V, F = _vertices(V), _faces(F)
+    V, F = as_vertices(V), as_faces(F)
     validate(V, F)
     ctx = _Context(thickness, opt, normals)
     if not rejects:

@@ -69,7 +69,7 @@ __all__ = [
 # ----------------------------------------------------------------------------------------
 # face array helpers
 # ----------------------------------------------------------------------------------------
-def _faces(F):
+def as_faces(F):
     """Return ``F`` as a 2-D int64 array (no validation beyond shape/dtype)."""
     F = np.asarray(F)
     if F.ndim == 1 and F.size == 0:
@@ -84,9 +84,15 @@ def _faces(F):
     return F.astype(np.int64, copy=False)
 
 
-def _vertices(V):
+_faces = as_faces  # the name inside the package
+
+
+def as_vertices(V):
     """Return ``V`` as a float64 array (no validation)."""
     return np.asarray(V, dtype=np.float64)
+
+
+_vertices = as_vertices  # the name inside the package
 
 
 def face_sizes(F):
@@ -166,7 +172,7 @@ def face_lists(F):
     return [[int(i) for i in row if i >= 0] for row in F.tolist()]
 
 
-def _corner_table(F):
+def corner_table(F):
     """Per-corner index arrays of a padded face array.
 
     Returns
@@ -190,6 +196,11 @@ def _corner_table(F):
 # ----------------------------------------------------------------------------------------
 # validation
 # ----------------------------------------------------------------------------------------
+
+
+_corner_table = corner_table  # the name inside the package
+
+
 def validate(V, F, path=None):
     """Check that ``(V, F)`` is a usable oriented, edge-manifold polygon mesh.
 
@@ -341,7 +352,7 @@ _EDGE_MAPS: dict = {}
 _EDGE_MAPS_KEPT = 4
 
 
-def _edge_map(F):
+def edge_map(F):
     """Unique undirected edges and, for each half-edge, the index of its edge.
 
     Returns ``(E, inv, H, face, pos)``, read-only arrays (kept for the same faces' next call)."""
@@ -354,6 +365,9 @@ def _edge_map(F):
             _EDGE_MAPS.pop(next(iter(_EDGE_MAPS)))
         _EDGE_MAPS[key] = hit
     return hit
+
+
+_edge_map = edge_map  # the name inside the package
 
 
 def _readonly(a):

@@ -73,9 +73,12 @@ def _dot(a, b):
     return np.einsum("...i,...i->...", a, b)
 
 
-def _angle(a, b):
+def vector_angle(a, b):
     """Angle between vectors (robust atan2 form), 0 if either is zero."""
     return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), _dot(a, b))
+
+
+_angle = vector_angle  # the name inside the package
 
 
 def _quad_points(V, F, s):
@@ -83,7 +86,7 @@ def _quad_points(V, F, s):
     return q, V[F[q, :4]]
 
 
-def _quad_corner_distances(P):
+def quad_corner_distances(P):
     """(mq, 4) distance of each corner of quads ``P`` (mq, 4, 3) to the other three's plane."""
     A = np.roll(P, -1, axis=1)  # p_{i+1}
     B = np.roll(P, -2, axis=1)  # p_{i+2}
@@ -96,6 +99,9 @@ def _quad_corner_distances(P):
     # three (nearly) collinear corners: their plane is no reference (it turns freely about
     # their line); the other corners' distances measure the quad, this one counts 0
     return np.divide(num, den, out=np.zeros_like(num), where=ok & (den > 0))
+
+
+_quad_corner_distances = quad_corner_distances  # the name inside the package
 
 
 def _polygon_plane_distances(V, F, s, sel):
@@ -251,7 +257,7 @@ def face_continuity(V, F):
     return fc
 
 
-def _vertex_classes(V, F):
+def vertex_classes(V, F):
     """valence, is-boundary and number of incident faces per vertex."""
     n = len(V)
     E = edges(F)
@@ -261,6 +267,9 @@ def _vertex_classes(V, F):
     bnd[E[EF[:, 1] < 0].ravel()] = True
     nf = np.bincount(F[F >= 0], minlength=n)
     return val, bnd, nf
+
+
+_vertex_classes = vertex_classes  # the name inside the package
 
 
 def edge_continuity(V, F):

@@ -91,7 +91,7 @@ def estimate_job(surface, panel, levels, crude_F=None) -> dict:
     -------
     dict: panels, crude_faces, faces, memory_bytes, area
     """
-    from pqcad.topology import _iso_length
+    from pqcad.topology import iso_length
 
     check_levels(levels)
     area = float(surface.area)
@@ -107,8 +107,8 @@ def estimate_job(surface, panel, levels, crude_F=None) -> dict:
         crude = 0.0
         for face in getattr(surface, "faces", [surface]):  # a shell: face by face
             with np.errstate(over="ignore", invalid="ignore"):
-                nu = max(1.0, float(np.rint(_div(_iso_length(face, 0), edge))))
-                nv = max(1.0, float(np.rint(_div(_iso_length(face, 1), edge))))
+                nu = max(1.0, float(np.rint(_div(iso_length(face, 0), edge))))
+                nv = max(1.0, float(np.rint(_div(iso_length(face, 1), edge))))
             crude = crude + _mul(nu, nv)
         faces = _mul(crude, 4.0 ** int(levels))
     return {"panels": float(panels), "crude_faces": crude, "faces": float(faces),

@@ -98,8 +98,8 @@ import numpy as np
 
 from pqcad.errors import InputError
 from pqcad.io_util import write_text
-from pqcad.mesh import _corner_table, _faces, edge_faces, edges, face_sizes, validate
-from pqcad.mesh.metrics import _angle, _vertex_classes
+from pqcad.mesh import corner_table, as_faces, edge_faces, edges, face_sizes, validate
+from pqcad.mesh.metrics import vector_angle, vertex_classes
 from pqcad.planarize.nofold import FoldGuard, FoldSummary, Guard
 
 __all__ = [
@@ -217,7 +217,7 @@ def prepare_mesh(V, F, tolerance, kind, fixed):
         raise InputError(f"kind must be 'relative', 'absolute' or 'diagonal', got {kind!r}")
     validate(V, F)
     V = np.array(V, dtype=np.float64)
-    F = _faces(F).copy()
+    F = as_faces(F).copy()
     s = face_sizes(F)
     quads = np.flatnonzero(s == 4)
     ignored = np.flatnonzero(s != 4)
@@ -324,7 +324,7 @@ def auto_time_step(V, F, mass=1.0, damping=1.0, edge_stiffness=0.0, fixed=None):
     dt : float in (0, 1]
     """
     V = np.asarray(V, dtype=np.float64)
-    F = _faces(F)
+    F = as_faces(F)
     Fq = F[face_sizes(F) == 4][:, :4]
     cab = _perimeter_edges(F) if edge_stiffness > 0 else None
     return _auto_dt(V, Fq, cab, float(mass), float(damping) - 1.0, float(edge_stiffness),
@@ -391,13 +391,13 @@ class PlanarityMonitor:
         self.continuity = continuity
         n = len(V0)
         if continuity:
-            self.face, _, self.cur, self.nxt, self.prv = _corner_table(F)
+            self.face, _, self.cur, self.nxt, self.prv = corner_table(F)
             E = edges(F)
             EF = edge_faces(F)
             inner = EF[:, 1] >= 0
             self.ef = EF[inner]
             self.ei = E[inner]
-            val, bnd, nf = _vertex_classes(self.V0, F)
+            val, bnd, nf = vertex_classes(self.V0, F)
             v = val.astype(np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
                 ideal = np.where(~bnd, 2 * np.pi / v,
@@ -423,10 +423,10 @@ class PlanarityMonitor:
         if self.continuity:
             if len(self.ef):
                 N = self._normals(V)
-                fc = float(np.degrees(_angle(N[self.ef[:, 0]], N[self.ef[:, 1]]).max()))
+                fc = float(np.degrees(vector_angle(N[self.ef[:, 0]], N[self.ef[:, 1]]).max()))
             else:
                 fc = 0.0
-            ang = _angle(V[self.nxt] - V[self.cur], V[self.prv] - V[self.cur])
+            ang = vector_angle(V[self.nxt] - V[self.cur], V[self.prv] - V[self.cur])
             ec = float(np.degrees(np.abs(ang - self.ideal_c).max()))
         mrp, map_ = float(rp.max()), float(ap.max())
         return {"iteration": int(iteration), "residual_pct": 100.0 * mrp,

@@ -403,7 +403,7 @@ def _boundary_topology(F, n):
     1 boundary, 2 corner = boundary vertex with one face) and each boundary vertex's
     previous and next vertex along its boundary loop (``-1`` elsewhere; a vertex on two
     loops, a pinch, keeps the first)."""
-    E, inv, H, _, _ = _mesh._edge_map(F)
+    E, inv, H, _, _ = _mesh.edge_map(F)
     Hb = H[np.bincount(inv, minlength=len(E))[inv] == 1]  # boundary half-edges, face orientation
     kind = np.zeros(n, np.int64)
     kind[Hb[:, 0]] = 1
@@ -619,7 +619,7 @@ def _check_mesh(V, F, fixed):
         raise InputError("vertex coordinates are not numbers")
     V = V.astype(np.float64)
     _mesh.validate(V, F)
-    F = _mesh._faces(F)
+    F = _mesh.as_faces(F)
     n = len(V)
     s = _mesh.face_sizes(F)
     quads = s == 4

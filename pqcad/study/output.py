@@ -28,9 +28,9 @@ def pareto(points) -> list:
 def plot_study(rows, path) -> Path:
     """Panel count against max distance and against max rp, one marker per job (colour: the
     tolerance, shape: the layout, hollow: target missed), the Pareto front ringed and joined."""
-    from pqcad.report import _figure, save_png
+    from pqcad.report import figure, save_png
 
-    plt, fig = _figure(size=(13, 5.5))
+    plt, fig = figure(size=(13, 5.5))
     done = [r for r in rows if not r.failed and r.max_rp is not None and r.max_distance is not None]
     tols = list(dict.fromkeys(r.tolerance for r in rows))
     lays = list(dict.fromkeys(r.layout for r in rows))

@@ -68,7 +68,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from pqcad.errors import InputError
-from pqcad.mesh import _corner_table, _edge_map, _faces, _vertices, validate
+from pqcad.mesh import corner_table, edge_map, as_faces, as_vertices, validate
 
 __all__ = [
     "NAKED_MODES",
@@ -166,8 +166,8 @@ class _Topo:
     """Adjacency of one mesh needed by a Catmull-Clark step (computed once per step)."""
 
     def __init__(self, F, n):
-        face, pos, cur, nxt, _ = _corner_table(F)
-        E, inv, _, _, _ = _edge_map(F)
+        face, pos, cur, nxt, _ = corner_table(F)
+        E, inv, _, _, _ = edge_map(F)
         m = F.shape[0]
         self.n, self.m = n, m
         self.face, self.pos, self.cur, self.nxt = face, pos, cur, nxt
@@ -315,7 +315,7 @@ def vertex_kind(V, F, corners=None):
         2 for corner vertices (:func:`pqcad.mesh.corner_vertices`) and ``corners``, 1 for
         other boundary vertices, 0 otherwise (interior and unused vertices).
     """
-    V, F = _vertices(V), _faces(F)
+    V, F = as_vertices(V), as_faces(F)
     n = len(V)
     topo = _Topo(F, n)
     extra = _corner_mask(corners, n, "loose", topo)
@@ -361,7 +361,7 @@ def _step(V, F, naked, attrs, corners, linear=False):
 
 def _prepare(V, F, naked, attrs):
     validate(V, F)
-    V, F = _vertices(V), _faces(F)
+    V, F = as_vertices(V), as_faces(F)
     naked = _check_naked(naked)
     A = _check_attrs(attrs, len(V))
     return V, F, naked, A

@@ -45,13 +45,16 @@ def _arclength_params(surface, along: int, fixed: float, n_div: int, samples: in
     return np.interp(target, s, t), float(s[-1])
 
 
-def _iso_length(surface, along: int, n_lines: int = 5) -> float:
+def iso_length(surface, along: int, n_lines: int = 5) -> float:
     u0, u1, v0, v1 = surface.bounds
     lens = []
     for f in np.linspace(0.1, 0.9, n_lines):
         fixed = (v0 + f * (v1 - v0)) if along == 0 else (u0 + f * (u1 - u0))
         lens.append(_arclength_params(surface, along, fixed, 1)[1])
     return float(np.mean(lens))
+
+
+_iso_length = iso_length  # the name inside the package
 
 
 def grid_layout(surface, panel_size: float, levels: int, options=None):
