@@ -268,7 +268,7 @@ def scale_table(sizes, budget, names=None):
         if run is not None:
             run(V, F, 1e-2, budget)
     rows = []
-    last = {}  # libigl cannot be stopped: (quads, seconds) of its cells at the last size
+    last = {}  # libigl cannot be stopped: (quads, seconds) of its cells at the earlier sizes
     for n in sizes:
         V, F = hypar_grid(n)
         start = float(np.max(metrics.diagonal_planarity(V, F)[0]))
@@ -286,7 +286,7 @@ def _cells(key, name, run, V, F, budget, last):
         if cells and (cells[-1] is None or not cells[-1][2]):
             cells.append(None)
             continue
-        if key == "libigl" and _too_long(last.get(i), cells, len(F), budget):
+        if key == "libigl" and _too_long(last.get(i, []), cells, len(F), budget):
             cells.append((budget, None, False, None))
             continue
         t = time.perf_counter()
@@ -295,17 +295,23 @@ def _cells(key, name, run, V, F, budget, last):
         chk = check(V, np.asarray(W, float), F)
         cells.append((sec, its, chk[0] <= tol, chk))
         if key == "libigl":
-            last[i] = (len(F), sec)
+            last.setdefault(i, []).append((len(F), sec))
         print(f"  {len(F):7d} quads {name:14s} {tol:g}: {sec:7.2f} s, {its} iterations, max diagonal "
               f"planarity {chk[0]:.2e}, closeness {chk[1]:.3g}, edge ratio {chk[2]:.3f}, folded {chk[3]}",
               file=sys.stderr, flush=True)
     return cells
 
 
-def _too_long(prev_size, cells, n, budget):
+def _too_long(prev, cells, n, budget):
     """libigl runs to the end: skip a cell whose estimate (the same target at the last size
-    scaled by the size, or ten times the looser target) is over the budget."""
-    est = prev_size[1] * n / prev_size[0] if prev_size else 0.0
+    scaled by the size, to the power seen between the last two sizes, 1 to 3; or ten times
+    the looser target) is over the budget. ``prev``: (quads, seconds) of the earlier sizes."""
+    est = 0.0
+    if prev:
+        (n1, t1), power = prev[-1], 1.0
+        if len(prev) > 1 and prev[-2][1] > 0 and n1 > prev[-2][0]:
+            power = min(3.0, max(1.0, math.log(t1 / prev[-2][1]) / math.log(n1 / prev[-2][0])))
+        est = t1 * (n / n1) ** power
     if cells:
         est = max(est, 10.0 * cells[-1][0])
     return est > budget
