@@ -151,6 +151,8 @@ _REF_ANCHOR = 0.1  # without a surface: pull to the input positions, relative to
 _MAX_STEP = 0.5  # largest vertex move per step, in mean edge lengths
 _CORNER_DEG = 30.0  # boundary turning angle above which a boundary vertex is a corner
 _SWEEP_FROM = 2.0  # projection sweeps run when the input is farther than this times the tolerance from planar
+_CG_TOL = 1e-4  # the CG's relative residual per step (FastOptions.cg_tol None) with a surface, boundary or control
+_CG_TOL_ALONE = 1e-2  # the same on a mesh alone
 _SWEEP_ESTIMATE = 0.95  # the sweeps' target on an estimated measure (relative planarity), times the tolerance
 _SWEPT_SOFT = 1.0  # after the sweeps the soft terms weigh this times the planarity term left
 _HALVINGS = 30  # step halvings before a step that folds a quad is given up
@@ -211,7 +213,10 @@ class FastOptions:
     damping : float > 0
         Initial Levenberg-Marquardt damping, relative to the soft terms.
     cg_tol, cg_max_iter
-        Relative residual and iteration cap of the conjugate-gradient solve per step.
+        Relative residual and iteration cap of the conjugate-gradient solve per step;
+        ``cg_tol`` None: 1e-2 on a mesh alone (no surface, boundary or control: an inexact
+        Gauss-Newton step, the merit test keeps it a descent; 1.5x faster at 100,000 quads),
+        1e-4 otherwise.
     soft_start : float in (0, 1]
         Weight of the soft terms relative to planarity at the first step (the
         continuation lowers it from there). 1 = the two balanced; 0.1 saves a step on a
@@ -233,7 +238,7 @@ class FastOptions:
     boundary_weight: float = 10.0
     control_weight: float = 1.0
     damping: float = 1e-3
-    cg_tol: float = 1e-4
+    cg_tol: float | None = None
     cg_max_iter: int = 200
     soft_start: float = 1.0
     sweeps: int = 60
@@ -258,9 +263,11 @@ class FastOptions:
         for name, what, zero in (("fairness", "fairness weight", True), ("closeness", "closeness weight", True),
                                  ("boundary_weight", "boundary weight", True),
                                  ("control_weight", "control weight", True),
-                                 ("damping", "damping", False), ("cg_tol", "cg_tol", False),
+                                 ("damping", "damping", False),
                                  ("soft_start", "soft_start", False)):
             setattr(out, name, _check_positive(getattr(self, name), what, allow_zero=zero))
+        if self.cg_tol is not None:
+            out.cg_tol = _check_positive(self.cg_tol, "cg_tol")
         for name, low in (("max_iter", 1), ("cg_max_iter", 1), ("sweeps", 0)):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < low:
@@ -941,6 +948,8 @@ class _Run:
         self.notes = list(pb.notes)
         self.st = {}
         self.soft, self.lm = o.soft_start, 1.0  # soft-term weight (continuation), LM damping multiplier
+        alone = pb.surface is None and pb.boundary is None and not pb.controls
+        self.cg_tol = o.cg_tol if o.cg_tol is not None else _CG_TOL_ALONE if alone else _CG_TOL
         self.wood, self.wood_soft = None, 0.0  # the last factorisation of the face system, its soft weight
 
     # ------------------------------------------------------------------ state
@@ -1057,15 +1066,15 @@ class _Run:
 
         ncg, delta, done = 0, None, False
         if not exact:
-            delta, ncg, done = _pcg(matvec, -sy.b, _BlockJacobi(K, G, pb).apply, o.cg_tol, _JACOBI_CG)
+            delta, ncg, done = _pcg(matvec, -sy.b, _BlockJacobi(K, G, pb).apply, self.cg_tol, _JACOBI_CG)
         elif self.wood is not None and self.soft * _STALE_RATIO >= self.wood_soft:
             # factor once, update: the last factorisation (a few weights ago, at an earlier
             # iterate) preconditions this step unless CG needs too many iterations with it
             limit = _STALE_CG_LARGE if len(pb.Fq) >= _LARGE else _STALE_CG
-            delta, ncg, done = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, limit, give_up=True)
+            delta, ncg, done = _pcg(matvec, -sy.b, self.wood.apply, self.cg_tol, limit, give_up=True)
         if not done:
             self.wood, self.wood_soft = _Woodbury(_free_inv3(K, pb.freef), G, Jm, pb), self.soft
-            delta, k, _ = _pcg(matvec, -sy.b, self.wood.apply, o.cg_tol, o.cg_max_iter, delta)
+            delta, k, _ = _pcg(matvec, -sy.b, self.wood.apply, self.cg_tol, o.cg_max_iter, delta)
             ncg += k
         step = float(np.sqrt(np.max(_dot(delta, delta))))
         if step > _MAX_STEP:  # trust region: the linear models are local
