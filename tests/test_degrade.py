@@ -144,12 +144,23 @@ def test_panels_all_faces_bad_is_input_error(tmp_path, capfd, monkeypatch):
 
 
 @pytest.mark.slow
-def test_panelize_real_hull_degrades(tmp_path):
+@pytest.mark.xdist_group("wigley-1-30")  # one worker runs both users of the job, one after the other
+def test_panelize_real_hull_degrades(shared_panelize):
     """The Wigley hull at 1/30 of its size, every other default: the job reaches 1 % (exit 0),
     every face a valid panel solid, none rejected, no rejects file. (Rejects themselves, the
-    degraded end, are the bad mesh's above: the hull gives none.)"""
-    out = tmp_path / "w"
-    p = run("panelize", REAL / "dealii_wigley.step", "-o", out, "--panel-size", "0.0841m", "-q")
+    degraded end, are the bad mesh's above: the hull gives none.)
+
+    The job is tests/test_layout.py's Wigley run, run once a session (``shared_panelize``):
+    the hull's IGES copy (the same points as the STEP file's, fixtures/real/README.md), at
+    exactly 1/30 (0.08408 m; 0.0841 m before) with the default 1 % given by name. The file's
+    format does not matter to what is asserted here (tests/test_workflow.py runs the STEP file
+    end to end)."""
+    from pqcad.cad import load_surface
+
+    path = REAL / "dealii_wigley.iges"
+    panel = load_surface(path).size / 30.0
+    p = shared_panelize(path, "--panel-size", repr(panel), "--tolerance", "1%", "-q", timeout=300)
+    out = p.out
     assert p.returncode == 0, p.stderr
     rep = json.loads((out / "report.json").read_text())
     rj = rep["rejects"]
@@ -367,12 +378,13 @@ def test_build_panels_reject_reasons_and_ids():
 # ----------------------------------------------------------------------------- every real file ends with panels
 # (OptiWISE's largest face is its face 3: tests/test_layout.py's end-to-end run of it checks the same)
 REAL_FILES = [pytest.param("dealii_goteborg.step", 0, marks=pytest.mark.slow),
-              pytest.param("hullmod_rhino_hull.igs", 0, marks=pytest.mark.slow),
+              pytest.param("hullmod_rhino_hull.igs", 0,  # the job of tests/test_layout.py's hard hull test
+                           marks=[pytest.mark.slow, pytest.mark.xdist_group("hullmod-1-30")]),
               pytest.param("dealii_DTMB-5415_bulbous_bow.iges", 3, marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("name,code", REAL_FILES)
-def test_real_file_ends_with_panels_near_the_surface(tmp_path, name, code):
+def test_real_file_ends_with_panels_near_the_surface(shared_panelize, name, code):
     """Largest freeform face, panel 1/30 of its size, default layout, 1 %: every panel written
     as a valid solid, none rejected, the mesh within 5 % of the panel size of the surface.
 
@@ -385,13 +397,14 @@ def test_real_file_ends_with_panels_near_the_surface(tmp_path, name, code):
     them: exit 3, every panel still written under the NOT-REACHED names, no plain
     ``planar.obj`` / ``panels.step``, and the shortfall listed: the faces beyond the tolerance
     counted on stderr, flagged in the schedule, and NOT-REACHED.txt saying so. (The slower
-    files run in scripts/bench_fixtures_real.py.)"""
+    files run in scripts/bench_fixtures_real.py.) The job runs once a session
+    (``shared_panelize``): hullmod's is tests/test_layout.py's hard hull job, the same command."""
     from pqcad.cad import load_surface
 
     s = load_surface(REAL / name)
     panel = s.size / 30.0
-    out = tmp_path / "o"
-    p = run("panelize", REAL / name, "-o", out, "--panel-size", repr(panel), "-q")
+    p = shared_panelize(REAL / name, "--panel-size", repr(panel), "-q", timeout=300)
+    out = p.out
     assert p.returncode == code, p.stderr
     rep = json.loads((out / "report.json").read_text())
     assert rep["rejects"]["count"] == 0 and not (out / "rejects.obj").exists(), rep["rejects"]

@@ -298,7 +298,8 @@ def test_auto_on_a_narrow_face_keeps_the_flatter_at_the_same_panels():
 
 
 @pytest.mark.slow
-def test_wigley_hull_default_layout_end_to_end(tmp_path):
+@pytest.mark.xdist_group("wigley-1-30")  # one worker runs both users of the job, one after the other
+def test_wigley_hull_default_layout_end_to_end(shared_panelize):
     """``pqcad panelize`` with the default layout on the Wigley hull at 1/30 of its size, 1 %.
 
     Near the keel-stem corners the keel and the stem lie in the centre plane and the hull is
@@ -308,32 +309,32 @@ def test_wigley_hull_default_layout_end_to_end(tmp_path):
     keel and the stem at 45 deg; the curvature-aligned lattice at the panels follows them
     and its boundary ring closes the corners with triangles: exit 0 at 1 %, every panel
     valid and within 5 % of the panel of the surface (the outcome is asserted, not the layout
-    auto keeps).
+    auto keeps). The job runs once a session (``shared_panelize``): tests/test_degrade.py's
+    real-hull test is the same command.
     """
     path = REAL / "dealii_wigley.iges"
     s = pqcad.load(path)
     panel = s.size / 30.0
-    out = tmp_path / "wigley"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
-                        repr(panel), "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
+    r = shared_panelize(path, "--panel-size", repr(panel), "--tolerance", "1%", "-q", timeout=600)
     assert r.returncode == 0, r.stderr + r.stdout
-    rep = json.loads((out / "report.json").read_text())
-    _assert_panels_ok(out, rep, s, panel)
+    rep = json.loads((r.out / "report.json").read_text())
+    _assert_panels_ok(r.out, rep, s, panel)
 
 
 @pytest.mark.slow
-def test_hard_hull_default_layout_end_to_end(tmp_path):
+@pytest.mark.xdist_group("hullmod-1-30")  # one worker runs both users of the job, one after the other
+def test_hard_hull_default_layout_end_to_end(shared_panelize):
     """hullmod at 1/30 of its size with every other default (1 %): exit 0, rp <= 1 %, every
     panel simple in its plane, within 5 % of the panel of the surface (the iso-grid: 13 %).
     Which route step 4 takes there (the default deviation, or the widened one) differs between
-    machines in the last bits: the outcome is asserted, not the route."""
+    machines in the last bits: the outcome is asserted, not the route. The job runs once a
+    session (``shared_panelize``): tests/test_degrade.py's hullmod case is the same command."""
     path = REAL / "hullmod_rhino_hull.igs"
     s = pqcad.load(path)
     panel = s.size / 30.0
-    out = tmp_path / "hull"
-    r, rep = _panelize(path, out, "--panel-size", repr(panel))
+    r = shared_panelize(path, "--panel-size", repr(panel), "-q", timeout=600)
     assert r.returncode == 0, r.stderr + r.stdout
-    _assert_panels_ok(out, rep, s, panel)
+    _assert_panels_ok(r.out, json.loads((r.out / "report.json").read_text()), s, panel)
 
 
 @pytest.mark.slow

@@ -300,9 +300,12 @@ def test_t_junction_of_the_face_layout_is_propagated(tmp_path):
 
 @pytest.mark.slow
 def test_face_all_on_a_one_face_file_is_the_one_face_job(tmp_path):
+    """``--face all`` on a file of one face runs the one-face job: no shell in the report, the
+    same layout, as many panels. (The wave roof at 6 m panels, 80 of them: which path the
+    option takes does not depend on the panel size; 3 m before.)"""
     out_a, out_b = tmp_path / "a", tmp_path / "b"
     for out, extra in ((out_a, ["--face", "all"]), (out_b, [])):
-        assert cli.main(["panelize", str(FIX / "wave_roof.step"), "--panel-size", "3m", "-q", "-o", str(out), *extra]) == 0
+        assert cli.main(["panelize", str(FIX / "wave_roof.step"), "--panel-size", "6m", "-q", "-o", str(out), *extra]) == 0
     a, b = (json.loads((o / "report.json").read_text()) for o in (out_a, out_b))
     assert "shell" not in a and a["crude"]["layout"]["ran"] == b["crude"]["layout"]["ran"]
     assert a["panels"]["count"] == b["panels"]["count"]

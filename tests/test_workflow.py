@@ -88,8 +88,10 @@ def test_panelize_real_wigley_hull(tmp_path):
 
 
 def test_panelize_default_surface_runs_from_anywhere(tmp_path):
+    """No surface given, run from a folder outside the project: the bundled wave roof is found
+    (the smallest job, 6 m panels at one level: the panel size is not what is checked)."""
     out = tmp_path / "default"
-    p = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", "-o", str(out), "--panel-size", "4m",
+    p = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", "-o", str(out), "--panel-size", "6m",
                         "--levels", "1", "-q"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     rep = json.loads((out / "report.json").read_text())
@@ -98,6 +100,10 @@ def test_panelize_default_surface_runs_from_anywhere(tmp_path):
 
 @pytest.mark.slow
 def test_panelize_bad_inputs(tmp_path):
+    """A file with no freeform face, an output folder that is a file: exit 2, one line; an
+    unreachable tolerance with a tiny iteration cap: exit 3, the outputs marked NOT-REACHED
+    (on the smallest roof job, 6 m panels at one level; 4 m before: the size is not what is
+    checked)."""
     # a STEP with only a box: no usable face
     import cadquery as cq
 
@@ -113,7 +119,7 @@ def test_panelize_bad_inputs(tmp_path):
     assert p.returncode == 2 and "is a file" in p.stderr
     # an unreachable tolerance with a tiny iteration cap: exit 3, outputs marked
     out = tmp_path / "o3"
-    p = panelize(FIX / "wave_roof.step", "-o", out, "--panel-size", "4m", "--levels", "1",
+    p = panelize(FIX / "wave_roof.step", "-o", out, "--panel-size", "6m", "--levels", "1",
                  "--tolerance", "0.0001%", "--max-iter", "2")
     assert p.returncode == 3, p.stderr
     assert (out / "planar.NOT-REACHED.obj").exists() and (out / "NOT-REACHED.txt").exists()
@@ -199,10 +205,12 @@ def test_panelize_lpc_layout_on_the_wave_roof(tmp_path):
 @pytest.mark.slow
 def test_pipeline_result_matches_its_report_and_prints_the_step_table(tmp_path, capsys):
     """The front door from Python: a typed result whose figures are the report's, every step
-    timed with its peak memory (report.json timings_s), and the CLI prints the per-step table."""
+    timed with its peak memory (report.json timings_s), and the CLI prints the per-step table.
+    (On the wave roof at 6 m panels, 80 of them: what is checked does not depend on the panel
+    size; 3 m before.)"""
     from pqcad import cli, pipeline
 
-    r = pipeline.panelize_files(FIX / "wave_roof.step", tmp_path / "a", panel_size="3m", tolerance="1%",
+    r = pipeline.panelize_files(FIX / "wave_roof.step", tmp_path / "a", panel_size="6m", tolerance="1%",
                                 thickness="20mm")
     rep = json.loads((tmp_path / "a" / "report.json").read_text())
     assert isinstance(r, pipeline.PanelizeResult) and r.ok and r.status == rep["status"] == "ok"
@@ -214,7 +222,7 @@ def test_pipeline_result_matches_its_report_and_prints_the_step_table(tmp_path, 
     assert all(t[s] >= 0 for s in steps) and sum(t[s] for s in steps) <= t["total"] + 1e-6
     assert set(t["peak_mb"]) == set(steps) and min(t["peak_mb"].values()) > 50  # OCP alone is ~350 MB
     assert "steps" not in rep and "peak_mb" not in json.dumps({k: v for k, v in rep.items() if k != "timings_s"})
-    assert cli.main(["panelize", str(FIX / "wave_roof.step"), "-o", str(tmp_path / "b"), "--panel-size", "3m",
+    assert cli.main(["panelize", str(FIX / "wave_roof.step"), "-o", str(tmp_path / "b"), "--panel-size", "6m",
                      "--thickness", "20mm"]) == 0
     err = capsys.readouterr().err
     table = err[err.index("  step "):].splitlines()
