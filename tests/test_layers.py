@@ -150,3 +150,37 @@ def test_the_private_check_fails_on_a_private_import(tmp_path):
     (pkg / "fabricate" / "panels.py").write_text("def f():\n    from pqcad.mesh import _faces, edges\n")
     (pkg / "mesh" / "io.py").write_text("from pqcad.mesh import _faces\n")  # its own package: allowed
     assert private_imports(pkg) == ["pqcad.fabricate.panels: pqcad.mesh._faces"]
+
+
+def init_breaches(root: Path, max_lines: int = 60) -> list:
+    """The subpackage ``__init__.py`` files under ``root`` that do more than re-export: over
+    ``max_lines`` lines, or a statement other than the docstring, imports and ``__all__``
+    (``root``'s own, the top-level API with the lazy door to the kernel, is not counted)."""
+    out = []
+    for path in sorted(root.glob("*/**/__init__.py")):
+        text = path.read_text()
+        if text.count("\n") > max_lines:
+            out.append(f"{path.relative_to(root)}: {text.count(chr(10))} lines")
+        tree = ast.parse(text)
+        for i, node in enumerate(tree.body):
+            doc = i == 0 and isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
+            all_ = isinstance(node, ast.Assign) and [getattr(t, "id", "") for t in node.targets] == ["__all__"]
+            if not (doc or all_ or isinstance(node, (ast.Import, ast.ImportFrom))):
+                out.append(f"{path.relative_to(root)}:{node.lineno}: {type(node).__name__}")
+    return out
+
+
+def test_package_inits_only_re_export():
+    """Every package's ``__init__.py`` only re-exports (issue 28): the logic lives in modules."""
+    assert init_breaches(ROOT / "pqcad") == []
+
+
+def test_the_init_check_fails_on_logic(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text('"""A package."""\nfrom os import path\n\n__all__ = ["path"]\n')
+    assert init_breaches(tmp_path) == []
+    (pkg / "__init__.py").write_text('"""A package."""\nfrom os import path\n\n\ndef f():\n    return path\n')
+    assert init_breaches(tmp_path) == ["pkg/__init__.py:5: FunctionDef"]
+    (pkg / "__init__.py").write_text('"""A package."""\n' + "\n" * 70)
+    assert init_breaches(tmp_path) == ["pkg/__init__.py: 71 lines"]

@@ -1,9 +1,7 @@
-"""Numpy geometry with no kernel: B-spline evaluation, differential geometry, closed-form test surfaces."""
+"""Numpy geometry with no kernel: B-spline evaluation, differential geometry, closed-form test surfaces.
 
-import numpy as np
+This file only re-exports.
+"""
+from pqcad.geometry.thinning import spread
 
-
-def spread(P, k: int):
-    """At most ``k`` rows of ``P (n, ...)`` spread evenly from its first to its last (both kept)."""
-    n = len(P)
-    return P[np.unique(np.linspace(0, n - 1, min(n, k)).round().astype(int))]
+__all__ = ["spread"]

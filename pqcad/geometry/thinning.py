@@ -1,5 +1,5 @@
-"""Greedy thinning of points (numpy and a KD-tree): the seeds of the curvature-line network
-and the umbilic candidates merged."""
+"""Thinning of points (numpy and a KD-tree): the seeds of the curvature-line network and the
+umbilic candidates merged greedily; rows spread evenly (:func:`spread`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -25,3 +25,9 @@ def greedy_apart(P, order, distance, strict: bool = False) -> list:
             taken[i] = True
             chosen.append(i)
     return chosen
+
+
+def spread(P, k: int):
+    """At most ``k`` rows of ``P (n, ...)`` spread evenly from its first to its last (both kept)."""
+    n = len(P)
+    return P[np.unique(np.linspace(0, n - 1, min(n, k)).round().astype(int))]

@@ -22,7 +22,7 @@ import re
 import numpy as np
 
 from pqcad.errors import InputError, MeshError
-from pqcad.mesh import _faces, pad_faces, validate
+from pqcad.mesh.arrays import as_faces as _faces, pad_faces, validate
 
 __all__ = ["read_obj", "write_obj", "read_ply", "write_ply"]
 

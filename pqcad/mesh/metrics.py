@@ -44,7 +44,12 @@ from __future__ import annotations
 import numpy as np
 
 from pqcad.errors import InputError, MeshError
-from pqcad.mesh import _corner_table, _faces, _vertices, boundary_loops, edge_faces, edges, face_normals, face_sizes, valence, validate
+from pqcad.mesh.adjacency import boundary_loops, edge_faces, edges, valence
+from pqcad.mesh.arrays import as_faces as _faces
+from pqcad.mesh.arrays import as_vertices as _vertices
+from pqcad.mesh.arrays import corner_table as _corner_table
+from pqcad.mesh.arrays import face_sizes, validate
+from pqcad.mesh.ops import face_normals
 
 __all__ = [
     "absolute_planarity",

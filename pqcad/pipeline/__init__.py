@@ -16,13 +16,9 @@ results into lines.
 """
 from __future__ import annotations
 
-from pqcad.pipeline.panelize import PanelizeResult, panelize  # noqa: F401
+from pqcad.pipeline.panelize import PanelizeResult, panelize, panelize_files  # noqa: F401
 from pqcad.pipeline.params import (  # noqa: F401
     CheckParams, InfoParams, LpcParams, PanelizeParams, PanelsParams, PlanarizeParams, SubdivideParams,
     TopologyParams, UmbilicsParams)
 from pqcad.pipeline.steps import check, info, lpc, panels, planarize, subdivide, topology, umbilics  # noqa: F401
 
-
-def panelize_files(surface=None, outdir="pqcad-out", log=None, **options) -> PanelizeResult:
-    """:func:`panelize` from keywords as a user types them (``panel_size="1.5m"``, ``face=3``)."""
-    return panelize(PanelizeParams.parse({"surface": surface, "outdir": outdir, **options}), log=log)

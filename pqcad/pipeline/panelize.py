@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pqcad.pipeline.params import PanelizeParams
 from pqcad.pipeline.record import StepClock, Ticker
 from pqcad.topology.registry import LAYOUTS, job_crude
 
@@ -605,3 +606,7 @@ def _result(run, report, outdir) -> PanelizeResult:
         max_distance=float(d["d_pl"].max()), seconds=float(run.clock.total), steps_table=run.clock.table(),
         warnings=list(report.get("warnings", [])), report=report)
 
+
+def panelize_files(surface=None, outdir="pqcad-out", log=None, **options) -> PanelizeResult:
+    """:func:`panelize` from keywords as a user types them (``panel_size="1.5m"``, ``face=3``)."""
+    return panelize(PanelizeParams.parse({"surface": surface, "outdir": outdir, **options}), log=log)

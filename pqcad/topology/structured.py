@@ -101,7 +101,7 @@ def structured_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 
     ------
     LayoutError where no smoothing gives valid cells.
     """
-    from pqcad.topology import crude_edge_length, _guard_size
+    from pqcad.topology.grids import _guard_size, crude_edge_length
     from pqcad.topology import field as fd
 
     if surface.trimmed:
