@@ -11,14 +11,22 @@ from __future__ import annotations
 
 import numpy as np
 
+from pqcad import topology as topo
+from pqcad.cad import as_surface
 from pqcad.errors import InputError
-from pqcad.mesh import Mesh
+from pqcad.mesh import Mesh, pad_faces
+from pqcad.mesh.metrics import relative_planarity
+from pqcad.sketch.umbilics import find
+from pqcad.subdivision import onto_surface
+from pqcad.topology import crude_edge_length, has_collapsed_edge, iso_grid_layout
+from pqcad.topology.field import _arclength_knots
+from pqcad.topology.quadmesh import LayoutError, RingOptions, _simple
 from pqcad.topology.registry import crude_mesh  # noqa: F401 (step 2's front door, here as before)
+from pqcad.topology.star import _compact, star_layout
+from pqcad.topology.structured import structured_layout
 
 
 def _surface(surface):
-    from pqcad.cad import as_surface
-
     return as_surface(surface)
 
 
@@ -32,11 +40,7 @@ def lattice_crude(surface, panel_size: float, levels: int, kind: str = "auto", u
 def lpc_crude(surface, panel_size: float, levels: int, umbilics="auto", lines=None, **_) -> Mesh:
     """The ``lpc`` layout's crude mesh (:func:`pqcad.topology.lpc_layout`): ``umbilics``
     "auto" are found here; ``lines``: the evenly spaced network when traced already."""
-    from pqcad import topology as topo
-
     if isinstance(umbilics, str) and umbilics == "auto":
-        from pqcad.sketch.umbilics import find
-
         umbilics = find(surface)
     V, F, uv = topo.lpc_layout(surface, panel_size, levels, umbilics=umbilics, lines=lines)
     return Mesh(V, F, uv, {"ran": "lpc", "why": "traced-network layout asked for"})
@@ -44,8 +48,6 @@ def lpc_crude(surface, panel_size: float, levels: int, umbilics="auto", lines=No
 
 def _plain_grid_valid(s) -> bool:
     """An untrimmed face without collapsed edges: its iso-parametric grid is valid as it is."""
-    from pqcad.topology import has_collapsed_edge
-
     return not s.trimmed and not has_collapsed_edge(s)
 
 
@@ -121,8 +123,6 @@ def _signed_area(Q):
 def _pieces_ok(Q, pos, pieces) -> bool:
     """Every piece (indices into ``Q (k, 2)``, the polygon in its plane) simple and turning the
     polygon's way (``pos``: its signed area is positive): the cut runs inside the polygon."""
-    from pqcad.topology.quadmesh import _simple
-
     return all(_simple(Q[p]) and (_signed_area(Q[p]) > 0) == pos for p in pieces)
 
 
@@ -135,7 +135,6 @@ def _split_polygon(V, f):
     k = len(f)
     if k <= 4:
         return [f]
-    from pqcad.mesh.metrics import relative_planarity
 
     Q = _plane_coords(V[f])
     pos = _signed_area(Q) > 0
@@ -178,8 +177,6 @@ def split_ring_polygons(V, F):
     -------
     F2 : (m2, 4) padded with -1 (triangles end in -1)
     """
-    from pqcad.mesh import pad_faces
-
     out = []
     for f in F:
         out.extend(_split_polygon(V, [int(x) for x in f if x >= 0]))
@@ -198,10 +195,7 @@ def panel_cells(V, F, uv):
     -------
     V (n', 3), F (m', 4) padded with -1, uv (n', 2)
     """
-    from pqcad.mesh import pad_faces
-
     cells = [[int(x) for x in f if x >= 0] for f in F]
-    from pqcad.topology.star import _compact
 
     keep, F2 = _compact(np.arange(len(V)), split_ring_polygons(V, pad_faces(cells)))
     return V[keep], F2, np.asarray(uv)[keep]
@@ -220,8 +214,6 @@ def aligned_panels(s, panel_size, ring=None, net="orthogonal", trust="face"):
     V (n, 3), F (m, 4) padded with -1, uv (n, 2), info dict as
     :func:`pqcad.topology.aligned_layout`
     """
-    from pqcad import topology as topo
-
     V, F, uv, extra = topo.aligned_layout(s, panel_size, 0, ring=ring, net=net, trust=trust)
     return (*panel_cells(V, F, uv), extra)
 
@@ -243,8 +235,6 @@ def _aligned_panels_tries(s, panel_size, reasons, net="orthogonal", trust="face"
     """:func:`aligned_panels` with the default ring rules, then the relaxed ones (its cells
     measured and a ``cell_warning`` added where they break the sliver rules); None when
     neither gives a mesh (the reasons noted)."""
-    from pqcad.topology.quadmesh import LayoutError, RingOptions
-
     for ring, label in ((None, ""), (RingOptions(**_RELAXED_PANEL_RING), " (relaxed ring)")):
         try:
             V, F, uv, extra = aligned_panels(s, panel_size, ring, net, trust)
@@ -275,8 +265,6 @@ def cell_quality_mixed(V, F, L) -> tuple:
 def structured_levels(s, panel_size, levels, across: int = 3):
     """Subdivision levels to try for the structured curvature grid, coarsest first: from the
     most that leaves ``across`` crude cells across the face's narrow direction down to 0."""
-    from pqcad.topology.field import _arclength_knots
-
     narrow = min(_arclength_knots(s, 0, 1)[1], _arclength_knots(s, 1, 1)[1])
     top = int(np.floor(np.log2(max(narrow / (across * panel_size), 1.0))))
     return list(range(min(levels, top), -1, -1))
@@ -285,9 +273,6 @@ def structured_levels(s, panel_size, levels, across: int = 3):
 def _structured(s, panel_size, levels, reasons):
     """The structured curvature grid (:func:`pqcad.topology.structured.structured_layout`) at
     the first of :func:`structured_levels` that gives valid cells, or None (reasons noted)."""
-    from pqcad.topology.quadmesh import LayoutError
-    from pqcad.topology.structured import structured_layout
-
     for lev in structured_levels(s, panel_size, levels):
         try:
             V, F, uv, extra = structured_layout(s, panel_size, lev)
@@ -302,14 +287,9 @@ def _structured(s, panel_size, levels, reasons):
 def _star(s, panel_size, levels, umbilics, reasons):
     """The star sectors (:func:`pqcad.topology.star.star_layout`) on a face with one interior
     star umbilic, or None (the reason noted unless the face simply has no star)."""
-    from pqcad.topology.quadmesh import LayoutError
-    from pqcad.topology.star import star_layout
-
     if s.trimmed or not _plain_grid_valid(s):
         return None
     if umbilics is None:
-        from pqcad.sketch.umbilics import find
-
         umbilics = find(s)
     if not any(u.kind == "star" for u in umbilics):
         return None
@@ -335,9 +315,6 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
     untrimmed face without collapsed edges, else the lattice with a boundary ring (at fewer
     levels where the face is too narrow), else the plain grid.
     """
-    from pqcad import topology as topo
-    from pqcad.topology.quadmesh import LayoutError
-
     reasons = []
 
     def done(V, F, uv, lev, ran, extra=None):
@@ -383,7 +360,6 @@ def _lattice_topology(s, panel_size, levels, layout, info, umbilics=None) -> Mes
             reasons.append(f"grid at {lev} level(s): {e}")
     if s.trimmed or topo.has_collapsed_edge(s):
         # still simple polygons (no bow-tie after subdivision), some thin or many-sided ring cells
-        from pqcad.topology.quadmesh import RingOptions
 
         relaxed = RingOptions(min_angle_deg=5.0, min_edge=0.05, max_sides=16,
                               box_fit=not topo.has_collapsed_edge(s))
@@ -414,8 +390,6 @@ _FEW_CELLS = 64
 
 def _aligned_panels_mesh(s, panel_size, base_info):
     """:func:`aligned_panels` as a Mesh with ``base_info``'s keys (levels 0), or None."""
-    from pqcad.topology.quadmesh import LayoutError
-
     try:
         V, F, uv, extra = aligned_panels(s, panel_size)
     except LayoutError:
@@ -428,10 +402,6 @@ def _aligned_panels_mesh(s, panel_size, base_info):
 
 def _star_mesh(s, panel_size, levels, base_info, umbilics=None):
     """The star sectors at ``levels`` as a Mesh with ``base_info``'s keys, or None."""
-    from pqcad import topology as topo
-    from pqcad.topology.quadmesh import LayoutError
-    from pqcad.topology.star import star_layout
-
     try:
         V, F, uv, extra = star_layout(s, panel_size, levels, umbilics=umbilics)
     except LayoutError:
@@ -454,9 +424,6 @@ def _twin(s, panel_size, crude, net="conjugate", trust="face"):
     panel's follows the directions wherever a misaligned panel would bend by 1 %; on a hull
     whose ends are smoothed more gently the face's is the flatter. auto judges them all
     after subdivision."""
-    from pqcad import topology as topo
-    from pqcad.topology.quadmesh import LayoutError
-
     lev = int(crude.info.get("levels", 0))
     if lev > 0:
         try:
@@ -500,8 +467,6 @@ def _pole_grids(s, panel_size, levels) -> list:
     of a surface of revolution are its curvature lines (the half-ellipsoid dome at 1.5 m,
     1 level: rp 3.9 % subdivided, 0.90 % planarised, where the lattice's relaxed ring stays
     at 96 %)."""
-    from pqcad.topology import crude_edge_length, has_collapsed_edge, iso_grid_layout
-
     if not has_collapsed_edge(s):
         return []
     out = []
@@ -519,10 +484,8 @@ def _patch_candidates(s, panel_size, levels, umbilics) -> list:
     """The quad patch layout (:func:`pqcad.topology.patches.patch_layout`) at each of its
     smoothing lengths as candidates of ``auto``: a Mesh, or the reason it was refused (a
     string), each."""
-    from pqcad.sketch.umbilics import find
-    from pqcad.topology import crude_edge_length
+    # imported here: the patch layout registers itself when imported, after the built-in layouts
     from pqcad.topology.patches import FIELD_LENGTHS, patch_layout
-    from pqcad.topology.quadmesh import LayoutError
 
     umbilics = find(s) if umbilics is None else umbilics
     out = []
@@ -571,9 +534,6 @@ def auto_topology(surface, panel_size: float, levels: int, callback=None, umbili
     -------
     crude : Mesh, mesh : Mesh (the kept crude mesh and its subdivision)
     """
-    from pqcad.mesh.metrics import relative_planarity
-    from pqcad.subdivision import onto_surface
-
     s = _surface(surface)
     cands = [crude_mesh(s, panel_size, levels, layout="auto", umbilics="auto" if umbilics is None else umbilics)]
     ran = cands[0].info.get("ran")

@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from pqcad.errors import InputError
-from pqcad.mesh import validate
+from pqcad.mesh import merge_close_vertices, validate
+from pqcad.topology.field import _arclength_knots, fit_coordinate, sample_grid
+from pqcad.topology.quadmesh import RingOptions, StMap, lattice_mesh
 
 
 def crude_edge_length(panel_size: float, levels: int) -> float:
@@ -55,11 +57,6 @@ def grid_layout(surface, panel_size: float, levels: int, options=None):
     -------
     V : (n, 3), F : (m, k) padded with -1, uv : (n, 2)
     """
-    from pqcad.topology.field import sample_grid
-    from pqcad.topology.quadmesh import RingOptions, StMap, lattice_mesh
-
-    from pqcad.topology.field import _arclength_knots, fit_coordinate
-
     edge = crude_edge_length(panel_size, levels)
     _guard_size(surface, edge)
     g = sample_grid(surface, edge / 3.0)
@@ -148,8 +145,6 @@ def weld_poles(V, F, uv, tol: float):
     -------
     V : (n', 3), F : (m', k') padded with -1, uv : (n', 2): the first node of each group kept
     """
-    from pqcad.mesh import merge_close_vertices
-
     W, G, new = merge_close_vertices(V, F, tol)
     first = np.full(len(W), len(V))
     np.minimum.at(first, new, np.arange(len(V)))  # the node each vertex keeps (the group's first)

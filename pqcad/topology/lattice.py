@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.topology import field as fd
 from pqcad.topology.grids import _guard_size, crude_edge_length
+from pqcad.topology.quadmesh import LayoutError, StMap, lattice_mesh
 
 
 def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.25, 0.5, 1.0), scale_weight=0.1,
@@ -41,9 +43,6 @@ def aligned_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 0.2
     (a final LayoutError where that is the same field, the face's range of curvature being
     narrow).
     """
-    from pqcad.topology import field as fd
-    from pqcad.topology.quadmesh import LayoutError
-
     if net not in ("conjugate", "orthogonal"):
         raise InputError(f"net must be 'conjugate' or 'orthogonal', got {net!r}")
     if trust not in ("face", "panel"):
@@ -84,9 +83,6 @@ def _aligned_try(surface, g, field, length, fit, edge, loops_uv, ring=None):
     ``g``; ``fit``: ``(scale_weight, net)``. Returns ``((V, F, uv, S, T), None)``, or
     ``(why, narrow)`` with ``narrow`` the lattice's narrow-face error of the parameter start,
     if it had one."""
-    from pqcad.topology import field as fd
-    from pqcad.topology.quadmesh import LayoutError, StMap, lattice_mesh
-
     why, narrow = "", None
     theta, weight, curv = field
     for start in ("parameter", "combed"):
@@ -125,8 +121,6 @@ def _fit_net(surface, g, phi, trust, fit, curv=None):
     crude edge, its lines farther from the directions where the field bends). ``fit``:
     ``(scale_weight, net)``; ``curv``: the curvature at the cell centres, if evaluated.
     """
-    from pqcad.topology import field as fd
-
     scale_weight, net = fit
     if net == "orthogonal":
         return fd.fit_coordinate(g, phi, trust, 1.0), fd.fit_coordinate(g, phi + np.pi / 2, trust, 1.0)

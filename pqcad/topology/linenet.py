@@ -8,7 +8,8 @@ import math
 import numpy as np
 
 from pqcad.errors import InputError
-from pqcad.mesh import validate
+from pqcad.mesh import pad_faces, validate
+from pqcad.sketch import lpc as lpc_mod
 from pqcad.topology.grids import crude_edge_length
 
 
@@ -331,8 +332,6 @@ def _umbilic_fans(faces, node_uv, umb_uv):
 
 def _compact_mesh(surface, faces, node_uv):
     """V, F (padded, ccw about the face normal), uv of the used nodes only."""
-    from pqcad.mesh import pad_faces
-
     used = np.unique(np.concatenate([np.asarray(f) for f in faces]))
     remap = -np.ones(len(node_uv), int)
     remap[used] = np.arange(len(used))
@@ -368,7 +367,6 @@ def lpc_layout(surface, panel_size: float, levels: int, umbilics=None, step=None
     """
     from scipy.spatial import cKDTree
 
-    from pqcad.sketch import lpc as lpc_mod
 
     edge = crude_edge_length(panel_size, levels)
     step = step if step is not None else min(lpc_mod.default_step(surface), edge / 8.0)

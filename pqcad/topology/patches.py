@@ -29,13 +29,11 @@ from scipy.sparse.linalg import spsolve
 from pqcad.errors import InputError
 from pqcad.mesh import Mesh
 from pqcad.sketch.umbilics import find as find_umbilics
-from pqcad.topology import separatrices as sp
-from pqcad.topology import singularities as sg
+from pqcad.topology import crude_edge_length, separatrices as sp, singularities as sg
 from pqcad.topology.coons import transfinite
 from pqcad.topology.counts import solve_counts
-from pqcad.topology.registry import crude_mesh
 from pqcad.topology.quadmesh import LayoutError
-from pqcad.topology.registry import Layout, register
+from pqcad.topology.registry import crude_mesh, Layout, register
 from pqcad.topology.sizing import edge_profiles, polyline_length
 
 #: the smoothing length of the field, in crude edges (at least ``1 / MIN_FIELD_SHARE`` of the face)
@@ -290,8 +288,6 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=(), field_len
     ------
     LayoutError where a patch is not four-sided or a patch grid folds
     """
-    from pqcad.topology import crude_edge_length
-
     edge = crude_edge_length(panel_size, levels)
     length = max(field_length * edge, surface.size / MIN_FIELD_SHARE) if edge < surface.size else edge
     g, psi, _ = sg.face_cross_field(surface, min(length, surface.size / 8.0), align=True)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.mesh import pad_faces
 
 
 @dataclass
@@ -626,8 +627,6 @@ def lattice_mesh(surface, stmap: StMap, L: float, opt: RingOptions | None = None
     ------
     LayoutError when no valid mesh of this lattice exists on the face.
     """
-    from pqcad.mesh import pad_faces
-
     opt = opt or RingOptions()
     loops = boundary_loops(surface, stmap)
     core, uvn, X = core_cells(surface, stmap, loops, L, opt)

@@ -32,9 +32,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pqcad.geometry.segments import closest_on_segments
+from pqcad.mesh import face_normals, Mesh, pad_faces
+from pqcad.topology import crude_edge_length, cuts
 from pqcad.topology.coons import transfinite
+from pqcad.topology.quadmesh import LayoutError
 from pqcad.topology.sides import Side, _unit  # noqa: F401 (Side: part of this module's API)
-from pqcad.mesh import Mesh, pad_faces
 
 CORNER_DEG = 20.0
 
@@ -114,8 +117,6 @@ def face_regions(surface, face: int, scale: float | None = None):
 
 def _cut_regions(surface, face: int, scale: float | None):
     """The regions of a face with more than four corners (:func:`face_regions`), or a reason."""
-    from pqcad.topology import cuts
-
     w = float(surface.size) / 20.0 if scale is None else float(scale)
     loops = cuts.cut_loops(surface, w)
     if isinstance(loops, str):
@@ -402,8 +403,6 @@ def _far_from_ends(p, a, b, tol) -> np.ndarray:
 
 def _t_points(a, b, tol) -> list:
     """The ends of side ``b`` that lie inside side ``a`` (not at its ends): ``(a, coordinate)``."""
-    from pqcad.geometry.segments import closest_on_segments
-
     if a.param is None:
         return []
     out = []
@@ -738,8 +737,6 @@ def _assemble(cs, patches, sides, pairs, grids, uvs):
 
     Returns ``V (n, 3)``, ``F (m, k)``, ``fuv (n, 3)`` face parameters, ``owner (m,)`` the
     face of each mesh face and ``orient`` face -> +1 / -1 (its normal against the mesh's)."""
-    from pqcad.mesh import face_normals
-
     ids, V = _weld(grids, pairs, sides)
     fuv = np.zeros((len(V), 3))
     cells, owner = [], []
@@ -879,8 +876,6 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
     LayoutError
         No face can be laid (none has four sides, or every grid folds).
     """
-    from pqcad.topology.quadmesh import LayoutError
-
     tol = cs.tol if tol is None else float(tol)
     small = any(1e-3 * panel_size ** 2 <= s.area < MIN_FACE_PANELS * panel_size ** 2 for s in cs.faces)
     try:
@@ -900,9 +895,6 @@ def shell_layout(cs, panel_size: float, levels: int, crease_deg: float = 5.0, to
 
 def _shell_once(cs, panel_size, levels, crease_deg, tol, small, progress=None) -> ShellLayout:
     """One try of :func:`shell_layout`, faces under a quarter of a panel kept if ``small``."""
-    from pqcad.topology import crude_edge_length
-    from pqcad.topology.quadmesh import LayoutError
-
     left = list(getattr(cs, "skipped", []))
     edge = crude_edge_length(panel_size, levels)
     outlines = _outlines(cs, panel_size, left, 0.5 * edge, small, progress)

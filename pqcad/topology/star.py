@@ -30,7 +30,11 @@ import itertools
 
 import numpy as np
 
-from pqcad.topology.quadmesh import LayoutError
+from pqcad.sketch.lpc import trace
+from pqcad.sketch.umbilics import find
+from pqcad.topology import crude_edge_length, has_collapsed_edge
+from pqcad.topology.coons import transfinite
+from pqcad.topology.quadmesh import _simple, LayoutError
 
 
 @dataclass
@@ -195,8 +199,6 @@ def trace_separatrices(surface, uv0, step: float):
     ------
     LayoutError if there are not six, alternating in family, or one does not reach the boundary.
     """
-    from pqcad.sketch.lpc import trace
-
     uv0 = np.asarray(uv0, float)
     starts = separatrix_directions(surface, uv0, 0.5 * step)
     if len(starts) != 6 or any(starts[k][1] == starts[(k + 1) % 6][1] for k in range(6)):
@@ -287,8 +289,6 @@ def coons(B, T, L, R):
     -------
     (n + 1, m + 1, 2)
     """
-    from pqcad.topology.coons import transfinite
-
     a, b = np.linspace(0.0, 1.0, len(B)), np.linspace(0.0, 1.0, len(L))
     X = transfinite(B, T, L, R, a, b, (B[0], B[-1], T[-1], T[0]))
     X[:, 0], X[:, -1], X[0, :], X[-1, :] = B, T, L, R
@@ -375,8 +375,6 @@ def _compact(uv, F):
 def _cells_report(V, uv, F, L):
     """Smallest 3D corner angle (deg), shortest edge over ``L`` and whether every cell of
     ``F`` (quads and triangles padded with -1) is a simple polygon in (u, v)."""
-    from pqcad.topology.quadmesh import _simple
-
     angle, short, simple = 180.0, np.inf, True
     for f in F:
         f = f[f >= 0]
@@ -410,13 +408,10 @@ def star_layout(surface, panel_size: float, levels: int, umbilics=None, relax=No
     ------
     LayoutError where the face has no single interior star or the cells are not valid.
     """
-    from pqcad.topology import crude_edge_length, has_collapsed_edge
     if surface.trimmed or has_collapsed_edge(surface):
         raise LayoutError("the star sectors need an untrimmed four-sided face", final=True)
     edge = crude_edge_length(panel_size, levels)
     if umbilics is None:
-        from pqcad.sketch.umbilics import find
-
         umbilics = find(surface)
     u = interior_star(surface, umbilics, 1.5 * edge)
     seps = trace_separatrices(surface, np.asarray(u.uv, float), edge / 16.0)

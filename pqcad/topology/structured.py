@@ -16,7 +16,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from pqcad.topology.quadmesh import LayoutError
+from pqcad.topology import field as fd
+from pqcad.topology.field import _frame_to_uv, _gradient_operators
+from pqcad.topology.grids import _guard_size, crude_edge_length
+from pqcad.topology.quadmesh import _simple, LayoutError, StMap
 
 
 def fit_conforming(grid, phi, trust, fixed_lo, fixed_hi, length: float, scale_weight: float = 1.0):
@@ -37,8 +40,6 @@ def fit_conforming(grid, phi, trust, fixed_lo, fixed_hi, length: float, scale_we
     -------
     s : (nu + 1, nv + 1) node values
     """
-    from pqcad.topology.field import _frame_to_uv, _gradient_operators
-
     Du, Dv = _gradient_operators(grid)
     act = np.flatnonzero(grid.active.ravel())
     ea = _frame_to_uv(grid, phi)[act]
@@ -101,9 +102,6 @@ def structured_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 
     ------
     LayoutError where no smoothing gives valid cells.
     """
-    from pqcad.topology.grids import _guard_size, crude_edge_length
-    from pqcad.topology import field as fd
-
     if surface.trimmed:
         raise LayoutError("the structured layout needs an untrimmed four-sided face", final=True)
     edge = crude_edge_length(panel_size, levels)
@@ -135,9 +133,6 @@ def structured_layout(surface, panel_size: float, levels: int, smoothing=(0.15, 
 
 def _grid_of(surface, g, node, phi, trust, lengths, counts):
     """The ``counts`` grid of iso-lines of the conforming coordinates; uv found by inversion."""
-    from pqcad.topology import field as fd
-    from pqcad.topology.quadmesh import StMap
-
     S = fit_conforming(g, phi, trust, node[0], node[-1], lengths[0])
     T = fit_conforming(g, phi + np.pi / 2, trust, node[:, 0], node[:, -1], lengths[1])
     ok, _, bad = fd.jacobian_ok(g, S, T)
@@ -172,8 +167,6 @@ def _grid_of(surface, g, node, phi, trust, lengths, counts):
 
 def _cells_valid(V, F, uv, L, min_angle_deg: float = 20.0, min_edge: float = 0.3) -> bool:
     """Every quad: convex-enough corners (3D angle) and no short edge, simple in (u, v)."""
-    from pqcad.topology.quadmesh import _simple
-
     P = V[F]
     e = np.roll(P, -1, axis=1) - P
     ln = np.linalg.norm(e, axis=2)
