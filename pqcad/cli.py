@@ -444,8 +444,16 @@ def _add_trade_options(s) -> None:
                    "this section (width x depth, e.g. 60x120mm)")
 
 
-def _add_panels(sub) -> None:
-    s = sub.add_parser("panels", help="fabrication output: STEP panel solids, schedule, flat DXF patterns")
+def _add_writers(s) -> None:
+    """``--NAME PATH`` for every registered output of the panels job (:mod:`pqcad.fabricate.writers`)."""
+    from pqcad.fabricate.writers import writers  # numpy: after main's handlers
+
+    for name, w in writers().items():
+        s.add_argument(f"--{name}", metavar=w.metavar, help=w.help)
+
+
+def _add_panels(sub, registry: bool = True) -> None:
+    s = sub.add_parser("panels", help="fabrication output: STEP panel solids, schedule, flat DXF patterns, IFC")
     s.add_argument("mesh", help="planar quad mesh (OBJ)")
     s.add_argument("--thickness", required=True, help="panel thickness, e.g. 24mm (0: faces only)")
     s.add_argument("--side", choices=["out", "in", "mid"], default="out")
@@ -462,10 +470,8 @@ def _add_panels(sub) -> None:
     s.add_argument("--sheet", help="sheet size for the flat patterns, e.g. 3.21mx6m")
     _add_trade_options(s)
     s.add_argument("-o", "--output", required=True, metavar="PANELS.step")
-    s.add_argument("--schedule", metavar="PANELS.csv")
-    s.add_argument("--json", metavar="PANELS.json", help="schedule as JSON")
-    s.add_argument("--dxf", metavar="FLAT.dxf")
-    s.add_argument("--ifc", metavar="PANELS.ifc", help="the panels for BIM: IFC4, one IfcPlate per panel")
+    if registry:  # the outputs' flags; another command's parse does not load the registry
+        _add_writers(s)
     s.add_argument("-q", "--quiet", action="store_true")
     s.set_defaults(func=cmd_panels)
 
@@ -554,6 +560,8 @@ def build_parser(argv=None) -> argparse.ArgumentParser:
                 _add_panelize, _add_study, _add_umbilics):
         if add in (_add_topology, _add_panelize):
             add(sub, registry=registry)
+        elif add is _add_panels:
+            add(sub, registry=command is None or command == "panels")
         else:
             add(sub)
     return p

@@ -622,7 +622,7 @@ def test_default_sheet_holds_a_long_panel_lying_diagonally():
     nesting turns it lengthwise (about 20.7 m), longer than its extent along either axis
     (about 14.9 m); the sheet sized by that extent refused it (a hull's long boundary
     panel, exit 2 from a default ``pqcad panelize``)."""
-    from pqcad.fabricate.job import _default_sheet
+    from pqcad.fabricate.writers_builtin import default_sheet as _default_sheet
     from pqcad.fabricate.flat import nest
 
     V = np.array([[0.0, 0, 0], [1, 1, 0], [21, 1, 0], [20, 0, 0], [0, 5, 0], [3, 5, 0], [3, 8, 0], [0, 8, 0]])

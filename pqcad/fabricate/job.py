@@ -5,66 +5,42 @@ Python.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from pqcad.errors import InputError, InternalError
-from pqcad.fabricate.panels import PanelOptions
+from pqcad.fabricate.panels import PanelOptions, build_panels
+from pqcad.fabricate.types import DEFAULT_TYPE_TOLERANCE_M, repetition
+from pqcad.fabricate.writers import WriteContext, write_outputs, writer_names, writers
+from pqcad.mesh import face_sizes
+from pqcad.mesh.io import write_obj
+from pqcad.units import METRES_PER_UNIT, parse_length
 
 __all__ = ["PanelOptions", "PanelOutputs", "run_panels", "write_panels", "write_rejects_obj"]
 
 
 @dataclass(frozen=True)
 class PanelOutputs:
-    """The files of a panels job (``None``: not written). ``rejects_obj`` defaults to
+    """The files of a panels job: ``step``, and ``files`` the registered outputs to write
+    beside it (:mod:`pqcad.fabricate.writers`: ``name -> path``, e.g. ``{"schedule":
+    "p.csv", "ifc": "p.ifc"}``; absent or None: not written). ``rejects_obj`` defaults to
     ``<stem>.rejects.obj`` beside ``step``, written only when faces are rejected."""
 
     step: Path
-    schedule: Path | None = None
-    schedule_json: Path | None = None
-    dxf: Path | None = None
+    files: dict = field(default_factory=dict)
     rejects_obj: Path | None = None
-    ifc: Path | None = None
 
-
-_OUTPUT_KEYS = {f.name for f in fields(PanelOutputs)} - {"step"}
-_OPTION_KEYS = {f.name for f in fields(PanelOptions)}
-
-
-def _split_legacy(outputs, options, legacy):
-    """The old keyword form of :func:`run_panels` (``side=``, ``schedule=``, ...) as the two objects."""
-    bad = set(legacy) - _OUTPUT_KEYS - _OPTION_KEYS - {"ids"}
-    if bad:
-        raise TypeError(f"run_panels() got unexpected keyword(s) {', '.join(sorted(bad))}")
-    if not isinstance(outputs, PanelOutputs):
-        outputs = PanelOutputs(step=Path(outputs), **{k: legacy[k] for k in _OUTPUT_KEYS & set(legacy)})
-    opts = {k: legacy[k] for k in _OPTION_KEYS & set(legacy)}
-    options = PanelOptions(**opts) if options is None else (
-        PanelOptions(**{**options.__dict__, **opts}) if opts else options)
-    return outputs, options
-
-
-def _default_sheet(P, unit):
-    """A standard 3.21 x 6 m glass sheet (metres, what ``nest()`` takes), larger when a panel needs it.
-
-    Sized by the largest panel's diameter (its longest corner-to-corner distance): the
-    nesting turns each panel to its own orientation, whose bounding box can be longer than
-    the panel's extent along the pattern's axes (a long panel lying diagonally), never
-    longer than its diameter."""
-    from pqcad.units import METRES_PER_UNIT
-
-    m = METRES_PER_UNIT[unit]
-    O2 = P.coords2d("outline")
-    big = max(float(np.max(np.linalg.norm(Q[:, None] - Q[None], axis=2)))
-              for Q in (O2[i, :int(P.sizes[i])] for i in range(P.count)))
-    side = 1.05 * big + 0.05 / m
-    return (max(3.21 / m, side) * m, max(6.0 / m, side) * m)
+    def __post_init__(self):
+        unknown = set(self.files) - set(writer_names())
+        if unknown:
+            raise InputError(f"unknown output(s) {', '.join(sorted(unknown))}; the registered ones: "
+                             f"{', '.join(writer_names())}")
 
 
 def _write_and_verify(P, outputs, unit, face, protect, times):
-    from pqcad.cad.panels import verify_step, write_panels_step
+    from pqcad.cad.panels import verify_step, write_panels_step  # the kernel, loaded when a STEP is written
 
     t = time.perf_counter()
     info = write_panels_step(outputs.step, P, unit, surface_face=face, protect=protect)
@@ -78,34 +54,33 @@ def _write_and_verify(P, outputs, unit, face, protect, times):
     return info, check
 
 
-def run_panels(V, F, outputs, thickness, unit, options=None, surface=None, inputs=(), progress=None, **legacy):
+def run_panels(V, F, outputs: PanelOutputs, thickness, unit, options=None, surface=None, inputs=(), progress=None,
+               ids=None):
     """Build, write and verify the panels of a planar mesh (``pqcad panels`` and ``panelize``).
 
     Parameters
     ----------
-    inputs : input files the outputs must never replace (the mesh, the surface; None entries skipped)
     V, F : the planar mesh, (n, 3) float and (m, k) int padded with -1
-    outputs : :class:`PanelOutputs`, or the STEP path (then ``schedule=``, ``schedule_json=``,
-        ``dxf=``, ``rejects_obj=`` keywords, the old form)
+    outputs : :class:`PanelOutputs`
     thickness : float, model unit; unit : the model unit
-    options : :class:`~pqcad.fabricate.panels.PanelOptions` (the old keywords ``side=``,
-        ``edges=``, ``gap=``, ``tolerance=``, ``allow_nonplanar=``, ``density=``, ``sheet=``,
-        ``include_surface=`` override its fields); ``ids=`` names the panels
+    options : :class:`~pqcad.fabricate.panels.PanelOptions` (default: its defaults)
     surface : :class:`pqcad.cad.Surface`, optional: outside side, surface distances
+    inputs : input files the outputs must never replace (the mesh, the surface; None entries skipped)
     progress : callable, optional: ``progress(message)`` hears of each stage done (built,
         written and verified)
+    ids : the panels' names (default P0001, ...)
 
     Faces that cannot become panels are left out: ``panels.rejects`` lists them (mesh face
     index, centre, reason) and, when there are any, they are written to ``outputs.rejects_obj``.
+    The registered outputs are written in registry order, those marked ``first`` before the
+    STEP, the others after it verified (:func:`pqcad.fabricate.writers.write_outputs`).
 
     Returns
     -------
-    panels, step info, verification report, timings (dict of seconds)
+    panels, step info, verification report (with each output's own check under its name),
+    timings (dict of seconds)
     """
-    from pqcad.fabricate.panels import build_panels, write_schedule
-
-    ids = legacy.pop("ids", None)
-    outputs, opt = _split_legacy(outputs, options, legacy)
+    opt = options if options is not None else PanelOptions()
     times = {}
     t = time.perf_counter()
     kw = {}
@@ -127,46 +102,20 @@ def run_panels(V, F, outputs, thickness, unit, options=None, surface=None, input
         P.rejects_file = str(rejects_obj)
     protect = [p for p in inputs if p]
     face = surface.face if (surface is not None and opt.include_surface) else None
-    if outputs.dxf:  # first: a sheet too small for a part is refused before the long writes
-        from pqcad.fabricate.flat import write_dxf
-
-        sheet = opt.sheet if opt.sheet is not None else _default_sheet(P, unit)
-        write_dxf(outputs.dxf, P, unit, sheet=sheet, protect=protect, types=P.repetition.names)
+    ctx = WriteContext(P, unit, opt, protect, times)
+    checks = write_outputs(ctx, outputs.files, first=True)
     info, check = _write_and_verify(P, outputs, unit, face, protect, times)
-    if progress:
-        progress("panels: verified on re-read, writing the schedule and panels.ifc")
-    if outputs.schedule or outputs.schedule_json:
-        write_schedule(outputs.schedule, outputs.schedule_json, P, unit, density=opt.density, protect=protect)
-    if outputs.ifc:
-        check = {**check, "ifc": _write_ifc(P, outputs.ifc, unit, opt, protect, times)}
-    return P, info, check, times
+    if progress and any(v is not None for v in outputs.files.values()):
+        progress("panels: verified on re-read, writing " + ", ".join(
+            Path(v).name for k, v in outputs.files.items() if v is not None and not writers()[k].first))
+    checks.update(write_outputs(ctx, outputs.files, first=False))
+    return P, info, {**check, **checks}, times
 
 
 def _repetition(P, unit, opt):
     """The panel and node types of ``P`` at the option's tolerance (default 2 mm)."""
-    from pqcad.fabricate.types import DEFAULT_TYPE_TOLERANCE_M, repetition
-    from pqcad.units import METRES_PER_UNIT
-
     tol = opt.type_tolerance if opt.type_tolerance is not None else DEFAULT_TYPE_TOLERANCE_M / METRES_PER_UNIT[unit]
     return repetition(P, tol)
-
-
-#: plates whose volume the job checks with IfcOpenShell's geometry engine (as the STEP's 256)
-IFC_SAMPLE = 256
-
-
-def _write_ifc(P, path, unit, opt, protect, times) -> dict:
-    """panels.ifc, read back with IfcOpenShell: plates and ids, unit, every volume from its
-    geometry engine (the schema validation, a second per thousand panels, is the tests')."""
-    from pqcad.fabricate.ifc import verify_ifc, write_ifc
-
-    t = time.perf_counter()
-    info = write_ifc(path, P, unit, types=P.repetition.names, members=opt.members, protect=protect)
-    times["ifc_write"] = time.perf_counter() - t
-    t = time.perf_counter()
-    check = verify_ifc(path, P, unit, schema=False, sample=IFC_SAMPLE)
-    times["ifc_verify"] = time.perf_counter() - t
-    return {**check, "bytes": info["bytes"]}
 
 
 def write_rejects_obj(path, V, F, rejects, unit, protect=()):
@@ -174,9 +123,6 @@ def write_rejects_obj(path, V, F, rejects, unit, protect=()):
 
     The header lists ``face <mesh index>: <reason>`` in the order of the ``f`` lines.
     """
-    from pqcad.mesh import face_sizes
-    from pqcad.mesh.io import write_obj
-
     idx = np.array([r["face"] for r in rejects], dtype=np.int64)
     Fr = F[idx]
     Fr = Fr[:, : int(face_sizes(Fr).max())]
@@ -189,19 +135,19 @@ def write_rejects_obj(path, V, F, rejects, unit, protect=()):
     write_obj(path, V[used], Fn, header=head, unit=unit, protect=[p for p in protect if p])
 
 
-def write_panels(mesh, path, thickness, surface=None, unit=None, schedule=None, dxf=None, **kw):
-    """Fabrication output: panel solids in STEP (verified on re-read), schedule, flat DXF.
+def write_panels(mesh, path, thickness, surface=None, unit=None, ids=None, **kw):
+    """Fabrication output: panel solids in STEP (verified on re-read) and the outputs named.
 
-    ``thickness`` may carry a unit (``"24mm"``). Faces are flattened within ``tolerance``
-    (default: the target of a :func:`planarize` result passed as ``mesh``, else exactly
-    planar faces only). Faces that cannot become panels are left out and listed in
-    ``panels.rejects`` (mesh face index, centre, reason), written to
-    ``<stem>.rejects.obj`` beside ``path`` (``panels.rejects_file``). Other keywords:
-    the fields of :class:`PanelOptions` and :class:`PanelOutputs`, ``ids``. Returns
-    ``(panels, step_info, check)``.
+    ``thickness`` may carry a unit (``"24mm"``). Other keywords: a registered output's name
+    and its path (``schedule="p.csv"``, ``dxf="flat.dxf"``, ``ifc="p.ifc"``,
+    :func:`pqcad.fabricate.writers.writer_names`), ``rejects_obj``, or a field of
+    :class:`PanelOptions`. Faces are flattened within ``tolerance`` (default: the target of
+    a :func:`planarize` result passed as ``mesh``, else exactly planar faces only). Faces
+    that cannot become panels are left out and listed in ``panels.rejects`` (mesh face
+    index, centre, reason), written to ``<stem>.rejects.obj`` beside ``path``
+    (``panels.rejects_file``). Returns ``(panels, step_info, check)``.
     """
-    from pqcad.cad import as_surface
-    from pqcad.units import parse_length
+    from pqcad.cad import as_surface  # the kernel
 
     V, F = (mesh.V, mesh.F) if hasattr(mesh, "F") else mesh
     s = as_surface(surface) if surface is not None else None
@@ -209,5 +155,10 @@ def write_panels(mesh, path, thickness, surface=None, unit=None, schedule=None, 
     t = parse_length(thickness, unit, "thickness")
     if "tolerance" not in kw and hasattr(mesh, "tolerance") and hasattr(mesh, "kind"):
         kw["tolerance"] = (mesh.kind, mesh.tolerance)  # a planarize result: flatten within its target
-    P, info, check, _ = run_panels(V, F, path, t, unit, surface=s, schedule=schedule, dxf=dxf, **kw)
+    files = {k: kw.pop(k) for k in list(kw) if k in writer_names()}
+    bad = set(kw) - {f.name for f in fields(PanelOptions)} - {"rejects_obj"}
+    if bad:
+        raise TypeError(f"write_panels() got unexpected keyword(s) {', '.join(sorted(bad))}")
+    outputs = PanelOutputs(Path(path), files, kw.pop("rejects_obj", None))
+    P, info, check, _ = run_panels(V, F, outputs, t, unit, PanelOptions(**kw), surface=s, ids=ids)
     return P, info, check

@@ -547,15 +547,15 @@ def _top_down(run, mesh) -> dict:
 
 def _panels(run) -> None:
     """Panels with thickness, schedule and flat patterns, verified on re-read; rejects listed."""
-    from pqcad.fabricate import PanelOutputs, run_panels
+    from pqcad.fabricate import PanelOutputs, run_panels, writers
     from pqcad.pipeline.steps import panel_options
 
     p, res, reached, out = run.p, run.data["res"], run.data["reached"], run.out
     name = "panels.step" if reached else "panels.NOT-REACHED.step"
     # the job's tolerance either way: a missed target flattens and flags only the faces beyond it
     opts = panel_options(p.panel, run.unit, (run.kind, run.tol), not reached)
-    files = PanelOutputs(out / name, out / "schedule.csv", out / "schedule.json", out / "flat.dxf", out / "rejects.obj",
-                         out / name.replace(".step", ".ifc"))
+    files = PanelOutputs(out / name, {k: w.file_in(out, Path(name).stem) for k, w in writers().items()},
+                         out / "rejects.obj")
     P, info, check, ptimes = run_panels(res.V, res.F, files, run.thickness, run.unit, opts, surface=run.s,
                                         inputs=(str(p.surface.path),), progress=Ticker(run.log))
     if P.rejects:

@@ -406,22 +406,25 @@ def _pair(text, what: str, example: str):
 
 @dataclass(frozen=True)
 class PanelsParams:
+    """``pqcad panels``: ``files`` the registered outputs asked for beside the STEP
+    (:mod:`pqcad.fabricate.writers`: ``name -> path``, from the flags ``--NAME PATH``)."""
+
     source: MeshInput
     panel: PanelSpec
     output: Path
     tolerance: Tolerance | None = None
     allow_nonplanar: bool = False
-    schedule: Path | None = None
-    json: Path | None = None
-    dxf: Path | None = None
-    ifc: Path | None = None
+    files: dict = field(default_factory=dict)
 
     @classmethod
     def parse(cls, raw) -> "PanelsParams":
+        from pqcad.fabricate.writers import writer_names
+
         src = MeshInput.parse(raw)
         tol = tolerance(raw["tolerance"]) if raw.get("tolerance") else None
-        out = [output_file(raw.get(k), src.inputs) for k in ("output", "schedule", "json", "dxf", "ifc")]
-        return cls(src, PanelSpec.parse(raw), out[0], tol, bool(raw.get("allow_nonplanar")), *out[1:])
+        files = {k: output_file(raw[k], src.inputs) for k in writer_names() if raw.get(k)}
+        return cls(src, PanelSpec.parse(raw), output_file(raw.get("output"), src.inputs), tol,
+                   bool(raw.get("allow_nonplanar")), files)
 
 
 @dataclass(frozen=True)

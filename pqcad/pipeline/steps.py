@@ -443,13 +443,15 @@ def panel_options(o, unit: str, tolerance, allow_nonplanar: bool):
 
 
 def panels(p, log=_quiet) -> PanelsResult:
-    """``pqcad panels``: panel solids (verified STEP), schedule and flat patterns of a planar mesh."""
-    from pqcad.fabricate import PanelOutputs, run_panels
+    """``pqcad panels``: panel solids (verified STEP) and the registered outputs asked for
+    (schedule, flat patterns, IFC, ...) of a planar mesh."""
+    from pqcad.fabricate import PanelOutputs, run_panels, writer_names
 
     t0 = time.perf_counter()
     rejects = p.output.with_name(p.output.stem + ".rejects.obj")
-    finals = (p.output, p.schedule, p.json, p.dxf, rejects, p.ifc)
-    names = ("-o", "--schedule", "--json", "--dxf", "-o (rejects)", "--ifc")
+    extra = [k for k in writer_names() if p.files.get(k)]
+    finals = (p.output, *(p.files[k] for k in extra), rejects)
+    names = ("-o", *(f"--{k}" for k in extra), "-o (rejects)")
     inputs = [x for x in (p.source.mesh, p.source.surface.path if p.source.surface else None) if x]
     check_set(finals, inputs, names=names)  # before any work
     m = read_mesh(p.source, near=NEAR_FRACTION)  # with --surface: the mesh must lie on it (wrong face or unit)
@@ -459,9 +461,9 @@ def panels(p, log=_quiet) -> PanelsResult:
     check_mesh_tolerance(p.tolerance, u, mean_edge(m.V, m.F), p.source.mesh)
     opts = panel_options(o, u, (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None, p.allow_nonplanar)
     with file_set(finals, protect=inputs, names=names) as tmp:  # the set lands whole, after the STEP verified
-        P, _info, _check, _t = run_panels(
-            m.V, m.F, PanelOutputs(*(tmp.get(Path(x)) if x else None for x in finals)),
-            o.thickness.to(u), u, opts, surface=m.surface, inputs=inputs)
+        outputs = PanelOutputs(tmp[Path(p.output)], {k: tmp[Path(p.files[k])] for k in extra}, tmp[Path(rejects)])
+        P, _info, _check, _t = run_panels(m.V, m.F, outputs, o.thickness.to(u), u, opts, surface=m.surface,
+                                          inputs=inputs)
     P.rejects_file = str(rejects) if P.rejects else None
-    written = [x for x in (p.output, p.schedule, p.json, p.dxf, P.rejects_file, p.ifc) if x]
+    written = [x for x in (p.output, *(p.files[k] for k in extra), P.rejects_file) if x]
     return PanelsResult(P, written, o.thickness.to(u), u, int(len(m.F)), time.perf_counter() - t0)
