@@ -481,7 +481,7 @@ def _angle_to_hypar_lines(V, F, c=12.0):
     """Angles (deg) between the edges of ``F``'s quads that do not touch the boundary and the
     nearest line of curvature of ``z = x y / c``, from its closed form: with ``L = N = 0``
     the lines of curvature solve ``E dx^2 = G dy^2``, ``E = 1 + (y/c)^2``, ``G = 1 + (x/c)^2``."""
-    from pqcad.mesh import _edge_map
+    from pqcad.mesh import edge_map as _edge_map
 
     E, inv, H, _, _ = _edge_map(F)
     bnd = np.zeros(len(V), bool)

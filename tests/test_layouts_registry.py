@@ -125,17 +125,23 @@ def test_a_registered_layout_works_through_crude_mesh_and_the_cli(capsys, tmp_pa
     assert "invalid choice: 'toy'" in capsys.readouterr().err
 
 
-def test_topology_auto_is_the_crude_mesh_of_panelize(tmp_path, capsys):
-    """``pqcad topology --layout auto`` used to be the curvature-aligned lattice alone and
-    ``pqcad panelize`` its comparison with the grid: the same flag, two crude meshes."""
+@pytest.mark.slow
+@pytest.mark.parametrize("layout", layout_names(topology=True))
+@pytest.mark.parametrize("fixture,panel", [("wave_roof", "6m"), ("court_roof", "8m")])
+def test_topology_and_panelize_write_the_same_crude_mesh(tmp_path, capsys, layout, fixture, panel):
+    """``pqcad topology --layout X`` and ``pqcad panelize --layout X`` give byte-identical
+    crude.obj for every registered layout (one step function, one writer), on two fixtures.
+    (``auto`` used to be the curvature-aligned lattice alone in ``topology`` and its
+    comparison with the grid in ``panelize``: the same flag, two crude meshes.) The target is
+    loose (5 %) so that no recovery of step 4 lays another layout; the LPC network is coarse at
+    these sizes (its job may end at exit 3 with faces rejected: the crude mesh is the same)."""
+    surface = str(FIX / f"{fixture}.step")
     topo = tmp_path / "crude.obj"
-    assert cli.main(["topology", ROOF, "--panel-size", "6m", "--levels", "1", "--layout", "auto",
+    assert cli.main(["topology", surface, "--panel-size", panel, "--levels", "1", "--layout", layout,
                      "-o", str(topo)]) == 0
-    assert cli.main(["panelize", ROOF, "--panel-size", "6m", "--levels", "1", "-o", str(tmp_path / "run"),
-                     "-q"]) == 0, capsys.readouterr().err  # the small roof job reaches 1 %
-    Vt, Ft = read_obj(topo)
-    Vp, Fp = read_obj(tmp_path / "run" / "crude.obj")
-    assert np.array_equal(Vt, Vp) and np.array_equal(Ft, Fp)
+    assert cli.main(["panelize", surface, "--panel-size", panel, "--levels", "1", "--layout", layout,
+                     "--tolerance", "5%", "-o", str(tmp_path / "run"), "-q"]) in (0, 3), capsys.readouterr().err
+    assert topo.read_bytes() == (tmp_path / "run" / "crude.obj").read_bytes()
 
 
 def test_the_freecad_macro_offers_only_registered_layouts():

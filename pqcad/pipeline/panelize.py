@@ -16,6 +16,7 @@ import numpy as np
 
 from pqcad.pipeline.params import PanelizeParams
 from pqcad.pipeline.record import StepClock, Ticker
+from pqcad.pipeline.steps import crude_header
 from pqcad.topology.registry import LAYOUTS, job_crude
 
 N_STAGES = 6
@@ -155,7 +156,7 @@ def _sketch(run) -> None:
     from pqcad.cad.curves import write_sketch_step
     from pqcad.errors import UmbilicEverywhere
     from pqcad.io_util import write_json
-    from pqcad.sketch.lpc import Sketch, network_step, sketch, sketch_step, spine_sketch
+    from pqcad.sketch.lpc import Sketch, network_sketch, sketch_step, spine_sketch
     from pqcad.sketch.umbilics import find_all
     from pqcad.topology import crude_edge_length
 
@@ -167,7 +168,7 @@ def _sketch(run) -> None:
         search = find_all(s)
         umb, regions = search.points, [g.to_dict() for g in search.regions]
         if LAYOUTS[run.p.layout].network:  # the layout is made of the traced lines: the evenly spaced network
-            sk = sketch(s, spacing=spacing, umbilics=umb, step=network_step(s, spacing))
+            sk = network_sketch(s, spacing, umb)
         else:  # a sketch to look at and export, in a few batches, the step shortened only where lines turn
             step, min_step = sketch_step(s, spacing)
             sk = spine_sketch(s, spacing, step, umb, min_step=min_step)
@@ -287,8 +288,10 @@ def _topology(run) -> None:
 def _write_crude(run, crude) -> None:
     from pqcad.mesh.io import write_obj
 
-    write_obj(run.out / "crude.obj", crude.V, crude.F, header=[f"pqcad crude mesh of {run.p.surface.path}"],
-              protect=[run.p.surface.path, run.p.topology], unit=run.unit)
+    head = crude_header(run.p.layout, run.p.surface.path, crude, run.panel, run.p.levels, run.unit) \
+        if "crude_edge" in crude.info else [f"pqcad topology mesh (--topology) of {run.p.surface.path}, unit {run.unit}"]
+    write_obj(run.out / "crude.obj", crude.V, crude.F, header=head, protect=[run.p.surface.path, run.p.topology],
+              unit=run.unit)
 
 
 def _user_crude(run):

@@ -225,6 +225,18 @@ def topology_line(levels: int, asked: int, panel: float, unit: str) -> str:
             + f", panel size {panel:g} {unit}")
 
 
+def crude_header(layout: str, surface, crude, panel: float, asked: int, unit: str) -> list:
+    """The header lines of a crude mesh's OBJ, the same from ``pqcad topology`` and from a
+    ``panelize`` job's crude.obj (one writer's words: the two files are byte for byte the same
+    for the same surface, layout, panel size and levels): the layout asked for, the surface,
+    the panel size, the levels laid (and those asked when the layout fell back), the crude
+    edge, and :func:`topology_line`."""
+    used = int(crude.info.get("levels", asked))
+    return [f"pqcad topology mesh ({layout} layout) of {surface}, unit {unit}",
+            f"panel size {panel:g} {unit}, levels {used}" + (f" ({asked} asked)" if used != asked else "")
+            + f", crude edge {crude.info['crude_edge']:g}", topology_line(used, asked, panel, unit)]
+
+
 def read_topology_line(path) -> dict | None:
     """The levels and panel size a ``pqcad topology`` OBJ header names (its leading comment
     lines), ``{"levels", "asked", "panel_size", "unit"}``, or None (another OBJ)."""
@@ -266,15 +278,12 @@ def topology(p, log=_quiet) -> TopologyResult:
     else:
         crude = job_crude(p.layout, surf, panel, p.levels)[0]  # as pqcad panelize's step 2 (auto: compared)
     used = int(crude.info.get("levels", p.levels))
-    asked = f" ({p.levels} asked)" if used != p.levels else ""
     if used != p.levels:
         log(f"warning: the {crude.info.get('ran', p.layout)} layout is laid out for {used} subdivision level(s), "
             f"not the {p.levels} asked: subdivide {p.output} with --levels {used} for {panel:g} {surf.unit} panels")
     with file_set(outs, protect, names=names) as tmp:
-        write_obj(tmp[Path(p.output)], crude.V, crude.F, header=[
-            f"pqcad topology mesh ({p.layout} layout) of {p.surface.path}, unit {surf.unit}",
-            f"panel size {panel:g} {surf.unit}, levels {used}{asked}, crude edge {crude.info['crude_edge']:g}",
-            topology_line(used, p.levels, panel, surf.unit)], unit=surf.unit)
+        write_obj(tmp[Path(p.output)], crude.V, crude.F,
+                  header=crude_header(p.layout, p.surface.path, crude, panel, p.levels, surf.unit), unit=surf.unit)
         if p.png and p.surface.several:
             from pqcad.report import plot_face_values
 

@@ -699,6 +699,13 @@ class SketchOptions:
     families: tuple = FAMILIES
 
 
+def network_sketch(surface, spacing: float, umbilics="auto") -> "Sketch":
+    """The evenly spaced network of curvature lines a network layout (``lpc``) is made of:
+    lines ``spacing`` apart (the crude edge), traced at :func:`network_step`; the one trace
+    of ``pqcad panelize``'s step 1 and of ``pqcad topology --layout lpc``."""
+    return sketch(surface, spacing=spacing, umbilics=umbilics, step=network_step(surface, spacing))
+
+
 def sketch(surface, seeds=None, umbilics="auto", options: SketchOptions | None = None, progress=None,
            **settings) -> Sketch:
     """The LPC sketch of a surface (thesis step 1, appendix 7.3 "Lines of Principal Curvature").

@@ -16,6 +16,7 @@ from pqcad.cad import as_surface
 from pqcad.errors import InputError
 from pqcad.mesh import Mesh, pad_faces
 from pqcad.mesh.metrics import relative_planarity
+from pqcad.sketch.lpc import network_sketch
 from pqcad.sketch.umbilics import find
 from pqcad.subdivision import onto_surface
 from pqcad.topology import crude_edge_length, has_collapsed_edge, iso_grid_layout
@@ -42,6 +43,8 @@ def lpc_crude(surface, panel_size: float, levels: int, umbilics="auto", lines=No
     "auto" are found here; ``lines``: the evenly spaced network when traced already."""
     if isinstance(umbilics, str) and umbilics == "auto":
         umbilics = find(surface)
+    if lines is None:  # the network panelize's step 1 traces for this layout
+        lines = network_sketch(surface, crude_edge_length(panel_size, levels), umbilics).lines
     V, F, uv = topo.lpc_layout(surface, panel_size, levels, umbilics=umbilics, lines=lines)
     return Mesh(V, F, uv, {"ran": "lpc", "why": "traced-network layout asked for"})
 
