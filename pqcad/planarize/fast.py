@@ -34,6 +34,12 @@ the free vertices, in coordinates divided by the mean edge length ``h``:
   + s w_f  sum_polylines |v_a - 2 v_b + v_c|^2                fairness along mesh polylines
   + s eps  |delta|^2                                          damping (adaptive, LM)
 
+Each line is a term of :mod:`pqcad.planarize.terms` (``planarity``, ``closeness``,
+``boundary``, ``controls``, ``fairness``, and the ``deviation`` hinge and the guard's rows
+below): the right-hand side, the vertex blocks of the system and the merit a step must
+decrease are the same weighted sum of them (:meth:`_Run.weights`), and every iteration logs
+each term's energy (``HistoryEntry.energies``, the ``energy_*`` columns of ``--log``).
+
 ``hinge(r) = sign(r) max(|r| - tau, 0)`` with the dead zone ``tau = 0.8 tolerance``: the
 planarity term only pulls faces *to* the tolerance, not to exact planarity, so the mesh
 leaves the surface no more than needed. The weight ``s`` of the soft terms starts at 1
@@ -131,8 +137,10 @@ from pqcad.errors import InputError
 from pqcad.geometry.differential import cross
 from pqcad.mesh.metrics import absolute_planarity, diagonal_planarity, relative_planarity
 from pqcad.planarize.deviation import DEFAULT_DEVIATION
-from pqcad.planarize.sweep import SweepOptions, diagonal_gaps, presweep
 from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome, corner_sines
+from pqcad.planarize.sweep import SweepOptions, diagonal_gaps, presweep
+from pqcad.planarize.terms import (HingeTerm, LineTerm, PlaneTerm, PointTerm, RowTerm, energies, hinge,
+                                   vertex_sum)
 
 __all__ = ["planarize", "prepare", "solve", "Problem", "FastResult", "FastOptions", "FoldGuard", "HistoryEntry",
            "planarity_values", "KINDS", "DEFAULT_DEVIATION"]
@@ -177,6 +185,7 @@ class HistoryEntry(NamedTuple):
     min_edge_ratio: float = math.nan  #: smallest edge length / its start length
     min_corner_sine: float = math.nan  #: smallest signed corner sine of the quads (< 0: folded)
     halvings: int = 0  #: times the step was halved because it would fold or collapse a quad
+    energies: dict | None = None  #: each term's energy at the accepted iterate (unweighted, scaled units)
 
 
 @dataclass
@@ -784,6 +793,8 @@ class Problem:
             kap[own] = _REF_ANCHOR * opts.closeness
             ktar[own] = self.X0[own]
         g["kap"], g["ktar"] = kap, ktar
+        g["terms"] = (PlaneTerm("closeness", g["c"], g["nu"], g["q"]), LineTerm("boundary", g["beta"], g["btan"], g["by"]),
+                      PointTerm("controls", kap, ktar))
         return g
 
     def _surface_terms(self, Xs, P, st, closeness):
@@ -922,9 +933,8 @@ class _Step(NamedTuple):
     """The linear system of one iteration (scaled units): right-hand side and operators."""
 
     b: np.ndarray  # (n, 3) gradient of the objective
-    Kb: np.ndarray  # (n, 3, 3) vertex blocks of the normal and boundary terms
+    Kb: np.ndarray  # (n, 3, 3) vertex blocks of the vertex terms (closeness, boundary, controls, deviation)
     Kx: np.ndarray | None  # (n, 3, 3) vertex-diagonal blocks of the guard rows (None: no row)
-    cwd: np.ndarray  # (n,) weight of the normal (closeness + deviation) term
     w_f: float  # fairness weight
     Jx: object  # guard rows (sparse) or None
     Jm: object  # the quad rows as a sparse (mq, 3n) matrix
@@ -1000,52 +1010,58 @@ class _Run:
             self.pmax, self.exact = float(np.max(self.pv)), True
         return self.score() <= 1.0
 
-    def _dev(self, X, g):
+    def _dev_term(self, g):
+        """The deviation's hinge (:class:`~pqcad.planarize.terms.HingeTerm`) once it has joined, else None."""
         if math.isfinite(self.tau_d) and self.dev_on:
-            return self.w_dev * _hinge(_dot(g["nu"], X - g["q"]), self.tau_d)
+            return HingeTerm("deviation", self.w_dev, g["nu"], g["q"], self.tau_d)
         return None
+
+    def _dev(self, X, g):
+        t = self._dev_term(g)
+        return None if t is None else t.residual(X)
+
+    def weights(self, w_f) -> dict:
+        """Each term's weight in this iteration's sum: the soft terms' continuation, the
+        fairness schedule ``w_f``; the planarity, the deviation and the guard rows at one."""
+        return {"planarity": 1.0, "closeness": self.soft, "boundary": self.soft, "controls": self.soft,
+                "fairness": w_f}
 
     def _phi(self, parts, w_f, rows, dev):
         """The objective a step must decrease (weights of this iteration) from the
         :func:`_merit_parts` of the point and its guard rows and deviation residuals."""
-        return parts[0] + self.soft * parts[1] + w_f * parts[2] + _extra_merit(rows, dev)
+        return _weighted(parts, self.weights(w_f)) + _extra_merit(rows, dev)
 
     # ------------------------------------------------------------------ one iteration
     def _system(self, w_f):
-        pb, g, X, soft = self.pb, self.g, self.X, self.soft
+        """The gradient and the vertex blocks of this iteration's sum of terms
+        (:mod:`pqcad.planarize.terms`): the vertex terms and the deviation's hinge summed
+        with their weights, the planarity's, fairness's and guard's rows."""
+        pb, g, X = self.pb, self.g, self.X
         n = pb.n
-        nu, cw = g["nu"], g["c"] * soft
-        beta, btan = g["beta"] * soft, g["btan"]
-        Jx, rx = _rows_matrix(self.rows, n)
-        Jm = pb.jacobian(self.G)
-        b = (Jm.T @ _hinge(self.r, pb.tau)).reshape(n, 3)
-        b += nu * (cw * _dot(nu, X - g["q"]))[:, None]
-        bd = X - g["by"]
-        b += beta[:, None] * (bd - btan * _dot(btan, bd)[:, None])
-        b += (g["kap"] * soft)[:, None] * (X - g["ktar"])
-        if w_f > 0:
-            b += w_f * (pb.LtL @ X)
-        cwd = cw
-        dev = self._dev(X, g)
+        terms = list(g["terms"])
+        w = self.weights(w_f)
+        dev = self._dev_term(g)
         if dev is not None:
-            b += nu * (self.w_dev * dev)[:, None]
-            cwd = cw + np.where(dev != 0, self.w_dev * self.w_dev, 0.0)
+            terms.append(dev)
+            w["deviation"] = 1.0
+        b, Kb = vertex_sum(terms, w, X)
+        Jm = pb.jacobian(self.G)
+        b += RowTerm("planarity", Jm, hinge(self.r, pb.tau)).gradient(X)
+        if w_f > 0:
+            b += w_f * (pb.LtL @ X)  # the fairness term's gradient, L^T L X
+        Jx, rx = _rows_matrix(self.rows, n)
         if Jx is not None:
-            b += (Jx.T @ rx).reshape(n, 3)
+            b += RowTerm("guard", Jx, rx).gradient(X)
         b *= pb.freef[:, None]
-        # 3 x 3 blocks of the normal and boundary terms; the guard rows' diagonal blocks
-        Kb = (cwd[:, None] * nu)[:, :, None] * nu[:, None, :]
-        Kb -= (beta[:, None] * btan)[:, :, None] * btan[:, None, :]
-        _add_diag(Kb, beta)
-        return _Step(b, Kb, _rows_blocks(self.rows, n) if self.rows else None, cwd, w_f, Jx, Jm)
+        return _Step(b, Kb, _rows_blocks(self.rows, n) if self.rows else None, w_f, Jx, Jm)
 
     def _direction(self, sy):
         """The Gauss-Newton step for the current damping: PCG preconditioned with the exact
         inverse of the block-diagonal + planarity part (:class:`_Woodbury`)."""
-        pb, g, o, G = self.pb, self.g, self.o, self.G
-        diag = g["kap"] * self.soft + o.damping * self.soft * self.lm
-        # Kd: the vertex blocks of the normal, boundary, control and damping terms (exact, for
-        # the products); K: with the guard rows' and the fairness term's diagonal blocks
+        pb, o, G = self.pb, self.o, self.G
+        diag = o.damping * self.soft * self.lm
+        # Kd: the vertex terms' blocks and the damping (exact, for the products); K: with the
+        # guard rows' and the fairness term's diagonal blocks (the preconditioner)
         Kd = sy.Kb.copy()
         _add_diag(Kd, diag)
         K = Kd + sy.Kx if sy.Kx is not None else Kd.copy()
@@ -1128,7 +1144,7 @@ class _Run:
             self.lm *= 10.0
         summ = self._summary()
         entry = HistoryEntry(it, self.pmax, self.dmax, time.perf_counter() - self.t_start, 1.0 / self.soft,
-                             ncg if accepted else 0, summ[0], summ[1], halvings)
+                             ncg if accepted else 0, summ[0], summ[1], halvings, dict(self.mparts))
         return entry, accepted
 
     # ------------------------------------------------------------------ the loop
@@ -1204,7 +1220,8 @@ class _Run:
             return
         self._set(Y, pb.refresh(Y, self.st, o), model, chk, rows)
         self.mparts = None
-        e, soft_part, _ = _merit_parts(self.X, self.g, self.r, pb.tau, None)
+        parts = _merit_parts(self.X, self.g, self.r, pb.tau, None)
+        e, soft_part = parts["planarity"], parts["closeness"] + parts["boundary"] + parts["controls"]
         # the soft terms still hold the input: weigh them so that they do not outweigh the
         # planarity left (else the first step pulls the swept mesh back)
         self.soft = min(self.soft, max(_SWEPT_SOFT * e / max(soft_part, 1e-300), _SOFT_MIN))
@@ -1383,27 +1400,23 @@ def _extra_merit(rows, dev):
     return e
 
 
-def _hinge(r, tau):
-    """``sign(r) max(|r| - tau, 0)``: the part of a residual outside the dead zone."""
-    return np.sign(r) * np.maximum(np.abs(r) - tau, 0.0)
+_hinge = hinge  # the name inside the module
 
 
-def _merit_parts(X, g, r, tau, Lf):
-    """The objective at ``X`` in parts ``(planarity, soft terms, fairness)``: with this
-    iteration's weights it is ``planarity + soft * soft_terms + w_f * fairness`` (scaled
-    units), so a point's parts serve every later iteration's weights."""
-    hr = _hinge(r, tau)
-    e = float(hr @ hr)
-    soft = float(np.sum(g["c"] * _dot(g["nu"], X - g["q"]) ** 2))
-    bd = X - g["by"]
-    bd = bd - g["btan"] * _dot(g["btan"], bd)[:, None]
-    soft += float(np.sum(g["beta"] * _dot(bd, bd)))
-    kd = X - g["ktar"]
-    soft += float(np.sum(g["kap"] * _dot(kd, kd)))
-    if Lf is None:  # the fairness part not asked for
-        return e, soft, math.nan
-    LX = Lf @ X
-    return e, soft, float(np.sum(LX * LX))
+def _merit_parts(X, g, r, tau, Lf) -> dict:
+    """The energy of every term at ``X``, unweighted (scaled units): ``name -> energy``, the
+    planarity's hinge, the vertex terms of ``g`` and the fairness (NaN where ``Lf`` is None,
+    not asked for). With an iteration's :meth:`_Run.weights` their sum is the objective, so a
+    point's parts serve every later iteration's weights."""
+    hr = hinge(r, tau)
+    parts = {"planarity": float(hr @ hr), **energies(g["terms"], X)}
+    parts["fairness"] = math.nan if Lf is None else RowTerm("fairness", Lf, per_coordinate=True).energy(X)
+    return parts
+
+
+def _weighted(parts, weights) -> float:
+    """``sum weights[k] * parts[k]`` over the terms with a weight (a zero weight skips its term)."""
+    return float(sum(weights[k] * v for k, v in parts.items() if weights.get(k, 0.0) != 0.0))
 
 
 def _pcg(matvec, b, precond, rtol, maxit, x0=None, give_up=False):

@@ -146,9 +146,11 @@ class FastStrategy(Strategy):
         out = PlanarizeResult(res.V, req.F, "fast", req.kind, req.tolerance, res.converged, res.reason,
                               res.iterations, res.seconds, hist, res.max_planarity, res.max_surface_distance,
                               res.skipped_faces, **carried(res))
+        names = next((list(e.energies) for e in h if getattr(e, "energies", None)), [])
         out.log_rows = [{"iteration": e.iteration, "max_planarity": e.planarity,
                          "max_surface_distance": e.surface_distance, "min_edge_ratio": e.min_edge_ratio,
-                         "min_corner_sine": e.min_corner_sine} for e in h]
+                         "min_corner_sine": e.min_corner_sine,  # and each term's energy (pqcad.planarize.terms)
+                         **{f"energy_{k}": (e.energies or {}).get(k, math.nan) for k in names}} for e in h]
         return out
 
 
