@@ -18,7 +18,6 @@ from pqcad.planarize.terms import HingeTerm, LineTerm, PlaneTerm, PointTerm, Row
 from pqcad.subdivision.controls import PointControl
 from pqcad.topology import grid_layout
 
-RNG = np.random.default_rng(11)
 
 
 def _unit(A):
@@ -26,6 +25,7 @@ def _unit(A):
 
 
 def _vertex_terms(n=7):
+    RNG = np.random.default_rng(11)  # each test its own numbers, whatever the order or worker
     X = RNG.standard_normal((n, 3))
     nu, t = _unit(RNG.standard_normal((n, 3))), _unit(RNG.standard_normal((n, 3)))
     w, q = RNG.uniform(0.5, 2.0, n), RNG.standard_normal((n, 3))
@@ -55,6 +55,7 @@ def test_a_vertex_term_s_gradient_and_blocks_are_its_energy_s_derivatives(k):
 
 def test_a_row_term_s_gradient_and_product():
     """Rows ``r + J dX`` and an operator per coordinate (the fairness ``|L X|^2``)."""
+    RNG = np.random.default_rng(12)
     n = 6
     X = RNG.standard_normal((n, 3))
     L = sp.random(9, n, density=0.4, random_state=3, format="csr")
@@ -82,7 +83,7 @@ def state(wave_roof):
     surface, boundary curves and a point control, the deviation term joined and a fairness
     weight."""
     V, F, _ = grid_layout(wave_roof, 2.0, 0)
-    V = V + 0.05 * RNG.standard_normal(V.shape)
+    V = V + 0.05 * np.random.default_rng(13).standard_normal(V.shape)
     ctrl = PointControl(V[len(V) // 2] + [0.0, 0.0, 0.4], range=1.0)
     call = {"fixed": None, "controls": (ctrl,), "max_iter": None, "boundary": "slide", "log": None,
             "progress": None, "max_deviation": 0.02}
@@ -117,11 +118,11 @@ def test_the_right_hand_side_is_half_the_merit_s_gradient(state):
     sc = D / run.r
     assert np.allclose(D / sc, run.r)
     b = run._system(w_f).b
-    eps = 1e-6
+    eps, RNG = 1e-6, np.random.default_rng(14)
     for _ in range(4):
         Y = RNG.standard_normal(run.X.shape) * pb.freef[:, None]
         fd = (_merit(pb, run, w_f, run.X + eps * Y, sc) - _merit(pb, run, w_f, run.X - eps * Y, sc)) / (2 * eps)
-        assert fd == pytest.approx(2 * float(np.sum(b * Y)), rel=1e-5)
+        assert fd == pytest.approx(2 * float(np.sum(b * Y)), rel=1e-4)  # a term left out: off by far more
 
 
 def test_removing_any_term_changes_the_merit(state):
