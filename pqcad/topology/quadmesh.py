@@ -258,12 +258,14 @@ def _interior_sample(stmap, loops):
 
 
 def _densify(poly, h):
-    """A closed polyline ``(k, 2)`` with no segment longer than ``h``."""
+    """A closed polyline ``(k, 2)`` with no segment longer than ``h``: segment ``k`` cut into
+    ``n_k = ceil(length / h)`` equal pieces (its start and the ``n_k - 1`` points inside)."""
     Q = np.vstack([poly, poly[:1]])
-    seg = np.linalg.norm(np.diff(Q, axis=0), axis=1)
-    n = np.maximum(1, np.ceil(seg / h).astype(int))
-    out = [Q[k] + (Q[k + 1] - Q[k]) * np.linspace(0, 1, n[k], endpoint=False)[:, None] for k in range(len(seg))]
-    return np.concatenate(out)
+    D = np.diff(Q, axis=0)
+    n = np.maximum(1, np.ceil(np.linalg.norm(D, axis=1) / h).astype(int))
+    seg = np.repeat(np.arange(len(n)), n)
+    frac = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    return Q[seg] + D[seg] * frac[:, None]
 
 
 def _clean_core(core):
@@ -552,16 +554,21 @@ def cell_quality(P, normal):
 
 
 def _simple(Q):
+    """Whether the closed polygon ``Q (k, 2)`` is simple: no two of its edges that are not
+    neighbours cross (a proper crossing, as :func:`_cross_seg`), all pairs at once."""
+    Q = np.asarray(Q, float)
     k = len(Q)
-    for i in range(k):
-        a, b = Q[i], Q[(i + 1) % k]
-        for j in range(i + 2, k):
-            if i == 0 and j == k - 1:
-                continue
-            c, d = Q[j], Q[(j + 1) % k]
-            if _cross_seg(a, b, c, d):
-                return False
-    return True
+    if k < 4:
+        return True
+    i, j = np.triu_indices(k, 2)
+    keep = ~((i == 0) & (j == k - 1))
+    i, j = i[keep], j[keep]
+    a, b, c, d = Q[i], Q[(i + 1) % k], Q[j], Q[(j + 1) % k]
+
+    def o(p, q, r):
+        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
+
+    return not np.any((o(a, b, c) * o(a, b, d) < 0) & (o(c, d, a) * o(c, d, b) < 0))
 
 
 def _cross_seg(a, b, c, d):
