@@ -48,13 +48,13 @@ def _rss_mb():
 def one(n, style, out):
     """Build, write and verify one grid in this process; returns a dict of figures."""
     from pqcad.cad.panels import verify_step, write_panels_step
-    from pqcad.fabricate.panels import build_panels
+    from pqcad.fabricate.panels import PanelOptions, build_panels
 
     rss0 = _rss_mb()
     V, F, rc = mesh(n)
     gap = 0.004 if style == "mitre" else 0.0
     t0 = time.perf_counter()
-    p = build_panels(V, F, 0.012, edges=style, gap=gap, tolerance=0.002, ids=rc)
+    p = build_panels(V, F, 0.012, PanelOptions(edges=style, gap=gap, tolerance=0.002), ids=rc)
     t1 = time.perf_counter()
     path = Path(out) / f"panels_{n}_{style}.step"
     info = write_panels_step(path, p, "m")

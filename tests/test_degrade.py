@@ -355,22 +355,22 @@ def test_no_numpy_warning_on_a_hull_with_collapsed_edges():
 
 def test_build_panels_reject_reasons_and_ids():
     """Each reason on its own face; user ids follow their faces, default ids renumber."""
-    from pqcad.fabricate.panels import FaceRejects, build_panels
+    from pqcad.fabricate.panels import FaceRejects, PanelOptions, build_panels
 
     V, F, _ = bad_mesh()
     V = V.copy()
     V[7, 2] = 0.2  # vertex (1, 2): its four faces are no longer planar
     lifted = sorted({f for f in range(20) if 7 in F[f]})
     with pytest.raises(FaceRejects, match="degenerate"):  # the raise mode is unchanged
-        build_panels(V, F, 0.01, tolerance=0.01)
-    P = build_panels(V, F, 0.01, tolerance=0.01, rejects=True, ids=[f"F{i}" for i in range(20)])
+        build_panels(V, F, 0.01, PanelOptions(tolerance=0.01))
+    P = build_panels(V, F, 0.01, PanelOptions(tolerance=0.01), rejects=True, ids=[f"F{i}" for i in range(20)])
     why = {r["face"]: r["reason"] for r in P.rejects}
     assert why == {0: "degenerate", 19: "self-intersecting", **{f: "not planar within tolerance" for f in lifted}}
     keep = [f for f in range(20) if f not in why]
     assert list(P.face_index) == keep and P.ids == [f"F{i}" for i in keep]
     for r in P.rejects:  # centre: the mean of the face's own vertices
         np.testing.assert_allclose(r["centre"], V[F[r["face"]]].mean(axis=0))
-    P2 = build_panels(V, F, 0.01, tolerance=0.01, allow_nonplanar=True, rejects=True)
+    P2 = build_panels(V, F, 0.01, PanelOptions(tolerance=0.01, allow_nonplanar=True), rejects=True)
     assert [r["face"] for r in P2.rejects] == [0, 19] and P2.flagged.sum() == len(lifted)
     assert P2.ids == [f"P-{i + 1:04d}" for i in range(18)]
 

@@ -20,7 +20,7 @@ from matplotlib.path import Path as MplPath
 
 from pqcad.errors import InputError
 from pqcad.fabricate.flat import METHODS, nest, sheet_layer, write_dxf
-from pqcad.fabricate.panels import build_panels
+from pqcad.fabricate.panels import PanelOptions, build_panels
 
 T = 0.024  # 24 mm glass, metres
 MARGIN = 0.01
@@ -53,7 +53,7 @@ def cylinder():
     """A mitred 24 mm cylinder roof (radius 4 m, 6 x 4 quads, uneven columns): caps differ."""
     ang = np.array([-0.5, -0.3, -0.15, 0.0, 0.2, 0.35, 0.6])
     V, F, rc = grid_mesh(4.0 * np.sin(ang), np.arange(5) * 0.9, lambda X: np.sqrt(16.0 - X ** 2))
-    return build_panels(V, F, T, ids=rc, edges="mitre", tolerance=1e-6)
+    return build_panels(V, F, T, PanelOptions(edges="mitre", tolerance=1e-6), ids=rc)
 
 
 def read_back(path):

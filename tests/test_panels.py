@@ -26,7 +26,7 @@ from pqcad.cad.panels import panel_shape, verify_step, write_panels_step
 from pqcad.cad.xcaf import read_named_step
 from pqcad.errors import InputError
 from pqcad.fabricate.flat import write_dxf
-from pqcad.fabricate.panels import build_panels, write_schedule
+from pqcad.fabricate.panels import PanelOptions, build_panels, write_schedule
 
 T = 0.012  # 12 mm glass, metres
 
@@ -120,7 +120,7 @@ def test_curved_mesh_flattened_square(tmp_path, curved):
     with pytest.raises(InputError, match="beyond the planarity tolerance"):
         build_panels(V, F, T)  # the default tolerance is "exactly planar"
     zdist = V[:, 2] - parab(V[:, 0], V[:, 1])
-    p = build_panels(V, F, T, tolerance=0.002, ids=rc, surface_distance=zdist)
+    p = build_panels(V, F, T, PanelOptions(tolerance=0.002), ids=rc, surface_distance=zdist)
     assert 1e-4 < p.move.max() < 0.002 and not p.flagged.any()
     assert p.ids[0] == "R00-C00" and p.ids[-1] == "R05-C05"
     np.testing.assert_allclose(p.volume, p.area * T, rtol=1e-12)
@@ -146,9 +146,9 @@ def test_curved_mesh_flattened_square(tmp_path, curved):
 def test_mitred_neighbours_meet_without_overlap(tmp_path, curved):
     V, F, _ = curved
     gap = 0.004
-    sq = build_panels(V, F, T, tolerance=0.002)
-    mi = build_panels(V, F, T, tolerance=0.002, edges="mitre")
-    mg = build_panels(V, F, T, tolerance=0.002, edges="mitre", gap=gap)
+    sq = build_panels(V, F, T, PanelOptions(tolerance=0.002))
+    mi = build_panels(V, F, T, PanelOptions(tolerance=0.002, edges="mitre"))
+    mg = build_panels(V, F, T, PanelOptions(tolerance=0.002, edges="mitre", gap=gap))
     shapes = {}
     for name, p in (("sq", sq), ("mi", mi), ("mg", mg)):
         path = tmp_path / f"{name}.step"
@@ -188,7 +188,7 @@ def test_mitred_neighbours_meet_without_overlap(tmp_path, curved):
 def test_mitre_volume_and_sides(tmp_path, curved):
     V, F, _ = curved
     for side, lv in (("out", (0, T)), ("in", (-T, 0)), ("mid", (-T / 2, T / 2))):
-        p = build_panels(V, F, T, tolerance=0.002, edges="mitre", side=side)
+        p = build_panels(V, F, T, PanelOptions(tolerance=0.002, edges="mitre", side=side))
         assert p.levels == lv
         i = 14
         sh = panel_shape(p, i)
@@ -199,7 +199,7 @@ def test_mitre_volume_and_sides(tmp_path, curved):
 
 def test_zero_thickness_faces(tmp_path, curved):
     V, F, _ = curved
-    p = build_panels(V, F, 0.0, tolerance=0.002)
+    p = build_panels(V, F, 0.0, PanelOptions(tolerance=0.002))
     assert not p.solid and np.all(p.volume == 0)
     path = tmp_path / "faces.step"
     info = write_panels_step(path, p, "m")
@@ -255,7 +255,7 @@ def test_a_face_folded_over_is_warned_a_face_across_a_crease_is_not():
 
     Vk = np.array(strip_panel(0.0, 0.005, 0.035) + strip_panel(1.5, 0.005, 0.035) + strip_panel(3.0, 0.002, 0.08, 0.1))
     Fk = np.arange(12).reshape(3, 4)
-    q = build_panels(Vk, Fk, T, normals=keel, tolerance=0.01)
+    q = build_panels(Vk, Fk, T, PanelOptions(tolerance=0.01), normals=keel)
     assert np.all(q.normal[:, 2] < 0)  # outside: the strip's side
     d = np.einsum("ij,ij->i", keel(Vk[Fk].mean(axis=1)), q.normal)
     assert d[2] < 0  # the centre's test alone would call it folded over
@@ -283,7 +283,7 @@ def test_node_torsion_free_on_rotational_mesh():
 # ----------------------------------------------------------------------------------------
 def test_schedule_csv_json(tmp_path, curved):
     V, F, rc = curved
-    p = build_panels(V, F, T, tolerance=0.002, ids=rc, surface_distance=np.zeros(len(V)))
+    p = build_panels(V, F, T, PanelOptions(tolerance=0.002), ids=rc, surface_distance=np.zeros(len(V)))
     c, j = tmp_path / "s.csv", tmp_path / "s.json"
     data = write_schedule(c, j, p, "m")
     rows = list(csv.DictReader(c.read_text().splitlines()))
@@ -305,7 +305,7 @@ def test_schedule_csv_json(tmp_path, curved):
     assert js["panels"][0]["id"] == "R00-C00" and js["totals"]["panels"] == 36
     assert js["node_torsion"]["summary"]["interior_nodes"] == 25
     # millimetres: the same panels, mass unchanged (density is per m^3)
-    pm = build_panels(V * 1000, F, T * 1000, tolerance=2.0)
+    pm = build_panels(V * 1000, F, T * 1000, PanelOptions(tolerance=2.0))
     dm = write_schedule(tmp_path / "mm.csv", None, pm, "mm")
     assert dm["totals"]["mass_kg"] == pytest.approx(data["totals"]["mass_kg"], rel=1e-9)
     head = (tmp_path / "mm.csv").read_text().splitlines()[0]
@@ -340,7 +340,7 @@ def centroid(P):
 @pytest.mark.parametrize("unit,scale,code", [("m", 1.0, 6), ("mm", 1000.0, 4)])
 def test_dxf_flat_patterns(tmp_path, curved, unit, scale, code):
     V, F, rc = curved
-    p = build_panels(V * scale, F, T * scale, tolerance=0.002 * scale, ids=rc, edges="mitre")
+    p = build_panels(V * scale, F, T * scale, PanelOptions(tolerance=0.002 * scale, edges="mitre"), ids=rc)
     path = tmp_path / "flat.dxf"
     info = write_dxf(path, p, unit, sheet=(3.21, 6.0), margin=0.01)
     doc, polys, closed, labels, sheets = read_dxf_panels(path)
@@ -378,11 +378,11 @@ def test_nonplanar_face_refused_or_flagged(tmp_path):
     V[v, 2] += 0.01
     bad = sorted(np.flatnonzero((F == v).any(axis=1)).tolist())
     with pytest.raises(InputError) as exc:
-        build_panels(V, F, T, tolerance=0.002)
+        build_panels(V, F, T, PanelOptions(tolerance=0.002))
     msg = str(exc.value)
     assert "4 face(s) beyond the planarity tolerance" in msg and "\n" not in msg
     assert f"faces {', '.join(map(str, bad))}" in msg
-    p = build_panels(V, F, T, tolerance=0.002, allow_nonplanar=True)
+    p = build_panels(V, F, T, PanelOptions(tolerance=0.002, allow_nonplanar=True))
     assert sorted(np.flatnonzero(p.flagged).tolist()) == bad and p.warnings
     path = tmp_path / "flagged.step"
     write_panels_step(path, p, "m")
@@ -401,15 +401,15 @@ def test_bad_thickness_and_parameters():
         with pytest.raises(InputError, match="thickness"):
             build_panels(V, F, t)
     with pytest.raises(InputError, match="thickness must be > 0 for solid"):
-        build_panels(V, F, 0.0, solid=True)
+        build_panels(V, F, 0.0, PanelOptions(solid=True))
     with pytest.raises(InputError, match="side"):
-        build_panels(V, F, T, side="left")
+        build_panels(V, F, T, PanelOptions(side="left"))
     with pytest.raises(InputError, match="edges"):
-        build_panels(V, F, T, edges="round")
+        build_panels(V, F, T, PanelOptions(edges="round"))
     with pytest.raises(InputError, match="gap"):
-        build_panels(V, F, T, gap=-1)
+        build_panels(V, F, T, PanelOptions(gap=-1))
     with pytest.raises(InputError, match="gap is too large"):
-        build_panels(V, F, T, gap=2.5)
+        build_panels(V, F, T, PanelOptions(gap=2.5))
     with pytest.raises(InputError, match="unique"):
         build_panels(V, F, T, ids=["A", "A", "B", "C"])
 
@@ -473,7 +473,7 @@ def test_units_mm_and_m_roundtrip(tmp_path, curved):
     V, F, _ = curved
     boxes = {}
     for unit, k in (("mm", 1000.0), ("m", 1.0), ("mm", 1000.0)):  # two reads of each in one process
-        p = build_panels(V * k, F, T * k, tolerance=0.002 * k, edges="mitre", gap=0.002 * k)
+        p = build_panels(V * k, F, T * k, PanelOptions(tolerance=0.002 * k, edges="mitre", gap=0.002 * k))
         path = tmp_path / f"p_{unit}.step"
         write_panels_step(path, p, unit)
         rep = verify_step(path, p, unit=unit)  # corners unchanged, in the same unit
@@ -507,7 +507,7 @@ def test_mixed_polygons_square_gap_and_mitre(tmp_path):
     Fm = pad_faces(faces)
     assert Fm.shape[1] == 5
     for style, gap in (("square", 0.003), ("mitre", 0.003), ("mitre", 0.0)):
-        p = build_panels(V, Fm, T, edges=style, gap=gap)
+        p = build_panels(V, Fm, T, PanelOptions(edges=style, gap=gap))
         assert sorted(set(p.sizes.tolist())) == [3, 4, 5]
         path = tmp_path / f"{style}{gap}.step"
         write_panels_step(path, p, "m")
@@ -532,7 +532,6 @@ def test_mixed_polygons_square_gap_and_mitre(tmp_path):
 def test_faceted_step_compact_shared_and_stable(tmp_path, curved):
     from OCP.ShapeAnalysis import ShapeAnalysis_ShapeTolerance
 
-    from pqcad.fabricate.panels import PanelOptions
 
     V, F, rc = curved
     p = build_panels(V, F, T, PanelOptions(tolerance=0.002), ids=rc)
@@ -561,7 +560,6 @@ def test_faceted_step_in_feet_and_inches(tmp_path, curved, unit, name, mm):
     """Imperial panels take the compact faceted file too (a CONVERSION_BASED_UNIT of mm, as
     OpenCascade writes one): OpenCascade reads the unit back, the names, and the coordinates as
     written (volumes to 1e-9), and the verification passes."""
-    from pqcad.fabricate.panels import PanelOptions
 
     V, F, rc = curved
     p = build_panels(V, F, T, PanelOptions(tolerance=0.002), ids=rc)
@@ -604,16 +602,14 @@ def test_faceted_verification_fails_on_a_damaged_file(tmp_path):
     assert verify_step(path, p, unit="m")["ok"]
 
 
-def test_build_panels_options_object_equals_keywords():
-    from pqcad.fabricate.panels import PanelOptions
-
+def test_build_panels_takes_its_options_as_one_object():
+    """The panel options are a :class:`PanelOptions` (the old keyword form is gone: a field as a
+    keyword is refused by Python's own binding)."""
     V, F, rc = curved_mesh()
     a = build_panels(V, F, T, PanelOptions(edges="mitre", gap=0.004, tolerance=0.002, side="mid"))
-    b = build_panels(V, F, T, edges="mitre", gap=0.004, tolerance=0.002, side="mid")
-    np.testing.assert_array_equal(a.top, b.top)
     assert a.edges == "mitre" and a.side == "mid" and a.levels == (-T / 2, T / 2)
     with pytest.raises(TypeError, match="unexpected keyword"):
-        build_panels(V, F, T, edge="mitre")
+        build_panels(V, F, T, edges="mitre")
 
 
 def test_default_sheet_holds_a_long_panel_lying_diagonally():
@@ -627,7 +623,7 @@ def test_default_sheet_holds_a_long_panel_lying_diagonally():
 
     V = np.array([[0.0, 0, 0], [1, 1, 0], [21, 1, 0], [20, 0, 0], [0, 5, 0], [3, 5, 0], [3, 8, 0], [0, 8, 0]])
     F = np.array([[0, 1, 2, 3], [4, 5, 6, 7]])
-    p = build_panels(V, F, 0.024, tolerance=1e-6)
+    p = build_panels(V, F, 0.024, PanelOptions(tolerance=1e-6))
     O2 = p.coords2d("outline")[0, :4]
     assert np.ptp(O2, axis=0).max() < 16.0  # diagonal in its own pattern axes
     sheet = _default_sheet(p, "m")

@@ -325,7 +325,7 @@ class PanelOptions:
 
 
 def build_panels(V, F, thickness, options: PanelOptions | None = None, normals=None, surface_distance=None,
-                 ids=None, rejects=False, **legacy) -> Panels:
+                 ids=None, rejects=False) -> Panels:
     """Planar panels with thickness from a mesh.
 
     Parameters
@@ -346,7 +346,7 @@ def build_panels(V, F, thickness, options: PanelOptions | None = None, normals=N
         planarity ``rp`` (:func:`pqcad.mesh.metrics.relative_planarity`); ``None``: only
         faces planar to ``1e-9`` of the mesh size. ``allow_nonplanar``: flatten faces beyond
         the tolerance anyway and flag them. ``solid``: ``True`` demands solids (t > 0);
-        default solids when ``t > 0``. The same fields may be given as keywords (the old form).
+        default solids when ``t > 0``.
     normals : callable, optional
         ``normals(P) -> (p, 3)`` design-surface normals at points ``(p, 3)``; decides
         which side is outside (one sign for the whole mesh).
@@ -375,12 +375,7 @@ def build_panels(V, F, thickness, options: PanelOptions | None = None, normals=N
         (listed), straight corners or inverted edges in a mitre; with ``rejects``: no
         face left.
     """
-    bad = set(legacy) - {f for f in PanelOptions.__dataclass_fields__}
-    if bad:
-        raise TypeError(f"build_panels() got unexpected keyword(s) {', '.join(sorted(bad))}")
     opt = options or PanelOptions()
-    if legacy:
-        opt = PanelOptions(**{**opt.__dict__, **legacy})
     V, F = as_vertices(V), as_faces(F)
     validate(V, F)
     ctx = _Context(thickness, opt, normals)
