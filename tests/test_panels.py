@@ -630,3 +630,16 @@ def test_default_sheet_holds_a_long_panel_lying_diagonally():
     placements, W, H, _, _ = nest(p, "m", sheet=sheet)
     assert len(placements) == 2 and max(pl["width"] for pl in placements) > 20.5
     assert all(pl["width"] <= W and pl["height"] <= H for pl in placements)
+
+
+def test_a_typed_tolerance_is_read_once_where_the_unit_is_known(tmp_path):
+    """``write_panels(..., tolerance="2mm")`` reads the text once in the model unit (mm here:
+    2, not 0.002); the panels themselves take (kind, value) or a number, not text."""
+    from pqcad.errors import InputError
+    from pqcad.fabricate import write_panels
+
+    V, F, rc = curved_mesh()
+    P, _, check = write_panels((V * 1000.0, F), tmp_path / "p.step", "24mm", unit="mm", tolerance="2mm")
+    assert check["ok"] and P.count == len(F)
+    with pytest.raises(InputError, match="parse_tolerance"):
+        build_panels(V, F, T, PanelOptions(tolerance="1%"))

@@ -16,7 +16,7 @@ from pqcad.fabricate.types import DEFAULT_TYPE_TOLERANCE_M, repetition
 from pqcad.fabricate.writers import WriteContext, write_outputs, writer_names, writers
 from pqcad.mesh import face_sizes
 from pqcad.mesh.io import write_obj
-from pqcad.units import METRES_PER_UNIT, parse_length
+from pqcad.units import METRES_PER_UNIT, parse_length, parse_tolerance
 
 __all__ = ["PanelOptions", "PanelOutputs", "run_panels", "write_panels", "write_rejects_obj"]
 
@@ -155,6 +155,8 @@ def write_panels(mesh, path, thickness, surface=None, unit=None, ids=None, **kw)
     t = parse_length(thickness, unit, "thickness")
     if "tolerance" not in kw and hasattr(mesh, "tolerance") and hasattr(mesh, "kind"):
         kw["tolerance"] = (mesh.kind, mesh.tolerance)  # a planarize result: flatten within its target
+    elif isinstance(kw.get("tolerance"), str):  # as a user types it ("1%", "2mm"): read once, in the unit
+        kw["tolerance"] = parse_tolerance(kw["tolerance"], unit)
     files = {k: kw.pop(k) for k in list(kw) if k in writer_names()}
     bad = set(kw) - {f.name for f in fields(PanelOptions)} - {"rejects_obj"}
     if bad:

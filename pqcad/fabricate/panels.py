@@ -256,20 +256,9 @@ def _resolve_tolerance(tolerance, size):
         kind, value = tolerance
         if kind not in ("absolute", "relative"):
             raise InputError(f"tolerance kind must be 'absolute' or 'relative', got {kind!r}")
-    elif isinstance(tolerance, str):
-        s = tolerance.strip()
-        if s.endswith("%"):
-            kind, value = "relative", s[:-1]
-            try:
-                value = float(value) / 100.0
-            except ValueError:
-                raise InputError(f"tolerance: cannot read {tolerance!r} as a percentage") from None
-        else:
-            try:
-                value = float(s)
-            except ValueError:
-                raise InputError(f"tolerance {tolerance!r}: give a number in model units or a "
-                                 f"percentage (convert lengths with pqcad.units.parse_tolerance)") from None
+    elif isinstance(tolerance, str):  # read once where the unit is known (pqcad.units.parse_tolerance)
+        raise InputError(f"tolerance {tolerance!r}: give (kind, value) or a number in model units "
+                         f"(a typed tolerance is read by pqcad.units.parse_tolerance, with the model unit)")
     try:
         value = float(value)
     except (TypeError, ValueError):
@@ -342,7 +331,7 @@ def build_panels(V, F, thickness, options: PanelOptions | None = None, normals=N
         mitred on the bisector plane of the two neighbouring panels (boundary edges are
         always square; ``"miter"`` is accepted). ``gap >= 0``: each panel's side plane at an
         interior edge moves back ``gap/2``. ``tolerance``: float, ("absolute"|"relative",
-        value), "1%" or None: largest allowed flattening move (model units), or relative
+        value) or None: largest allowed flattening move (model units), or relative
         planarity ``rp`` (:func:`pqcad.mesh.metrics.relative_planarity`); ``None``: only
         faces planar to ``1e-9`` of the mesh size. ``allow_nonplanar``: flatten faces beyond
         the tolerance anyway and flag them. ``solid``: ``True`` demands solids (t > 0);
