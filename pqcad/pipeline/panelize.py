@@ -332,9 +332,13 @@ def _subdivide(run) -> None:
 
 
 def _planarize(run) -> None:
-    """Step 4: planarity to the target, on the surface; the bottom-up method on request."""
+    """Step 4: planarity to the target, on the surface; the bottom-up method on request; when
+    the kept layout misses the target, step 4's recovery (:func:`pqcad.planarize.recovery.recover`:
+    auto's other layouts, a wider deviation, split quads), whose winner the job takes."""
     from pqcad.mesh import Mesh, metrics
     from pqcad.mesh.io import write_obj
+    from pqcad.planarize import write_log
+    from pqcad.planarize.recovery import WIDE_DEVIATION, RecoveryPolicy, recover
 
     p, s, mesh = run.p, run.s, run.data["mesh"]
     grown = LAYOUTS[p.layout].bottom_up  # the bottom-up method in the layout's place
@@ -344,15 +348,20 @@ def _planarize(run) -> None:
 
         Vb, Fb, run.data["bu_hist"] = bottom_up(s, run.panel, run.tol, kind=run.kind, method=p.method, log=run.log)
         mesh = run.data["mesh"] = Mesh(Vb, Fb, None, {"layout": "bottom-up"})
-    res = _solve(run, mesh, run.out / "convergence.csv")
-    if not res.converged and run.data.get("alternates"):
-        res, mesh = _alternates(run, res, mesh)
-    if not res.converged and run.max_dev is None and not run.several and not grown:
-        res = _widened(run, res, mesh)
-    if not res.converged and p.split_quads > 0 and not grown:
-        res = _split(run, res, mesh)
-        if not res.converged:
-            res, mesh = _split_alternates(run, res, mesh)
+    first = _solve(run, mesh)
+    cands = [(run.data.get("crude"), mesh)] + list(run.data.get("alternates") or [])
+    policy = RecoveryPolicy(run.kind, run.tol, unit=run.unit, split_share=0.0 if grown else p.split_quads,
+                            wide_deviation=None if (run.max_dev is not None or run.several or grown)
+                            else WIDE_DEVIATION * run.panel)
+    got = recover(cands, first, lambda m, max_dev=None: _solve(run, m, max_dev), policy,
+                  log=lambda line: run.log(f"      {line}"))
+    res = got.result
+    if got.winner:
+        mesh = _take_alternate(run, *cands[got.winner], first)
+    if got.split is not None:
+        run.data["split"] = got.split
+        run.warnings.append(got.warning)
+    write_log(run.out / "convergence.csv", res.log_rows)
     reached = bool(res.converged)
     write_obj(run.out / ("planar.obj" if reached else "planar.NOT-REACHED.obj"), res.V, res.F, header=[
         f"pqcad planar mesh ({p.method}), {run.kind} tolerance {run.tol:g}: " + ("reached" if reached else "NOT reached")],
@@ -362,10 +371,10 @@ def _planarize(run) -> None:
     run.log(f"      {'reached' if reached else 'NOT reached'} ({res.reason}) after {res.iterations} iterations, "
             f"max rp {100 * m_pl['metrics']['relative_planarity']['max']:.3g}%, max distance to surface "
             f"{d_pl.max():.3g} {run.unit}")
-    run.data.update(res=res, reached=reached, d_pl=d_pl, m_pl=m_pl)
+    run.data.update(res=res, reached=reached, d_pl=d_pl, m_pl=m_pl, recovery=got.route)
 
 
-def _solve(run, mesh, log_path, max_dev=None):
+def _solve(run, mesh, max_dev=None):
     """Step 4's solve of ``mesh`` (the run's method, tolerance, surface and deviation)."""
     from pqcad.planarize import planarize
 
@@ -373,115 +382,7 @@ def _solve(run, mesh, log_path, max_dev=None):
     return planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=p.method, surface=run.s, max_iter=p.max_iter,
                      controls=_crease_controls(run, mesh),
                      progress=lambda it, *a: (it % 10 == 0 and run.log(f"      iteration {it}")) or True,
-                     log=log_path, max_deviation=run.max_dev if max_dev is None else max_dev)
-
-
-#: the distance to the surface a run may take, as a share of the panel size, when the
-#: planarity target is missed within the solver's default (2.5 % of the mean edge) and
-#: no --max-deviation was given: under the 5 % of the panel that a panel may stand off
-WIDE_DEVIATION = 0.045
-
-
-def _widened(run, res, mesh):
-    """Once more with the distance to the surface allowed up to ``WIDE_DEVIATION`` of the
-    panel size, when the target was missed within the default deviation: a flat panel a
-    little farther off (hullmod at 1/30 of its size: rp 3 % at 2.2 % of the panel, 0.86 %
-    at 4.5 %) is worth more than a bent one close by. Kept only if it reaches the target;
-    its reason says so."""
-    import os
-
-    if res.planarity_reached or getattr(res, "max_deviation", None) is None:
-        return res
-    wide = WIDE_DEVIATION * run.panel
-    if not np.isfinite(res.max_deviation) or wide <= res.max_deviation:
-        return res
-    tmp = run.out / "convergence.alternate.csv"
-    run.log(f"      not reached within {res.max_deviation:.3g} {run.unit} of the surface: trying "
-            f"{wide:.3g} {run.unit} ({100 * WIDE_DEVIATION:.3g} % of the panel)")
-    r = _solve(run, mesh, tmp, max_dev=wide)
-    if r.converged:
-        os.replace(tmp, run.out / "convergence.csv")
-        r.reason = (f"{r.reason} (within {100 * WIDE_DEVIATION:.3g} % of the panel of the surface: the target was "
-                    f"missed within {res.max_deviation:.3g} {run.unit}, rp {100 * res.max_planarity:.3g} %)")
-        return r
-    tmp.unlink(missing_ok=True)
-    return res
-
-
-def _split(run, res, mesh):
-    """The last resort of step 4: the most warped quads split into triangle pairs and the
-    rest solved again (:func:`pqcad.planarize.split.split_warped`), within
-    ``--split-quads`` of the quads; each solve within the default deviation, then (no
-    --max-deviation given, one face) within ``WIDE_DEVIATION`` of the panel. Kept only if
-    it reaches the target; a warning and ``run.data["split"]`` say how many were split."""
-    import os
-
-    from pqcad.mesh import Mesh, face_sizes
-    from pqcad.planarize.fast import planarity_values
-    from pqcad.planarize.split import SplitOptions, split_warped
-
-    tmp = run.out / "convergence.alternate.csv"
-    widen = run.max_dev is None and not run.several and np.isfinite(getattr(res, "max_deviation", np.nan))
-
-    def solve(F):
-        m = Mesh(mesh.V, F, mesh.uv, mesh.info)
-        r = _solve(run, m, tmp)
-        if not r.converged and widen and WIDE_DEVIATION * run.panel > r.max_deviation:
-            r = _solve(run, m, tmp, max_dev=WIDE_DEVIATION * run.panel)
-        return r
-
-    run.log(f"      not reached (rp {100 * res.max_planarity:.3g}%): splitting the most warped quads, up to "
-            f"{100 * run.p.split_quads:.3g} % of them")
-    got = split_warped(mesh.F, res, solve, lambda V, F: planarity_values(V, F, run.kind), run.tol,
-                       SplitOptions(share=run.p.split_quads), log=lambda line: run.log(f"      {line}"))
-    if got is None:
-        tmp.unlink(missing_ok=True)
-        run.log("      not reached with the quads --split-quads allows split: the quad mesh stays")
-        return res
-    os.replace(tmp, run.out / "convergence.csv")
-    r, n, nq = got.result, len(got.split), int((face_sizes(mesh.F) == 4).sum())
-    worst = float(np.nanmax(planarity_values(res.V, mesh.F, run.kind)[got.split]))
-    text = f"{100 * worst:.3g} %" if run.kind == "relative" else f"{worst:.3g} {run.unit}"
-    r.reason = f"{r.reason} ({n} of {nq} quads split into triangle pairs)"
-    run.data["split"] = {"quads": n, "of": nq, "faces": got.split.tolist(), "worst_before": worst}
-    run.warnings.append(f"{n} of {nq} quads split into triangle pairs, flat, where no flat quad lay near the surface "
-                        f"(the worst at {text} after the first solve); --split-quads 0 keeps quads only")
-    run.log(f"      {n} quads split into triangle pairs: reached")
-    return r
-
-
-#: auto's other layouts tried in step 4 when the kept one misses the target, at most
-MAX_ALTERNATES = 2
-
-
-def _alternates(run, res, mesh):
-    """auto's other candidate layouts, best ranked first, planarised when the kept one
-    misses the target: the flatter start after subdivision is not always the one that
-    planarises (the monkey saddle at 1.5 m: star sectors at 2 levels stop at rp 1.9 %, at 1
-    level they reach 1 %). The first that reaches the target replaces it (crude.obj,
-    subdivided.obj, convergence.csv and the report say so); if none does the kept one stays
-    (each one's solve kept in ``run.data["tried"]`` for :func:`_split_alternates`).
-
-    Returns
-    -------
-    res, mesh : the planarisation and the subdivided mesh to go on with
-    """
-    import os
-
-    tmp = run.out / "convergence.alternate.csv"
-    first = run.data["crude"].info or {}
-    tried = run.data.setdefault("tried", [])
-    for crude, alt in run.data["alternates"][:MAX_ALTERNATES]:
-        info = crude.info or {}
-        run.log(f"      not reached from {first.get('ran')} (rp {100 * res.max_planarity:.3g}%): trying "
-                f"{info.get('ran')} at {info.get('levels')} level(s)")
-        r = _solve(run, alt, tmp)
-        tried.append((crude, alt, r))
-        if r.converged:
-            os.replace(tmp, run.out / "convergence.csv")
-            return r, _take_alternate(run, crude, alt, res)
-    tmp.unlink(missing_ok=True)
-    return res, mesh
+                     max_deviation=run.max_dev if max_dev is None else max_dev)
 
 
 def _take_alternate(run, crude, alt, res):
@@ -503,21 +404,6 @@ def _take_alternate(run, crude, alt, res):
     run.data.update(crude=crude, mesh=alt)
     _subdivide(run)
     return run.data["mesh"]
-
-
-def _split_alternates(run, res, mesh):
-    """:func:`_split` on auto's alternates tried in step 4 (:func:`_alternates`), in their
-    order, when the kept layout's split missed too: a lattice with a few quads no flat quad
-    fits is worth more than a grid warped all over that had the flatter start (BladeX at
-    1/20 of its size: the third candidate, the lattice at the panels, with 12 of 125 quads
-    split)."""
-    for crude, alt, r0 in run.data.get("tried", []):
-        info = crude.info or {}
-        run.log(f"      splitting the quads of {info.get('ran')} at {info.get('levels')} level(s) instead")
-        r = _split(run, r0, alt)
-        if r.converged:
-            return r, _take_alternate(run, crude, alt, res)
-    return res, mesh
 
 
 def _crease_controls(run, mesh) -> list:
