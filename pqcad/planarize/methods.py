@@ -42,6 +42,8 @@ def _measure(V, F, kind):
     return float(np.nanmax(vals)) if np.isfinite(vals).any() else 0.0
 
 
+#: the arguments of :func:`planarize` after ``surface``, in their positional order
+CALL_ARGUMENTS = ("fixed", "controls", "max_iter", "boundary", "log", "progress", "max_deviation")
 
 
 @dataclass(frozen=True)
@@ -253,6 +255,22 @@ METHODS = method_names()  # the built-in methods
 _MEASURES = {"relative": "max rp", "absolute": "max ap", "diagonal": "max diagonal planarity"}
 
 
+def _call_arguments(args, options):
+    """The arguments after ``surface`` (positional or keyword) as a dict, taken out of
+    ``options`` (what remains there is the method's settings)."""
+    if len(args) > len(CALL_ARGUMENTS):
+        raise TypeError(f"planarize() takes at most {6 + len(CALL_ARGUMENTS)} positional arguments")
+    call = dict(zip(CALL_ARGUMENTS, args))
+    for k in CALL_ARGUMENTS:
+        if k in options:
+            if k in call:
+                raise TypeError(f"planarize() got multiple values for argument {k!r}")
+            call[k] = options.pop(k)
+    defaults = {"fixed": None, "controls": (), "max_iter": None, "boundary": "slide", "log": None,
+                "progress": None, "max_deviation": None}
+    return {**defaults, **call}
+
+
 def _progress_adapter(user_progress):
     """Every method reports its iterations as ``progress(iteration: int)``."""
     if user_progress is None:
@@ -299,10 +317,14 @@ def _request(V, F, tolerance, kind, method, surface, call) -> Request:
                    call["max_iter"], md, _progress_adapter(call["progress"]), surface)
 
 
-def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fast", surface=None, fixed=None,
-              controls=(), max_iter=None, boundary="slide", log=None, progress=None, max_deviation=None,
-              **options) -> PlanarizeResult:
+def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fast", surface=None,
+              *args, **options) -> PlanarizeResult:
     """Make the quads of a mesh planar to ``tolerance``.
+
+    Called as ``planarize(V, F, tolerance, kind="relative", method="fast", surface=None,
+    fixed=None, controls=(), max_iter=None, boundary="slide", log=None, progress=None,
+    max_deviation=None, **options)`` (the arguments after ``surface`` may be given by
+    position too, in this order: :data:`CALL_ARGUMENTS`).
 
     Parameters
     ----------
@@ -333,8 +355,7 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         ``edge_stiffness``), or ``options=`` an instance of it; ``guard=FoldGuard(...)`` for
         the no-fold guard of the fast solver and DR
     """
-    call = {"fixed": fixed, "controls": controls, "max_iter": max_iter, "boundary": boundary, "log": log,
-            "progress": progress, "max_deviation": max_deviation}
+    call = _call_arguments(args, options)
     req = _request(V, F, tolerance, kind, method, surface, call)
     out = STRATEGIES[method].solve(req, options)
     if surface is not None:
