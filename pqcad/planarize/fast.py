@@ -1400,9 +1400,6 @@ def _extra_merit(rows, dev):
     return e
 
 
-_hinge = hinge  # the name inside the module
-
-
 def _merit_parts(X, g, r, tau, Lf) -> dict:
     """The energy of every term at ``X``, unweighted (scaled units): ``name -> energy``, the
     planarity's hinge, the vertex terms of ``g`` and the fairness (NaN where ``Lf`` is None,
