@@ -56,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.geometry.segments import polygons_cross_themselves
 from pqcad.mesh import as_faces, as_vertices, face_sizes, half_edges, validate
 from pqcad.mesh.metrics import absolute_planarity, relative_planarity
 from pqcad.units import METRES_PER_UNIT, canonical_unit
@@ -268,15 +269,6 @@ def _resolve_tolerance(tolerance, size):
     return kind, value
 
 
-def _segments_cross(a, b, c, d):
-    """Proper intersection of 2-D segments ab and cd (vectorised, strict)."""
-    def orient(p, q, r):
-        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
-    o1, o2 = orient(a, b, c), orient(a, b, d)
-    o3, o4 = orient(c, d, a), orient(c, d, b)
-    return (o1 * o2 < 0) & (o3 * o4 < 0)
-
-
 def _poly_area(X, n):
     """Signed area of planar polygons ``X`` (ms, s, 3) about normals ``n`` (ms, 3)."""
     o = X[:, :1]
@@ -476,16 +468,10 @@ def _flatten(V, F, sizes):
 
 def _self_crossing(X, nrm):
     """(f,) whether flattened polygons ``X`` (f, s, 3) cross themselves in their plane."""
-    s = X.shape[1]
     e1 = _unit(X[:, 1] - X[:, 0])
     e2 = np.cross(nrm, e1)
     Y = np.stack([_dot(X - X[:, :1], e1[:, None]), _dot(X - X[:, :1], e2[:, None])], axis=-1)
-    bad = np.zeros(len(X), dtype=bool)
-    for i in range(s):
-        for j in range(i + 2, s):
-            if not (i == 0 and j == s - 1):
-                bad |= _segments_cross(Y[:, i], Y[:, (i + 1) % s], Y[:, j], Y[:, (j + 1) % s])
-    return bad
+    return polygons_cross_themselves(Y)
 
 
 def _refuse_degenerate(fl, size, ids):

@@ -1,12 +1,13 @@
-"""Closest points on many 3-D segments at once (numpy and a KD-tree): the polyline controls
-of the subdivision, a compound surface's search for the face beside a join, and the shell
-layout's side matching all ask it."""
+"""Segments in numpy: closest points on many 3-D segments at once (a KD-tree: the polyline
+controls of the subdivision, a compound surface's search for the face beside a join, the
+shell layout's side matching), and proper crossings of 2-D segments and of polygons' own
+edges (the panels' self-intersection check, the lattice ring's cells)."""
 from __future__ import annotations
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["closest_on_segments"]
+__all__ = ["closest_on_segments", "segments_cross", "polygons_cross_themselves"]
 
 
 def closest_on_segments(P, A, B, k=8):
@@ -90,3 +91,42 @@ def closest_on_segments(P, A, B, k=8):
         todo = todo[~ok]
         kk *= 2
     return Q, dist, seg, tt
+
+
+def segments_cross(a, b, c, d):
+    """Whether 2-D segments ``ab`` and ``cd`` cross properly (strict: touching is not crossing).
+
+    Parameters
+    ----------
+    a, b, c, d : (..., 2) float arrays, broadcast together
+
+    Returns
+    -------
+    (...,) bool
+    """
+    def orient(p, q, r):
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+
+    return (orient(a, b, c) * orient(a, b, d) < 0) & (orient(c, d, a) * orient(c, d, b) < 0)
+
+
+def polygons_cross_themselves(Y):
+    """Whether each closed polygon crosses itself: two of its edges that are not neighbours
+    cross (:func:`segments_cross`), every pair at once.
+
+    Parameters
+    ----------
+    Y : (f, s, 2) float array, ``f`` polygons of ``s`` corners in their plane
+
+    Returns
+    -------
+    (f,) bool
+    """
+    Y = np.asarray(Y, float)
+    s = Y.shape[1]
+    i, j = np.triu_indices(s, 2)
+    keep = ~((i == 0) & (j == s - 1))
+    i, j = i[keep], j[keep]
+    if len(i) == 0:
+        return np.zeros(len(Y), bool)
+    return segments_cross(Y[:, i], Y[:, (i + 1) % s], Y[:, j], Y[:, (j + 1) % s]).any(axis=1)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.geometry.segments import polygons_cross_themselves
 from pqcad.mesh import pad_faces
 
 
@@ -554,28 +555,9 @@ def cell_quality(P, normal):
 
 
 def _simple(Q):
-    """Whether the closed polygon ``Q (k, 2)`` is simple: no two of its edges that are not
-    neighbours cross (a proper crossing, as :func:`_cross_seg`), all pairs at once."""
-    Q = np.asarray(Q, float)
-    k = len(Q)
-    if k < 4:
-        return True
-    i, j = np.triu_indices(k, 2)
-    keep = ~((i == 0) & (j == k - 1))
-    i, j = i[keep], j[keep]
-    a, b, c, d = Q[i], Q[(i + 1) % k], Q[j], Q[(j + 1) % k]
-
-    def o(p, q, r):
-        return (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0])
-
-    return not np.any((o(a, b, c) * o(a, b, d) < 0) & (o(c, d, a) * o(c, d, b) < 0))
-
-
-def _cross_seg(a, b, c, d):
-    def o(p, q, r):
-        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
-
-    return (o(a, b, c) * o(a, b, d) < 0) and (o(c, d, a) * o(c, d, b) < 0)
+    """Whether the closed polygon ``Q (k, 2)`` is simple (no two edges that are not neighbours
+    cross: :func:`pqcad.geometry.segments.polygons_cross_themselves`)."""
+    return not polygons_cross_themselves(np.asarray(Q, float)[None])[0]
 
 
 def _assign_loops(cloops_st, loops, L):
