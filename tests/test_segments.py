@@ -25,3 +25,10 @@ def test_polygons_cross_themselves_batched():
     assert polygons_cross_themselves(np.array([concave, star], float)).tolist() == [False, True]
     assert polygons_cross_themselves(np.zeros((3, 3, 2))).tolist() == [False] * 3  # a triangle never
 
+
+def test_no_segments_is_bad_input():
+    from pqcad.errors import InputError
+    from pqcad.geometry.segments import closest_on_segments
+
+    with pytest.raises(InputError, match="no segments"):
+        closest_on_segments(np.zeros((2, 3)), np.zeros((0, 3)), np.zeros((0, 3)))

@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from pqcad.errors import InputError
+
 __all__ = ["closest_on_segments", "segments_cross", "polygons_cross_themselves"]
 
 
