@@ -7,6 +7,10 @@ shows a traceback for these.
 """
 from __future__ import annotations
 
+#: the documented exit codes: done, internal error (a pqcad bug), bad input, target not
+#: reached or panels rejected
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_REACHED = 0, 1, 2, 3
+
 
 class PqcadError(Exception):
     """Base class of user-facing errors (exit code 2: bad input)."""

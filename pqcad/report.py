@@ -9,6 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from pqcad.io_util import atomic_file, write_text
+from pqcad.mesh import edges, face_lists
+
 FAMILY_COLOURS = {"max": "#d62728", "min": "#1f5fd6"}
 UMBILIC_MARKERS = {"lemon": ("o", "#2ca02c"), "star": ("*", "#ff7f0e"), "monstar": ("D", "#9467bd"),
                    "unknown": ("x", "black")}
@@ -31,7 +34,6 @@ def save_png(fig, path, protect=()) -> Path:
     """Save a figure atomically (:func:`pqcad.io_util.atomic_file`), without a date in it."""
     import matplotlib.pyplot as plt
 
-    from pqcad.io_util import atomic_file
 
     path = Path(path)
     try:
@@ -94,8 +96,6 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None) -> 
         x, y = _view_axes(ln.points)
         ax_3d.plot(x, y, color=col, lw=0.7)
     if mesh is not None:
-        from pqcad.mesh import edges
-
         V, F = mesh[0], mesh[1]
         uvm = mesh[2] if len(mesh) > 2 else None
         for a, b in edges(F):
@@ -141,8 +141,6 @@ def plot_sketch_3d(sketch, path, mesh=None, boundary=(), title=None) -> Path:
         x, y = _view_axes(np.asarray(P))
         ax.plot(x, y, color="0.3", lw=1.0)
     if mesh is not None:
-        from pqcad.mesh import edges
-
         for a, b in edges(mesh[1]):
             x, y = _view_axes(mesh[0][[a, b]])
             ax.plot(x, y, color="0.25", lw=1.1)
@@ -165,7 +163,6 @@ def plot_face_values(V, F, values, path, title="", label="", vmax=None, cmap="Rd
     """A colour map of one value per face on the mesh, in the axonometric view."""
     from matplotlib.collections import PolyCollection
 
-    from pqcad.mesh import face_lists
 
     plt, fig = _figure(size=(11, 6))
     ax = fig.add_subplot(1, 1, 1)
@@ -249,7 +246,6 @@ def write_html(path, title: str, sections: list) -> Path:
     """A self-contained HTML report: sections of (heading, text, [png file names], table dict)."""
     import html
 
-    from pqcad.io_util import write_text
 
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
              "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}img{max-width:100%}"

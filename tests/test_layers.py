@@ -13,14 +13,14 @@ from conftest import ROOT  # noqa: E402  (shared test paths)
 
 #: lowest first; a package may import its own layer and those below
 LAYERS = [
-    {"errors", "units", "run_state"},
+    {"errors", "units", "run_state", "defaults"},
     {"io_util", "geometry"},
     {"mesh"},
     {"cad"},                       # the kernel wall: the only importer of OCP
     {"sketch", "subdivision", "report"},
     {"planarize", "topology", "fabricate"},
     {"job", "pipeline"},
-    {"study", "api", "cli", "thesis_meshes", "__init__"},
+    {"study", "api", "cli", "commands", "thesis_meshes", "__init__"},
 ]
 
 

@@ -77,3 +77,21 @@ def test_parameters_are_frozen_and_convert_once_the_unit_is_known(tmp_path):
     with pytest.raises(InputError, match="file not found"):
         params.PanelizeParams.parse({"surface": tmp_path / "none.step", "outdir": tmp_path / "o"})
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("argv, cls", [
+    (["panelize"], params.PanelizeParams),
+    (["topology", str(FIX / "wave_roof.step"), "--panel-size", "3m", "-o", "c.obj"], params.TopologyParams),
+    (["lpc", str(FIX / "wave_roof.step")], params.LpcParams),
+])
+def test_command_line_and_python_defaults_are_the_same(tmp_path, monkeypatch, argv, cls):
+    """One table of defaults (pqcad.defaults): the command line with no options and Python
+    with no keywords give the same checked parameters."""
+    monkeypatch.chdir(tmp_path)
+    args = cli.build_parser(argv).parse_args(argv)
+    raw = {k: v for k, v in vars(args).items() if k != "func"}
+    given = {"panelize": {}, "topology": {"surface": raw.get("surface"), "panel_size": "3m", "output": "c.obj"},
+             "lpc": {"surface": raw.get("surface")}}[argv[0]]
+    if argv[0] == "panelize":
+        raw["outdir"] = args.output
+    assert cls.parse(raw) == cls.parse(given)

@@ -75,3 +75,24 @@ def test_cli_planarize(tmp_path, roof_mesh):
     assert p.returncode == 3 and not out2.exists() and (tmp_path / "p2.NOT-REACHED.obj").exists()
     p = run(src, "--tolerance", "0%", "-o", tmp_path / "p3.obj")
     assert p.returncode == 2 and p.stderr.startswith("pqcad: ") and "Traceback" not in p.stderr
+
+
+def test_run_settings_as_keywords_or_as_one_object_give_the_same_run():
+    """The run settings (:class:`SolveSettings`) given as keywords or as ``settings=`` give
+    the same mesh; a keyword neither they nor the method know is refused."""
+    from pqcad.planarize import SolveSettings
+
+    rng = np.random.default_rng(3)
+    u, v = np.meshgrid(np.linspace(0, 4, 9), np.linspace(0, 3, 7), indexing="ij")
+    V = np.column_stack([u.ravel(), v.ravel(), 0.1 * (u * v).ravel() + 0.02 * rng.standard_normal(u.size)])
+    idx = np.arange(u.size).reshape(u.shape)
+    F = np.column_stack([idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()])
+    fixed = np.zeros(len(V), bool)
+    fixed[[0, 8]] = True
+    a = planarize(V, F, 1e-3, fixed=fixed, max_iter=7)
+    b = planarize(V, F, 1e-3, settings=SolveSettings(fixed=fixed, max_iter=7))
+    assert a.iterations == b.iterations <= 7
+    assert np.array_equal(a.V, b.V)
+    assert np.array_equal(a.V[fixed], V[fixed])
+    with pytest.raises((TypeError, InputError)):
+        planarize(V, F, 1e-3, max_iterations=7)

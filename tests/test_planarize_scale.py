@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from pqcad import mesh as _mesh
 from pqcad import thesis_meshes as tm
 from pqcad.mesh import metrics
-from pqcad.planarize import STRATEGIES, planarize as planarize_any
+from pqcad.planarize import STRATEGIES, SolveSettings, planarize as planarize_any
 from pqcad.planarize import fast
 from pqcad.planarize.dr import DROptions, relax
 from pqcad.planarize.shapeup import ShapeUpOptions, shapeup
@@ -144,18 +144,18 @@ def test_dr_and_shapeup_stop_on_diagonal_planarity():
         relax(V, F, 5e-3, dampng=2.0)
 
 
-def test_public_entry_positional_keywords_and_strategies():
+def test_public_entry_settings_keywords_and_strategies():
     V, F = hypar_grid(10)
     fixed = np.zeros(len(V), bool)
     fixed[:3] = True
     seen = []
     kw = planarize_any(V, F, 1e-3, kind="diagonal", method="fast", surface=None, fixed=fixed, max_iter=40,
                        progress=seen.append)
-    pos = planarize_any(V, F, 1e-3, "diagonal", "fast", None, fixed, (), 40)
+    pos = planarize_any(V, F, 1e-3, "diagonal", "fast", None, SolveSettings(fixed=fixed, max_iter=40))
     assert np.array_equal(kw.V, pos.V) and kw.converged
     assert seen == list(range(1, kw.iterations + 1))
-    with pytest.raises(TypeError, match="multiple values"):
-        planarize_any(V, F, 1e-3, "diagonal", "fast", None, fixed, fixed=fixed)
+    with pytest.raises(TypeError, match="both"):
+        planarize_any(V, F, 1e-3, "diagonal", "fast", None, SolveSettings(fixed=fixed), fixed=fixed)
     assert set(STRATEGIES) == {"fast", "dr", "shapeup"}
     for method in ("dr", "shapeup"):
         res = planarize_any(V, F, 5e-3, kind="diagonal", method=method, fixed=fixed, continuity=False)

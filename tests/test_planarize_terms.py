@@ -13,7 +13,7 @@ import pytest
 import scipy.sparse as sp
 
 from pqcad.planarize import fast
-from pqcad.planarize.methods import _request
+from pqcad.planarize.methods import SolveSettings, _request
 from pqcad.planarize.terms import HingeTerm, LineTerm, PlaneTerm, PointTerm, RowTerm, hinge
 from pqcad.subdivision.controls import PointControl
 from pqcad.topology import grid_layout
@@ -85,9 +85,7 @@ def state(wave_roof):
     V, F, _ = grid_layout(wave_roof, 2.0, 0)
     V = V + 0.05 * np.random.default_rng(13).standard_normal(V.shape)
     ctrl = PointControl(V[len(V) // 2] + [0.0, 0.0, 0.4], range=1.0)
-    call = {"fixed": None, "controls": (ctrl,), "max_iter": None, "boundary": "slide", "log": None,
-            "progress": None, "max_deviation": 0.02}
-    req = _request(V, F, 0.01, "relative", "fast", wave_roof, call)
+    req = _request(V, F, 0.01, "relative", "fast", wave_roof, SolveSettings(controls=(ctrl,), max_deviation=0.02))
     pb = fast.prepare(req.V, req.F, req.tolerance, req.kind, req.surface_term, req.boundary_term, req.fixed,
                       req.controls)
     o = fast.FastOptions(max_deviation=0.02)

@@ -45,6 +45,7 @@ import numpy as np
 
 from pqcad.errors import InputError
 from pqcad.fabricate.panels import Panels, check_outputs
+from pqcad.io_util import atomic_file
 from pqcad.units import METRES_PER_UNIT, canonical_unit, parse_length
 
 __all__ = ["DXF_INSUNITS", "LAYERS", "METHODS", "nest", "quantities", "sheet_layer", "write_dxf"]
@@ -510,8 +511,6 @@ def write_dxf(path, panels: Panels, unit: str, sheet=(3.21, 6.0), margin=0.01, p
         is zero, negative or not finite, a negative margin, a part larger than the sheet,
         types that are not one name per panel, a bad material or label height.
     """
-    from pqcad.io_util import atomic_file
-
     (target,) = check_outputs([path], protect)
     try:
         u = canonical_unit(unit)

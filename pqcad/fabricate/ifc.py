@@ -30,9 +30,10 @@ import uuid
 
 import numpy as np
 
-from pqcad.errors import InputError, InternalError
 from pqcad.cad.step_text import step_real, step_refs, step_string
+from pqcad.errors import InputError, InternalError
 from pqcad.io_util import write_text
+from pqcad.mesh import edges as mesh_edges
 from pqcad.units import METRES_PER_UNIT, canonical_unit
 
 __all__ = ["IFC_UNITS", "verify_ifc", "write_ifc"]
@@ -220,8 +221,6 @@ def _properties(T, plate, panels, i, names, key, fr):
 def _members(T, panels, ctx, section, name, zdir):
     """``IfcMember`` s along the unique edges of the panels' mesh, ``section = (width, depth)``,
     the depth along the mean normal of the panels beside the edge, below the edge."""
-    from pqcad.mesh import edges as mesh_edges
-
     F = panels.F  # the panels' own faces (rejected ones are not in it)
     V = panels.V
     nrm = np.zeros((len(V), 3))

@@ -39,11 +39,11 @@ class PanelOutputs:
                              f"{', '.join(writer_names())}")
 
 
-def _write_and_verify(P, outputs, unit, face, protect, times):
+def _write_and_verify(P, outputs, unit, face, times):
     from pqcad.cad.panels import verify_step, write_panels_step  # the kernel, loaded when a STEP is written
 
     t = time.perf_counter()
-    info = write_panels_step(outputs.step, P, unit, surface_face=face, protect=protect)
+    info = write_panels_step(outputs.step, P, unit, surface_face=face)
     times["write"] = time.perf_counter() - t
     t = time.perf_counter()
     try:
@@ -54,18 +54,17 @@ def _write_and_verify(P, outputs, unit, face, protect, times):
     return info, check
 
 
-def run_panels(V, F, outputs: PanelOutputs, thickness, unit, options=None, surface=None, inputs=(), progress=None,
-               ids=None):
+def run_panels(V, F, outputs: PanelOutputs, thickness, unit, options=None, surface=None, progress=None, ids=None):
     """Build, write and verify the panels of a planar mesh (``pqcad panels`` and ``panelize``).
 
     Parameters
     ----------
     V, F : the planar mesh, (n, 3) float and (m, k) int padded with -1
-    outputs : :class:`PanelOutputs`
+    outputs : :class:`PanelOutputs`, paths the caller has checked once (``pqcad panels``: the
+        temporaries of its file set; ``panelize``: the job's staging folder)
     thickness : float, model unit; unit : the model unit
     options : :class:`~pqcad.fabricate.panels.PanelOptions` (default: its defaults)
     surface : :class:`pqcad.cad.Surface`, optional: outside side, surface distances
-    inputs : input files the outputs must never replace (the mesh, the surface; None entries skipped)
     progress : callable, optional: ``progress(message)`` hears of each stage done (built,
         written and verified)
     ids : the panels' names (default P0001, ...)
@@ -98,13 +97,12 @@ def run_panels(V, F, outputs: PanelOutputs, thickness, unit, options=None, surfa
     rejects_obj = outputs.rejects_obj or step.with_name(step.stem + ".rejects.obj")
     P.rejects_file = None
     if P.rejects:
-        write_rejects_obj(rejects_obj, V, F, P.rejects, unit, protect=list(inputs))
+        write_rejects_obj(rejects_obj, V, F, P.rejects, unit)
         P.rejects_file = str(rejects_obj)
-    protect = [p for p in inputs if p]
     face = surface.face if (surface is not None and opt.include_surface) else None
-    ctx = WriteContext(P, unit, opt, protect, times)
+    ctx = WriteContext(P, unit, opt, times)
     checks = write_outputs(ctx, outputs.files, first=True)
-    info, check = _write_and_verify(P, outputs, unit, face, protect, times)
+    info, check = _write_and_verify(P, outputs, unit, face, times)
     if progress and any(v is not None for v in outputs.files.values()):
         progress("panels: verified on re-read, writing " + ", ".join(
             Path(v).name for k, v in outputs.files.items() if v is not None and not writers()[k].first))

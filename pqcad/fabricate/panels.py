@@ -57,6 +57,7 @@ import numpy as np
 
 from pqcad.errors import InputError
 from pqcad.geometry.segments import polygons_cross_themselves
+from pqcad.io_util import check_target, open_atomic
 from pqcad.mesh import as_faces, as_vertices, face_sizes, half_edges, validate
 from pqcad.mesh.metrics import absolute_planarity, relative_planarity
 from pqcad.units import METRES_PER_UNIT, canonical_unit
@@ -789,8 +790,6 @@ def check_outputs(paths, protect=()) -> list:
     """Refuse outputs over protected (input) files, in missing folders, over anything that
     is not a regular file (:func:`pqcad.io_util.check_target`), or twice the same path.
     Returns the paths as :class:`Path`. Nothing is written."""
-    from pqcad.io_util import check_target
-
     out = [Path(p) for p in paths]
     real = [os.path.realpath(os.path.abspath(p)) for p in out]
     if len(set(real)) != len(real):
@@ -800,8 +799,6 @@ def check_outputs(paths, protect=()) -> list:
 
 def _atomic_many(items, protect=()):
     """Write several ``(path, text)`` pairs: all temporaries first, then all renames."""
-    from pqcad.io_util import open_atomic
-
     with contextlib.ExitStack() as stack:
         for path, text in items:
             stack.enter_context(open_atomic(path, protect)).write(text)

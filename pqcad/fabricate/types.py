@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pqcad.errors import InputError
+from pqcad.mesh import edges
 
 __all__ = ["Repetition", "edge_length_spread", "node_types", "polygon_fit", "polygon_types", "repetition",
            "type_names", "DEFAULT_TYPE_TOLERANCE_M", "NODE_ANGLE_DEG"]
@@ -126,8 +127,6 @@ def polygon_types(Q, sizes, tolerance: float):
 def _stars(V, F):
     """The edge stars of the nodes: ``D (n, kmax, 3)`` unit edge directions in their cyclic
     order round each vertex's normal (NaN padded) and ``deg (n,)``."""
-    from pqcad.mesh import edges
-
     E = edges(F)
     n = len(V)
     deg = np.bincount(E.ravel(), minlength=n)
@@ -207,8 +206,6 @@ def edge_length_spread(V, F, tolerance: float) -> dict:
     """The mesh's edge lengths: min, max, mean, standard deviation, coefficient of variation,
     and how many distinct lengths within ``tolerance`` (sorted, a new length where one
     exceeds the first of its group by more than the tolerance)."""
-    from pqcad.mesh import edges
-
     E = edges(np.asarray(F, np.int64))
     L = np.sort(np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1))
     distinct, start = 0, -math.inf

@@ -25,13 +25,13 @@ from pqcad.errors import InputError
 
 @dataclass
 class WriteContext:
-    """What a writer gets: the panels, the model unit, the job's options, the files it must
-    never replace, and a dict it may add its timings to (seconds, by its own keys)."""
+    """What a writer gets: the panels, the model unit, the job's options and a dict it may add
+    its timings to (seconds, by its own keys). Its path is checked by the caller (a file set
+    or a job's staging folder)."""
 
     panels: object  # pqcad.fabricate.panels.Panels
     unit: str
     options: object  # pqcad.fabricate.panels.PanelOptions
-    protect: list = field(default_factory=list)
     times: dict = field(default_factory=dict)
 
 

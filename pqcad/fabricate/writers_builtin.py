@@ -7,6 +7,8 @@ import time
 
 import numpy as np
 
+from pqcad.fabricate.flat import write_dxf
+from pqcad.fabricate.panels import write_schedule
 from pqcad.fabricate.writers import WriteContext, Writer, register_writer
 from pqcad.units import METRES_PER_UNIT
 
@@ -31,19 +33,15 @@ def default_sheet(P, unit):
 
 def write_flat(ctx: WriteContext, path) -> None:
     """flat.dxf: every panel's cutting pattern, nested on sheets (the option's or the default)."""
-    from pqcad.fabricate.flat import write_dxf  # ezdxf, loaded when a DXF is written
-
     P, opt = ctx.panels, ctx.options
     sheet = opt.sheet if opt.sheet is not None else default_sheet(P, ctx.unit)
-    write_dxf(path, P, ctx.unit, sheet=sheet, protect=ctx.protect, types=P.repetition.names)
+    write_dxf(path, P, ctx.unit, sheet=sheet, types=P.repetition.names)
 
 
 def _schedule(csv_path, json_path):
     def write(ctx: WriteContext, path) -> None:
-        from pqcad.fabricate.panels import write_schedule
-
         write_schedule(path if csv_path else None, path if json_path else None, ctx.panels, ctx.unit,
-                       density=ctx.options.density, protect=ctx.protect)
+                       density=ctx.options.density)
     return write
 
 
@@ -54,7 +52,7 @@ def write_bim(ctx: WriteContext, path) -> dict:
 
     P = ctx.panels
     t = time.perf_counter()
-    info = write_ifc(path, P, ctx.unit, types=P.repetition.names, members=ctx.options.members, protect=ctx.protect)
+    info = write_ifc(path, P, ctx.unit, types=P.repetition.names, members=ctx.options.members)
     ctx.times["ifc_write"] = time.perf_counter() - t
     t = time.perf_counter()
     check = verify_ifc(path, P, ctx.unit, schema=False, sample=IFC_SAMPLE)

@@ -22,7 +22,9 @@ import re
 import numpy as np
 
 from pqcad.errors import InputError, MeshError
+from pqcad.io_util import open_atomic
 from pqcad.mesh.arrays import as_faces as _faces, pad_faces, validate
+from pqcad.units import canonical_unit
 
 __all__ = ["read_obj", "write_obj", "read_ply", "write_ply"]
 
@@ -220,7 +222,6 @@ def _unit_comment(raw, lineno, path):
     mt = _UNIT_RE.match(raw)
     if not mt:
         return None
-    from pqcad.units import canonical_unit
 
     try:
         return canonical_unit(mt.group(1))
@@ -233,8 +234,6 @@ def _unit_comment(raw, lineno, path):
 # ----------------------------------------------------------------------------------------
 def _atomic_write(path, chunks, protect=None):
     """Write text chunks to ``path`` with the one writer (:func:`pqcad.io_util.open_atomic`)."""
-    from pqcad.io_util import open_atomic
-
     with open_atomic(path, protect or (), error=MeshError) as fh:
         for chunk in chunks:
             fh.write(chunk)
@@ -312,8 +311,6 @@ def write_obj(path, V, F, header=None, protect=None, unit=None):
     p = os.fspath(path)
     V, F = _check_arrays(V, F, p)
     if unit is not None:
-        from pqcad.units import canonical_unit
-
         try:
             unit = canonical_unit(unit)
         except InputError as exc:

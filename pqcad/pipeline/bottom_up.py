@@ -1,6 +1,12 @@
 """The thesis's "bottom-up" method (section 5.8, future work there): ``--layout bottom-up``."""
 from __future__ import annotations
 
+from pqcad.mesh import corner_vertices
+from pqcad.mesh.metrics import relative_planarity
+from pqcad.planarize import planarize
+from pqcad.subdivision.catmull_clark import smooth
+from pqcad.topology import translational_net
+
 
 def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attraction=0.5, method="fast",
               log=print):
@@ -16,12 +22,6 @@ def bottom_up(surface, panel_size, tolerance, kind="relative", rounds=8, attract
     -------
     V (n, 3), F (m, 4), list of per-round dicts (max rp, max distance to the surface)
     """
-    from pqcad.mesh import corner_vertices
-    from pqcad.mesh.metrics import relative_planarity
-    from pqcad.planarize import planarize
-    from pqcad.subdivision.catmull_clark import smooth
-    from pqcad.topology import translational_net
-
     X, F, uv = translational_net(surface, panel_size)
     corners = corner_vertices(X, F)
     hist = [{"round": 0, "max_rp": float(relative_planarity(X, F).max()),

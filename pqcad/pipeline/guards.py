@@ -13,6 +13,9 @@ import math
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.mesh import face_sizes
+from pqcad.sketch.lpc import default_step
+from pqcad.topology import iso_length
 
 MAX_PANELS = 200_000  # a job estimated beyond this many panels or faces needs force=True (--force)
 MAX_FORCED = 1e12  # beyond this many panels or faces (~3.3 PB; an overflow too) refused even with --force
@@ -91,14 +94,10 @@ def estimate_job(surface, panel, levels, crude_F=None) -> dict:
     -------
     dict: panels, crude_faces, faces, memory_bytes, area
     """
-    from pqcad.topology import iso_length
-
     check_levels(levels)
     area = float(surface.area)
     panels = _div(_div(area, panel), panel)
     if crude_F is not None:
-        from pqcad.mesh import face_sizes
-
         crude = float(len(crude_F))
         first = float(face_sizes(crude_F).sum())
         faces = crude if levels == 0 else _mul(first, 4.0 ** (int(levels) - 1))
@@ -192,8 +191,6 @@ def check_subdivision_size(F, levels, force, path, smooth=None) -> None:
     proportion: beyond :data:`MAX_PANELS` faces unless ``force``, beyond :data:`MAX_FORCED`
     even with it. With ``smooth`` (``--smooth``): faces x smoothing steps beyond
     :data:`MAX_SMOOTH_WORK` unless ``force``."""
-    from pqcad.mesh import face_sizes
-
     check_levels(levels)
     faces = float(len(F)) if levels == 0 else _mul(float(face_sizes(F).sum()), 4.0 ** (levels - 1))
     if faces > MAX_PANELS and (not force or faces > MAX_FORCED):
@@ -299,8 +296,6 @@ def check_lpc_job(surface, *, seed_grid=5, step=None, steps=None, spacing=None, 
                          f"grows with their cube); the limit is {MIN_SPACING_SHARE * size:.3g} {u}: "
                          f"raise --spacing{hint}")
     if h is None:
-        from pqcad.sketch.lpc import default_step
-
         h = default_step(surface)
     n_steps = float(steps) if steps is not None else _ceil(_div(2.0 * size, h))
     if d is not None:  # the spaced network: about size / spacing lines a family

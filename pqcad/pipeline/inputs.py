@@ -7,7 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.mesh import edges
+from pqcad.mesh.io import read_obj
 from pqcad.pipeline.guards import check_coordinates
+from pqcad.subdivision.controls import load_controls
+from pqcad.subdivision.surface_controls import control_resolver
+from pqcad.units import scale
 
 NEAR_FRACTION = 0.10  # a mesh farther than this fraction of its mean edge from --surface is refused
 
@@ -29,8 +34,6 @@ def read_mesh(src, near: float | None = None) -> LoadedMesh:
     (``# unit: mm``, checked against ``src.unit``), the surface; coordinates converted to the
     surface unit. With ``near``, a mesh farther from the surface than ``near`` times its
     mean edge is refused (wrong surface, face or unit)."""
-    from pqcad.mesh.io import read_obj
-
     V, F, obj_unit = read_obj(src.mesh, with_unit=True)
     check_coordinates(V, obj_unit or src.unit or "m", src.mesh)
     if src.unit and obj_unit and src.unit != obj_unit:
@@ -46,8 +49,6 @@ def read_mesh(src, near: float | None = None) -> LoadedMesh:
 def in_unit(V, obj_unit, unit, path) -> tuple:
     """``(V, note)``: an OBJ's coordinates ``V (n, 3)`` in ``unit``, converted when the OBJ
     declares another unit (``note`` says so, for the log; None when nothing changed)."""
-    from pqcad.units import scale
-
     if not obj_unit or obj_unit == unit:
         return V, None
     f = scale(obj_unit, unit)
@@ -64,8 +65,6 @@ def check_near(src, V, F, surf, fraction):
 def mesh_on_surface(V, F, surf, fraction, mesh_path, surface_path):
     """:func:`check_near` for any mesh ``V (n, 3)``, ``F (m, k)`` (a user's topology mesh too),
     naming ``mesh_path`` and ``surface_path``."""
-    from pqcad.mesh import edges
-
     E = edges(F)
     mean_edge = float(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
     foot = surf.closest_point(V)
@@ -104,8 +103,6 @@ def read_controls(path, unit) -> list:
         return []
     from pathlib import Path
 
-    from pqcad.subdivision.controls import load_controls
-    from pqcad.subdivision.surface_controls import control_resolver
 
     try:
         spec = json.loads(Path(path).read_text())

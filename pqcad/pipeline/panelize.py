@@ -1,25 +1,46 @@
 """``pqcad panelize``: the whole job, STEP/IGES in, verified STEP panels out, as one set.
 
-Steps (each timed with its peak memory, logged and measured): read the surface and check
-the job's size; umbilics and the LPC sketch (step 1); the topology mesh (step 2, automatic
-or the user's OBJ); constrained Catmull-Clark onto the surface (step 3); planarisation with
-the surface control (step 4); panels with thickness, schedule and flat patterns, verified
-on re-read; pictures and the report. Everything is written into a staging folder that
-replaces the output folder at the end (:class:`pqcad.job.Job`).
+One list of typed steps, ``load -> sketch -> layout -> subdivide -> planarize -> fabricate``
+(:data:`STEPS`), each timed with its peak memory and logged: each takes the job state
+(:class:`JobState`, the products made before it) and returns its own frozen product
+(:mod:`pqcad.pipeline.products`), which the state keeps; the pictures and the report read
+those products. Everything is written into a staging folder that replaces the output folder
+at the end (:class:`pqcad.job.Job`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from pqcad import report as rep
+from pqcad.errors import UmbilicEverywhere
+from pqcad.fabricate import PanelOutputs, run_panels, writers
+from pqcad.fabricate.panels import reject_summary
+from pqcad.geometry.segments import closest_on_segments
+from pqcad.io_util import write_json
+from pqcad.job import Job
+from pqcad.mesh import Mesh, metrics
+from pqcad.mesh.io import read_obj, write_obj
+from pqcad.pipeline.bottom_up import bottom_up
+from pqcad.pipeline.guards import (check_coordinates, check_job_size, check_proportions, check_sheet,
+                                   describe_estimate, estimate_job)
+from pqcad.pipeline.inputs import NEAR_FRACTION, in_unit, mesh_on_surface
+from pqcad.pipeline.panelize_report import write_report
 from pqcad.pipeline.params import PanelizeParams
+from pqcad.pipeline.products import Loaded, LayoutProduct, PanelSet, Planarized, SketchProduct, Subdivided
 from pqcad.pipeline.record import StepClock, Ticker
-from pqcad.pipeline.steps import crude_header
+from pqcad.pipeline.steps import crude_header, panel_options
+from pqcad.planarize import planarize, write_log
+from pqcad.planarize.recovery import WIDE_DEVIATION, RecoveryPolicy, recover
+from pqcad.sketch.lpc import Sketch, network_sketch, sketch_step, spine_sketch
+from pqcad.sketch.shell import shell_sketch
+from pqcad.sketch.umbilics import find_all
+from pqcad.subdivision import onto_surface
+from pqcad.subdivision.controls import PolylineControl
+from pqcad.topology import crude_edge_length, validate_crude
 from pqcad.topology.registry import LAYOUTS, job_crude
-
-N_STAGES = 6
 
 
 @dataclass
@@ -47,26 +68,47 @@ class PanelizeResult:
 
 
 @dataclass
-class _Run:
-    """The state of one run, filled step by step."""
+class JobState:
+    """One run: its parameters, staging folder, clock and log, the warnings so far, and the
+    product of every step done (None before it)."""
 
-    p: object  # PanelizeParams
+    p: PanelizeParams
     out: Path  # the staging folder
     clock: StepClock
     log: object
-    s: object = None  # the Surface
-    unit: str = "m"
-    panel: float = 0.0
-    thickness: float = 0.0
-    gap: float = 0.0
-    kind: str = "relative"
-    tol: float = 0.0
-    max_dev: float | None = None
-    levels: int = 2
-    several: bool = False  # several faces joined into one design surface (a shell)
     warnings: list = field(default_factory=list)
-    user_crude: tuple | None = None
-    data: dict = field(default_factory=dict)  # the steps' results by name
+    loaded: Loaded | None = None
+    shell: object = None  # the shell layout of several faces, made in step 1 (it orients the faces)
+    sketch: SketchProduct | None = None
+    layout: LayoutProduct | None = None
+    sub: Subdivided | None = None
+    planar: Planarized | None = None
+    panels: PanelSet | None = None
+
+    # the loaded values, by the names the steps use
+    s = property(lambda self: self.loaded.surface)
+    unit = property(lambda self: self.loaded.unit)
+    panel = property(lambda self: self.loaded.panel)
+    thickness = property(lambda self: self.loaded.thickness)
+    gap = property(lambda self: self.loaded.gap)
+    kind = property(lambda self: self.loaded.kind)
+    tol = property(lambda self: self.loaded.tol)
+    several = property(lambda self: self.loaded.several)
+
+    @property
+    def levels(self) -> int:
+        """The subdivision levels: those the layout is laid for once it is made, else asked."""
+        return self.layout.levels if self.layout is not None else self.p.levels
+
+
+def _titles(run) -> dict:
+    """Every step's log title (read when the step starts: it may name earlier products)."""
+    p = run.p
+    return {"surface": f"surface {p.surface.path}", "lpc": "step 1: umbilics and lines of principal curvature",
+            "topology": "step 2: topology mesh",
+            "subdivide": f"step 3: Catmull-Clark subdivision, {run.levels} levels, onto the surface",
+            "planarize": f"step 4: planarisation ({p.method}) to {p.tolerance.share.text}",
+            "panels": f"panels: thickness {run.thickness:g} {run.unit}, {p.panel.edges} edges" if run.loaded else ""}
 
 
 def panelize(p, log=None) -> PanelizeResult:
@@ -83,85 +125,57 @@ def panelize(p, log=None) -> PanelizeResult:
         must not replace or that another run holds; nothing is written then.
     """
     import pqcad.cad  # noqa: F401  (the kernel, before the first step: an interrupt must not land in its import)
-    from pqcad.job import Job
 
     log = log or (lambda m: None)
     with Job(p.outdir, inputs=[p.surface.path, p.topology]) as job:
-        run = _Run(p, job.path, StepClock(log), log)
-        with run.clock.step("surface", f"surface {p.surface.path}", f"1/{N_STAGES}"):
-            _load(run)
-        with run.clock.step("lpc", "step 1: umbilics and lines of principal curvature", f"2/{N_STAGES}"):
-            _sketch(run)
-        with run.clock.step("topology", "step 2: topology mesh", f"3/{N_STAGES}"):
-            _topology(run)
-        run.levels = int((run.data["crude"].info or {}).get("levels", run.levels))  # a narrow face: finer
-        with run.clock.step("subdivide", f"step 3: Catmull-Clark subdivision, {run.levels} levels, onto the surface",
-                            f"4/{N_STAGES}"):
-            _subdivide(run)
-        with run.clock.step("planarize", f"step 4: planarisation ({p.method}) to {p.tolerance.share.text}",
-                            f"5/{N_STAGES}"):
-            _planarize(run)
-        with run.clock.step("panels", f"panels: thickness {run.thickness:g} {run.unit}, {p.panel.edges} edges",
-                            f"6/{N_STAGES}"):
-            _panels(run)
+        run = JobState(p, job.path, StepClock(log), log)
+        for k, (name, attr, step) in enumerate(STEPS):
+            with run.clock.step(name, _titles(run)[name], f"{k + 1}/{len(STEPS)}"):
+                setattr(run, attr, step(run))
         with run.clock.step("pictures"):
             _pictures(run)
-        from pqcad.pipeline.panelize_report import write_report
-
         report = write_report(run, job)
         log(f"done in {run.clock.total:.1f} s: {job.final}/report.html")
         log(run.clock.table())
     return _result(run, report, job.final)
 
 
-def _load(run) -> None:
-    """Read the surface, convert the lengths to its unit, refuse a job out of proportion."""
-    from pqcad.mesh.io import read_obj
-    from pqcad.pipeline.guards import (check_coordinates, check_job_size, check_proportions, check_sheet,
-                                       describe_estimate, estimate_job)
-    from pqcad.pipeline.inputs import NEAR_FRACTION, in_unit, mesh_on_surface
-
+def _load(run) -> Loaded:
+    """Read the surface, convert the lengths to its unit once, refuse a job out of proportion."""
     p = run.p
-    run.s = s = p.surface.load(Ticker(run.log)) if p.surface.several else p.surface.load()
+    s = p.surface.load(Ticker(run.log)) if p.surface.several else p.surface.load()
+    several = False
     if p.surface.several:
         run.log(f"      {len(s.faces)} face(s): {s.name}")
         for x in s.skipped:
-            run.warnings.append(f"face {x['face']} is not used: {x['reason']}")
-            run.log(f"      warning: face {x['face']} is not used: {x['reason']}")
-        run.several = len(s.faces) > 1
-        if not run.several:  # one usable face: the one-face job, with its curvature layouts
-            run.s = s = s.faces[0]
-    run.unit = u = s.unit
-    run.panel, run.thickness, run.gap = p.panel_size.to(u), p.panel.thickness.to(u), p.panel.gap.to(u)
-    run.kind, run.tol = p.tolerance.kind, p.tolerance.value(u)
-    run.levels = p.levels
-    run.user_crude = read_obj(p.topology, with_unit=True) if p.topology is not None else None
-    if run.user_crude is not None:  # in the surface's unit, on the surface (as subdivide asks), before any work
-        check_coordinates(run.user_crude[0], run.user_crude[2] or u, p.topology)
-        V0, _ = in_unit(run.user_crude[0], run.user_crude[2], u, p.topology)
-        mesh_on_surface(V0, run.user_crude[1], s, NEAR_FRACTION, p.topology, p.surface.path)
-    est = estimate_job(s, run.panel, p.levels, None if run.user_crude is None else run.user_crude[1])
+            _warn(run, f"face {x['face']} is not used: {x['reason']}")
+        several = len(s.faces) > 1
+        if not several:  # one usable face: the one-face job, with its curvature layouts
+            s = s.faces[0]
+    u = s.unit
+    panel = p.panel_size.to(u)
+    user = read_obj(p.topology, with_unit=True) if p.topology is not None else None
+    if user is not None:  # in the surface's unit, on the surface (as subdivide asks), before any work
+        check_coordinates(user[0], user[2] or u, p.topology)
+        V0, _ = in_unit(user[0], user[2], u, p.topology)
+        mesh_on_surface(V0, user[1], s, NEAR_FRACTION, p.topology, p.surface.path)
+    est = estimate_job(s, panel, p.levels, None if user is None else user[1])
     run.log(f"      estimate: {describe_estimate(est, u)}")
     check_job_size(est, u, p.force, p.surface.path)
-    run.warnings = check_proportions(s, run.panel, run.thickness, run.kind, run.tol)
-    check_sheet(p.panel.sheet, run.panel, u)
-    for w in run.warnings:
-        run.log(f"      warning: {w}")
-    run.max_dev = p.max_deviation.to(u, run.panel) if p.max_deviation else None  # None: the solver's default
+    kind, tol = p.tolerance.kind, p.tolerance.value(u)
+    for w in check_proportions(s, panel, p.panel.thickness.to(u), kind, tol):
+        _warn(run, w)
+    check_sheet(p.panel.sheet, panel, u)
+    return Loaded(s, u, panel, p.panel.thickness.to(u), p.panel.gap.to(u), kind, tol,
+                  p.max_deviation.to(u, panel) if p.max_deviation else None,  # None: the solver's default
+                  several, user)
 
 
-def _sketch(run) -> None:
+def _sketch(run) -> SketchProduct:
     """Step 1: umbilics (points and regions) and the LPC sketch (the evenly spaced network for the
     ``lpc`` layout, which is made of it, else the spine sketch); umbilics.json, lpc.step."""
-    from pqcad.cad.curves import write_sketch_step
-    from pqcad.errors import UmbilicEverywhere
-    from pqcad.io_util import write_json
-    from pqcad.sketch.lpc import Sketch, network_sketch, sketch_step, spine_sketch
-    from pqcad.sketch.umbilics import find_all
-    from pqcad.topology import crude_edge_length
-
     s, path = run.s, run.p.surface.path
-    spacing = crude_edge_length(run.panel, run.levels)
+    spacing = crude_edge_length(run.panel, run.p.levels)
     if run.several:
         return _sketch_shell(run, spacing)
     try:
@@ -179,10 +193,16 @@ def _sketch(run) -> None:
     write_json(run.out / "umbilics.json", {"surface": str(path), "unit": run.unit,
                                            "umbilics": [x.to_dict() for x in umb], "regions": regions})
     if sk.lines or umb:
-        write_sketch_step(run.out / "lpc.step", sk, protect=[path])
+        _write_sketch_step(run, sk)
     run.log(f"      {len(umb)} umbilic(s) ({', '.join(x.kind for x in umb) or 'none'}), "
             f"{len(sk.family('max'))} max + {len(sk.family('min'))} min lines, spacing {spacing:.3g} {run.unit}")
-    run.data.update(umbilics=umb, sketch=sk, spacing=spacing)
+    return SketchProduct(tuple(umb), sk, spacing)
+
+
+def _write_sketch_step(run, sk) -> None:
+    from pqcad.cad.curves import write_sketch_step  # the kernel
+
+    write_sketch_step(run.out / "lpc.step", sk)
 
 
 @dataclass
@@ -199,19 +219,13 @@ class OnFace:
         return {**self.item.to_dict(), "face": self.face}
 
 
-def _sketch_shell(run, spacing) -> None:
+def _sketch_shell(run, spacing) -> SketchProduct:
     """Step 1 on several faces: the umbilics and umbilic regions of every face, with their face,
     and the LPC sketch across the faces (:func:`pqcad.sketch.shell.shell_sketch`: lines continue
     over smooth joins, stop at creases). The shell layout is made first: it orients the faces'
     normals alike, which tells a smooth join from a fold."""
-    from pqcad.cad.curves import write_sketch_step
-    from pqcad.errors import UmbilicEverywhere
-    from pqcad.io_util import write_json
-    from pqcad.sketch.shell import shell_sketch
-    from pqcad.sketch.umbilics import find_all
-
     s = run.s
-    _shell_layout(run)
+    run.shell = _shell_layout(run)
     umb, regions, by_face = [], [], {}
     tick = Ticker(run.log)
     for f, (face, index) in enumerate(zip(s.faces, s.indices)):
@@ -228,79 +242,66 @@ def _sketch_shell(run, spacing) -> None:
     sk = shell_sketch(s, spacing, by_face, crease_deg=run.p.crease_deg, progress=tick)
     sk.umbilics = umb
     if sk.lines:
-        write_sketch_step(run.out / "lpc.step", sk, protect=[run.p.surface.path])
+        _write_sketch_step(run, sk)
     run.log(f"      {len(umb)} umbilic(s) and {len(regions)} umbilic region(s) on {len(s.faces)} faces, "
             f"{len(sk.family('max'))} max + {len(sk.family('min'))} min lines ({sk.params['continued']} continued "
             f"across joins)")
-    run.data.update(umbilics=umb, sketch=sk, spacing=spacing)
+    return SketchProduct(tuple(umb), sk, spacing)
 
 
 def _shell_layout(run):
-    """The shell grid (:func:`pqcad.topology.shell.shell_layout`), made once; the faces' normals
+    """The shell grid (:func:`pqcad.topology.shell.shell_layout`); the faces' normals
     oriented like the mesh."""
-    from pqcad.topology.shell import shell_layout
+    from pqcad.topology.shell import shell_layout  # the kernel
 
-    if "shell" not in run.data:
-        s = run.s
-        lay = shell_layout(s, run.panel, run.levels, crease_deg=run.p.crease_deg, progress=Ticker(run.log))
-        for f, o in lay.orient.items():
-            s.orient[f] = o
-        run.data["shell"] = lay
-    return run.data["shell"]
+    s = run.s
+    lay = shell_layout(s, run.panel, run.p.levels, crease_deg=run.p.crease_deg, progress=Ticker(run.log))
+    for f, o in lay.orient.items():
+        s.orient[f] = o
+    return lay
 
 
-def _topology_shell(run):
-    """Step 2 on several faces: the shell grid (:func:`pqcad.topology.shell.shell_layout`); the
-    faces' normals are oriented like the mesh."""
-    lay = _shell_layout(run)
-    for x in lay.left_out:
-        msg = f"face {x['face']} is not panelled: {x['reason']}"
-        run.warnings.append(msg)
-        run.log(f"      warning: {msg}")
-    creases = [j for j in lay.joins if j["crease"]]
-    run.log(f"      {len(lay.counts)} face(s), {len(lay.joins)} join(s), {len(creases)} crease(s)")
-    return lay.crude, lay.mesh
-
-
-def _topology(run) -> None:
-    """Step 2: the user's crude mesh, or the layout asked for (:func:`pqcad.topology.registry.job_crude`;
-    auto: aligned against the grid, judged after subdivision)."""
+def _topology(run) -> LayoutProduct:
+    """Step 2: the shell grid, the user's crude mesh, or the layout asked for
+    (:func:`pqcad.topology.registry.job_crude`; auto: aligned against the grid, judged after
+    subdivision, its other candidates kept for step 4's recovery)."""
     p, s = run.p, run.s
-    mesh = None  # the subdivided mesh, when step 2 already made it
+    mesh, alternates = None, []  # the subdivided mesh, when step 2 already made it
     if run.several:
-        crude, mesh = _topology_shell(run)
-    elif run.user_crude is not None:
+        lay = run.shell
+        for x in lay.left_out:
+            _warn(run, f"face {x['face']} is not panelled: {x['reason']}")
+        creases = [j for j in lay.joins if j["crease"]]
+        run.log(f"      {len(lay.counts)} face(s), {len(lay.joins)} join(s), {len(creases)} crease(s)")
+        crude, mesh = lay.crude, lay.mesh
+    elif run.loaded.user_crude is not None:
         crude = _user_crude(run)
     else:
-        run.data["alternates"] = []  # auto's other candidates, planarised when the kept one misses
-        crude, mesh = job_crude(p.layout, s, run.panel, run.levels, umbilics=run.data.get("umbilics"),
-                                lines=run.data["sketch"].lines, alternates=run.data["alternates"],
+        crude, mesh = job_crude(p.layout, s, run.panel, p.levels, umbilics=list(run.sketch.umbilics),
+                                lines=run.sketch.sketch.lines, alternates=alternates,
                                 tolerance=run.tol if run.kind == "relative" else None)
     _write_crude(run, crude)
     info = crude.info or {}
     run.log(f"      {len(crude.F)} crude faces, layout {info.get('ran', p.layout)}: {info.get('why', '')}")
     if info.get("cell_warning"):
-        run.warnings.append(info["cell_warning"])
-        run.log(f"      warning: {info['cell_warning']}")
-    run.data.update(crude=crude, mesh=mesh)
+        _warn(run, info["cell_warning"])
+    return LayoutProduct(crude, int(info.get("levels", p.levels)), mesh, tuple(alternates), run.shell)
+
+
+def _warn(run, msg: str) -> None:
+    run.warnings.append(msg)
+    run.log(f"      warning: {msg}")
 
 
 def _write_crude(run, crude) -> None:
-    from pqcad.mesh.io import write_obj
-
     head = crude_header(run.p.layout, run.p.surface.path, crude, run.panel, run.p.levels, run.unit) \
         if "crude_edge" in crude.info else [f"pqcad topology mesh (--topology) of {run.p.surface.path}, unit {run.unit}"]
-    write_obj(run.out / "crude.obj", crude.V, crude.F, header=head, protect=[run.p.surface.path, run.p.topology],
-              unit=run.unit)
+    write_obj(run.out / "crude.obj", crude.V, crude.F, header=head, unit=run.unit)
 
 
 def _user_crude(run):
     """The user's topology mesh (``--topology``), in the surface unit, checked against the surface."""
-    from pqcad.mesh import Mesh
-    from pqcad.pipeline.inputs import in_unit
-    from pqcad.topology import validate_crude
-
-    V0, F0, obj_unit = run.user_crude
+    V0, F0, obj_unit = run.loaded.user_crude
     V0, note = in_unit(V0, obj_unit, run.unit, run.p.topology)
     if note:
         run.log(f"      {note}")
@@ -310,123 +311,115 @@ def _user_crude(run):
     return Mesh(V0, F0, chk["uv"], {"layout": "user"})
 
 
-def _subdivide(run) -> None:
+def _subdivide(run) -> Subdivided:
     """Step 3: constrained Catmull-Clark onto the surface (reused when auto already made it)."""
-    from pqcad.mesh import metrics
-    from pqcad.mesh.io import write_obj
-    from pqcad.subdivision import onto_surface
-
-    mesh = run.data["mesh"]
+    lay = run.layout
+    mesh = lay.mesh
     if run.several:
         run.log(f"      {len(mesh.F)} faces: each face's grid at {2 ** run.levels} x its crude cells, in its "
                 f"parameters (every vertex on its face, join vertices shared)")
     elif mesh is None:
-        mesh = onto_surface(run.data["crude"], run.s, levels=run.levels,
+        mesh = onto_surface(lay.crude, run.s, levels=run.levels,
                             callback=lambda k, r: run.log(f"      level {k}: {len(r.F)} faces"))
     else:
         run.log(f"      {len(mesh.F)} faces (subdivided when the layouts were compared)")
+    return _subdivided(run, mesh)
+
+
+def _subdivided(run, mesh) -> Subdivided:
+    """subdivided.obj, the distances to the surface and the metrics of the subdivided ``mesh``."""
     write_obj(run.out / "subdivided.obj", mesh.V, mesh.F, header=["pqcad subdivided mesh"],
-              protect=[run.p.surface.path], unit=run.unit)
+              unit=run.unit)
     d_sub = run.s.closest_point(mesh.V, uv0=mesh.uv).distance
-    run.data.update(mesh=mesh, d_sub=d_sub, m_sub=metrics.mesh_report(mesh.V, mesh.F, surface_distance=d_sub))
+    return Subdivided(mesh, d_sub, metrics.mesh_report(mesh.V, mesh.F, surface_distance=d_sub))
 
 
-def _planarize(run) -> None:
+def _planarize(run) -> Planarized:
     """Step 4: planarity to the target, on the surface; the bottom-up method on request; when
     the kept layout misses the target, step 4's recovery (:func:`pqcad.planarize.recovery.recover`:
-    auto's other layouts, a wider deviation, split quads), whose winner the job takes."""
-    from pqcad.mesh import Mesh, metrics
-    from pqcad.mesh.io import write_obj
-    from pqcad.planarize import write_log
-    from pqcad.planarize.recovery import WIDE_DEVIATION, RecoveryPolicy, recover
-
-    p, s, mesh = run.p, run.s, run.data["mesh"]
+    auto's other layouts, a wider deviation, split quads), whose winner the job takes (its
+    layout and subdivided mesh replace the kept ones)."""
+    p, s, mesh = run.p, run.s, run.sub.mesh
     grown = LAYOUTS[p.layout].bottom_up  # the bottom-up method in the layout's place
+    top_down = rounds = None
     if grown:
-        run.data["topdown"] = _top_down(run, mesh)
-        from pqcad.pipeline.bottom_up import bottom_up
-
-        Vb, Fb, run.data["bu_hist"] = bottom_up(s, run.panel, run.tol, kind=run.kind, method=p.method, log=run.log)
-        mesh = run.data["mesh"] = Mesh(Vb, Fb, None, {"layout": "bottom-up"})
-    first = _solve(run, mesh)
-    cands = [(run.data.get("crude"), mesh)] + list(run.data.get("alternates") or [])
+        top_down = _top_down(run, mesh)
+        Vb, Fb, rounds = bottom_up(s, run.panel, run.tol, kind=run.kind, method=p.method, log=run.log)
+        mesh = Mesh(Vb, Fb, None, {"layout": "bottom-up"})
+        run.sub = replace(run.sub, mesh=mesh)
+    controls, n_crease = _crease_controls(run, mesh)
+    first = _solve(run, mesh, controls)
+    cands = [(run.layout.crude, mesh)] + list(run.layout.alternates)
     policy = RecoveryPolicy(run.kind, run.tol, unit=run.unit, split_share=0.0 if grown else p.split_quads,
-                            wide_deviation=None if (run.max_dev is not None or run.several or grown)
+                            wide_deviation=None if (run.loaded.max_dev is not None or run.several or grown)
                             else WIDE_DEVIATION * run.panel)
-    got = recover(cands, first, lambda m, max_dev=None: _solve(run, m, max_dev), policy,
-                  log=lambda line: run.log(f"      {line}"))
+    got = recover(cands, first, lambda m, max_dev=None: _solve(run, m, _crease_controls(run, m)[0], max_dev),
+                  policy, log=lambda line: run.log(f"      {line}"))
     res = got.result
     if got.winner:
-        mesh = _take_alternate(run, *cands[got.winner], first)
+        _take_alternate(run, *cands[got.winner], first)
     if got.split is not None:
-        run.data["split"] = got.split
         run.warnings.append(got.warning)
     write_log(run.out / "convergence.csv", res.log_rows)
     reached = bool(res.converged)
     write_obj(run.out / ("planar.obj" if reached else "planar.NOT-REACHED.obj"), res.V, res.F, header=[
         f"pqcad planar mesh ({p.method}), {run.kind} tolerance {run.tol:g}: " + ("reached" if reached else "NOT reached")],
-        protect=[p.surface.path], unit=run.unit)
+        unit=run.unit)
+    start = run.sub.mesh
     d_pl = s.closest_point(res.V).distance  # cold: a warm start from step 3 can stop at a farther foot
-    m_pl = metrics.mesh_report(res.V, res.F, V_ref=mesh.V if len(res.V) == len(mesh.V) else None, surface_distance=d_pl)
+    m_pl = metrics.mesh_report(res.V, res.F, V_ref=start.V if len(res.V) == len(start.V) else None,
+                               surface_distance=d_pl)
     run.log(f"      {'reached' if reached else 'NOT reached'} ({res.reason}) after {res.iterations} iterations, "
             f"max rp {100 * m_pl['metrics']['relative_planarity']['max']:.3g}%, max distance to surface "
             f"{d_pl.max():.3g} {run.unit}")
-    run.data.update(res=res, reached=reached, d_pl=d_pl, m_pl=m_pl, recovery=got.route)
+    return Planarized(res, reached, d_pl, metrics.relative_planarity(res.V, res.F), m_pl, got.route or None,
+                      got.split, n_crease, rounds, top_down)
 
 
-def _solve(run, mesh, max_dev=None):
+def _solve(run, mesh, controls=(), max_dev=None):
     """Step 4's solve of ``mesh`` (the run's method, tolerance, surface and deviation)."""
-    from pqcad.planarize import planarize
-
     p = run.p
     return planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=p.method, surface=run.s, max_iter=p.max_iter,
-                     controls=_crease_controls(run, mesh),
+                     controls=controls,
                      progress=lambda it, *a: (it % 10 == 0 and run.log(f"      iteration {it}")) or True,
-                     max_deviation=run.max_dev if max_dev is None else max_dev)
+                     max_deviation=run.loaded.max_dev if max_dev is None else max_dev)
 
 
-def _take_alternate(run, crude, alt, res):
+def _take_alternate(run, crude, alt, res) -> None:
     """The alternate layout ``crude`` (subdivided ``alt``) replaces the kept one, which
-    stopped at ``res``: crude.obj, subdivided.obj and the layout's report say so."""
-    first = run.data["crude"].info or {}
+    stopped at ``res``: the job's layout and subdivided products, crude.obj, subdivided.obj
+    and the layout's report say so."""
+    first = run.layout.crude.info or {}
     info = crude.info or {}
     info["compared"] = first.get("compared", info.get("compared"))
     info["why"] = (f"{info.get('why', '')}; the flatter start ({first.get('ran')} at {first.get('levels')} "
                    f"level(s)) stopped at rp {100 * res.max_planarity:.3g} %, this one reached the target")
     info["replaced"] = {"ran": first.get("ran"), "levels": first.get("levels"),
                         "max_rp_planar": float(res.max_planarity)}
-    run.levels = int(info.get("levels", run.levels))
     if first.get("cell_warning") in run.warnings:
         run.warnings.remove(first["cell_warning"])
     if info.get("cell_warning"):
         run.warnings.append(info["cell_warning"])
     _write_crude(run, crude)
-    run.data.update(crude=crude, mesh=alt)
-    _subdivide(run)
-    return run.data["mesh"]
+    run.layout = replace(run.layout, crude=crude, mesh=alt, levels=int(info.get("levels", run.levels)))
+    run.sub = _subdivided(run, alt)
 
 
-def _crease_controls(run, mesh) -> list:
-    """Curve controls keeping the mesh vertices of a shell's creases on the crease curves."""
-    from pqcad.geometry.segments import closest_on_segments
-    from pqcad.subdivision.controls import PolylineControl
-
-    lay = run.data.get("shell")
+def _crease_controls(run, mesh) -> tuple:
+    """``(controls, count)``: curve controls keeping the mesh vertices of a shell's creases on
+    the crease curves, and how many vertices they hold."""
+    lay = run.shell
     lines = [j["polyline"] for j in lay.joins if j["crease"]] if lay is not None else []
     if not lines:
-        return []
+        return [], 0
     A = np.concatenate([ln[:-1] for ln in lines])
     B = np.concatenate([ln[1:] for ln in lines])
     on = closest_on_segments(mesh.V, A, B)[1] <= 1e-5 * run.s.size
-    run.data["crease_vertices"] = int(on.sum())
-    return [PolylineControl(lines, snap=False, applies_to=on)] if on.any() else []
+    return ([PolylineControl(lines, snap=False, applies_to=on)] if on.any() else []), int(on.sum())
 
 
 def _top_down(run, mesh) -> dict:
     """The top-down result of the same density, for the bottom-up comparison in the report."""
-    from pqcad.mesh import metrics
-    from pqcad.planarize import planarize
-
     td = planarize(mesh.V, mesh.F, run.tol, kind=run.kind, method=run.p.method, surface=run.s,
                    max_iter=run.p.max_iter)
     return {"converged": bool(td.converged), "iterations": int(td.iterations),
@@ -434,42 +427,37 @@ def _top_down(run, mesh) -> dict:
             "max_surface_distance": float(run.s.closest_point(td.V).distance.max()), "seconds": float(td.seconds)}
 
 
-def _panels(run) -> None:
+def _panels(run) -> PanelSet:
     """Panels with thickness, schedule and flat patterns, verified on re-read; rejects listed."""
-    from pqcad.fabricate import PanelOutputs, run_panels, writers
-    from pqcad.pipeline.steps import panel_options
-
-    p, res, reached, out = run.p, run.data["res"], run.data["reached"], run.out
+    p, res, reached, out = run.p, run.planar.result, run.planar.reached, run.out
     name = "panels.step" if reached else "panels.NOT-REACHED.step"
     # the job's tolerance either way: a missed target flattens and flags only the faces beyond it
     opts = panel_options(p.panel, run.unit, (run.kind, run.tol), not reached)
     files = PanelOutputs(out / name, {k: w.file_in(out, Path(name).stem) for k, w in writers().items()},
                          out / "rejects.obj")
     P, info, check, ptimes = run_panels(res.V, res.F, files, run.thickness, run.unit, opts, surface=run.s,
-                                        inputs=(str(p.surface.path),), progress=Ticker(run.log))
+                                        progress=Ticker(run.log))
     if P.rejects:
-        from pqcad.fabricate.panels import reject_summary
-
         run.log(f"      {len(P.rejects)} of {len(res.F)} faces rejected ({reject_summary(P.rejects)}): rejects.obj")
-    run.data.update(P=P, step_info=info, check=check, ptimes=ptimes, panels_name=name)
+    return PanelSet(P, info, check, ptimes, name)
+
+
+#: the job's steps in order: ``(clock name, JobState field, function of the state)``
+STEPS = (("surface", "loaded", _load), ("lpc", "sketch", _sketch), ("topology", "layout", _topology),
+         ("subdivide", "sub", _subdivide), ("planarize", "planar", _planarize), ("panels", "panels", _panels))
 
 
 def _pictures(run) -> None:
     """The pictures of the report: sketch and layout, planarity before/after, convergence, histogram."""
-    from pqcad import report as rep
-    from pqcad.mesh import metrics
-
-    d, out, s = run.data, run.out, run.s
-    mesh, res, crude = d["mesh"], d["res"], d["crude"]
+    out, s, crude, sk = run.out, run.s, run.layout.crude, run.sketch.sketch
+    mesh, res, rp_pl = run.sub.mesh, run.planar.result, run.planar.rp
     rp_sub = metrics.relative_planarity(mesh.V, mesh.F)
-    rp_pl = metrics.relative_planarity(res.V, res.F)
     vmax = max(float(rp_sub.max()), run.tol if run.kind == "relative" else 0.0)
-    if "shell" in d:  # several faces: the sketch across them, the crude shell grid, the free edges
-        rep.plot_sketch_3d(d["sketch"], out / "lpc.png", mesh=(crude.V, crude.F),
-                           boundary=[e.points for e in s.free_edges],
+    if run.several:  # several faces: the sketch across them, the crude shell grid, the free edges
+        rep.plot_sketch_3d(sk, out / "lpc.png", mesh=(crude.V, crude.F), boundary=[e.points for e in s.free_edges],
                            title=f"LPC sketch and shell layout: {s.name}")
     else:
-        rep.plot_sketch(d["sketch"], s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
+        rep.plot_sketch(sk, s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
                         title=f"LPC sketch and topology mesh: {s.name}", singular=crude.info.get("singularities"))
     rep.plot_face_values(mesh.V, mesh.F, rp_sub, out / "planarity_before.png",
                          title="relative planarity after subdivision", label="rp", vmax=vmax)
@@ -478,21 +466,20 @@ def _pictures(run) -> None:
     rep.plot_convergence(res.history, out / "convergence.png", tolerance=run.tol,
                          title=f"{run.p.method}: max planarity per iteration")
     rep.plot_histogram(rp_pl, out / "planarity_hist.png", tolerance=run.tol if run.kind == "relative" else None)
-    R = d["P"].repetition
+    R = run.panels.panels.repetition
     if R is not None:
         rep.plot_type_sizes(np.bincount(R.panel_type), out / "types.png",
                             title=f"{len(R.panel_reps)} panel types of {len(R.panel_type)} panels "
                                   f"(within {R.tolerance:g} {run.unit})")
-    d["rp_pl"] = rp_pl
 
 
 def _result(run, report, outdir) -> PanelizeResult:
-    d, rj = run.data, report["rejects"]
+    rj, pl = report["rejects"], run.planar
     return PanelizeResult(
-        status=report["status"], outdir=Path(outdir), unit=run.unit, panels=int(d["P"].count),
-        faces=int(len(d["res"].F)), rejects=int(rj["count"]), reject_summary=rj["summary"],
-        rejects_file=rj["file"], max_rp=float(np.max(d["rp_pl"])) if len(d["rp_pl"]) else 0.0,
-        max_distance=float(d["d_pl"].max()), seconds=float(run.clock.total), steps_table=run.clock.table(),
+        status=report["status"], outdir=Path(outdir), unit=run.unit, panels=int(run.panels.panels.count),
+        faces=int(len(pl.result.F)), rejects=int(rj["count"]), reject_summary=rj["summary"],
+        rejects_file=rj["file"], max_rp=float(np.max(pl.rp)) if len(pl.rp) else 0.0,
+        max_distance=float(pl.distance.max()), seconds=float(run.clock.total), steps_table=run.clock.table(),
         warnings=list(report.get("warnings", [])), report=report)
 
 

@@ -7,7 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from pqcad import report as rep
+from pqcad.io_util import write_json, write_text
+from pqcad.mesh.metrics import face_areas
 from pqcad.pipeline.record import collect_timings, rejects_section, summary, versions
+
 
 LAYOUT_KEYS = ("layout", "ran", "why", "net", "trust", "smoothing", "alignment_deg", "grid_alignment_deg", "conjugacy",
                "grid_conjugacy", "levels", "cells",
@@ -15,12 +19,11 @@ LAYOUT_KEYS = ("layout", "ran", "why", "net", "trust", "smoothing", "alignment_d
 
 
 def _status(run) -> str:
-    d = run.data
-    if not d["reached"]:
+    if not run.planar.reached:
         return "tolerance not reached"
-    if not d["check"].get("ok", True):
+    if not run.panels.check.get("ok", True):
         return "failed"
-    return "panels rejected" if d["P"].rejects else "ok"
+    return "panels rejected" if run.panels.panels.rejects else "ok"
 
 
 def _params(run) -> dict:
@@ -51,35 +54,35 @@ def _scalars(info: dict) -> dict:
 
 def build_report(run, outputs) -> dict:
     """The report of a run (before the manifest), every time moved into ``timings_s``."""
-    d = run.data
-    P, res, crude, sk = d["P"], d["res"], d["crude"], d["sketch"]
-    name = d["panels_name"]
+    pl, ps = run.planar, run.panels
+    P, res, crude, sk = ps.panels, pl.result, run.layout.crude, run.sketch.sketch
+    name = ps.name
     report = {
         "status": _status(run), "params": _params(run), "versions": versions(),
         "timings_s": {**{s.name: s.seconds for s in run.clock.steps}, "total": run.clock.total,
                       "peak_mb": {s.name: round(s.peak_bytes / 1e6, 1) for s in run.clock.steps}},
-        "umbilics": [u.to_dict() for u in d["umbilics"]],
+        "umbilics": [u.to_dict() for u in run.sketch.umbilics],
         "lpc": {"max_lines": len(sk.family("max")), "min_lines": len(sk.family("min")),
-                "spacing": d["spacing"], "step": sk.params.get("step")},
+                "spacing": run.sketch.spacing, "step": sk.params.get("step")},
         "crude": {"n_vertices": int(len(crude.V)), "n_faces": int(len(crude.F)),
                   "layout": {k: v for k, v in (crude.info or {}).items() if k in LAYOUT_KEYS}},
-        "subdivided": summary(d["m_sub"]),
-        "planarize": {**_planarize_section(res), **({"split": d["split"]} if "split" in d else {}),
-                      **({"recovery": d["recovery"]} if d.get("recovery") else {})},
-        "planar": summary(d["m_pl"]),
+        "subdivided": summary(run.sub.metrics),
+        "planarize": {**_planarize_section(res), **({"split": pl.split} if pl.split is not None else {}),
+                      **({"recovery": pl.recovery} if pl.recovery else {})},
+        "planar": summary(pl.metrics),
         "panels": {"file": name, "count": int(P.count), "faces": int(len(res.F)),
-                   "verified": {**d["check"], "path": name}, "step": {**_scalars(d["step_info"]), "path": name},
-                   "times_s": d["ptimes"], "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
+                   "verified": {**ps.check, "path": name}, "step": {**_scalars(ps.step_info), "path": name},
+                   "times_s": ps.times, "torsion": P.torsion_summary() if hasattr(P, "torsion_summary") else None},
         "rejects": rejects_section(P, len(res.F)),
         "repetition": P.repetition.summary(P.ids, run.unit) if P.repetition is not None else None,
         "warnings": run.warnings + list(P.warnings),
         "outputs": sorted(set(outputs) | {"report.html", "report.json"}),
     }
-    if "shell" in d:
+    if run.several:
         report["shell"] = shell_section(run)
-    if "topdown" in d:
-        report["bottom_up"] = {"rounds": d["bu_hist"], "final_max_rp": float(d["rp_pl"].max()),
-                               "final_max_surface_distance": float(d["d_pl"].max()), "top_down": d["topdown"]}
+    if pl.top_down is not None:
+        report["bottom_up"] = {"rounds": pl.bottom_up, "final_max_rp": float(pl.rp.max()),
+                               "final_max_surface_distance": float(pl.distance.max()), "top_down": pl.top_down}
     collect_timings(report)
     return report
 
@@ -87,11 +90,10 @@ def build_report(run, outputs) -> dict:
 def shell_section(run) -> dict:
     """Several faces: the faces used and left out, the joins and creases, per-face metrics of
     the planar mesh (each face of the mesh counted on the design face it was laid on)."""
-    from pqcad.mesh.metrics import face_areas, relative_planarity
 
-    lay, res, s = run.data["shell"], run.data["res"], run.s
-    rp = relative_planarity(res.V, res.F)
-    dist = run.data["d_pl"]
+    lay, res, s = run.shell, run.planar.result, run.s
+    rp = run.planar.rp
+    dist = run.planar.distance
     area = face_areas(res.V, res.F)
     per_face = []
     for f, index in enumerate(s.indices):
@@ -106,26 +108,26 @@ def shell_section(run) -> dict:
     joins = [{k: v for k, v in j.items() if k != "polyline"} for j in lay.joins]
     return {"faces_used": [x["face"] for x in per_face], "left_out": lay.left_out, "joins": joins,
             "creases": [j for j in joins if j["crease"]], "crease_deg": run.p.crease_deg,
-            "crease_vertices": run.data.get("crease_vertices", 0), "per_face": per_face}
+            "crease_vertices": run.planar.crease_vertices, "per_face": per_face}
 
 
 def _sections(run, report) -> list:
-    d, p = run.data, run.p
-    P, res = d["P"], d["res"]
-    td = d.get("topdown")
-    m_sub, m_pl = d["m_sub"]["metrics"], d["m_pl"]["metrics"]
-    rp_pl, d_pl = d["rp_pl"], d["d_pl"]
+    p, pl = run.p, run.planar
+    P, res = run.panels.panels, pl.result
+    td = pl.top_down
+    m_sub, m_pl = run.sub.metrics["metrics"], pl.metrics["metrics"]
+    rp_pl, d_pl = pl.rp, pl.distance
     return [
         ("Summary", f"status: {report['status']}; {P.count} panels of about {run.panel:g} {run.unit}"
                     + (f" ({len(P.rejects)} faces rejected: {report['rejects']['summary']}, see rejects.obj)"
                        if P.rejects else "") + f", {p.method} planarisation "
-                    f"{'reached' if d['reached'] else 'did NOT reach'} {p.tolerance.share.text} in {res.iterations} "
+                    f"{'reached' if pl.reached else 'did NOT reach'} {p.tolerance.share.text} in {res.iterations} "
                     "iterations (times: report.json, timings_s)", [], None),
-        ("Step 1: lines of principal curvature and topology", f"{len(d['umbilics'])} umbilic(s)", ["lpc.png"], None),
+        ("Step 1: lines of principal curvature and topology", f"{len(run.sketch.umbilics)} umbilic(s)", ["lpc.png"], None),
         ("Planarity before and after", "thesis relative planarity rp per panel",
          ["planarity_before.png", "planarity_after.png", "planarity_hist.png"],
          {"max rp": {"subdivided": m_sub["relative_planarity"]["max"], "planar": m_pl["relative_planarity"]["max"]},
-          "max distance to surface": {"subdivided": float(d["d_sub"].max()), "planar": float(d_pl.max())}}),
+          "max distance to surface": {"subdivided": float(run.sub.distance.max()), "planar": float(d_pl.max())}}),
         ("Convergence", res.reason, ["convergence.png"], None),
         ("Bottom-up against top-down", "thesis 5.8: a planar mesh moulded onto the surface" if td else
          "top-down only (run with --layout bottom-up to compare)", [],
@@ -152,13 +154,11 @@ def _repetition_section(r) -> tuple:
 
 def write_report(run, job) -> dict:
     """Write NOT-REACHED.txt (when so), report.html and report.json (with the manifest) into the job."""
-    from pqcad import report as rep
-    from pqcad.io_util import write_json, write_text
 
-    out, d = run.out, run.data
-    if not d["reached"]:
+    out, pl = run.out, run.planar
+    if not pl.reached:
         write_text(out / "NOT-REACHED.txt", f"The planarity target {run.p.tolerance.share.text} was not reached "
-                   f"({d['res'].reason}); max rp {d['m_pl']['metrics']['relative_planarity']['max']:.4g}. The files "
+                   f"({pl.result.reason}); max rp {pl.metrics['metrics']['relative_planarity']['max']:.4g}. The files "
                    "marked NOT-REACHED hold the best result; panels beyond the tolerance are flagged in the schedule.\n")
     report = build_report(run, [q.name for q in out.iterdir()])
     rep.write_html(out / "report.html", f"pqcad panelize: {run.p.surface.path.name}", _sections(run, report))

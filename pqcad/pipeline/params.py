@@ -20,11 +20,16 @@ from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
+from pqcad.defaults import DEFAULTS
 from pqcad.errors import InputError
+from pqcad.fabricate.writers import writer_names
+from pqcad.io_util import check_target
+from pqcad.job import check_outdir
 from pqcad.pipeline import guards
+from pqcad.pipeline.inputs import read_seed_file
 from pqcad.planarize import STRATEGIES
 from pqcad.topology.registry import LAYOUTS, layout_names
-from pqcad.units import Length, Share, Tolerance
+from pqcad.units import Length, Share, Tolerance, canonical_unit
 
 DEFAULT_SURFACE = Path(__file__).resolve().parents[2] / "fixtures" / "wave_roof.step"
 
@@ -52,8 +57,6 @@ def input_file(path, what: str = "file") -> Path | None:
 
 def output_file(path, inputs=()) -> Path | None:
     """An output file that may be written (:func:`pqcad.io_util.check_target`); None stays None."""
-    from pqcad.io_util import check_target
-
     return None if not path else check_target(path, [q for q in inputs if q])
 
 
@@ -94,9 +97,9 @@ def length(value, what: str, positive: bool = False, max_m: float | None = None)
     return None if value is None or value == "" else Length.parse(value, what, positive=positive, max_m=max_m)
 
 
-def levels(raw, default: int = 2) -> int:
+def levels(raw) -> int:
     """``--levels``: a whole number from 0 to :data:`pqcad.pipeline.guards.MAX_LEVELS`."""
-    n = whole(_get(raw, "levels", default), "--levels", 0, False)
+    n = whole(_get(raw, "levels"), "--levels", 0, False)
     guards.check_levels(n)
     return n
 
@@ -166,6 +169,9 @@ def faces(value):
 
 
 def _get(raw, key, default=None):
+    """``raw[key]``, else ``default``, else the option's default (:data:`pqcad.defaults.DEFAULTS`)."""
+    if default is None:
+        default = DEFAULTS.get(key)
     v = raw.get(key, default)
     return default if v is None else v
 
@@ -173,7 +179,7 @@ def _get(raw, key, default=None):
 def _split_share(raw) -> float:
     """``--split-quads``: the share of the quads that may be split into triangle pairs, as
     a percentage (``"10%"``) or ``0`` (never); the default is 10 %."""
-    text = str(_get(raw, "split_quads", "10%")).strip()
+    text = str(_get(raw, "split_quads")).strip()
     try:
         pct = float(text[:-1]) if text.endswith("%") else float(text) * 100.0
     except ValueError:
@@ -184,7 +190,7 @@ def _split_share(raw) -> float:
 
 
 def _crease(raw) -> float:
-    crease = number(_get(raw, "crease", 5.0), "--crease", 0)
+    crease = number(_get(raw, "crease"), "--crease", 0)
     if not crease < 180:
         raise InputError(f"--crease must be an angle below 180 degrees, got {raw.get('crease')!r}")
     return crease
@@ -197,7 +203,7 @@ class InfoParams:
     face: int | None = None
     curvature: bool = False
     shell: bool = False
-    crease_deg: float = 5.0
+    crease_deg: float = DEFAULTS["crease"]
 
     @classmethod
     def parse(cls, raw) -> "InfoParams":
@@ -244,10 +250,10 @@ class LpcParams:
         seeds = input_file(raw.get("seeds"), "seed file")
         ins = (s.path, seeds)
         force = bool(raw.get("force"))
-        p = cls(s, seeds, whole(_get(raw, "seed_grid", 5), "--seed-grid", 2, False),
+        p = cls(s, seeds, whole(_get(raw, "seed_grid"), "--seed-grid", 2, False),
                 length(raw.get("step"), "--step", True), whole(raw.get("steps"), "--steps", 1),
-                whole(_get(raw, "grow", 0), "--grow", 0, False), choice(_get(raw, "grow_dir", "max"), "grow_dir"),
-                length(raw.get("grow_h"), "--grow-h", True), number(_get(raw, "grow_alpha", 0.0), "--grow-alpha", 0),
+                whole(_get(raw, "grow"), "--grow", 0, False), choice(_get(raw, "grow_dir"), "grow_dir"),
+                length(raw.get("grow_h"), "--grow-h", True), number(_get(raw, "grow_alpha"), "--grow-alpha", 0),
                 length(raw.get("spacing"), "--spacing", True), not raw.get("no_umbilics"),
                 output_file(raw.get("output"), ins), output_file(raw.get("png"), ins),
                 output_file(raw.get("json"), ins), force)
@@ -262,8 +268,6 @@ class LpcParams:
 
 def _count_seeds(path) -> int:
     """The points of a seed file (:func:`pqcad.pipeline.inputs.read_seed_file`; its errors too)."""
-    from pqcad.pipeline.inputs import read_seed_file
-
     return len(read_seed_file(path))
 
 
@@ -281,14 +285,14 @@ class TopologyParams:
     surface: SurfaceRef
     panel_size: Length
     output: Path
-    levels: int = 2
-    layout: str = "auto"
+    levels: int = DEFAULTS["levels"]
+    layout: str = DEFAULTS["layout"]
     png: Path | None = None
 
     @classmethod
     def parse(cls, raw) -> "TopologyParams":
         s = SurfaceRef.parse(raw, several=True)
-        name = _get(raw, "layout", "auto")
+        name = _get(raw, "layout")
         if isinstance(name, str) and name in layout_names() and LAYOUTS[name].bottom_up:
             raise InputError(f"--layout {name} is a panelize method, not a topology layout")
         panel, n = length(raw.get("panel_size"), "--panel-size", True), levels(raw)
@@ -296,7 +300,7 @@ class TopologyParams:
             raise InputError("--panel-size is required (a length, e.g. 1.5m)")
         # the panel size against the surface (as panelize), the crude cells: once the surface is read
         return cls(s.checked(partial(guards.check_topology, panel_size=panel, levels=n)), panel,
-                   output_file(raw.get("output"), [s.path]), n, choice(_get(raw, "layout", "auto"), "layout"),
+                   output_file(raw.get("output"), [s.path]), n, choice(_get(raw, "layout"), "layout"),
                    output_file(raw.get("png"), [s.path]))
 
 
@@ -311,8 +315,6 @@ class MeshInput:
 
     @classmethod
     def parse(cls, raw) -> "MeshInput":
-        from pqcad.units import canonical_unit
-
         unit = raw.get("unit")
         return cls(input_file(raw.get("mesh")), SurfaceRef.parse(raw, several=True),
                    canonical_unit(unit) if unit else None, input_file(raw.get("controls"), "controls file"))
@@ -326,9 +328,9 @@ class MeshInput:
 class SubdivideParams:
     source: MeshInput
     output: Path
-    levels: int = 2
+    levels: int = DEFAULTS["levels"]
     smooth: int | None = None
-    naked: str = "fixed"
+    naked: str = DEFAULTS["naked"]
     force: bool = False
 
     @classmethod
@@ -338,7 +340,7 @@ class SubdivideParams:
         smooth = whole(raw.get("smooth"), "--smooth", 0)
         guards.check_smooth(smooth, force)
         return cls(src, output_file(raw.get("output"), src.inputs), levels(raw), smooth,
-                   choice(_get(raw, "naked", "fixed"), "naked"), force)
+                   choice(_get(raw, "naked"), "naked"), force)
 
 
 @dataclass(frozen=True)
@@ -346,7 +348,7 @@ class PlanarizeParams:
     source: MeshInput
     tolerance: Tolerance
     output: Path
-    method: str = "fast"
+    method: str = DEFAULTS["method"]
     max_deviation: Share | None = None
     max_iter: int | None = None
     log: Path | None = None
@@ -360,7 +362,7 @@ class PlanarizeParams:
         if dev is not None and src.surface is None:
             raise InputError("--max-deviation needs --surface (the distance is to the design surface)")
         out = [output_file(raw.get(k), src.inputs) for k in ("output", "log", "png")]
-        return cls(src, tol, out[0], choice(_get(raw, "method", "fast"), "method"), dev,
+        return cls(src, tol, out[0], choice(_get(raw, "method"), "method"), dev,
                    whole(raw.get("max_iter"), "--max-iter", 1), out[1], out[2])
 
 
@@ -369,10 +371,10 @@ class PanelSpec:
     """What the panels are made of and how they are cut (shared by ``panels`` and ``panelize``)."""
 
     thickness: Length
-    side: str = "out"
-    edges: str = "square"
+    side: str = DEFAULTS["side"]
+    edges: str = DEFAULTS["edges"]
     gap: Length = Length(0.0, None, "0")
-    density: float = 2500.0
+    density: float = DEFAULTS["density"]
     sheet: tuple | None = None  # (Length, Length) of the flat-pattern sheet
     include_surface: bool = False
     type_tolerance: Length | None = None  # congruence of the panel types (default 2 mm)
@@ -384,10 +386,11 @@ class PanelSpec:
         members = _pair(raw.get("members"), "--members", "60x120mm")
         tt = raw.get("type_tolerance")
         big = guards.MAX_LENGTH_M  # beyond it: a unit mistake, refused here or once the model unit is known
-        return cls(Length.parse(_get(raw, "thickness", default_thickness), "--thickness", max_m=big),
-                   choice(_get(raw, "side", "out"), "side"), choice(_get(raw, "edges", "square"), "edges"),
-                   Length.parse(_get(raw, "gap", 0) or 0, "--gap", max_m=big),
-                   number(_get(raw, "density", 2500.0), "--density", 0), sheet, bool(raw.get("include_surface")),
+        return cls(Length.parse(raw.get("thickness") if raw.get("thickness") is not None else default_thickness,
+                                "--thickness", max_m=big),
+                   choice(_get(raw, "side"), "side"), choice(_get(raw, "edges"), "edges"),
+                   Length.parse(_get(raw, "gap") or 0, "--gap", max_m=big),
+                   number(_get(raw, "density"), "--density", 0), sheet, bool(raw.get("include_surface")),
                    Length.parse(tt, "--type-tolerance", positive=True, max_m=big) if tt is not None else None, members)
 
 
@@ -418,8 +421,6 @@ class PanelsParams:
 
     @classmethod
     def parse(cls, raw) -> "PanelsParams":
-        from pqcad.fabricate.writers import writer_names
-
         src = MeshInput.parse(raw)
         tol = tolerance(raw["tolerance"]) if raw.get("tolerance") else None
         files = {k: output_file(raw[k], src.inputs) for k in writer_names() if raw.get(k)}
@@ -436,32 +437,29 @@ class PanelizeParams:
     panel_size: Length
     tolerance: Tolerance
     panel: PanelSpec
-    layout: str = "auto"
+    layout: str = DEFAULTS["layout"]
     topology: Path | None = None
-    levels: int = 2
-    method: str = "fast"
+    levels: int = DEFAULTS["levels"]
+    method: str = DEFAULTS["method"]
     max_iter: int | None = None
     max_deviation: Share | None = None
     force: bool = False
-    crease_deg: float = 5.0
+    crease_deg: float = DEFAULTS["crease"]
     split_quads: float = 0.10
 
     @classmethod
     def parse(cls, raw) -> "PanelizeParams":
-        from pqcad.job import check_outdir
-
         s = SurfaceRef.parse(raw, default=DEFAULT_SURFACE, several=True)
         topo = input_file(raw.get("topology"), "topology mesh")
-        layout = choice(_get(raw, "layout", "auto"), "layout")
+        layout = choice(_get(raw, "layout"), "layout")
         if topo is not None and layout != "auto":  # the user's topology mesh is the layout
             raise InputError(f"--topology {raw.get('topology')} and --layout {layout} both give the topology "
                              f"mesh: give one of them")
         dev = raw.get("max_deviation")
-        p = cls(s, Path(_get(raw, "outdir", "pqcad-out")), Length.parse(_get(raw, "panel_size", "1.5m"), "--panel-size",
-                                                                        positive=True),
-                tolerance(_get(raw, "tolerance", "1%")), PanelSpec.parse(raw, "24mm"),
+        p = cls(s, Path(_get(raw, "outdir")), Length.parse(_get(raw, "panel_size"), "--panel-size", positive=True),
+                tolerance(_get(raw, "tolerance")), PanelSpec.parse(raw, DEFAULTS["thickness"]),
                 layout, topo, levels(raw),
-                choice(_get(raw, "method", "fast"), "method"), whole(raw.get("max_iter"), "--max-iter", 1),
+                choice(_get(raw, "method"), "method"), whole(raw.get("max_iter"), "--max-iter", 1),
                 Share.parse(dev, "--max-deviation") if dev is not None else None, bool(raw.get("force")),
                 _crease(raw), _split_share(raw))
         if p.method == "shapeup":

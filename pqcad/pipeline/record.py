@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pqcad import __version__
+from pqcad.fabricate.panels import reject_summary
 from pqcad.job import check_interrupted
 
 
@@ -112,8 +113,6 @@ def versions() -> dict:
 
 def rejects_section(P, n_faces) -> dict:
     """The rejects section of report.json: count, file, counts per reason and every face."""
-    from pqcad.fabricate.panels import reject_summary
-
     by = {}
     for r in P.rejects:
         by[r["reason"]] = by.get(r["reason"], 0) + 1

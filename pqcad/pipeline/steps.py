@@ -18,11 +18,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pqcad.errors import InputError
-from pqcad.io_util import check_set, file_set
-from pqcad.mesh import Mesh
-from pqcad.pipeline.guards import check_mesh_tolerance
+from pqcad.fabricate import PanelOptions, PanelOutputs, run_panels, writer_names
+from pqcad.io_util import check_set, file_set, same_file, write_json
+from pqcad.mesh import Mesh, metrics
+from pqcad.mesh.io import read_obj, write_obj
+from pqcad.pipeline.guards import check_mesh_tolerance, check_subdivision_size
 from pqcad.pipeline.inputs import NEAR_FRACTION, read_controls, read_mesh, read_seed_file
-from pqcad.planarize import mean_edge
+from pqcad.pipeline.params import MeshInput
+from pqcad.planarize import mean_edge, planarize as solve, write_log
+from pqcad.report import plot_convergence, plot_face_values, plot_sketch
+from pqcad.sketch import lpc as lpc_mod
+from pqcad.sketch.curvature import curvature_stats
+from pqcad.sketch.lpc import Sketch
+from pqcad.sketch.umbilics import find, find_all
+from pqcad.subdivision import onto_surface
 from pqcad.topology.registry import job_crude
 
 
@@ -53,7 +62,6 @@ class InfoResult:
 def info(p, log=_quiet) -> InfoResult:
     """``pqcad info``: the faces of a STEP/IGES file, with curvature statistics on request."""
     from pqcad.cad import list_faces, load_surface, read_cad
-    from pqcad.sketch.curvature import curvature_stats
 
     cad = read_cad(p.file)  # read once: the listing, the curvature and the shell all use it
     d = list_faces(cad)
@@ -83,10 +91,6 @@ class CheckResult:
 
 def check(p, log=_quiet) -> CheckResult:
     """``pqcad check``: metrics of a mesh, with the distance to a surface and displacement."""
-    from pqcad.mesh import metrics
-    from pqcad.mesh.io import read_obj
-    from pqcad.pipeline.params import MeshInput
-
     m = read_mesh(MeshInput(p.mesh, p.surface))
     if m.note:
         log(m.note)
@@ -123,8 +127,6 @@ class LpcResult:
 
 def lpc(p, log=_quiet) -> LpcResult:
     """``pqcad lpc``: umbilics and the sketch of lines of principal curvature (step 1)."""
-    from pqcad.sketch import lpc as lpc_mod
-
     t0 = time.perf_counter()
     paths, names = _sketch_outputs(p)
     check_set(paths, _lpc_inputs(p), names=names)  # before any work
@@ -133,8 +135,6 @@ def lpc(p, log=_quiet) -> LpcResult:
     seeds = read_seed_file(p.seeds) if p.seeds else None
     umb = None
     if p.umbilics:
-        from pqcad.sketch.umbilics import find
-
         t = time.perf_counter()
         umb = find(surf)
         log(f"umbilics: {len(umb)} ({', '.join(x.kind for x in umb) or 'none'}) in {time.perf_counter() - t:.2f} s")
@@ -169,12 +169,8 @@ def _write_sketch(p, sk, surf) -> list:
 
             write_sketch_step(tmp[Path(p.output)], sk)
         if p.json:
-            from pqcad.io_util import write_json
-
             write_json(tmp[Path(p.json)], sk.to_dict())
         if p.png:
-            from pqcad.report import plot_sketch
-
             plot_sketch(sk, surf, tmp[Path(p.png)])
     return [x for x in paths if x]
 
@@ -192,8 +188,6 @@ class UmbilicsResult:
 
 def umbilics(p, log=_quiet) -> UmbilicsResult:
     """``pqcad umbilics``: isolated umbilics (classified) and umbilic regions of a face."""
-    from pqcad.sketch.umbilics import find_all
-
     surf = p.surface.load()
     return UmbilicsResult(str(p.surface.path), surf.unit, find_all(surf))
 
@@ -261,8 +255,6 @@ def topology(p, log=_quiet) -> TopologyResult:
     The layout may lay the crude mesh for fewer levels than asked (no crude cell fits, or a
     flatter candidate at fewer levels): the result, the log and the OBJ header say the
     levels it is laid for (:func:`topology_line`)."""
-    from pqcad.mesh.io import write_obj
-
     t0 = time.perf_counter()
     outs, names, protect = (p.output, p.png), ("-o", "--png"), [p.surface.path]
     check_set(outs, protect, names=names)  # before any work
@@ -285,14 +277,9 @@ def topology(p, log=_quiet) -> TopologyResult:
         write_obj(tmp[Path(p.output)], crude.V, crude.F,
                   header=crude_header(p.layout, p.surface.path, crude, panel, p.levels, surf.unit), unit=surf.unit)
         if p.png and p.surface.several:
-            from pqcad.report import plot_face_values
-
             plot_face_values(crude.V, crude.F, lay.crude_face.astype(float), tmp[Path(p.png)],
                              title=f"shell layout by face: {surf.name}", label="face", cmap="tab10")
         elif p.png:
-            from pqcad.report import plot_sketch
-            from pqcad.sketch.lpc import Sketch
-
             plot_sketch(Sketch([], [], {}, surf.unit, surf.name), surf, tmp[Path(p.png)],
                         mesh=(crude.V, crude.F, crude.uv), title=f"topology mesh ({p.layout}): {surf.name}",
                         singular=crude.info.get("singularities"))
@@ -333,11 +320,6 @@ def levels_warning(mesh, levels: int) -> str | None:
 
 def subdivide(p, log=_quiet) -> SubdivideResult:
     """``pqcad subdivide``: constrained Catmull-Clark onto the surface (step 3)."""
-    from pqcad.mesh import metrics
-    from pqcad.mesh.io import write_obj
-    from pqcad.pipeline.guards import check_subdivision_size
-    from pqcad.subdivision import onto_surface
-
     t0 = time.perf_counter()
     src = p.source
     check_set([p.output], src.inputs, names=["-o"])  # before any work
@@ -384,11 +366,6 @@ class PlanarizeOutcome:
 
 def planarize(p, log=_quiet) -> PlanarizeOutcome:
     """``pqcad planarize``: make the quads planar (step 4), keeping to the surface when given."""
-    from pqcad.io_util import same_file
-    from pqcad.mesh import metrics
-    from pqcad.mesh.io import write_obj
-    from pqcad.planarize import planarize as solve, write_log
-
     t0 = time.perf_counter()
     protect, nr = p.source.inputs, not_reached_name(p.output)
     # before any work: the outputs, and the not-reached name unless it is an input (planarize
@@ -420,8 +397,6 @@ def planarize(p, log=_quiet) -> PlanarizeOutcome:
         if p.log:
             write_log(tmp[Path(p.log)], res.log_rows)
         if p.png:
-            from pqcad.report import plot_convergence
-
             plot_convergence(res.history, tmp[Path(p.png)], tolerance=tol, title=f"{p.method}: {p.source.mesh}")
     return PlanarizeOutcome(res, out, p.tolerance.kind, tol, before, after, time.perf_counter() - t0)
 
@@ -442,8 +417,6 @@ def panel_options(o, unit: str, tolerance, allow_nonplanar: bool):
     (:class:`pqcad.pipeline.params.PanelParams`) in the model ``unit``: one place for
     ``pqcad panels`` and ``pqcad panelize`` (density, sheet and the design surface included).
     ``tolerance``: ``(kind, value)`` in the model unit, or None."""
-    from pqcad.fabricate import PanelOptions
-
     return PanelOptions(side=o.side, edges=o.edges, gap=o.gap.to(unit), allow_nonplanar=allow_nonplanar,
                         tolerance=tolerance, density=o.density, include_surface=o.include_surface,
                         sheet=tuple(x.to("m") for x in o.sheet) if o.sheet else None,  # the nesting takes metres
@@ -454,8 +427,6 @@ def panel_options(o, unit: str, tolerance, allow_nonplanar: bool):
 def panels(p, log=_quiet) -> PanelsResult:
     """``pqcad panels``: panel solids (verified STEP) and the registered outputs asked for
     (schedule, flat patterns, IFC, ...) of a planar mesh."""
-    from pqcad.fabricate import PanelOutputs, run_panels, writer_names
-
     t0 = time.perf_counter()
     rejects = p.output.with_name(p.output.stem + ".rejects.obj")
     extra = [k for k in writer_names() if p.files.get(k)]
@@ -471,8 +442,7 @@ def panels(p, log=_quiet) -> PanelsResult:
     opts = panel_options(o, u, (p.tolerance.kind, p.tolerance.value(u)) if p.tolerance else None, p.allow_nonplanar)
     with file_set(finals, protect=inputs, names=names) as tmp:  # the set lands whole, after the STEP verified
         outputs = PanelOutputs(tmp[Path(p.output)], {k: tmp[Path(p.files[k])] for k in extra}, tmp[Path(rejects)])
-        P, _info, _check, _t = run_panels(m.V, m.F, outputs, o.thickness.to(u), u, opts, surface=m.surface,
-                                          inputs=inputs)
+        P, _info, _check, _t = run_panels(m.V, m.F, outputs, o.thickness.to(u), u, opts, surface=m.surface)
     P.rejects_file = str(rejects) if P.rejects else None
     written = [x for x in (p.output, *(p.files[k] for k in extra), P.rejects_file) if x]
     return PanelsResult(P, written, o.thickness.to(u), u, int(len(m.F)), time.perf_counter() - t0)

@@ -19,10 +19,10 @@ given as ``options=`` or field by field as keywords.
 The front door and its registry are :mod:`~pqcad.planarize.methods`; this file only re-exports.
 """
 from pqcad.planarize.deviation import DEFAULT_DEVIATION
-from pqcad.planarize.methods import (CALL_ARGUMENTS, DRStrategy, FastStrategy, METHODS, PlanarizeResult, Request,
+from pqcad.planarize.methods import (DRStrategy, FastStrategy, METHODS, PlanarizeResult, Request, SolveSettings,
                                      STRATEGIES, ShapeUpStrategy, Strategy, mean_edge, method_names, planarize,
                                      register_method, write_log)
 
-__all__ = ["DEFAULT_DEVIATION", "CALL_ARGUMENTS", "DRStrategy", "FastStrategy", "METHODS", "PlanarizeResult",
-           "Request", "STRATEGIES", "ShapeUpStrategy", "Strategy", "mean_edge", "method_names", "planarize",
+__all__ = ["DEFAULT_DEVIATION", "DRStrategy", "FastStrategy", "METHODS", "PlanarizeResult",
+           "Request", "STRATEGIES", "ShapeUpStrategy", "SolveSettings", "Strategy", "mean_edge", "method_names", "planarize",
            "register_method", "write_log"]

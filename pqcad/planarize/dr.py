@@ -98,9 +98,11 @@ import numpy as np
 
 from pqcad.errors import InputError
 from pqcad.io_util import write_text
-from pqcad.mesh import corner_table, as_faces, edge_faces, edges, face_sizes, validate
-from pqcad.mesh.metrics import vector_angle, vertex_classes
+from pqcad.mesh import as_faces, corner_table, edge_faces, edges, face_sizes, merge_close_vertices, validate
+from pqcad.mesh.metrics import diagonal_planarity, vector_angle, vertex_classes
 from pqcad.planarize.nofold import FoldGuard, FoldSummary, Guard
+from pqcad.subdivision.catmull_clark import smooth as smooth_fn, vertex_kind
+from pqcad.subdivision.controls import apply_controls
 
 __all__ = [
     "LOG_COLUMNS",
@@ -170,7 +172,9 @@ class DRResult(FoldSummary):
 # ----------------------------------------------------------------------------------------
 # checks
 # ----------------------------------------------------------------------------------------
-def _num(x, what, lo=None, lo_open=False, allow_none=False):
+def checked_number(x, what, lo=None, lo_open=False, allow_none=False):
+    """``x`` as a finite float at or above ``lo`` (above it with ``lo_open``), else InputError
+    naming ``what``; None stays None with ``allow_none``."""
     if x is None and allow_none:
         return None
     if isinstance(x, bool) or not isinstance(x, numbers.Real) or not math.isfinite(x):
@@ -181,7 +185,8 @@ def _num(x, what, lo=None, lo_open=False, allow_none=False):
     return x
 
 
-def _int(x, what, lo=0):
+def checked_int(x, what, lo=0):
+    """``x`` as an int at or above ``lo``, else InputError naming ``what``."""
     if isinstance(x, bool) or not isinstance(x, numbers.Integral) or x < lo:
         raise InputError(f"{what} must be an integer >= {lo}, got {x!r}")
     return int(x)
@@ -212,7 +217,7 @@ def prepare_mesh(V, F, tolerance, kind, fixed):
     Returns ``V`` (float64 copy), ``F`` (int64), the quad indices, the ignored face
     indices, the fixed mask and ``kind``.
     """
-    tol = _num(tolerance, "tolerance", lo=0.0, lo_open=True)
+    tol = checked_number(tolerance, "tolerance", lo=0.0, lo_open=True)
     if kind not in ("relative", "absolute", "diagonal"):
         raise InputError(f"kind must be 'relative', 'absolute' or 'diagonal', got {kind!r}")
     validate(V, F)
@@ -232,7 +237,7 @@ def prepare_mesh(V, F, tolerance, kind, fixed):
 # ----------------------------------------------------------------------------------------
 # planarity of quads (vectorised)
 # ----------------------------------------------------------------------------------------
-class _QuadEval:
+class QuadEval:
     """One evaluation of all quad corners: planes, planarity and planar forces.
 
     ``Fq`` (q, 4) quads; corner ``i`` of a quad is measured against the plane of corners
@@ -279,7 +284,7 @@ class _QuadEval:
 def quad_planarity(V, Fq):
     """``(rp, ap)`` per quad, the same values as :mod:`pqcad.mesh.metrics` (quads only)."""
     V = np.asarray(V, dtype=np.float64)
-    rp, ap, _ = _QuadEval(Fq, len(V))(V, forces=False)
+    rp, ap, _ = QuadEval(Fq, len(V))(V, forces=False)
     return rp, ap
 
 
@@ -299,10 +304,11 @@ def planar_forces(V, Fq):
         the plane through the quad's other three vertices.
     """
     V = np.asarray(V, dtype=np.float64)
-    return _QuadEval(Fq, len(V))(V)[2]
+    return QuadEval(Fq, len(V))(V)[2]
 
 
-def _scatter(idx, X, n):
+def scatter_add(idx, X, n):
+    """``(n, 3)``: the rows of ``X (k, 3)`` summed into the vertices ``idx (k,)``."""
     out = np.empty((n, 3))
     for c in range(3):
         out[:, c] = np.bincount(idx, weights=X[:, c], minlength=n)
@@ -411,7 +417,7 @@ class PlanarityMonitor:
         cn = np.cross(p - V[self.prv], V[self.nxt] - p)
         L = np.linalg.norm(cn, axis=1, keepdims=True)
         cn = np.divide(cn, L, out=np.zeros_like(cn), where=L > 0)
-        acc = _scatter(self.face, cn, self.m)
+        acc = scatter_add(self.face, cn, self.m)
         L = np.linalg.norm(acc, axis=1, keepdims=True)
         return np.divide(acc, L, out=np.zeros_like(acc), where=L > 0)
 
@@ -544,15 +550,15 @@ class DROptions:
     def checked(self) -> "DROptions":
         """A copy with every setting checked (:class:`pqcad.errors.InputError`)."""
         return replace(
-            self, max_cycles=_int(self.max_cycles, "max_cycles"), residual=_num(self.residual, "residual", lo=0.0),
-            damping=_num(self.damping, "damping", lo=1.0),
-            edge_stiffness=_num(self.edge_stiffness, "edge_stiffness", lo=0.0),
-            max_displacement=_num(0.0 if self.max_displacement is None else self.max_displacement,
+            self, max_cycles=checked_int(self.max_cycles, "max_cycles"), residual=checked_number(self.residual, "residual", lo=0.0),
+            damping=checked_number(self.damping, "damping", lo=1.0),
+            edge_stiffness=checked_number(self.edge_stiffness, "edge_stiffness", lo=0.0),
+            max_displacement=checked_number(0.0 if self.max_displacement is None else self.max_displacement,
                                   "max_displacement", lo=0.0),
-            nodal_load=_num(self.nodal_load, "nodal_load"), mass=_num(self.mass, "mass", lo=0.0, lo_open=True),
-            time_step=_num(self.time_step, "time_step", lo=0.0, lo_open=True),
-            smoothing_every=_int(self.smoothing_every, "smoothing_every"),
-            merge_tol=None if self.merge_tol is None else _num(self.merge_tol, "merge_tol", lo=0.0))
+            nodal_load=checked_number(self.nodal_load, "nodal_load"), mass=checked_number(self.mass, "mass", lo=0.0, lo_open=True),
+            time_step=checked_number(self.time_step, "time_step", lo=0.0, lo_open=True),
+            smoothing_every=checked_int(self.smoothing_every, "smoothing_every"),
+            merge_tol=None if self.merge_tol is None else checked_number(self.merge_tol, "merge_tol", lo=0.0))
 
 
 def target_value(kind, row, V=None, Fq=None):
@@ -561,10 +567,9 @@ def target_value(kind, row, V=None, Fq=None):
     return row["max_rp"] if kind == "relative" else row["max_ap"] if kind == "absolute" else row["max_dp"]
 
 
-def _with_diagonal(row, kind, V, Fq):
+def with_diagonal(row, kind, V, Fq):
+    """The log ``row`` with the max diagonal planarity of ``V``, ``Fq (m, 4)`` when ``kind`` is "diagonal"."""
     if kind == "diagonal":
-        from pqcad.mesh.metrics import diagonal_planarity
-
         row["max_dp"] = float(np.nanmax(diagonal_planarity(V, Fq)[0]))
     return row
 
@@ -662,7 +667,7 @@ class _Relaxation:
         in_quad[Fq.ravel()] = True
         if np.all(fx[in_quad]):
             rp, ap = quad_planarity(V, Fq)
-            row = _with_diagonal({"max_rp": float(rp.max()), "max_ap": float(ap.max())}, kind, V, Fq)
+            row = with_diagonal({"max_rp": float(rp.max()), "max_ap": float(ap.max())}, kind, V, Fq)
             if target_value(kind, row) > tol:
                 raise InputError("every vertex of the quads is fixed: the planarity target cannot be "
                                  "reached (infeasible)")
@@ -675,7 +680,6 @@ class _Relaxation:
         if self.controls and self.kind_arr is None and any(
                 isinstance(getattr(c, "applies_to", "all"), str)
                 and getattr(c, "applies_to", "all") != "all" for c in self.controls):
-            from pqcad.subdivision.catmull_clark import vertex_kind
             self.kind_arr = vertex_kind(V, F)
         self.states = [None] * len(self.controls)
         self.V0 = V.copy()
@@ -683,7 +687,6 @@ class _Relaxation:
         self.vel, self.acc, self.f_prev = np.zeros_like(V), np.zeros_like(V), np.zeros_like(V)
         self.smooth_fn = None
         if o.smoothing_every:
-            from pqcad.subdivision.catmull_clark import smooth as smooth_fn
             self.smooth_fn = smooth_fn
         # merging close vertices collapses edges on purpose: no default guard then
         self.gset = o.guard if o.guard is not None else FoldGuard(enabled=o.merge_tol is None)
@@ -693,11 +696,11 @@ class _Relaxation:
         """Monitor, evaluator and guard of the current faces (again after a merge)."""
         V, F = self.V, self.F
         self.mon = PlanarityMonitor(self.V0, F, self.quads, continuity=self.o.continuity)
-        self.ev = _QuadEval(self.Fq, len(V))
+        self.ev = QuadEval(self.Fq, len(V))
         self.grd = Guard(V, self.Fq, edges(F), self.gset) if self.gset.enabled else None
 
     def _row(self, it, R, rp, ap, extra=None):
-        row = _with_diagonal(self.mon.row(self.V, it, R, self.dt, rp, ap), self.kind, self.V, self.Fq)
+        row = with_diagonal(self.mon.row(self.V, it, R, self.dt, rp, ap), self.kind, self.V, self.Fq)
         if extra:
             row.update(extra)
         return row
@@ -743,7 +746,7 @@ class _Relaxation:
         if self.cab is not None:
             cab = self.cab
             d = V[cab[:, 1]] - V[cab[:, 0]]
-            f += o.edge_stiffness * (_scatter(cab[:, 0], d, len(V)) - _scatter(cab[:, 1], d, len(V)))
+            f += o.edge_stiffness * (scatter_add(cab[:, 0], d, len(V)) - scatter_add(cab[:, 1], d, len(V)))
         if o.nodal_load:
             f += np.array([0.0, 0.0, o.nodal_load])
         f[self.fx] = 0.0
@@ -784,7 +787,6 @@ class _Relaxation:
         o, V0, fx = self.o, self.V0, self.fx
         moved = np.zeros(len(Vn), dtype=bool)
         if self.controls:
-            from pqcad.subdivision.controls import apply_controls
             Vn, self.states, moved = apply_controls(Vn, self.controls, kind=self.kind_arr, states=self.states)
         if self.smooth_fn is not None and it % o.smoothing_every == 0:
             Vn = self.smooth_fn(Vn, self.F, naked="fixed")
@@ -816,7 +818,6 @@ class _Relaxation:
             self.controls = [_remap_control(c, I_new, len(self.V)) for c in self.controls]
             self.states = [None] * len(self.controls)
             if self.kind_arr is not None:
-                from pqcad.subdivision.catmull_clark import vertex_kind
                 self.kind_arr = vertex_kind(self.V, self.F)
 
 
@@ -850,7 +851,6 @@ def _remap_control(c, I, n_new):
 
 
 def _merge(V, F, fx, tol, with_rep=False):
-    from pqcad.mesh import merge_close_vertices
     V2, F2, I = merge_close_vertices(V, F, tol)
     fx2 = np.zeros(len(V2), dtype=bool)
     np.logical_or.at(fx2, I, fx)

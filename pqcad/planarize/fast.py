@@ -137,7 +137,7 @@ from pqcad.errors import InputError
 from pqcad.geometry.differential import cross
 from pqcad.mesh.metrics import absolute_planarity, diagonal_planarity, relative_planarity
 from pqcad.planarize.deviation import DEFAULT_DEVIATION
-from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome, corner_sines
+from pqcad.planarize.nofold import FoldGuard, Guard, TargetOutcome
 from pqcad.planarize.sweep import SweepOptions, diagonal_gaps, presweep
 from pqcad.planarize.terms import (HingeTerm, LineTerm, PlaneTerm, PointTerm, RowTerm, energies, hinge,
                                    vertex_sum)
@@ -689,7 +689,7 @@ class Problem:
         self._guards, self._starts = {}, {}
 
     def _topology(self):
-        n, Fq, F = self.n, self.Fq, self.F
+        n, Fq = self.n, self.Fq
         bnb = self.bnb
         self._fair = None  # the fairness operator, built at the first Gauss-Newton step
         mq = len(Fq)

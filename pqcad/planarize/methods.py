@@ -5,13 +5,20 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from pqcad.errors import InputError
+from pqcad.io_util import write_text
+from pqcad.mesh import corner_vertices, edges
+from pqcad.planarize import fast
 from pqcad.planarize.deviation import DEFAULT_DEVIATION, DeviationWatch
+from pqcad.planarize.dr import relax
+from pqcad.planarize.fast import planarity_values
 from pqcad.planarize.nofold import FoldSummary, TargetOutcome, carried
+from pqcad.planarize.shapeup import shapeup
+from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
 
 
 
@@ -36,14 +43,37 @@ class PlanarizeResult(TargetOutcome):
 
 
 def _measure(V, F, kind):
-    from pqcad.planarize.fast import planarity_values
-
     vals = planarity_values(V, F, kind)
     return float(np.nanmax(vals)) if np.isfinite(vals).any() else 0.0
 
 
-#: the arguments of :func:`planarize` after ``surface``, in their positional order
-CALL_ARGUMENTS = ("fixed", "controls", "max_iter", "boundary", "log", "progress", "max_deviation")
+@dataclass(frozen=True)
+class SolveSettings:
+    """The run settings of :func:`planarize` that every method takes (given to it as
+    keywords, or ``settings=`` an instance): ``fixed`` ((n,) bool mask or vertex indices that
+    must not move; None: the mesh's corners), ``controls`` (control objects of
+    :mod:`pqcad.subdivision.controls`), ``max_iter`` (None: the method's default),
+    ``boundary`` ("slide": the fast solver keeps boundary vertices on the surface's boundary
+    curves), ``log`` (a path for the per-iteration CSV), ``progress``
+    (``progress(iteration) -> bool | None``, False stops) and ``max_deviation`` (model units;
+    None: :data:`DEFAULT_DEVIATION` of the mean edge)."""
+
+    fixed: object = None
+    controls: tuple = ()
+    max_iter: int | None = None
+    boundary: str = "slide"
+    log: object = None
+    progress: object = None
+    max_deviation: float | None = None
+
+    @classmethod
+    def take(cls, settings, options: dict) -> "SolveSettings":
+        """``settings`` (or the defaults) with the keywords of ``options`` that name its
+        fields, which are taken out of ``options`` (what remains are the method's settings)."""
+        mine = {k: options.pop(k) for k in list(options) if k in cls.__dataclass_fields__}
+        if settings is not None and mine:
+            raise TypeError(f"planarize() got the run settings both as settings= and as keywords: {', '.join(mine)}")
+        return replace(settings or cls(), **mine)
 
 
 @dataclass(frozen=True)
@@ -100,7 +130,6 @@ class FastStrategy(Strategy):
     def solve(self, req, options):
         from dataclasses import replace
 
-        from pqcad.planarize import fast
 
         guard = options.pop("guard", None)
         opts = replace(options.pop("options", None) or fast.FastOptions())
@@ -207,8 +236,6 @@ class DRStrategy(_RelaxationStrategy):
     help = "the thesis's dynamic relaxation"
 
     def run(self, req, options, watch):
-        from pqcad.planarize.dr import relax
-
         return relax(req.V, req.F, req.tolerance, kind=req.kind, fixed=req.fixed, controls=req.controls,
                      progress=req.progress, watch=watch, **options)
 
@@ -221,8 +248,6 @@ class ShapeUpStrategy(_RelaxationStrategy):
     panelize = False
 
     def run(self, req, options, watch):
-        from pqcad.planarize.shapeup import shapeup
-
         options.pop("guard", None)  # the baseline has no guard
         return shapeup(req.V, req.F, req.tolerance, kind=req.kind, fixed=req.fixed, progress=req.progress,
                        watch=watch, **options)
@@ -255,22 +280,6 @@ METHODS = method_names()  # the built-in methods
 _MEASURES = {"relative": "max rp", "absolute": "max ap", "diagonal": "max diagonal planarity"}
 
 
-def _call_arguments(args, options):
-    """The arguments after ``surface`` (positional or keyword) as a dict, taken out of
-    ``options`` (what remains there is the method's settings)."""
-    if len(args) > len(CALL_ARGUMENTS):
-        raise TypeError(f"planarize() takes at most {6 + len(CALL_ARGUMENTS)} positional arguments")
-    call = dict(zip(CALL_ARGUMENTS, args))
-    for k in CALL_ARGUMENTS:
-        if k in options:
-            if k in call:
-                raise TypeError(f"planarize() got multiple values for argument {k!r}")
-            call[k] = options.pop(k)
-    defaults = {"fixed": None, "controls": (), "max_iter": None, "boundary": "slide", "log": None,
-                "progress": None, "max_deviation": None}
-    return {**defaults, **call}
-
-
 def _progress_adapter(user_progress):
     """Every method reports its iterations as ``progress(iteration: int)``."""
     if user_progress is None:
@@ -285,10 +294,8 @@ def _progress_adapter(user_progress):
     return progress
 
 
-def _request(V, F, tolerance, kind, method, surface, call) -> Request:
+def _request(V, F, tolerance, kind, method, surface, call: SolveSettings) -> Request:
     """Check the method-independent arguments once and build the :class:`Request`."""
-    from pqcad.mesh import corner_vertices
-
     if method not in STRATEGIES:
         raise InputError(f"unknown method {method!r} (one of {', '.join(STRATEGIES)})")
     if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance > 0):
@@ -296,7 +303,7 @@ def _request(V, F, tolerance, kind, method, surface, call) -> Request:
     V = np.asarray(V, float)
     F = np.asarray(F)
     n = len(V)
-    fixed = call["fixed"]
+    fixed = call.fixed
     if fixed is None:
         mask = np.zeros(n, bool)
         mask[corner_vertices(V, F)] = True
@@ -305,26 +312,23 @@ def _request(V, F, tolerance, kind, method, surface, call) -> Request:
         mask = fixed.astype(bool) if fixed.dtype == bool and fixed.shape == (n,) else np.isin(np.arange(n), fixed)
     surf_ctrl = bnd_ctrl = None
     if surface is not None and method == "fast":
-        from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
-
         surf_ctrl = SurfaceControl(surface)
-        if call["boundary"] == "slide":
+        if call.boundary == "slide":
             bnd_ctrl = BoundaryControl(surface)
-    md = call["max_deviation"]
+    md = call.max_deviation
     if md is not None and not (isinstance(md, (int, float)) and md > 0):
         raise InputError(f"max_deviation must be a positive length, got {md!r}")
-    return Request(V, F, float(tolerance), kind, mask, tuple(call["controls"] or ()), surf_ctrl, bnd_ctrl,
-                   call["max_iter"], md, _progress_adapter(call["progress"]), surface)
+    return Request(V, F, float(tolerance), kind, mask, tuple(call.controls or ()), surf_ctrl, bnd_ctrl,
+                   call.max_iter, md, _progress_adapter(call.progress), surface)
 
 
 def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fast", surface=None,
-              *args, **options) -> PlanarizeResult:
+              settings: SolveSettings | None = None, **options) -> PlanarizeResult:
     """Make the quads of a mesh planar to ``tolerance``.
 
-    Called as ``planarize(V, F, tolerance, kind="relative", method="fast", surface=None,
-    fixed=None, controls=(), max_iter=None, boundary="slide", log=None, progress=None,
-    max_deviation=None, **options)`` (the arguments after ``surface`` may be given by
-    position too, in this order: :data:`CALL_ARGUMENTS`).
+    The run settings (:class:`SolveSettings`: ``fixed``, ``controls``, ``max_iter``,
+    ``boundary``, ``log``, ``progress``, ``max_deviation``) are given as keywords or as
+    ``settings=``; every other keyword is the method's.
 
     Parameters
     ----------
@@ -355,15 +359,15 @@ def planarize(V, F, tolerance: float, kind: str = "relative", method: str = "fas
         ``edge_stiffness``), or ``options=`` an instance of it; ``guard=FoldGuard(...)`` for
         the no-fold guard of the fast solver and DR
     """
-    call = _call_arguments(args, options)
+    call = SolveSettings.take(settings, options)
     req = _request(V, F, tolerance, kind, method, surface, call)
     out = STRATEGIES[method].solve(req, options)
     if surface is not None:
         out.max_surface_distance = float(surface.closest_point(out.V).distance.max())
         if method != "fast":
             _deviation_target(out, float(out.max_deviation))
-    if call["log"] is not None:
-        write_log(call["log"], out.log_rows)
+    if call.log is not None:
+        write_log(call.log, out.log_rows)
     return out
 
 
@@ -380,16 +384,12 @@ def _deviation_target(out, max_deviation):
 
 def mean_edge(V, F) -> float:
     """Mean edge length of a mesh (the panel size when none is given)."""
-    from pqcad.mesh import edges
-
     E = edges(np.asarray(F))
     return float(np.mean(np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1))) if len(E) else 0.0
 
 
 def write_log(path, rows) -> None:
     """Per-iteration log rows as CSV (columns in first-seen order), atomically."""
-    from pqcad.io_util import write_text
-
     cols = []
     for r in rows:
         cols.extend(k for k in r if k not in cols)

@@ -27,8 +27,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pqcad.errors import InputError
-from pqcad.planarize.dr import (DROptions, DRResult, PlanarityMonitor, _int, _num, _QuadEval, _scatter,
-                                _with_diagonal, prepare_mesh, returned_iterate, target_value, write_log_csv)
+from pqcad.planarize.dr import (DROptions, DRResult, PlanarityMonitor, QuadEval, checked_int, checked_number,
+                                prepare_mesh, returned_iterate, scatter_add, target_value, with_diagonal, write_log_csv)
 
 __all__ = ["ShapeUpOptions", "project_quads", "shapeup"]
 
@@ -78,7 +78,7 @@ class ShapeUpOptions:
     merged = classmethod(DROptions.merged.__func__)
 
     def checked(self) -> "ShapeUpOptions":
-        return replace(self, max_iter=_int(self.max_iter, "max_iter"), residual=_num(self.residual, "residual", lo=0.0))
+        return replace(self, max_iter=checked_int(self.max_iter, "max_iter"), residual=checked_number(self.residual, "residual", lo=0.0))
 
 
 @np.errstate(over="ignore", invalid="ignore")
@@ -121,10 +121,10 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOption
     o = o.checked()
     Fq = F[quads][:, :4]
     n = len(V)
-    ev = _QuadEval(Fq, n)
+    ev = QuadEval(Fq, n)
     mon = PlanarityMonitor(V.copy(), F, quads, continuity=o.continuity)
     rp, ap, _ = ev(V, forces=False)
-    rows = [_with_diagonal(mon.row(V, 0, math.nan, math.nan, rp, ap), kind, V, Fq)]
+    rows = [with_diagonal(mon.row(V, 0, math.nan, math.nan, rp, ap), kind, V, Fq)]
     in_quad = np.zeros(n, dtype=bool)
     in_quad[Fq.ravel()] = True
     if np.all(fx[in_quad]) and target_value(kind, rows[0]) > tol:
@@ -139,14 +139,14 @@ def shapeup(V, F, tolerance, kind="relative", fixed=None, options: ShapeUpOption
         it += 1
         Q = project_quads(V, Fq).reshape(-1, 3)
         Vn = V.copy()
-        Vn[upd] = _scatter(idx, Q, n)[upd] / count[upd, None]
+        Vn[upd] = scatter_add(idx, Q, n)[upd] / count[upd, None]
         R = float(np.sqrt(((Vn - V) ** 2).sum(axis=1)).sum())
         V = Vn
         if not np.all(np.isfinite(V)):
             reason = "diverged"
             break
         rp, ap, _ = ev(V, forces=False)
-        row = _with_diagonal(mon.row(V, it, R, math.nan, rp, ap), kind, V, Fq)
+        row = with_diagonal(mon.row(V, it, R, math.nan, rp, ap), kind, V, Fq)
         rows.append(row)
         if progress is not None and progress(row) is False:
             reason = "aborted"

@@ -7,6 +7,8 @@ import io
 import math
 from pathlib import Path
 
+from pqcad.io_util import write_json, write_text
+from pqcad.report import figure, save_png, write_html
 from pqcad.study.plan import StudyPlan, StudyRow, exit_code
 
 OUTPUTS = ("study.csv", "study.json", "study.png", "study.html")
@@ -28,8 +30,6 @@ def pareto(points) -> list:
 def plot_study(rows, path) -> Path:
     """Panel count against max distance and against max rp, one marker per job (colour: the
     tolerance, shape: the layout, hollow: target missed), the Pareto front ringed and joined."""
-    from pqcad.report import figure, save_png
-
     plt, fig = figure(size=(13, 5.5))
     done = [r for r in rows if not r.failed and r.max_rp is not None and r.max_distance is not None]
     tols = list(dict.fromkeys(r.tolerance for r in rows))
@@ -79,9 +79,6 @@ def _csv(rows) -> str:
 
 def write_outputs(plan: StudyPlan, rows, where: str, seconds: float) -> list:
     """study.csv, study.json, study.png and study.html into the study folder (each atomic)."""
-    from pqcad.io_util import write_json, write_text
-    from pqcad.report import write_html
-
     out = plan.outdir
     code = exit_code(rows)
     missed = sum(not r.reached and not r.failed for r in rows)

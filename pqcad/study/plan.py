@@ -11,6 +11,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from pqcad.errors import InputError
+from pqcad.job import file_digest
+from pqcad.pipeline.params import DEFAULT_SURFACE, PanelizeParams, faces, input_file
+from pqcad.units import Length, Tolerance, scale
 
 RECORDS = ".study"  # the jobs' records inside the study folder
 #: the fixed panelize options a study passes to every job: keyword -> flag (None: a switch)
@@ -133,7 +136,6 @@ def _length_key(length, flag: str, kinds: set):
     kinds.add(length.unit is None)
     if len(kinds) > 1:
         raise InputError(f"{flag}: give every length with a unit or none (a bare number is in the model unit)")
-    from pqcad.units import scale
 
     return ("", length.value) if length.unit is None else ("m", length.value * scale(length.unit, "m"))
 
@@ -147,7 +149,6 @@ def _no_twice(items, keys, flag: str) -> None:
 
 def _grid(panel_sizes, tolerances, layouts) -> tuple:
     from pqcad.topology.layouts import layout_names
-    from pqcad.units import Length, Tolerance
 
     sizes = _values(panel_sizes, "--panel-size", "1.2m,1.5m")
     kinds = set()
@@ -181,9 +182,6 @@ def _options(options) -> tuple:
 def plan_study(files=None, panel_sizes="1.5m", tolerances="1%", layouts="auto", outdir="study", face=None,
                options=None) -> StudyPlan:
     """Every job of the study, checked (values, files, parameters, job folders); nothing created."""
-    from pqcad.job import file_digest
-    from pqcad.pipeline.params import DEFAULT_SURFACE, PanelizeParams, faces, input_file
-
     sizes, tols, lays = _grid(panel_sizes, tolerances, layouts)
     files = [files] if isinstance(files, (str, os.PathLike)) else list(files or [DEFAULT_SURFACE])
     paths = []
@@ -232,8 +230,6 @@ def _read_json(path):
 def reusable(job: StudyJob) -> dict | None:
     """The record of a finished run of ``job`` in its folder (same parameters and input hash,
     its report.json and the files of its manifest as they were written), else None."""
-    from pqcad.job import file_digest
-
     rec, folder = _read_json(job.record), Path(job.folder)
     if not isinstance(rec, dict) or rec.get("params") != job.params() or rec.get("exit_code") not in (0, 3):
         return None

@@ -12,6 +12,9 @@ import uuid
 from pathlib import Path
 
 from pqcad.errors import InputError
+from pqcad.io_util import write_json
+from pqcad.job import file_digest
+from pqcad.pipeline.params import whole
 from pqcad.study.output import write_outputs
 from pqcad.study.plan import RECORDS, StudyJob, StudyProgress, plan_study, reusable, row
 
@@ -48,9 +51,6 @@ def _message(code: int, out: str, err: str) -> str:
 def run_job(job: StudyJob) -> dict:
     """Run one job in a subprocess (``sys.executable -m pqcad.cli panelize ...``), write its
     record; returns the record. Never raises for a failed job."""
-    from pqcad.io_util import write_json
-    from pqcad.job import file_digest
-
     libc = None
     if sys.platform.startswith("linux"):
         import ctypes
@@ -148,8 +148,6 @@ def run_study(files=None, panel_sizes="1.5m", tolerances="1%", layouts="auto", o
     :data:`OPTIONS` (``{"thickness": "24mm"}``). ``progress(StudyProgress)``: told as jobs end.
     Raises :class:`InputError` (exit 2) before any job runs, nothing created.
     """
-    from pqcad.pipeline.params import whole
-
     t0 = time.monotonic()
     workers = whole(workers, "--workers", 1)
     if scheduler is None:

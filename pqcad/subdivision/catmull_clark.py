@@ -68,7 +68,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from pqcad.errors import InputError
-from pqcad.mesh import corner_table, edge_map, as_faces, as_vertices, validate
+from pqcad.mesh import as_faces, as_vertices, corner_table, edge_map, validate
+from pqcad.subdivision.controls import apply_controls
 
 __all__ = [
     "NAKED_MODES",
@@ -531,8 +532,6 @@ def subdivide(V, F, levels, smooth_steps=None, naked="fixed", controls=(), attrs
         For bad ``levels``, ``smooth_steps``, ``naked``, ``attrs``, ``corners`` or
         controls.
     """
-    from pqcad.subdivision.controls import apply_controls
-
     V, F, naked, A = _prepare(V, F, naked, attrs)
     levels = _check_count(levels, "levels")
     adv = smooth_steps is not None

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from pqcad.mesh import Mesh
+from pqcad.mesh import Mesh, corner_vertices
+from pqcad.subdivision.catmull_clark import subdivide as cc
+from pqcad.subdivision.controls import PointControl
+from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
 
 
 def default_controls(surface, boundary: bool = True) -> list:
     """Every vertex onto the design surface, boundary vertices onto its boundary curves."""
-    from pqcad.subdivision.surface_controls import BoundaryControl, SurfaceControl
-
     out = [SurfaceControl(surface, snap=True, applies_to="all")]
     if boundary:
         out.append(BoundaryControl(surface, snap=True, applies_to="boundary"))
@@ -35,9 +36,6 @@ def onto_surface(mesh, surface=None, levels: int = 2, smooth=None, naked: str = 
     levels, smooth, naked : as :func:`pqcad.subdivision.catmull_clark.subdivide` (``smooth`` = smoothing
         steps in the thesis's "Adv" mode)
     """
-    from pqcad.mesh import corner_vertices
-    from pqcad.subdivision.catmull_clark import subdivide as cc
-
     V, F = (mesh.V, mesh.F) if isinstance(mesh, Mesh) else mesh
     V = np.asarray(V, float)
     ctrl = list(controls)
@@ -52,8 +50,6 @@ def onto_surface(mesh, surface=None, levels: int = 2, smooth=None, naked: str = 
         attrs = uv0
     corners = corner_vertices(V, F) if keep_corners else []
     if surface is not None and len(corners):
-        from pqcad.subdivision.controls import PointControl
-
         # the corners are fixed points: higher priority than the curve and surface pulls,
         # so their round-off-level projections cannot move them either
         tiny = 1e-9 * float(np.ptp(V, axis=0).max())

@@ -10,6 +10,9 @@ import math
 
 import numpy as np
 
+from pqcad.errors import InputError
+from pqcad.subdivision.controls import PolylineControl
+
 
 class SurfaceControl:
     """Project vertices onto a :class:`pqcad.cad.Surface` (thesis: surface constraint)."""
@@ -45,8 +48,6 @@ class BoundaryControl:
 
 def control_resolver(entry: dict):
     """Build "surface" and "curve" control entries of a controls file from CAD files."""
-    from pqcad.subdivision.controls import PolylineControl
-    from pqcad.errors import InputError
     from pqcad.cad.curves import edge_polylines
     from pqcad.cad.faces import load_surface
     from pqcad.cad.io import read_cad
