@@ -69,7 +69,7 @@ def _singular_points(ax_uv, ax_3d, singular) -> None:
         ax_3d.plot(px, py, marker=marker, color=col, ms=8, ls="", mec="black")
 
 
-def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None) -> Path:
+def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None, patches=None) -> Path:
     """The LPC sketch in the parameter domain (left) and in 3D (right), umbilics by type.
 
     Parameters
@@ -81,6 +81,9 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None) -> 
         in the parameter view too when its uv are given)
     singular : optional, the patch layout's singular points (``crude.info["singularities"]``),
         drawn by valence (3: triangles, 5: pentagons)
+    patches : optional, the patch layout's graph (``crude.info["graph_uv"]``: ``(k, 2)``
+        polylines, the separatrices and boundary pieces bounding its patches), drawn over the
+        mesh in magenta
     """
     plt, fig = _figure()
     ax_uv = fig.add_subplot(1, 2, 1)
@@ -113,6 +116,13 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None) -> 
         ax_uv.plot(uv[0], uv[1], marker=marker, color=col, ms=10, ls="", label=label, mec="black")
         x, y = _view_axes(np.asarray(u.point).reshape(1, 3))
         ax_3d.plot(x, y, marker=marker, color=col, ms=10, ls="", mec="black")
+    for uv in patches or ():
+        uv = np.asarray(uv, float)
+        ax_uv.plot(uv[:, 0], uv[:, 1], color="m", lw=2.0)
+        x, y = _view_axes(surface.evaluate(uv, 0)["S"])
+        ax_3d.plot(x, y, color="m", lw=2.0)
+    if patches:
+        ax_uv.plot([], [], color="m", lw=2.0, label="patch sides")
     _singular_points(ax_uv, ax_3d, singular)
     _family_legend(ax_uv, sketch)
     ax_uv.set_title("parameter domain (u, v)")

@@ -149,3 +149,37 @@ def test_l_roof_with_fourteen_umbilics_default_panelize(tmp_path):
     """The L-shaped roof (a reflex corner, waves, a dome; 14 umbilics, stars and lemons), 1.5 m
     panels, 1 %: exit 0, every panel valid, within 5 % of the panel."""
     _panelize_ok(tmp_path, "l_roof", 1.5, 0.05)
+
+
+@pytest.mark.slow
+def test_the_report_lists_the_patch_layouts_singular_points_and_lpc_png_draws_its_patches(tmp_path, capfd):
+    """``--layout patches`` on the ring court roof: report.json's crude layout lists every
+    singular point (position on the surface, valence, the umbilic it stands for) and the
+    counts of lines, patches and graph edges; the valences agree with the crude mesh's
+    irregular vertices; lpc.png is written."""
+    from pqcad import cli
+
+    out = tmp_path / "o"
+    code = cli.main(["panelize", str(FIX / "ring_court_roof.step"), "--layout", "patches", "--panel-size", "4m",
+                     "-o", str(out), "-q"])
+    capfd.readouterr()
+    assert code == 0
+    rep = json.loads((out / "report.json").read_text())
+    lay = rep["crude"]["layout"]
+    assert lay["ran"] == "patches"
+    sings = lay["singularities"]
+    assert len(sings) >= 4 and lay["patches"] >= 4 and lay["graph_edges"] >= lay["patches"]
+    s = pqcad.load(FIX / "ring_court_roof.step")
+    P = np.array([x["position"] for x in sings])
+    assert s.closest_point(P).distance.max() <= 1e-6 * s.size
+    umb = json.loads((out / "umbilics.json").read_text())["umbilics"]
+    assert all(x["umbilic"] is None or 0 <= x["umbilic"] < len(umb) for x in sings)
+    V, F = read_obj(out / "crude.obj")[:2]
+    val = valence(F, len(V))
+    inner = np.setdiff1d(np.arange(len(V)), boundary_edges(F).ravel())
+    irregular = inner[val[inner] != 4]
+    near = cKDTree(V[irregular]).query(P)[0] if len(irregular) else np.full(len(P), np.inf)
+    for x, d in zip(sings, near):  # every singular point is an irregular vertex of its valence
+        k = int(np.argmin(np.linalg.norm(V - x["position"], axis=1)))
+        assert d <= 1e-6 * s.size and val[k] == x["valence"]
+    assert (out / "lpc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -458,7 +458,8 @@ def _pictures(run) -> None:
                            title=f"LPC sketch and shell layout: {s.name}")
     else:
         rep.plot_sketch(sk, s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
-                        title=f"LPC sketch and topology mesh: {s.name}", singular=crude.info.get("singularities"))
+                        title=f"LPC sketch and topology mesh: {s.name}", singular=crude.info.get("singularities"),
+                        patches=crude.info.get("graph_uv"))
     rep.plot_face_values(mesh.V, mesh.F, rp_sub, out / "planarity_before.png",
                          title="relative planarity after subdivision", label="rp", vmax=vmax)
     rep.plot_face_values(res.V, res.F, rp_pl, out / "planarity_after.png",

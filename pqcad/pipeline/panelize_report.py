@@ -15,7 +15,11 @@ from pqcad.pipeline.record import collect_timings, rejects_section, summary, ver
 
 LAYOUT_KEYS = ("layout", "ran", "why", "net", "trust", "smoothing", "alignment_deg", "grid_alignment_deg", "conjugacy",
                "grid_conjugacy", "levels", "cells",
-               "cell_warning", "compared", "replaced", "patches", "faces_used")
+               "cell_warning", "compared", "replaced", "patches", "faces_used",
+               # the patch layout's: its singular points (position, valence, umbilic), traced
+               # lines, graph and the integer counts' band
+               "singularities", "separatrices", "traced_lines", "graph_edges", "counts_relaxed",
+               "counts_out_of_band", "field_length", "anisotropic")
 
 
 def _status(run) -> str:

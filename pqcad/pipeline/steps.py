@@ -282,7 +282,7 @@ def topology(p, log=_quiet) -> TopologyResult:
         elif p.png:
             plot_sketch(Sketch([], [], {}, surf.unit, surf.name), surf, tmp[Path(p.png)],
                         mesh=(crude.V, crude.F, crude.uv), title=f"topology mesh ({p.layout}): {surf.name}",
-                        singular=crude.info.get("singularities"))
+                        singular=crude.info.get("singularities"), patches=crude.info.get("graph_uv"))
     return TopologyResult(crude, panel, surf.unit, time.perf_counter() - t0, used, p.levels)
 
 

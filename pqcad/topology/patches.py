@@ -282,7 +282,8 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=(), field_len
 
     Returns
     -------
-    V (n, 3), F (m, 4), uv (n, 2), info : dict
+    V (n, 3), F (m, 4), uv (n, 2), info : dict (the singular points, counts of lines, patches
+        and graph edges, and ``graph_uv``: every graph edge's ``(k, 2)`` polyline)
 
     Raises
     ------
@@ -323,7 +324,8 @@ def patch_layout(surface, panel_size: float, levels: int, umbilics=(), field_len
     info = {"field_length": field_length, "anisotropic": aniso, "singularities": [x.as_dict() for x in sings], "separatrices": sum(x.valence for x in sings),
             "traced_lines": len(lines),
             "patches": len(patches), "graph_edges": len(edges), "counts_relaxed": bool(counts.relaxed),
-            "counts_out_of_band": int(len(counts.out_of_band))}
+            "counts_out_of_band": int(len(counts.out_of_band)),
+            "graph_uv": [np.asarray(uv) for _, _, uv in edges]}  # the patches' sides, for lpc.png
     return V, F, uv, info
 
 
