@@ -4,7 +4,9 @@
   STEP/IGES files from public projects shipped with the project, origin and licence in its
   README);
 - fixtures ``wave_roof`` (the bundled default surface, loaded once) and ``real_dir``;
-- small meshes ``cube()`` and ``mixed()`` (importable: ``from conftest import cube``).
+- small meshes ``cube()`` and ``mixed()`` (importable: ``from conftest import cube``);
+- ``pqcad_run(*ARGS, cwd=None)``: the command in this process, reported as ``subprocess.run``
+  would (no interpreter start: about 3 s a run saved).
 """
 from __future__ import annotations
 
@@ -52,6 +54,41 @@ def mixed():
     return V, F
 
 
+def pqcad_run(*args, cwd=None):
+    """``pqcad ARGS`` in this process, reported as ``subprocess.run`` would: a
+    ``CompletedProcess`` with ``returncode``, ``stdout`` and ``stderr`` (text).
+
+    No interpreter start and no second OpenCascade import (about 3 s a run). What the run
+    changes in this process is put back: the working folder (``cwd``), ``PQCAD_DEBUG``
+    (unset for the run, as the subprocess helpers do), the SIGINT and SIGTERM handlers and
+    the warnings filters. Tests of signals, file-size limits, hash seeds, thread counts,
+    warnings or output written below Python (by OpenCascade) keep a real subprocess.
+    """
+    import contextlib
+    import io
+    import signal
+    import subprocess
+    import warnings
+
+    from pqcad import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    here, debug = os.getcwd(), os.environ.pop("PQCAD_DEBUG", None)
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with warnings.catch_warnings(), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = cli.main([str(a) for a in args])
+    finally:
+        os.chdir(here)
+        for sig, h in handlers.items():
+            signal.signal(sig, h)
+        if debug is not None:
+            os.environ["PQCAD_DEBUG"] = debug
+    return subprocess.CompletedProcess(["pqcad", *map(str, args)], code, out.getvalue(), err.getvalue())
+
+
 # ----------------------------------------------------------------------------- jobs shared by tests
 # A ``pqcad panelize`` job that several tests run with the very same command line runs once per
 # test session: the first test to ask runs it (under a file lock, so across pytest-xdist's
@@ -68,14 +105,13 @@ def _shared_root(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def shared_panelize(tmp_path_factory):
-    """``shared_panelize(*ARGS)``: ``python -m pqcad.cli panelize ARGS -o FOLDER`` (in ``ROOT``,
-    without ``PQCAD_DEBUG``), run once per session for each distinct ARGS; returns
+    """``shared_panelize(*ARGS)``: ``pqcad panelize ARGS -o FOLDER`` (in ``ROOT``, without
+    ``PQCAD_DEBUG``, in this process: :func:`pqcad_run`), run once per session for each
+    distinct ARGS; returns
     ``SimpleNamespace(returncode, stdout, stderr, out)`` with ``out`` the job's folder."""
     import fcntl
     import hashlib
     import json
-    import subprocess
-    import sys
     from types import SimpleNamespace
 
     root = _shared_root(tmp_path_factory)
@@ -89,9 +125,7 @@ def shared_panelize(tmp_path_factory):
         with open(mine, "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes (or the process ends)
             if not done.is_file():
-                env = {k: v for k, v in os.environ.items() if k != "PQCAD_DEBUG"}
-                p = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", *args, "-o", str(out)],
-                                   cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+                p = pqcad_run("panelize", *args, "-o", str(out), cwd=ROOT)
                 done.write_text(json.dumps({"args": args, "returncode": p.returncode, "stdout": p.stdout,
                                             "stderr": p.stderr}))
             r = json.loads(done.read_text())

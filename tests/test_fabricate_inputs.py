@@ -3,18 +3,16 @@ type tolerance of zero: one clear line, exit 2, nothing written, the line naming
 output the user gave (never a temporary)."""
 from __future__ import annotations
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from pqcad.mesh.io import write_obj
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "pqcad.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=600)
+    return pqcad_run(*map(str, args))
 
 
 def _grid(tmp_path, h=1.5):

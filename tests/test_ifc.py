@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 
 import ifcopenshell
 import ifcopenshell.geom
@@ -28,6 +26,7 @@ from pqcad.fabricate.panels import PanelOptions, build_panels
 from pqcad.mesh import edges
 from pqcad.mesh.io import write_obj
 from pqcad.units import METRES_PER_UNIT
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 
 def curved_pq_mesh(n=5, m=4, h=1.5):
@@ -158,9 +157,8 @@ def test_bad_ifc_options_exit_2_and_write_nothing(tmp_path, extra, what):
     V, F = curved_pq_mesh()
     obj = tmp_path / "m.obj"
     write_obj(obj, V, F, unit="m")
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panels", str(obj), "--thickness", "20mm", "-o",
-                        str(tmp_path / "p.step"), "--ifc", str(tmp_path / "p.ifc"), *extra],
-                       capture_output=True, text=True, timeout=300)
+    r = pqcad_run("panels", str(obj), "--thickness", "20mm", "-o",
+                        str(tmp_path / "p.step"), "--ifc", str(tmp_path / "p.ifc"), *extra)
     assert r.returncode == 2 and what in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert sorted(x.name for x in tmp_path.iterdir()) == ["m.obj"]

@@ -7,8 +7,6 @@ Every crude cell is checked independently of the code that made it: a simple pol
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +17,7 @@ from pqcad import api
 from pqcad.cad.xcaf import read_named_step
 from pqcad.mesh.io import read_obj
 from pqcad.mesh.metrics import relative_planarity
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures"
@@ -110,8 +109,8 @@ def test_court_roof_panelize_default_layout(tmp_path):
     panels, rp <= 1 %, within 0.05 m of the surface, every panel in panels.step, the crude
     layout symmetric (which layout auto keeps is its business: the outcome is asserted)."""
     out = tmp_path / "court"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(FIX / "court_roof.step"), "-o", str(out),
-                        "--panel-size", "2m", "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=900)
+    r = pqcad_run("panelize", str(FIX / "court_roof.step"), "-o", str(out),
+                        "--panel-size", "2m", "--tolerance", "1%", "-q")
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "report.json").read_text())
     assert rep["status"] == "ok" and rep.get("rejects", {}).get("count", 0) == 0
@@ -214,8 +213,8 @@ def test_poles_and_trim_slivers_no_bow_tie(tmp_path, maker, panel):
         assert m.info["ran"] != "iso-grid", m.info["why"]
         assert_valid_layout(m, float(panel[:-1]))
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
-                        panel, "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
+    r = pqcad_run("panelize", str(path), "-o", str(out), "--panel-size",
+                        panel, "--tolerance", "1%", "-q")
     assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
     assert rep["status"] == "ok" and rep.get("rejects", {}).get("count", 0) == 0, rep.get("rejects")
@@ -443,8 +442,8 @@ def test_pole_face_iso_grid_has_no_zero_length_edge(tmp_path):
 
     path = ROOT / "fixtures" / "fuselage_ft.step"
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "--panel-size",
-                        "5.08ft", "-q"], capture_output=True, text=True, timeout=900)
+    r = pqcad_run("panelize", str(path), "-o", str(out), "--panel-size",
+                        "5.08ft", "-q")
     assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
     assert rep["status"] == "ok" and rep["rejects"]["count"] == 0, rep["rejects"]
@@ -472,8 +471,7 @@ def _assert_panels_ok(out, rep, s, panel, fewest=100):
     assert all(BRepCheck_Analyzer(it.shape).IsValid() for it in items)  # every solid valid in OpenCascade
 
 def _panelize(path, out, *args):
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(out), "-q", *args],
-                       capture_output=True, text=True, timeout=600)
+    r = pqcad_run("panelize", str(path), "-o", str(out), "-q", *args)
     return r, (json.loads((out / "report.json").read_text()) if (out / "report.json").is_file() else None)
 
 

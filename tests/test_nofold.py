@@ -7,8 +7,6 @@ fold or collapse on the same input (the guard is what makes the difference).
 """
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +18,7 @@ from pqcad.geometry.analytic import _wave_f
 from pqcad.planarize.nofold import FoldGuard
 from pqcad.planarize.dr import relax
 from pqcad.planarize.fast import FastOptions, planarize
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 ROOT = Path(__file__).resolve().parents[1]
 WAVE = ROOT / "fixtures" / "wave_roof.step"
@@ -233,9 +232,9 @@ def test_cli_planarize_exits_3_when_the_deviation_is_missed(tmp_path):
     _obj(tmp_path / "m.obj", V, F)
 
     def run(*extra):
-        return subprocess.run([sys.executable, "-m", "pqcad.cli", "planarize", str(tmp_path / "m.obj"),
+        return pqcad_run("planarize", str(tmp_path / "m.obj"),
                                "--surface", str(WAVE), "--tolerance", "0.05%", "-o", str(tmp_path / "p.obj"),
-                               "-q", *extra], capture_output=True, text=True, timeout=300)
+                               "-q", *extra)
 
     p = run("--max-deviation", "0.1mm")  # 0.002 % of the 5 m panels: planarity needs more
     assert p.returncode == 3, p.stdout + p.stderr
@@ -262,9 +261,8 @@ def test_cli_planarize_exits_3_when_the_deviation_is_missed(tmp_path):
 @pytest.mark.slow
 def test_panelize_max_deviation_counts_as_not_reached(tmp_path):
     def run(out, *extra):
-        p = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", "-o", str(out), "--panel-size", "6m",
-                            "--levels", "1", "--tolerance", "0.2%", "-q", *extra],
-                           capture_output=True, text=True, timeout=300)
+        p = pqcad_run("panelize", "-o", str(out), "--panel-size", "6m",
+                            "--levels", "1", "--tolerance", "0.2%", "-q", *extra)
         return p, json.loads((out / "report.json").read_text())
 
     p, rep = run(tmp_path / "default")  # default: 2.5 % of the mean edge (about the panel size)

@@ -8,8 +8,6 @@ report.json)."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -17,6 +15,7 @@ import pytest
 from pqcad.cad.io import bounding_box, read_cad
 from pqcad.mesh.io import read_obj
 from conftest import FIX  # noqa: E402  (shared test paths)
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 pytestmark = pytest.mark.slow
 
@@ -38,8 +37,7 @@ def runs(tmp_path_factory):
     out = {}
     for name, extra in RUNS.items():
         d = root / name
-        r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(ROOF), "-o", str(d), *BASE, *extra],
-                           capture_output=True, text=True, timeout=600)
+        r = pqcad_run("panelize", str(ROOF), "-o", str(d), *BASE, *extra)
         assert r.returncode in (0, 3), r.stderr
         out[name] = (d, json.loads((d / "report.json").read_text()))
     return out

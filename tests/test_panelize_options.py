@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from conftest import FIX  # noqa: E402  (shared test paths)
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 JOB = [str(FIX / "wave_roof.step"), "--panel-size", "6m", "--levels", "1", "-q"]
 
 
 def _panelize(out, *args):
-    return subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", *JOB, "-o", str(out), *args],
-                          capture_output=True, text=True, timeout=600)
+    return pqcad_run("panelize", *JOB, "-o", str(out), *args)
 
 
 def test_density_sheet_and_design_surface_reach_the_panels(tmp_path):

@@ -4,16 +4,14 @@ naming one file are refused before any work."""
 from __future__ import annotations
 
 import hashlib
-import subprocess
-import sys
 
 from pqcad.mesh.io import write_obj
 from conftest import cube  # noqa: E402  (shared test meshes)
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 
 def _panels(tmp_path, *args):
-    return subprocess.run([sys.executable, "-m", "pqcad.cli", "panels", str(tmp_path / "cube.obj"), *args],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    return pqcad_run("panels", str(tmp_path / "cube.obj"), *args, cwd=tmp_path)
 
 
 def _digests(tmp_path, names):

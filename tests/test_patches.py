@@ -3,8 +3,6 @@ counts and a grid in every patch, valid by construction or refused."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -20,6 +18,7 @@ from pqcad.topology.auto import crude_mesh
 from pqcad.topology.patches import patch_layout
 from pqcad.topology.quadmesh import LayoutError
 from conftest import FIX  # noqa: E402  (shared test paths)
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 
 def _mirror_distance(V, axis):
@@ -106,9 +105,8 @@ def test_ring_court_roof_default_panelize(tmp_path):
     exit 0, at least 1,000 panels, every one valid, max rp <= 1 %, every vertex within
     0.05 m of the surface, the crude layout symmetric within 0.1 panel."""
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(FIX / "ring_court_roof.step"), "-o",
-                        str(out), "--panel-size", "2m", "--tolerance", "1%", "-q"], capture_output=True, text=True,
-                       timeout=600)
+    r = pqcad_run("panelize", str(FIX / "ring_court_roof.step"), "-o",
+                        str(out), "--panel-size", "2m", "--tolerance", "1%", "-q")
     assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
     V, F = read_obj(out / "planar.obj")[:2]
@@ -125,9 +123,8 @@ def _panelize_ok(tmp_path, name, panel, within):
     """Default panelize of a fixture at ``panel`` (m) and 1 %: exit 0, no panel rejected, max
     rp <= 1 %, every vertex within ``within`` x panel of the surface; returns the report."""
     out = tmp_path / name
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(FIX / f"{name}.step"), "-o", str(out),
-                        "--panel-size", f"{panel}m", "--tolerance", "1%", "-q"], capture_output=True, text=True,
-                       timeout=900)
+    r = pqcad_run("panelize", str(FIX / f"{name}.step"), "-o", str(out),
+                        "--panel-size", f"{panel}m", "--tolerance", "1%", "-q")
     assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
     V, F = read_obj(out / "planar.obj")[:2]

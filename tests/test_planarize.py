@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +13,7 @@ from pqcad.errors import InputError
 from pqcad.mesh.io import read_obj, write_obj
 from pqcad.mesh.metrics import relative_planarity
 from pqcad.planarize import planarize
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures"
@@ -61,8 +60,7 @@ def test_cli_planarize(tmp_path, roof_mesh):
     s, mesh = roof_mesh
     src = tmp_path / "mesh.obj"
     write_obj(src, mesh.V, mesh.F)
-    run = lambda *a: subprocess.run([sys.executable, "-m", "pqcad.cli", "planarize", *map(str, a)],  # noqa: E731
-                                    capture_output=True, text=True, timeout=300)
+    run = lambda *a: pqcad_run("planarize", *a)  # noqa: E731
     out = tmp_path / "planar.obj"
     p = run(src, "--surface", FIX / "wave_roof.step", "--tolerance", "0.2%", "-o", out, "--log", tmp_path / "l.csv")
     assert p.returncode == 0, p.stderr

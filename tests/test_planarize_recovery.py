@@ -6,8 +6,6 @@ policy with no widening and no split keeps the missed result."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -16,6 +14,7 @@ from pqcad.planarize import planarize
 from pqcad.planarize.recovery import RecoveryPolicy, recover
 from pqcad.topology import grid_layout
 from conftest import FIX  # noqa: E402  (shared test paths)
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 TIGHT = 1e-4  # m: the grid cannot reach 1 % within a tenth of a millimetre of the roof
 
@@ -66,9 +65,9 @@ def test_the_report_names_the_route(tmp_path):
     its report lists no recovery (a user limit is never widened); without the limit the
     default run's report has no recovery either (the grid reaches 1 % as it is)."""
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(FIX / "wave_roof.step"), "--panel-size",
+    r = pqcad_run("panelize", str(FIX / "wave_roof.step"), "--panel-size",
                         "6m", "--levels", "0", "--layout", "grid", "--max-deviation", "0.1mm", "--split-quads", "0",
-                        "-o", str(out), "-q"], capture_output=True, text=True, timeout=600)
+                        "-o", str(out), "-q")
     assert r.returncode == 3, r.stderr
     rep = json.loads((out / "report.json").read_text())
     assert "recovery" not in rep["planarize"] and rep["planarize"]["max_deviation"] == pytest.approx(1e-4)

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -20,6 +18,7 @@ from pqcad.planarize import DEFAULT_DEVIATION, mean_edge, planarize
 from pqcad.planarize.deviation import DeviationWatch
 
 from conftest import FIX
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 WAVE = FIX / "wave_roof.step"
 
@@ -34,8 +33,7 @@ def roof():
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "pqcad.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
+    return pqcad_run(*map(str, args))
 
 
 @pytest.mark.parametrize("method", ["dr", "shapeup"])

@@ -5,8 +5,6 @@ issue 26's anisotropic sizes are what it needs.)"""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -14,6 +12,7 @@ import pqcad
 from pqcad.mesh.io import read_obj
 from pqcad.mesh.metrics import relative_planarity
 from conftest import REAL  # noqa: E402  (shared test paths)
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 
 @pytest.mark.slow
@@ -22,9 +21,9 @@ def test_real_face_no_quad_split_at_one_percent(tmp_path, name):
     s = pqcad.load(REAL / name)
     panel = s.size / 30.0
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(REAL / name), "-o", str(out),
+    r = pqcad_run("panelize", str(REAL / name), "-o", str(out),
                         "--panel-size", repr(panel), "--tolerance", "1%", "--split-quads", "0", "--thickness", "0",
-                        "-q"], capture_output=True, text=True, timeout=900)
+                        "-q")
     assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
     V, F = read_obj(out / "planar.obj")[:2]

@@ -4,12 +4,11 @@ a case whose tests were removed or renamed fails here. Case 16's closed sphere r
 from __future__ import annotations
 
 import ast
-import subprocess
-import sys
 
 import pytest
 
 from conftest import ROOT
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 CASES = {
     1: ["test_job_safety.py::test_a_users_folder_beside_the_output_is_never_removed_or_renamed",
@@ -71,7 +70,7 @@ def test_a_closed_sphere_is_panelled(tmp_path):
 
     path = tmp_path / "sphere.step"
     write_step(path, make.face_from_geom(make.sphere(10.0)), "m")
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(path), "-o", str(tmp_path / "o"),
-                        "--panel-size", "3m", "-q"], capture_output=True, text=True, timeout=600)
+    r = pqcad_run("panelize", str(path), "-o", str(tmp_path / "o"),
+                        "--panel-size", "3m", "-q")
     assert r.returncode == 0, r.stderr
     assert "no faces" not in r.stderr

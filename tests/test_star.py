@@ -10,7 +10,6 @@ separatrix nodes on those rays, and ``pqcad panelize`` end to end at the default
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from pqcad.mesh.metrics import relative_planarity
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_layout import _faces_simple_in_plane, _mirror_distance, assert_valid_layout  # noqa: E402
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 ROOT = Path(__file__).resolve().parents[1]
 SADDLE = ROOT / "fixtures" / "monkey_saddle.step"
@@ -83,8 +83,8 @@ def test_monkey_saddle_panelize_default_layout(tmp_path):
     plane, within 5 % of the panel of the surface. Which layout auto keeps is not pinned here
     (the star sectors' own contract is the layout tests above, through ``api.topology``)."""
     out = tmp_path / "saddle"
-    r = subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", str(SADDLE), "-o", str(out),
-                        "--panel-size", "0.6m", "--tolerance", "1%", "-q"], capture_output=True, text=True, timeout=600)
+    r = pqcad_run("panelize", str(SADDLE), "-o", str(out),
+                        "--panel-size", "0.6m", "--tolerance", "1%", "-q")
     assert r.returncode == 0, r.stderr + r.stdout
     rep = json.loads((out / "report.json").read_text())
     assert rep["status"] == "ok" and rep.get("rejects", {}).get("count", 0) == 0

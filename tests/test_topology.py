@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +13,7 @@ from pqcad.cad import load_surface
 from pqcad.mesh import boundary_vertices, corner_vertices, edges, face_sizes, validate
 from pqcad.mesh.io import read_obj, write_obj
 from pqcad.topology import crude_edge_length
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures"
@@ -154,8 +153,7 @@ def test_crude_mesh_from_a_user_obj(tmp_path, roof):
 @pytest.mark.slow
 def test_cli_topology_and_subdivide(tmp_path):
     crude, mesh, png = tmp_path / "crude.obj", tmp_path / "mesh.obj", tmp_path / "crude.png"
-    run = lambda *a: subprocess.run([sys.executable, "-m", "pqcad.cli", *map(str, a)],  # noqa: E731
-                                    capture_output=True, text=True, timeout=300)
+    run = pqcad_run
     p = run("topology", FIX / "wave_roof.step", "--panel-size", "2m", "--levels", "2", "-o", crude, "--png", png)
     assert p.returncode == 0, p.stderr
     V, F = read_obj(crude)

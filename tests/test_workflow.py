@@ -13,15 +13,16 @@ from pqcad.cad.xcaf import read_named_step
 from pqcad.mesh.io import read_obj
 from pqcad.mesh.metrics import relative_planarity
 from conftest import ROOT, FIX, REAL  # noqa: E402  (shared test paths)
+from conftest import pqcad_run  # noqa: E402  (pqcad in this process)
 
 OUTPUTS = ["lpc.step", "umbilics.json", "crude.obj", "subdivided.obj", "planar.obj", "panels.step",
            "schedule.csv", "flat.dxf", "report.json", "report.html", "lpc.png", "planarity_before.png",
            "planarity_after.png", "convergence.png", "planarity_hist.png"]
 
 
-def panelize(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "pqcad.cli", "panelize", *map(str, args), "-q"],
-                          capture_output=True, text=True, timeout=timeout)
+def panelize(*args):
+    """``pqcad panelize ARGS -q`` in this process (:func:`conftest.pqcad_run`)."""
+    return pqcad_run("panelize", *args, "-q")
 
 
 def check_outputs(out: Path, tol: float, unit: str):
