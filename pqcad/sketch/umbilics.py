@@ -846,7 +846,6 @@ def _cell_index(uv, grid_lo, step, grid):
 
 def _regions(surface, uv, samp, labels, like, kappa, flat_tol, periodic=(False, False)) -> list:
     """One :class:`UmbilicRegion` per label of the starting grid."""
-    grid = labels.shape[0]
     n = int(labels.max())
     if n == 0:
         return []

@@ -444,7 +444,6 @@ def outline_turns(surface, poly_uv, w: float):
     turn : (n,), a : (n, 3) the chord arriving, b : (n, 3) the chord leaving
     """
     P = surface.evaluate(poly_uv, 0)["S"]
-    n = len(P)
     seg = np.linalg.norm(np.roll(P, -1, axis=0) - P, axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     total = s[-1]
