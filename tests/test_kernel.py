@@ -241,6 +241,27 @@ def test_closest_point_against_ocp(surfaces, name):
     assert np.allclose(np.linalg.norm(cp.points - P, axis=1), cp.distance)
 
 
+@pytest.mark.parametrize("name", ["hullmod_rhino_hull.igs", "dealii_wigley.iges", "bladex_blade_upper.iges"])
+def test_cold_closest_point_on_real_faces_is_never_farther_than_a_known_surface_point(name):
+    """Points a little off a real face (near its collapsed edges and boundary too): the cold
+    closest point is never farther than the surface point the test moved off (hullmod's
+    pole once sent such a foot to the far corner, 147 m off for a point 0.2 m from the
+    surface) and agrees with OpenCascade's BRepExtrema."""
+    s = load_surface(REAL / name)
+    rng = np.random.default_rng(11)
+    u0, u1, v0, v1 = s.bounds
+    a = rng.uniform(0, 0.03, (100, 4)) * [u1 - u0, u1 - u0, v1 - v0, v1 - v0]  # a band along each side
+    uu, vv = rng.uniform(u0, u1, (4, 100)), rng.uniform(v0, v1, (4, 100))
+    uv = np.vstack([np.column_stack([u0 + a[:, 0], vv[0]]), np.column_stack([u1 - a[:, 1], vv[1]]),
+                    np.column_stack([uu[0], v0 + a[:, 2]]), np.column_stack([uu[1], v1 - a[:, 3]]),
+                    random_uv(s, 100, rng)])
+    Q = s.points(uv)
+    P = Q + rng.normal(size=Q.shape) * 2e-3 * s.size
+    cp = s.closest_point(P)
+    assert (cp.distance <= np.linalg.norm(P - Q, axis=1) + 1e-9 * s.size).all()
+    assert np.abs(cp.distance - ocp_distance(s.face, P)).max() <= 1e-6 * s.size
+
+
 def test_trimmed_face_sends_outside_points_to_the_boundary(surfaces):
     s = surfaces["trimmed_freeform"]
     assert s.trimmed and len(s.uv_loops) == 2

@@ -496,22 +496,10 @@ class Surface:
         cold = uv0 is None
         uv = self.seed_uv(P) if cold else np.array(uv0, float).reshape(-1, 2)
         tol = 1e-10 * self.size if tol is None else tol
+        seed = uv.copy()
         uv = project_newton(self.data, P, uv, self.bounds, tol, max_iter)
-        out = self._outside(uv)
-        if cold and out.any():
-            # a foot on the domain bound or outside the trims may be a local minimum only:
-            # try the next nearest grid samples too and keep the nearest inside result
-            idx = np.flatnonzero(out)
-            seeds = self.seed_uv(P[idx], k=4)[:, 1:]
-            best = uv[idx]
-            best_d = np.linalg.norm(self.points(best) - P[idx], axis=1)
-            for j in range(seeds.shape[1]):
-                cand = project_newton(self.data, P[idx], seeds[:, j], self.bounds, tol, max_iter)
-                d = np.linalg.norm(self.points(cand) - P[idx], axis=1)
-                better = (~self._outside(cand)) & (d < best_d - tol)
-                best[better], best_d[better] = cand[better], d[better]
-            uv[idx] = best
-            out = self._outside(uv)
+        if cold:
+            uv = self._cold_retry(P, uv, seed, tol, max_iter)
         S = self.points(uv)
         on_b = self._on_box(uv)
         if self.trimmed:
@@ -521,6 +509,39 @@ class Surface:
                 S[out], uv[out] = bp, buv
                 on_b |= out
         return ClosestPoint(uv, S, np.linalg.norm(P - S, axis=1), on_b)
+
+    def _foot_distance(self, uv, P) -> np.ndarray:
+        """``(N,)`` the distance of each ``P`` to the surface point at ``uv``; infinite where
+        ``uv`` is outside the trims (that foot is replaced by a boundary point later)."""
+        d = np.linalg.norm(self.points(uv) - P, axis=1)
+        if self.trimmed:
+            d[~self.contains(uv)] = np.inf
+        return d
+
+    def _cold_retry(self, P, uv, seed, tol, max_iter) -> np.ndarray:
+        """The cold-started feet ``uv`` checked: where one is on the domain bound or outside the
+        trims (perhaps a local minimum only), or farther than its own seed sample (Newton ran
+        off, as it can from a collapsed edge: hullmod's pole sent a foot to the far corner,
+        147 m off for a point 0.2 m from the surface), the next nearest samples are tried too,
+        as Newton starts (and on an untrimmed face as points too), and the nearest foot on the
+        face is kept: on an untrimmed face a foot is never farther than the nearest sample."""
+        d = self._foot_distance(uv, P)
+        suspect = self._outside(uv) | (d > np.linalg.norm(self.points(seed) - P, axis=1) + tol)
+        if not suspect.any():
+            return uv
+        idx = np.flatnonzero(suspect)
+        best, best_d = uv[idx].copy(), d[idx].copy()
+        starts = np.moveaxis(self.seed_uv(P[idx], k=4), 1, 0)
+        cands = [project_newton(self.data, P[idx], st, self.bounds, tol, max_iter) for st in starts[1:]]
+        if not self.trimmed:  # a sample is a point of the face (on a trimmed one, a foot outside
+            cands += list(starts)  # the trims goes to the boundary, nearer than any sample)
+        for cand in cands:
+            dc = self._foot_distance(cand, P[idx])
+            better = dc < best_d - tol
+            best[better], best_d[better] = cand[better], dc[better]
+        uv = uv.copy()
+        uv[idx] = best
+        return uv
 
     def _on_box(self, uv) -> np.ndarray:
         u0, u1, v0, v1 = self.bounds
