@@ -1,10 +1,13 @@
-"""The ``pqcad`` command line: arguments to parameters, one pipeline call, results to lines.
+"""The ``pqcad`` command line: the parsers, the signal handling and the exit codes.
 
-Every subcommand parses its arguments into the frozen parameters of
-:mod:`pqcad.pipeline.params` (checked there, before any work), calls its one function of
-:mod:`pqcad.pipeline` and prints the result. A user error (bad file, bad mesh, bad
-parameter) is printed as one line ``pqcad: <file>: <problem>`` on stderr with exit code 2
-and no traceback; set ``PQCAD_DEBUG=1`` to see tracebacks.
+Every subcommand's parser takes its defaults from :mod:`pqcad.defaults`; once the arguments
+are parsed and the SIGINT/SIGTERM handlers are in, :func:`main` imports
+:mod:`pqcad.commands` (its one door to numpy, scipy and the pipeline) and runs the command,
+which parses the arguments into the frozen parameters of :mod:`pqcad.pipeline.params`
+(checked there, before any work), calls its one function of :mod:`pqcad.pipeline` and
+prints the result. A user error (bad file, bad mesh, bad parameter) is printed as one line
+``pqcad: <file>: <problem>`` on stderr with exit code 2 and no traceback; set
+``PQCAD_DEBUG=1`` to see tracebacks.
 """
 from __future__ import annotations
 

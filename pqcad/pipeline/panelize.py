@@ -285,7 +285,7 @@ def _topology(run) -> LayoutProduct:
     run.log(f"      {len(crude.F)} crude faces, layout {info.get('ran', p.layout)}: {info.get('why', '')}")
     if info.get("cell_warning"):
         _warn(run, info["cell_warning"])
-    return LayoutProduct(crude, int(info.get("levels", p.levels)), mesh, tuple(alternates), run.shell)
+    return LayoutProduct(crude, int(info.get("levels", p.levels)), mesh, tuple(alternates))
 
 
 def _warn(run, msg: str) -> None:

@@ -42,14 +42,14 @@ class SketchProduct:
 @dataclass(frozen=True)
 class LayoutProduct:
     """Step 2: the crude mesh, the levels it is laid for, the mesh subdivided from it when
-    the layouts were compared (else None), auto's other candidates ``((crude, subdivided), ...)``
-    for step 4's recovery, and the shell layout of several faces (else None)."""
+    the layouts were compared (else None) and auto's other candidates ``((crude, subdivided),
+    ...)`` for step 4's recovery. (A shell's layout is made in step 1, where it orients the
+    faces: :attr:`pqcad.pipeline.panelize.JobState.shell`.)"""
 
     crude: object  # pqcad.mesh.Mesh
     levels: int
     mesh: object = None
     alternates: tuple = ()
-    shell: object = None  # pqcad.topology.shell.ShellLayout
 
 
 @dataclass(frozen=True)

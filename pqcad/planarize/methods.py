@@ -128,9 +128,6 @@ class FastStrategy(Strategy):
     help = "Gauss-Newton guided projection that keeps the mesh on the design surface (default)"
 
     def solve(self, req, options):
-        from dataclasses import replace
-
-
         guard = options.pop("guard", None)
         opts = replace(options.pop("options", None) or fast.FastOptions())
         if req.max_deviation is not None:
