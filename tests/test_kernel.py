@@ -242,11 +242,11 @@ def test_closest_point_against_ocp(surfaces, name):
 
 
 @pytest.mark.parametrize("name", ["hullmod_rhino_hull.igs", "dealii_wigley.iges", "bladex_blade_upper.iges"])
-def test_cold_closest_point_on_real_faces_is_never_farther_than_a_known_surface_point(name):
-    """Points a little off a real face (near its collapsed edges and boundary too): the cold
-    closest point is never farther than the surface point the test moved off (hullmod's
-    pole once sent such a foot to the far corner, 147 m off for a point 0.2 m from the
-    surface) and agrees with OpenCascade's BRepExtrema."""
+def test_closest_point_on_real_faces_is_never_farther_than_a_known_surface_point(name):
+    """Points a little off a real face (near its collapsed edges and boundary too): the
+    closest point, cold or warm-started, is never farther than the surface point the test
+    moved off (hullmod's pole once sent such a foot to the far corner, 147 m off for a point
+    0.2 m from the surface) and agrees with OpenCascade's BRepExtrema."""
     s = load_surface(REAL / name)
     rng = np.random.default_rng(11)
     u0, u1, v0, v1 = s.bounds
@@ -257,9 +257,10 @@ def test_cold_closest_point_on_real_faces_is_never_farther_than_a_known_surface_
                     random_uv(s, 100, rng)])
     Q = s.points(uv)
     P = Q + rng.normal(size=Q.shape) * 2e-3 * s.size
-    cp = s.closest_point(P)
-    assert (cp.distance <= np.linalg.norm(P - Q, axis=1) + 1e-9 * s.size).all()
-    assert np.abs(cp.distance - ocp_distance(s.face, P)).max() <= 1e-6 * s.size
+    cold, warm = s.closest_point(P), s.closest_point(P, uv0=uv)  # warm: started at the point moved off
+    for cp in (cold, warm):
+        assert (cp.distance <= np.linalg.norm(P - Q, axis=1) + 1e-9 * s.size).all()
+    assert np.abs(cold.distance - ocp_distance(s.face, P)).max() <= 1e-6 * s.size  # a warm foot may be a local one
 
 
 def test_trimmed_face_sends_outside_points_to_the_boundary(surfaces):
