@@ -500,11 +500,13 @@ class Surface:
         uv = project_newton(self.data, P, uv, self.bounds, tol, max_iter)
         if cold:
             uv = self._cold_retry(P, uv, seed, tol, max_iter)
+            S = self.points(uv)
         else:  # a warm foot farther than its start: Newton ran off, those points start cold
-            off = np.linalg.norm(self.points(uv) - P, axis=1) > np.linalg.norm(self.points(seed) - P, axis=1) + tol
+            S = self.points(uv)
+            off = np.linalg.norm(S - P, axis=1) > np.linalg.norm(self.points(seed) - P, axis=1) + tol
             if off.any():
-                uv[off] = self.closest_point(P[off], tol=tol, max_iter=max_iter).uv
-        S = self.points(uv)
+                again = self.closest_point(P[off], tol=tol, max_iter=max_iter)
+                uv[off], S[off] = again.uv, again.points
         on_b = self._on_box(uv)
         if self.trimmed:
             out = ~self.contains(uv)
