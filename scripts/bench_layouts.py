@@ -11,7 +11,11 @@ of 1/30 of the face's size. Run from the project root:
 
     python scripts/bench_layouts.py [--only NAME ...] [--tolerance 1%] [--divide 30]
 
-Jobs run one at a time, in this process.
+Jobs run one at a time, in this process. The last lines say, for ``--layout patches`` and
+for ``auto``, on which surfaces each ended worse than the grid (:func:`worse_than`). Besides
+the fixtures and the real files, three surfaces of the issue's classes are written on the fly
+(:func:`class_surface`: a C-shaped roof, a courtyard round a hole three quarters of its short
+side across, an egg crate of 12 umbilics).
 """
 from __future__ import annotations
 
@@ -44,6 +48,9 @@ CASES = [
     ("monkey saddle 1.5 m", FIX / "monkey_saddle.step", None, "1.5m"),
     ("hypar", FIX / "hyperbolic_paraboloid.step", None, "1.5m"),
     ("off-centre star", None, None, "0.6m"),  # written on the fly: :func:`off_centre_star`
+    ("C roof", None, None, "1.5m"),  # written on the fly: :func:`class_surface`
+    ("wide courtyard", None, None, "2m"),
+    ("egg crate", None, None, "1.5m"),
     ("trimmed freeform", FIX / "trimmed_freeform.step", None, "1m"),
     ("trimmed freeform 1.5 m", FIX / "trimmed_freeform.step", None, "1.5m"),
     ("hullmod hull", REAL / "hullmod_rhino_hull.igs", None, None),
@@ -65,6 +72,83 @@ def off_centre_star() -> Path:
                             **analytic._poly({(3, 0): 1 / 400, (1, 2): -3 / 400, (2, 0): 1 / 60, (1, 1): 1 / 100}))
     path = Path(tempfile.mkdtemp(prefix="pqcad-star-")) / "off_centre_star.step"
     write_step(path, make.bspline_face(p.bspline()), "m")
+    return path
+
+
+def _sum_of(parts, k):
+    """``(f, fx, fy, fxx, fxy, fyy)`` of a sum of height fields, each a dict of those keys."""
+    return lambda x, y: sum(q[k](x, y) for q in parts)
+
+
+def _bumps(centres, h, s2):
+    """Gaussian bumps ``h exp(-r^2 / s2)`` at ``centres`` with their derivatives."""
+    def e(x, y, c):
+        return h * np.exp(-((x - c[0]) ** 2 + (y - c[1]) ** 2) / s2)
+
+    def d2(x, y, c, kl):
+        dx, dy = x - c[0], y - c[1]
+        a, b = {"xx": (dx, dx), "yy": (dy, dy), "xy": (dx, dy)}[kl]
+        return (4 * a * b / s2 ** 2 - (2 / s2 if kl != "xy" else 0.0)) * e(x, y, c)
+
+    return dict(f=lambda x, y: sum(e(x, y, c) for c in centres),
+                fx=lambda x, y: sum(-2 * (x - c[0]) / s2 * e(x, y, c) for c in centres),
+                fy=lambda x, y: sum(-2 * (y - c[1]) / s2 * e(x, y, c) for c in centres),
+                fxx=lambda x, y: sum(d2(x, y, c, "xx") for c in centres),
+                fxy=lambda x, y: sum(d2(x, y, c, "xy") for c in centres),
+                fyy=lambda x, y: sum(d2(x, y, c, "yy") for c in centres))
+
+
+def _waves(h, a, b, lift=0.0):
+    """``lift + h sin(x / a) sin(y / b)`` with its derivatives."""
+    return dict(f=lambda x, y: lift + h * np.sin(x / a) * np.sin(y / b),
+                fx=lambda x, y: h / a * np.cos(x / a) * np.sin(y / b),
+                fy=lambda x, y: h / b * np.sin(x / a) * np.cos(y / b),
+                fxx=lambda x, y: -h / a ** 2 * np.sin(x / a) * np.sin(y / b),
+                fxy=lambda x, y: h / (a * b) * np.cos(x / a) * np.cos(y / b),
+                fyy=lambda x, y: -h / b ** 2 * np.sin(x / a) * np.sin(y / b))
+
+
+def class_surface(name) -> Path:
+    """Surfaces of the classes issue 26 names, other than the fixtures, written as STEP into a
+    temporary folder (the layouts are built for the class, not for the fixtures):
+
+    * ``C roof``: 72 m x 120 m less the bay ``x > 24, 24 < y < 96`` (24 m legs, two reflex
+      corners), waves ``1.5 sin(pi x / 18) sin(pi y / 18)`` and domes at both outer corners
+      (about 21 umbilics, stars, monstars and lemons);
+    * ``wide courtyard``: 80 m x 64 m sagging to its edges round a hole 48 m across (three
+      quarters of the short side), curvature lines circling it, symmetric;
+    * ``egg crate``: 60 m x 48 m of ``1.2 sin(x / 6) sin(y / 7)`` on a shallow barrel (12
+      umbilics: stars, monstars, a lemon), a convex plan.
+    """
+    from pqcad.cad import make
+    from pqcad.cad.io import write_step
+    from pqcad.geometry import analytic
+
+    path = Path(tempfile.mkdtemp(prefix="pqcad-class-")) / (name.replace(" ", "_") + ".step")
+    if name == "C roof":
+        a = 18.0 / np.pi
+        parts = [_waves(1.5, a, a, 6.0), _bumps([(12.0, 12.0), (12.0, 108.0)], 3.0, 150.0)]
+        p = analytic.MongePatch("c_roof", (0.0, 72.0), (0.0, 120.0), degree=3, poles=(37, 61), description=name,
+                                **{k: _sum_of(parts, k) for k in ("f", "fx", "fy", "fxx", "fxy", "fyy")})
+        plan = np.array([[0, 0], [72, 0], [72, 24], [24, 24], [24, 96], [72, 96], [72, 120], [0, 120]], float)
+        face = make.polygon_face(make.geom_bspline(p.bspline()), plan / [72.0, 120.0])
+    elif name == "wide courtyard":
+        A, B, R = 40.0, 32.0, 24.0
+        p = analytic.MongePatch("wide_court", (-A, A), (-B, B), degree=3, poles=(25, 21), description=name,
+                                **analytic._poly({(0, 0): 12.0, (2, 0): -1 / 300 - 1.0 / A ** 2,
+                                                  (0, 2): -1 / 300 - 1.5 / B ** 2, (2, 2): -1.5 / (A * A * B * B)}))
+        t = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+        hole = np.column_stack([0.5 + R / (2 * A) * np.cos(-t), 0.5 + R / (2 * B) * np.sin(-t)])
+        face = make.trimmed_face(make.geom_bspline(p.bspline()), [hole], natural_outer=True)
+    elif name == "egg crate":
+        barrel = analytic._poly({(0, 0): 8.6, (1, 0): -0.24, (2, 0): 0.004})  # 5 + 0.004 (x - 30)^2
+        parts = [_waves(1.2, 6.0, 7.0), barrel]
+        p = analytic.MongePatch("egg_crate", (0.0, 60.0), (0.0, 48.0), degree=3, poles=(41, 33), description=name,
+                                **{k: _sum_of(parts, k) for k in ("f", "fx", "fy", "fxx", "fxy", "fyy")})
+        face = make.bspline_face(p.bspline())
+    else:
+        raise KeyError(name)
+    write_step(path, face, "m")
     return path
 
 
@@ -113,6 +197,30 @@ def run(path, face, panel, layout, tolerance, levels=2):
                 rel=None if dist is None else dist / p, reach=curvature_reach(s, p))
 
 
+def worse_than(r, g) -> bool:
+    """Whether the run ``r`` ended worse than the grid's ``g`` on the same surface: the grid
+    reached the target and ``r`` did not; or both did and ``r`` split more quads; or neither
+    did and ``r`` stopped less flat (max rp). Rows without figures are worse when the grid has
+    them."""
+    if r.get("rp") is None or g.get("rp") is None:
+        return r.get("rp") is None and g.get("rp") is not None
+    ok_r, ok_g = r["status"] == "ok", g["status"] == "ok"
+    if ok_r != ok_g:
+        return ok_g
+    if ok_r:
+        return r.get("split", 0) > g.get("split", 0)
+    return r["rp"] > g["rp"] * (1 + 1e-9)
+
+
+def _row(name, layout, r) -> str:
+    f = lambda k, fmt: (fmt.format(r[k]) if r.get(k) is not None else "-")  # noqa: E731
+    if r.get("rp") is None:
+        return f"| {name} | {layout} | - | - | - | - | - | - | - | - | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |"
+    return (f"| {name} | {layout} | {r.get('ran', '-')} | {f('crude', '{}')} | {f('panels', '{}')} | {f('split', '{}')} | "
+            f"{f('rejects', '{}')} | {100 * r['rp']:.3g} % | {r['dist']:.3g} {r['unit']} | "
+            f"{100 * r['rel']:.2g} % | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="case names (substring) to run")
@@ -125,14 +233,17 @@ def main():
     print("| surface | layout | ran | crude faces | panels | split quads | rejects | max rp | max distance | / panel | "
           "panel max|k| | status | s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    verdict = {"patches": [], "auto": []}  # the surfaces where each ended worse than the grid
     for name, path, face, panel in CASES:
         if args.only and not any(o.lower() in name.lower() for o in args.only):
             continue
-        path = off_centre_star() if path is None else path
+        if path is None:
+            path = off_centre_star() if name == "off-centre star" else class_surface(name)
         if not path.exists():
             print(f"| {name} | - | {path} absent |")
             continue
         jobs = [("grid", 2), ("auto", 2), ("patches", 2)]
+        got = {}
         while jobs:
             layout, lev = jobs.pop(0)
             r = run(path, face, panel, layout, args.tolerance, lev)
@@ -140,11 +251,14 @@ def main():
                 jobs.append(("grid", int(r["levels"])))
             if lev != 2:
                 layout = f"grid --levels {lev}"
-            f = lambda k, fmt: (fmt.format(r[k]) if r.get(k) is not None else "-")  # noqa: E731
-            print(f"| {name} | {layout} | {r.get('ran', '-')} | {f('crude', '{}')} | {f('panels', '{}')} | {f('split', '{}')} | "
-                  f"{f('rejects', '{}')} | {100 * r['rp']:.3g} % | {r['dist']:.3g} {r['unit']} | "
-                  f"{100 * r['rel']:.2g} % | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |" if r.get("rp") is not None else
-                  f"| {name} | {layout} | - | - | - | - | - | - | - | - | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |", flush=True)
+            got[layout] = r
+            print(_row(name, layout, r), flush=True)
+        for lay in verdict:
+            if worse_than(got[lay], got["grid"]):
+                verdict[lay].append(name)
+    for lay, names in verdict.items():
+        print(f"{lay} never worse than the grid (its status, then split quads, then max rp): "
+              + ("yes" if not names else "no, worse on " + ", ".join(names)))
 
 
 if __name__ == "__main__":
