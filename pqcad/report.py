@@ -69,7 +69,8 @@ def _singular_points(ax_uv, ax_3d, singular) -> None:
         ax_3d.plot(px, py, marker=marker, color=col, ms=8, ls="", mec="black")
 
 
-def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None, patches=None) -> Path:
+def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None, patches=None,
+                asymptotic=None) -> Path:
     """The LPC sketch in the parameter domain (left) and in 3D (right), umbilics by type.
 
     Parameters
@@ -84,6 +85,8 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None, pat
     patches : optional, the patch layout's graph (``crude.info["graph_uv"]``: ``(k, 2)``
         polylines, the separatrices and boundary pieces bounding its patches), drawn over the
         mesh in magenta
+    asymptotic : optional, the boundary stretches along asymptotic directions
+        (:class:`pqcad.sketch.asymptotic.AsymptoticBoundary`), drawn thick in orange
     """
     plt, fig = _figure()
     ax_uv = fig.add_subplot(1, 2, 1)
@@ -123,6 +126,7 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None, pat
         ax_3d.plot(x, y, color="m", lw=2.0)
     if patches:
         ax_uv.plot([], [], color="m", lw=2.0, label="patch sides")
+    _asymptotic_stretches(ax_uv, ax_3d, asymptotic)
     _singular_points(ax_uv, ax_3d, singular)
     _family_legend(ax_uv, sketch)
     ax_uv.set_title("parameter domain (u, v)")
@@ -133,6 +137,17 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None, pat
     ax_3d.axis("off")
     fig.suptitle(title or f"LPC sketch: {surface.name}")
     return save_png(fig, path)
+
+
+def _asymptotic_stretches(ax_uv, ax_3d, asym) -> None:
+    """The boundary segments along asymptotic directions, thick and orange, in both views."""
+    if asym is None or not len(asym.segments):
+        return
+    for (a, b), (p, q) in zip(asym.segments_uv, asym.segments):
+        ax_uv.plot([a[0], b[0]], [a[1], b[1]], color="darkorange", lw=3.5, solid_capstyle="butt")
+        x, y = _view_axes(np.array([p, q]))
+        ax_3d.plot(x, y, color="darkorange", lw=3.5, solid_capstyle="butt")
+    ax_uv.plot([], [], color="darkorange", lw=3.5, label=f"asymptotic boundary ({100 * asym.share:.0f} %)")
 
 
 def _family_legend(ax, sketch) -> None:

@@ -137,15 +137,33 @@ def _panelize_ok(tmp_path, name, panel, within):
 @pytest.mark.slow
 def test_dome_with_a_pole_default_panelize(tmp_path):
     """Half an ellipsoid (20 x 14 x 5 m) on a periodic surface with a pole at its top and two
-    lemons, 1.5 m panels, 1 %: exit 0, every panel valid, within 5 % of the panel."""
-    _panelize_ok(tmp_path, "dome_pole", 1.5, 0.05)
+    lemons, 1.5 m panels, 1 %: exit 0, every panel valid, within 5 % of the panel; a dome has
+    no boundary along asymptotic directions (the report says 0 of its outline)."""
+    rep = _panelize_ok(tmp_path, "dome_pole", 1.5, 0.05)
+    asym = rep["lpc"]["asymptotic_boundary"]
+    assert asym["length"] == 0.0 and asym["total"] > 0 and asym["stretches"] == []
 
 
 @pytest.mark.slow
 def test_l_roof_with_fourteen_umbilics_default_panelize(tmp_path):
     """The L-shaped roof (a reflex corner, waves, a dome; 14 umbilics, stars and lemons), 1.5 m
-    panels, 1 %: exit 0, every panel valid, within 5 % of the panel."""
-    _panelize_ok(tmp_path, "l_roof", 1.5, 0.05)
+    panels, 1 %: exit 0, every panel valid, within 5 % of the panel. Its waves run across the
+    plan, so stretches of its outline run along asymptotic directions: the report lists them
+    (on the outline, their lengths adding up), lpc.png is drawn, and the split quads counted
+    near them are among the split ones."""
+    rep = _panelize_ok(tmp_path, "l_roof", 1.5, 0.05)
+    asym = rep["lpc"]["asymptotic_boundary"]
+    s = pqcad.load(FIX / "l_roof.step")
+    outline = sum(float(np.linalg.norm(np.diff(np.vstack([b, b[:1]]), axis=0), axis=1).sum())
+                  for b in s.boundary_loops)
+    assert asym["total"] == pytest.approx(outline, rel=1e-9) and 0 < asym["length"] < asym["total"]
+    assert asym["count"] >= len(asym["stretches"]) > 0
+    ends = np.array([x[k] for x in asym["stretches"] for k in ("start", "end")])
+    assert _on_boundary(s, ends, 1e-6 * s.size).all()
+    split = rep["planarize"].get("split")
+    if split:
+        assert 0 <= split.get("near_asymptotic_boundary", 0) <= split["quads"]
+    assert (tmp_path / "l_roof" / "lpc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.slow

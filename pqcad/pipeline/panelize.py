@@ -34,6 +34,7 @@ from pqcad.pipeline.record import StepClock, Ticker
 from pqcad.pipeline.steps import crude_header, panel_options
 from pqcad.planarize import planarize, write_log
 from pqcad.planarize.recovery import WIDE_DEVIATION, RecoveryPolicy, recover
+from pqcad.sketch.asymptotic import asymptotic_boundary
 from pqcad.sketch.lpc import Sketch, network_sketch, sketch_step, spine_sketch
 from pqcad.sketch.shell import shell_sketch
 from pqcad.sketch.umbilics import find_all
@@ -196,7 +197,30 @@ def _sketch(run) -> SketchProduct:
         _write_sketch_step(run, sk)
     run.log(f"      {len(umb)} umbilic(s) ({', '.join(x.kind for x in umb) or 'none'}), "
             f"{len(sk.family('max'))} max + {len(sk.family('min'))} min lines, spacing {spacing:.3g} {run.unit}")
-    return SketchProduct(tuple(umb), sk, spacing)
+    asym = asymptotic_boundary(s, run.panel, _relative_target(run))
+    if asym.length > 0:
+        run.log(f"      boundary along asymptotic directions: {asym.length:.3g} of {asym.total:.3g} {run.unit} "
+                f"({100 * asym.share:.0f} %): no planar quad row follows it near the surface at this panel size")
+    return SketchProduct(tuple(umb), sk, spacing, asym)
+
+
+def _relative_target(run) -> float:
+    """The job's tolerance as a relative planarity of a square panel (an absolute one over the
+    panel's diagonal)."""
+    return run.tol / (run.panel * np.sqrt(2.0)) if run.kind == "absolute" else run.tol
+
+
+def _split_near_asymptotic(run, split: dict) -> int | None:
+    """How many of the split quads lie within two panels of the boundary stretches along
+    asymptotic directions (None without such stretches or a face list)."""
+    asym, F = run.sketch.asymptotic, run.sub.mesh.F
+    faces = np.asarray(split.get("faces", ()), int)
+    if asym is None or not len(asym.segments) or not len(faces) or faces.max() >= len(F):
+        return None
+    V = run.sub.mesh.V
+    c = np.array([V[f[f >= 0]].mean(axis=0) for f in F[faces]])
+    d = closest_on_segments(c, asym.segments[:, 0], asym.segments[:, 1])[1]
+    return int(np.count_nonzero(d <= 2.0 * run.panel))
 
 
 def _write_sketch_step(run, sk) -> None:
@@ -359,7 +383,13 @@ def _planarize(run) -> Planarized:
     if got.winner:
         _take_alternate(run, *cands[got.winner], first)
     if got.split is not None:
-        run.warnings.append(got.warning)
+        near = _split_near_asymptotic(run, got.split)
+        warning = got.warning
+        if near:
+            got.split["near_asymptotic_boundary"] = near
+            warning += (f"; {near} of them within two panels of the {run.sketch.asymptotic.length:.3g} {run.unit} of "
+                        f"boundary along asymptotic directions, where no planar quad row exists")
+        run.warnings.append(warning)
     write_log(run.out / "convergence.csv", res.log_rows)
     reached = bool(res.converged)
     write_obj(run.out / ("planar.obj" if reached else "planar.NOT-REACHED.obj"), res.V, res.F, header=[
@@ -459,7 +489,7 @@ def _pictures(run) -> None:
     else:
         rep.plot_sketch(sk, s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
                         title=f"LPC sketch and topology mesh: {s.name}", singular=crude.info.get("singularities"),
-                        patches=crude.info.get("graph_uv"))
+                        patches=crude.info.get("graph_uv"), asymptotic=run.sketch.asymptotic)
     rep.plot_face_values(mesh.V, mesh.F, rp_sub, out / "planarity_before.png",
                          title="relative planarity after subdivision", label="rp", vmax=vmax)
     rep.plot_face_values(res.V, res.F, rp_pl, out / "planarity_after.png",

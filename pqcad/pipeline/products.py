@@ -37,6 +37,7 @@ class SketchProduct:
     umbilics: tuple
     sketch: object  # pqcad.sketch.lpc.Sketch
     spacing: float
+    asymptotic: object = None  # pqcad.sketch.asymptotic.AsymptoticBoundary (one face), else None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,157 @@
+"""Boundary stretches along asymptotic directions: where no planar quad strip can follow the edge.
+
+A planar quad, small against the curvature, has conjugate edge directions: ``II(a, b) = 0``
+(the second fundamental form). An edge of the face's boundary is a mesh polyline of the
+panels, so the panels along it have one edge direction ``t`` (the boundary's tangent) and
+need the other near the direction conjugate to ``t``. On a saddle (``K < 0``) the asymptotic
+directions (``II(t, t) = 0``) are their own conjugates: where the boundary runs near one,
+the conjugate direction lies along the boundary itself and a quad strip along it can only be
+planar if it is flat as a line. Such a boundary is the rule, not the exception, on roofs of
+waves across the plan (an egg crate, a monkey saddle, the L and C roofs' legs): whatever the
+layout inside, the row of panels along it must leave the surface, or be split into
+triangles.
+
+This module measures it on every boundary segment of a face:
+
+* :func:`conjugate_angle`: the angle between a tangent direction and its conjugate (90 deg
+  along a principal direction, 0 along an asymptotic one);
+* :func:`strip_planarity`: the flattest a rhombic panel of side ``a`` with one edge along
+  ``t`` can be when its corners are at least ``min_angle`` (the other edge ``c`` at an
+  angle ``beta`` from ``t``, ``min_angle <= beta <= pi - min_angle``). In the edge frame
+  ``p = x t + y c`` the surface is ``z = (II_tt x^2 + 2 II_tc x y + II_cc y^2) / 2``: the square
+  terms keep the four corners on a plane, the mixed one lifts each corner ``II_tc a^2`` off
+  the plane of the other three, over its diagonal (the shorter is ``2 a min(sin, cos)(beta /
+  2)``), the thesis's rp; ``II_tc = cos(beta) II_tt + sin(beta) II_tn`` is zero for ``c``
+  conjugate to ``t``, else smallest at the admissible angle nearest the conjugate;
+* :func:`asymptotic_boundary`: the stretches where the conjugate lies within
+  :data:`MIN_CORNER_DEG` of the tangent and that flattest panel still misses the
+  tolerance: their length, share and ends.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: the smallest panel corner admitted (a boundary direction whose conjugate lies closer to it
+#: than this has no admissible planar panel row)
+MIN_CORNER_DEG = 30.0
+
+
+def _frame(c, t):
+    """``(x, y)`` the unit tangent ``t (n, 3)`` in the principal frame ``(d1, d2)`` of ``c``."""
+    x, y = np.einsum("ij,ij->i", t, c.d1), np.einsum("ij,ij->i", t, c.d2)
+    r = np.maximum(np.hypot(x, y), 1e-300)
+    return x / r, y / r
+
+
+def conjugate_angle(c, t) -> np.ndarray:
+    """``(n,)`` the angle (radians, in ``[0, pi/2]``) between each tangent ``t (n, 3)`` and
+    its conjugate direction, at curvatures ``c`` (:class:`pqcad.geometry.differential.Curvature`:
+    ``k1, k2 (n,)``, ``d1, d2 (n, 3)``). The conjugate of ``(x, y)`` in the principal frame is
+    ``(-k2 y, k1 x)`` (``II((x, y), (p, q)) = k1 x p + k2 y q = 0``); where both curvatures vanish
+    every direction is conjugate to every other (pi/2)."""
+    x, y = _frame(c, t)
+    p, q = -c.k2 * y, c.k1 * x
+    n = np.hypot(p, q)
+    cos = np.abs(x * p + y * q) / np.maximum(n, 1e-300)
+    return np.where(n > 0, np.arccos(np.clip(cos, 0.0, 1.0)), 0.5 * np.pi)
+
+
+def strip_planarity(c, t, a: float, min_angle: float = np.radians(MIN_CORNER_DEG), samples: int = 61) -> np.ndarray:
+    """``(n,)`` the smallest relative planarity (to second order in ``a``) of a rhombic panel
+    of side ``a`` with one edge along ``t (n, 3)`` and corners of at least ``min_angle``
+    (radians): 0 where the conjugate of ``t`` is admissible, else the least over ``samples``
+    angles ``beta`` in ``[min_angle, pi - min_angle]`` of
+    ``|cos(beta) II_tt + sin(beta) II_tn| a / (2 min(sin, cos)(beta / 2))`` (``n``: ``t``
+    turned a quarter in the tangent plane; in the principal frame ``t = (x, y)``,
+    ``II_tt = k1 x^2 + k2 y^2``, ``II_tn = (k2 - k1) x y``)."""
+    x, y = _frame(c, t)
+    tt, tn = c.k1 * x * x + c.k2 * y * y, (c.k2 - c.k1) * x * y
+    beta = np.linspace(min_angle, np.pi - min_angle, samples)
+    short = 2.0 * np.minimum(np.sin(0.5 * beta), np.cos(0.5 * beta))  # the shorter diagonal over a
+    rp = np.abs(np.cos(beta)[None] * tt[:, None] + np.sin(beta)[None] * tn[:, None]) / short[None]
+    return np.where(conjugate_angle(c, t) >= min_angle, 0.0, rp.min(axis=1) * a)
+
+
+@dataclass
+class AsymptoticBoundary:
+    """The boundary stretches of a face along asymptotic directions (:func:`asymptotic_boundary`).
+
+    Attributes
+    ----------
+    length, total : the flagged boundary length and the whole boundary's (the file's unit)
+    stretches : list of dicts ``{"start", "end": (3,) points, "length"}``, longest first
+    segments : ``(k, 2, 3)`` every flagged boundary segment (for pictures and distances)
+    segments_uv : ``(k, 2, 2)`` the same in the parameter domain
+    """
+
+    length: float
+    total: float
+    stretches: list = field(default_factory=list)
+    segments: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    segments_uv: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+
+    @property
+    def share(self) -> float:
+        return self.length / self.total if self.total > 0 else 0.0
+
+    def to_dict(self, top: int = 10) -> dict:
+        return {"length": self.length, "total": self.total, "share": self.share,
+                "stretches": [{k: (np.asarray(v).tolist() if k != "length" else v) for k, v in s.items()}
+                              for s in self.stretches[:top]], "count": len(self.stretches)}
+
+
+def _runs(flag) -> list:
+    """``[(i, j), ...]`` the runs ``flag[i:j]`` of True in a closed loop (a run across the
+    loop's start counts once, ``j`` then beyond ``len(flag)``)."""
+    n = len(flag)
+    if not flag.any():
+        return []
+    if flag.all():
+        return [(0, n)]
+    s = int(np.flatnonzero(~flag)[0])  # start after a False, so no run wraps
+    rolled = np.roll(flag, -s)
+    d = np.diff(np.concatenate([[0], rolled.astype(np.int8), [0]]))
+    return [(int(a) + s, int(b) + s) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
+
+
+def asymptotic_boundary(surface, panel: float, tolerance: float, min_corner_deg: float = MIN_CORNER_DEG):
+    """The boundary of ``surface`` where a panel row cannot be planar near it.
+
+    A boundary segment is flagged where no ``panel``-sized panel with an edge along it and
+    corners of at least ``min_corner_deg`` meets the relative planarity ``tolerance``
+    (:func:`strip_planarity`): its conjugate direction lies closer to it than that corner (on
+    a saddle, near an asymptotic direction), and the surface is not flat enough at that panel
+    size for it not to matter.
+
+    Returns
+    -------
+    :class:`AsymptoticBoundary`
+    """
+    P3 = [np.asarray(p, float) for p in surface.boundary_loops]
+    UV = [np.asarray(u, float) for u in surface.uv_loops]
+    segs, segs_uv, total, stretches = [], [], 0.0, []
+    for P, uv in zip(P3, UV):
+        A, B = P, np.roll(P, -1, axis=0)
+        L = np.linalg.norm(B - A, axis=1)
+        total += float(L.sum())
+        ok = L > 1e-12 * max(float(surface.size), 1e-300)
+        t = (B - A) / np.maximum(L, 1e-300)[:, None]
+        mid = 0.5 * (uv + np.roll(uv, -1, axis=0))
+        wrap = np.abs(np.roll(uv, -1, axis=0) - uv).max(axis=1) > 0.25 * np.ptp(np.vstack(UV), axis=0).max()
+        mid[wrap] = uv[wrap]  # a seam: the segment's start, not a midpoint across the domain
+        c = surface.curvature(mid)
+        with np.errstate(invalid="ignore"):
+            bad = ok & np.isfinite(c.k1) & (strip_planarity(c, t, panel, np.radians(min_corner_deg)) > tolerance)
+        segs.append(np.stack([A[bad], B[bad]], axis=1))
+        ends = np.where(wrap[:, None], uv, np.roll(uv, -1, axis=0))  # a seam segment drawn as a point
+        segs_uv.append(np.stack([uv[bad], ends[bad]], axis=1))
+        n = len(P)
+        for i, j in _runs(bad):
+            k = np.arange(i, j) % n
+            stretches.append({"start": A[k[0]], "end": B[k[-1]], "length": float(L[k].sum())})
+    stretches.sort(key=lambda s: -s["length"])
+    S = np.concatenate(segs) if segs else np.zeros((0, 2, 3))
+    S_uv = np.concatenate(segs_uv) if segs_uv else np.zeros((0, 2, 2))
+    return AsymptoticBoundary(float(sum(s["length"] for s in stretches)), total, stretches, S, S_uv)
