@@ -44,6 +44,22 @@ def save_png(fig, path, protect=()) -> Path:
     return path
 
 
+def _segments(ax, S, **kw) -> None:
+    """Draw the segments ``S (k, 2, 2)`` as one collection (a plot call per edge costs a
+    second on a thousand edges)."""
+    from matplotlib.collections import LineCollection
+
+    if len(S):  # zorder of lines: drawn in the order added, as the plot calls were
+        ax.add_collection(LineCollection(np.asarray(S, float), **{"zorder": 2, **kw}))
+        ax.autoscale_view()
+
+
+def _view_segments(S3) -> np.ndarray:
+    """``(k, 2, 2)`` the axonometric view (:func:`_view_axes`) of the 3D segments ``S3 (k, 2, 3)``."""
+    x, y = _view_axes(np.asarray(S3, float).reshape(-1, 3))
+    return np.stack([x, y], axis=1).reshape(-1, 2, 2)
+
+
 def _view_axes(P):
     """An axonometric 2D projection of 3D points (looking from above, tilted)."""
     az, el = np.radians(-60.0), np.radians(35.0)
@@ -104,11 +120,10 @@ def plot_sketch(sketch, surface, path, mesh=None, title=None, singular=None, pat
     if mesh is not None:
         V, F = mesh[0], mesh[1]
         uvm = mesh[2] if len(mesh) > 2 else None
-        for a, b in edges(F):
-            x, y = _view_axes(V[[a, b]])
-            ax_3d.plot(x, y, color="0.25", lw=1.3)
-            if uvm is not None:
-                ax_uv.plot(uvm[[a, b], 0], uvm[[a, b], 1], color="0.25", lw=1.3)
+        E = edges(F)
+        _segments(ax_3d, _view_segments(V[E]), colors="0.25", linewidths=1.3)
+        if uvm is not None:
+            _segments(ax_uv, np.asarray(uvm)[E], colors="0.25", linewidths=1.3)
     seen = set()
     for u in sketch.umbilics:
         kind = getattr(u, "kind", "unknown")
@@ -143,10 +158,9 @@ def _asymptotic_stretches(ax_uv, ax_3d, asym) -> None:
     """The boundary segments along asymptotic directions, thick and orange, in both views."""
     if asym is None or not len(asym.segments):
         return
-    for (a, b), (p, q) in zip(asym.segments_uv, asym.segments):
-        ax_uv.plot([a[0], b[0]], [a[1], b[1]], color="darkorange", lw=3.5, solid_capstyle="butt")
-        x, y = _view_axes(np.array([p, q]))
-        ax_3d.plot(x, y, color="darkorange", lw=3.5, solid_capstyle="butt")
+    kw = dict(colors="darkorange", linewidths=3.5, capstyle="butt")
+    _segments(ax_uv, asym.segments_uv, **kw)
+    _segments(ax_3d, _view_segments(asym.segments), **kw)
     ax_uv.plot([], [], color="darkorange", lw=3.5, label=f"asymptotic boundary ({100 * asym.share:.0f} %)")
 
 
@@ -166,9 +180,7 @@ def plot_sketch_3d(sketch, path, mesh=None, boundary=(), title=None) -> Path:
         x, y = _view_axes(np.asarray(P))
         ax.plot(x, y, color="0.3", lw=1.0)
     if mesh is not None:
-        for a, b in edges(mesh[1]):
-            x, y = _view_axes(mesh[0][[a, b]])
-            ax.plot(x, y, color="0.25", lw=1.1)
+        _segments(ax, _view_segments(np.asarray(mesh[0])[edges(mesh[1])]), colors="0.25", linewidths=1.1)
     for ln in sketch.lines:
         x, y = _view_axes(ln.points)
         ax.plot(x, y, color=FAMILY_COLOURS[ln.family], lw=0.7)

@@ -162,6 +162,18 @@ def curvature_reach(s, panel):
     return float(panel * np.nanmax(np.maximum(np.abs(c.k1), np.abs(c.k2))))
 
 
+def asymptotic_share(s, panel, tolerance) -> float:
+    """The share of the face's outline along asymptotic directions at this panel size
+    (:func:`pqcad.sketch.asymptotic.asymptotic_boundary`): a quad row along it leaves the
+    surface or splits, whatever the layout."""
+    from pqcad.sketch.asymptotic import asymptotic_boundary
+    from pqcad.units import Tolerance
+
+    t = Tolerance.parse(tolerance)
+    rel = t.value(s.unit) / (panel * np.sqrt(2.0)) if t.kind == "absolute" else t.value(s.unit)
+    return asymptotic_boundary(s, panel, rel).share
+
+
 def run(path, face, panel, layout, tolerance, levels=2):
     from pqcad.cad import load_surface
 
@@ -184,8 +196,9 @@ def run(path, face, panel, layout, tolerance, levels=2):
     from pqcad.units import parse_length
 
     p = parse_length(panel, s.unit)
+    asym = asymptotic_share(s, p, tolerance)
     if rep is None:
-        return dict(unit=s.unit, panel=p, status=status, secs=secs, reach=curvature_reach(s, p))
+        return dict(unit=s.unit, panel=p, status=status, secs=secs, reach=curvature_reach(s, p), asym=asym)
     pl = rep.get("planar", {})
     dist = pl.get("surface_distance", {}).get("max")
     return dict(unit=s.unit, panel=p, status=status, secs=secs, crude=rep["crude"]["n_faces"],
@@ -194,7 +207,7 @@ def run(path, face, panel, layout, tolerance, levels=2):
                 rejects=rep.get("rejects", {}).get("count", 0),
                 split=rep.get("planarize", {}).get("split", {}).get("quads", 0),
                 rp=pl.get("relative_planarity", {}).get("max"), dist=dist,
-                rel=None if dist is None else dist / p, reach=curvature_reach(s, p))
+                rel=None if dist is None else dist / p, reach=curvature_reach(s, p), asym=asym)
 
 
 def worse_than(r, g) -> bool:
@@ -215,10 +228,11 @@ def worse_than(r, g) -> bool:
 def _row(name, layout, r) -> str:
     f = lambda k, fmt: (fmt.format(r[k]) if r.get(k) is not None else "-")  # noqa: E731
     if r.get("rp") is None:
-        return f"| {name} | {layout} | - | - | - | - | - | - | - | - | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |"
+        return (f"| {name} | {layout} | - | - | - | - | - | - | - | - | {r['reach']:.2g} | {100 * r['asym']:.0f} % | "
+                f"{r['status']} | {r['secs']:.0f} |")
     return (f"| {name} | {layout} | {r.get('ran', '-')} | {f('crude', '{}')} | {f('panels', '{}')} | {f('split', '{}')} | "
             f"{f('rejects', '{}')} | {100 * r['rp']:.3g} % | {r['dist']:.3g} {r['unit']} | "
-            f"{100 * r['rel']:.2g} % | {r['reach']:.2g} | {r['status']} | {r['secs']:.0f} |")
+            f"{100 * r['rel']:.2g} % | {r['reach']:.2g} | {100 * r['asym']:.0f} % | {r['status']} | {r['secs']:.0f} |")
 
 
 def main():
@@ -231,8 +245,8 @@ def main():
     DIVIDE = args.divide
     print(machine())
     print("| surface | layout | ran | crude faces | panels | split quads | rejects | max rp | max distance | / panel | "
-          "panel max|k| | status | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "panel max|k| | asymptotic boundary | status | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     verdict = {"patches": [], "auto": []}  # the surfaces where each ended worse than the grid
     for name, path, face, panel in CASES:
         if args.only and not any(o.lower() in name.lower() for o in args.only):

@@ -200,7 +200,7 @@ def _sketch(run) -> SketchProduct:
     asym = asymptotic_boundary(s, run.panel, _relative_target(run))
     if asym.length > 0:
         run.log(f"      boundary along asymptotic directions: {asym.length:.3g} of {asym.total:.3g} {run.unit} "
-                f"({100 * asym.share:.0f} %): no planar quad row follows it near the surface at this panel size")
+                f"({100 * asym.share:.0f} %): a quad row along it leaves the surface or splits")
     return SketchProduct(tuple(umb), sk, spacing, asym)
 
 
