@@ -388,7 +388,7 @@ def _planarize(run) -> Planarized:
         if near:
             got.split["near_asymptotic_boundary"] = near
             warning += (f"; {near} of them within two panels of the {run.sketch.asymptotic.length:.3g} {run.unit} of "
-                        f"boundary along asymptotic directions, where no planar quad row exists")
+                        f"boundary along asymptotic directions, where no planar quad row lies on the surface")
         run.warnings.append(warning)
     write_log(run.out / "convergence.csv", res.log_rows)
     reached = bool(res.converged)

@@ -3,13 +3,13 @@
 A planar quad, small against the curvature, has conjugate edge directions: ``II(a, b) = 0``
 (the second fundamental form). An edge of the face's boundary is a mesh polyline of the
 panels, so the panels along it have one edge direction ``t`` (the boundary's tangent) and
-need the other near the direction conjugate to ``t``. On a saddle (``K < 0``) the asymptotic
-directions (``II(t, t) = 0``) are their own conjugates: where the boundary runs near one,
-the conjugate direction lies along the boundary itself and a quad strip along it can only be
-planar if it is flat as a line. Such a boundary is the rule, not the exception, on roofs of
-waves across the plan (an egg crate, a monkey saddle, the L and C roofs' legs): whatever the
-layout inside, the row of panels along it must leave the surface, or be split into
-triangles.
+need the other near the direction conjugate to ``t``. The asymptotic directions
+(``II(t, t) = 0``: a saddle's, a barrel's rulings) are their own conjugates: where the
+boundary runs near one, the conjugate direction lies along the boundary itself and the
+panels along it are either slivers or warped. Such a boundary is the rule, not the
+exception, on roofs of waves across the plan (an egg crate, a monkey saddle, the L and C
+roofs' legs): whatever the layout inside, the row of panels along it must leave the
+surface (a zig-zag off it) or be split into triangles.
 
 This module measures it on every boundary segment of a face:
 
