@@ -171,9 +171,10 @@ def _family_legend(ax, sketch) -> None:
     ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
 
 
-def plot_sketch_3d(sketch, path, mesh=None, boundary=(), title=None) -> Path:
+def plot_sketch_3d(sketch, path, mesh=None, boundary=(), title=None, asymptotic=None) -> Path:
     """The LPC sketch of several faces in the axonometric view: lines by family, umbilics by
-    type, the crude mesh (``(V, F)``) and the outline polylines ``boundary`` in grey."""
+    type, the crude mesh (``(V, F)``), the outline polylines ``boundary`` in grey and the
+    stretches of it along asymptotic directions (``asymptotic``, as :func:`plot_sketch`)."""
     plt, fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
     for P in boundary:
@@ -188,6 +189,9 @@ def plot_sketch_3d(sketch, path, mesh=None, boundary=(), title=None) -> Path:
         marker, col = UMBILIC_MARKERS.get(getattr(u, "kind", "unknown"), UMBILIC_MARKERS["unknown"])
         x, y = _view_axes(np.asarray(u.point).reshape(1, 3))
         ax.plot(x, y, marker=marker, color=col, ms=10, ls="", mec="black")
+    if asymptotic is not None and len(asymptotic.segments):
+        _segments(ax, _view_segments(asymptotic.segments), colors="darkorange", linewidths=3.5, capstyle="butt")
+        ax.plot([], [], color="darkorange", lw=3.5, label=f"asymptotic boundary ({100 * asymptotic.share:.0f} %)")
     _family_legend(ax, sketch)
     ax.set_aspect("equal")
     ax.axis("off")

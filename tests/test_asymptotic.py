@@ -104,3 +104,28 @@ def test_real_faces_boundaries_along_asymptotic_directions():
     assert mon.closest_point(ends).distance.max() <= 1e-6 * mon.size
     d = got.to_dict()
     assert d["share"] == pytest.approx(got.length / got.total) and d["count"] == len(got.stretches)
+
+
+def test_a_shells_free_edges_not_its_joins(tmp_path):
+    """The hypar ``z = x y / 12`` as two faces (split at ``x = 0``, one file): its free edges,
+    the four straight sides of the union, are rulings, all flagged; the join between the two
+    faces is inside the panel mesh and not counted (the total is the union's outline: four
+    straight sides ``16 sqrt(1 + (8 / 12)^2)`` m long)."""
+    from dataclasses import replace
+
+    from pqcad.cad import make
+    from pqcad.cad.faces import load_compound
+    from pqcad.cad.io import make_compound, write_step
+    from pqcad.geometry import analytic
+    from pqcad.sketch.asymptotic import asymptotic_free_edges
+
+    P = analytic.MONGE_FIXTURES["hyperbolic_paraboloid"]
+    faces = [make.bspline_face(replace(P, x_range=xr).bspline()) for xr in ((-8.0, 0.0), (0.0, 8.0))]
+    path = tmp_path / "hypar_two.step"
+    write_step(path, make_compound(faces), "m")
+    cs = load_compound(path, "all")
+    got = asymptotic_free_edges(cs, 1.5, 0.01)
+    outline = 4 * 16.0 * np.sqrt(1 + (8 / 12) ** 2)
+    assert got.total == pytest.approx(outline, rel=1e-6) and got.length == pytest.approx(outline, rel=1e-6)
+    assert {int(i) for i in np.round(got.segments[:, :, 0].ravel())} >= {-8, 8}  # both faces' sides
+    assert asymptotic_free_edges(cs, 1.5, 0.2).length == 0.0

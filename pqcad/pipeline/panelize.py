@@ -34,7 +34,7 @@ from pqcad.pipeline.record import StepClock, Ticker
 from pqcad.pipeline.steps import crude_header, panel_options
 from pqcad.planarize import planarize, write_log
 from pqcad.planarize.recovery import WIDE_DEVIATION, RecoveryPolicy, recover
-from pqcad.sketch.asymptotic import asymptotic_boundary
+from pqcad.sketch.asymptotic import asymptotic_boundary, asymptotic_free_edges
 from pqcad.sketch.lpc import Sketch, network_sketch, sketch_step, spine_sketch
 from pqcad.sketch.shell import shell_sketch
 from pqcad.sketch.umbilics import find_all
@@ -197,11 +197,17 @@ def _sketch(run) -> SketchProduct:
         _write_sketch_step(run, sk)
     run.log(f"      {len(umb)} umbilic(s) ({', '.join(x.kind for x in umb) or 'none'}), "
             f"{len(sk.family('max'))} max + {len(sk.family('min'))} min lines, spacing {spacing:.3g} {run.unit}")
-    asym = asymptotic_boundary(s, run.panel, _relative_target(run))
+    return SketchProduct(tuple(umb), sk, spacing, _asymptotic(run, asymptotic_boundary))
+
+
+def _asymptotic(run, measure):
+    """The boundary along asymptotic directions (``measure``: of a face or of a shell's free
+    edges, :mod:`pqcad.sketch.asymptotic`) at the job's panel and tolerance, logged."""
+    asym = measure(run.s, run.panel, _relative_target(run))
     if asym.length > 0:
         run.log(f"      boundary along asymptotic directions: {asym.length:.3g} of {asym.total:.3g} {run.unit} "
                 f"({100 * asym.share:.0f} %): a quad row along it leaves the surface or splits")
-    return SketchProduct(tuple(umb), sk, spacing, asym)
+    return asym
 
 
 def _relative_target(run) -> float:
@@ -270,7 +276,7 @@ def _sketch_shell(run, spacing) -> SketchProduct:
     run.log(f"      {len(umb)} umbilic(s) and {len(regions)} umbilic region(s) on {len(s.faces)} faces, "
             f"{len(sk.family('max'))} max + {len(sk.family('min'))} min lines ({sk.params['continued']} continued "
             f"across joins)")
-    return SketchProduct(tuple(umb), sk, spacing)
+    return SketchProduct(tuple(umb), sk, spacing, _asymptotic(run, asymptotic_free_edges))
 
 
 def _shell_layout(run):
@@ -485,7 +491,7 @@ def _pictures(run) -> None:
     vmax = max(float(rp_sub.max()), run.tol if run.kind == "relative" else 0.0)
     if run.several:  # several faces: the sketch across them, the crude shell grid, the free edges
         rep.plot_sketch_3d(sk, out / "lpc.png", mesh=(crude.V, crude.F), boundary=[e.points for e in s.free_edges],
-                           title=f"LPC sketch and shell layout: {s.name}")
+                           title=f"LPC sketch and shell layout: {s.name}", asymptotic=run.sketch.asymptotic)
     else:
         rep.plot_sketch(sk, s, out / "lpc.png", mesh=(crude.V, crude.F, crude.uv),
                         title=f"LPC sketch and topology mesh: {s.name}", singular=crude.info.get("singularities"),

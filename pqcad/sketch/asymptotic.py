@@ -102,18 +102,52 @@ class AsymptoticBoundary:
                               for s in self.stretches[:top]], "count": len(self.stretches)}
 
 
-def _runs(flag) -> list:
-    """``[(i, j), ...]`` the runs ``flag[i:j]`` of True in a closed loop (a run across the
-    loop's start counts once, ``j`` then beyond ``len(flag)``)."""
+def _runs(flag, closed: bool = True) -> list:
+    """``[(i, j), ...]`` the runs ``flag[i:j]`` of True; in a ``closed`` loop a run across the
+    loop's start counts once (``j`` then beyond ``len(flag)``)."""
     n = len(flag)
     if not flag.any():
         return []
     if flag.all():
         return [(0, n)]
-    s = int(np.flatnonzero(~flag)[0])  # start after a False, so no run wraps
+    s = int(np.flatnonzero(~flag)[0]) if closed else 0  # closed: start after a False, so no run wraps
     rolled = np.roll(flag, -s)
     d = np.diff(np.concatenate([[0], rolled.astype(np.int8), [0]]))
     return [(int(a) + s, int(b) + s) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
+
+
+def _flag_polyline(face, P, uv, closed: bool, panel: float, tolerance: float, min_corner: float):
+    """The segments of one boundary polyline ``P (k, 3)`` (parameters ``uv (k, 2)`` on
+    ``face``; ``closed``: the last point joins the first) where :func:`strip_planarity`
+    misses ``tolerance``: ``(segments (s, 2, 3), segments_uv (s, 2, 2), stretches, length)``."""
+    nxt = (lambda X: np.roll(X, -1, axis=0)) if closed else (lambda X: X[1:])
+    A, uvA = (P, uv) if closed else (P[:-1], uv[:-1])
+    B, uvB = nxt(P), nxt(uv)
+    L = np.linalg.norm(B - A, axis=1)
+    ok = L > 1e-12 * max(float(face.size), 1e-300)
+    t = (B - A) / np.maximum(L, 1e-300)[:, None]
+    wrap = np.abs(uvB - uvA).max(axis=1) > 0.25 * max(float(np.ptp(uv, axis=0).max()), 1e-300)
+    mid = np.where(wrap[:, None], uvA, 0.5 * (uvA + uvB))  # a seam: the segment's start
+    c = face.curvature(mid)
+    with np.errstate(invalid="ignore"):
+        bad = ok & np.isfinite(c.k1) & (strip_planarity(c, t, panel, min_corner) > tolerance)
+    ends = np.where(wrap[:, None], uvA, uvB)  # a seam segment drawn as a point
+    n = len(A)
+    stretches = []
+    for i, j in _runs(bad, closed):
+        k = np.arange(i, j) % n
+        stretches.append({"start": A[k[0]], "end": B[k[-1]], "length": float(L[k].sum())})
+    return np.stack([A[bad], B[bad]], axis=1), np.stack([uvA[bad], ends[bad]], axis=1), stretches, float(L.sum())
+
+
+def _collect(parts) -> AsymptoticBoundary:
+    """One :class:`AsymptoticBoundary` from :func:`_flag_polyline`'s results."""
+    parts = list(parts)
+    stretches = sorted((x for p in parts for x in p[2]), key=lambda x: -x["length"])
+    S = np.concatenate([p[0] for p in parts]) if parts else np.zeros((0, 2, 3))
+    S_uv = np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, 2, 2))
+    return AsymptoticBoundary(float(sum(x["length"] for x in stretches)), float(sum(p[3] for p in parts)),
+                              stretches, S, S_uv)
 
 
 def asymptotic_boundary(surface, panel: float, tolerance: float, min_corner_deg: float = MIN_CORNER_DEG):
@@ -129,29 +163,20 @@ def asymptotic_boundary(surface, panel: float, tolerance: float, min_corner_deg:
     -------
     :class:`AsymptoticBoundary`
     """
-    P3 = [np.asarray(p, float) for p in surface.boundary_loops]
-    UV = [np.asarray(u, float) for u in surface.uv_loops]
-    segs, segs_uv, total, stretches = [], [], 0.0, []
-    for P, uv in zip(P3, UV):
-        A, B = P, np.roll(P, -1, axis=0)
-        L = np.linalg.norm(B - A, axis=1)
-        total += float(L.sum())
-        ok = L > 1e-12 * max(float(surface.size), 1e-300)
-        t = (B - A) / np.maximum(L, 1e-300)[:, None]
-        mid = 0.5 * (uv + np.roll(uv, -1, axis=0))
-        wrap = np.abs(np.roll(uv, -1, axis=0) - uv).max(axis=1) > 0.25 * np.ptp(np.vstack(UV), axis=0).max()
-        mid[wrap] = uv[wrap]  # a seam: the segment's start, not a midpoint across the domain
-        c = surface.curvature(mid)
-        with np.errstate(invalid="ignore"):
-            bad = ok & np.isfinite(c.k1) & (strip_planarity(c, t, panel, np.radians(min_corner_deg)) > tolerance)
-        segs.append(np.stack([A[bad], B[bad]], axis=1))
-        ends = np.where(wrap[:, None], uv, np.roll(uv, -1, axis=0))  # a seam segment drawn as a point
-        segs_uv.append(np.stack([uv[bad], ends[bad]], axis=1))
-        n = len(P)
-        for i, j in _runs(bad):
-            k = np.arange(i, j) % n
-            stretches.append({"start": A[k[0]], "end": B[k[-1]], "length": float(L[k].sum())})
-    stretches.sort(key=lambda s: -s["length"])
-    S = np.concatenate(segs) if segs else np.zeros((0, 2, 3))
-    S_uv = np.concatenate(segs_uv) if segs_uv else np.zeros((0, 2, 2))
-    return AsymptoticBoundary(float(sum(s["length"] for s in stretches)), total, stretches, S, S_uv)
+    m = np.radians(min_corner_deg)
+    return _collect(_flag_polyline(surface, np.asarray(P, float), np.asarray(uv, float), True, panel, tolerance, m)
+                    for P, uv in zip(surface.boundary_loops, surface.uv_loops))
+
+
+def asymptotic_free_edges(compound, panel: float, tolerance: float, min_corner_deg: float = MIN_CORNER_DEG):
+    """:func:`asymptotic_boundary` of a shell (:class:`pqcad.cad.compound.CompoundSurface`): its
+    free edges, the boundary no other face touches, each on its own face (the joins are
+    inside the panel mesh, not its boundary); the segments' parameters are their faces'.
+
+    Returns
+    -------
+    :class:`AsymptoticBoundary`
+    """
+    m = np.radians(min_corner_deg)
+    return _collect(_flag_polyline(compound.faces[e.face], np.asarray(e.points, float), np.asarray(e.uv, float),
+                                   False, panel, tolerance, m) for e in compound.free_edges)
