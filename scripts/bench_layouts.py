@@ -166,12 +166,11 @@ def asymptotic_share(s, panel, tolerance) -> float:
     """The share of the face's outline along asymptotic directions at this panel size
     (:func:`pqcad.sketch.asymptotic.asymptotic_boundary`): a quad row along it leaves the
     surface or splits, whatever the layout."""
-    from pqcad.sketch.asymptotic import asymptotic_boundary
+    from pqcad.sketch.asymptotic import asymptotic_boundary, relative_target
     from pqcad.units import Tolerance
 
     t = Tolerance.parse(tolerance)
-    rel = t.value(s.unit) / (panel * np.sqrt(2.0)) if t.kind == "absolute" else t.value(s.unit)
-    return asymptotic_boundary(s, panel, rel).share
+    return asymptotic_boundary(s, panel, relative_target(t.kind, t.value(s.unit), panel)).share
 
 
 def run(path, face, panel, layout, tolerance, levels=2):

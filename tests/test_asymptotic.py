@@ -129,3 +129,17 @@ def test_a_shells_free_edges_not_its_joins(tmp_path):
     assert got.total == pytest.approx(outline, rel=1e-6) and got.length == pytest.approx(outline, rel=1e-6)
     assert {int(i) for i in np.round(got.segments[:, :, 0].ravel())} >= {-8, 8}  # both faces' sides
     assert asymptotic_free_edges(cs, 1.5, 0.2).length == 0.0
+
+
+def test_an_absolute_tolerance_is_the_rp_of_a_square_panel_lifted_by_it():
+    """``relative_target``: a square panel of side 1.5 m with one corner 30 mm off the plane of
+    the other three has an absolute planarity of 30 mm and the relative planarity that an
+    absolute tolerance of 30 mm on a 1.5 m panel is read as."""
+    from pqcad.mesh.metrics import absolute_planarity
+    from pqcad.sketch.asymptotic import relative_target
+
+    V = np.array([[0, 0, 0], [1.5, 0, 0], [1.5, 1.5, 0.03], [0, 1.5, 0]])
+    F = np.array([[0, 1, 2, 3]])
+    assert absolute_planarity(V, F)[0] == pytest.approx(0.03, rel=1e-3)
+    assert relative_target("absolute", 0.03, 1.5) == pytest.approx(relative_planarity(V, F)[0], rel=1e-3)
+    assert relative_target("relative", 0.01, 1.5) == 0.01

@@ -21,7 +21,7 @@ from pqcad.fabricate.panels import reject_summary
 from pqcad.geometry.segments import closest_on_segments
 from pqcad.io_util import write_json
 from pqcad.job import Job
-from pqcad.mesh import Mesh, metrics
+from pqcad.mesh import Mesh, face_centroids, metrics
 from pqcad.mesh.io import read_obj, write_obj
 from pqcad.pipeline.bottom_up import bottom_up
 from pqcad.pipeline.guards import (check_coordinates, check_job_size, check_proportions, check_sheet,
@@ -34,7 +34,7 @@ from pqcad.pipeline.record import StepClock, Ticker
 from pqcad.pipeline.steps import crude_header, panel_options
 from pqcad.planarize import planarize, write_log
 from pqcad.planarize.recovery import WIDE_DEVIATION, RecoveryPolicy, recover
-from pqcad.sketch.asymptotic import asymptotic_boundary, asymptotic_free_edges
+from pqcad.sketch.asymptotic import asymptotic_boundary, asymptotic_free_edges, relative_target
 from pqcad.sketch.lpc import Sketch, network_sketch, sketch_step, spine_sketch
 from pqcad.sketch.shell import shell_sketch
 from pqcad.sketch.umbilics import find_all
@@ -203,17 +203,11 @@ def _sketch(run) -> SketchProduct:
 def _asymptotic(run, measure):
     """The boundary along asymptotic directions (``measure``: of a face or of a shell's free
     edges, :mod:`pqcad.sketch.asymptotic`) at the job's panel and tolerance, logged."""
-    asym = measure(run.s, run.panel, _relative_target(run))
+    asym = measure(run.s, run.panel, relative_target(run.kind, run.tol, run.panel))
     if asym.length > 0:
         run.log(f"      boundary along asymptotic directions: {asym.length:.3g} of {asym.total:.3g} {run.unit} "
                 f"({100 * asym.share:.0f} %): a quad row along it leaves the surface or splits")
     return asym
-
-
-def _relative_target(run) -> float:
-    """The job's tolerance as a relative planarity of a square panel (an absolute one over the
-    panel's diagonal)."""
-    return run.tol / (run.panel * np.sqrt(2.0)) if run.kind == "absolute" else run.tol
 
 
 def _split_near_asymptotic(run, split: dict) -> int | None:
@@ -223,8 +217,7 @@ def _split_near_asymptotic(run, split: dict) -> int | None:
     faces = np.asarray(split.get("faces", ()), int)
     if asym is None or not len(asym.segments) or not len(faces) or faces.max() >= len(F):
         return None
-    V = run.sub.mesh.V
-    c = np.array([V[f[f >= 0]].mean(axis=0) for f in F[faces]])
+    c = face_centroids(run.sub.mesh.V, F[faces])
     d = closest_on_segments(c, asym.segments[:, 0], asym.segments[:, 1])[1]
     return int(np.count_nonzero(d <= 2.0 * run.panel))
 

@@ -102,6 +102,13 @@ class AsymptoticBoundary:
                               for s in self.stretches[:top]], "count": len(self.stretches)}
 
 
+def relative_target(kind: str, tolerance: float, panel: float) -> float:
+    """A job's planarity tolerance (``kind`` "relative", "diagonal" or "absolute", a length) as
+    the relative planarity of a square panel of side ``panel`` (an absolute one over its
+    diagonal)."""
+    return tolerance / (panel * np.sqrt(2.0)) if kind == "absolute" else tolerance
+
+
 def _runs(flag, closed: bool = True) -> list:
     """``[(i, j), ...]`` the runs ``flag[i:j]`` of True; in a ``closed`` loop a run across the
     loop's start counts once (``j`` then beyond ``len(flag)``)."""
