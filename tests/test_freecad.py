@@ -28,7 +28,6 @@ import shlex
 import shutil
 import subprocess
 import sys
-import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -65,14 +64,22 @@ def pqcad_cmd():
 
 
 def fc_env(tmp_path, **extra):
-    """A clean environment for FreeCAD: own HOME, no Python/library overrides, no stray PQCAD_*."""
+    """A clean environment for FreeCAD: own HOME and TMPDIR (the macro's temporary folders are
+    the test's alone, not another test's running beside it), no Python/library overrides, no
+    stray PQCAD_*."""
     drop = ("PYTHONHOME", "PYTHONPATH", "LD_LIBRARY_PATH")
     env = {k: v for k, v in os.environ.items() if k not in drop and not k.startswith("PQCAD_")}
-    home = tmp_path / "home"
+    home, tmp = tmp_path / "home", fc_tmp(tmp_path)
     home.mkdir(exist_ok=True)
-    env.update(HOME=str(home), PQCAD_CMD=pqcad_cmd(), QTWEBENGINE_DISABLE_SANDBOX="1")
+    tmp.mkdir(exist_ok=True)
+    env.update(HOME=str(home), TMPDIR=str(tmp), PQCAD_CMD=pqcad_cmd(), QTWEBENGINE_DISABLE_SANDBOX="1")
     env.update({k: str(v) for k, v in extra.items()})
     return env
+
+
+def fc_tmp(tmp_path) -> Path:
+    """The TMPDIR :func:`fc_env` gives FreeCAD (and the pqcad it runs)."""
+    return tmp_path / "tmp"
 
 
 def run_fc(argv, env, timeout=120):
@@ -602,7 +609,7 @@ def test_gui_small_cases(tmp_path):
     assert res["remembered_zero"] != "0"
     cancel = res["cancel"]
     assert cancel["code"] == 1 and cancel["message"] == "pqcad cancelled" and res["labels_cancel"] == ["Roof"]
-    assert not [p for p in Path(tempfile.gettempdir()).glob("pqcad-Roof-Face1-*")
+    assert not [p for p in fc_tmp(tmp_path).glob("pqcad-Roof-Face1-*")
                 if p.stat().st_mtime > time.time() - 120]  # the cancelled run left no temp folder
     run = res["run"]
     assert run["code"] == 0, run
