@@ -401,19 +401,22 @@ def roof_height(x, y):
             + 3 * np.exp(-((x - 10) ** 2 + (y - 2) ** 2) / 60) + 2 * (1 - (y / 12) ** 2))
 
 
-def _cli(args, timeout):
-    """``python -m pqcad.cli ARGS``: (exit code or None on timeout, wall seconds, stdout + stderr)."""
+def _cli(args, timeout, cache=None):
+    """``python -m pqcad.cli ARGS``: (exit code or None on timeout, wall seconds, stdout + stderr).
+    ``cache``: the surface cache folder (``PQCAD_CACHE``), None for off."""
+    env = dict(os.environ, PQCAD_CACHE=str(cache) if cache is not None else "off")
     t = time.perf_counter()
     try:
         p = subprocess.run([sys.executable, "-m", "pqcad.cli", *map(str, args)], cwd=ROOT, capture_output=True,
-                           text=True, timeout=timeout)
+                           text=True, timeout=timeout, env=env)
         return p.returncode, time.perf_counter() - t, p.stdout + p.stderr
     except subprocess.TimeoutExpired:
         return None, time.perf_counter() - t, ""
 
 
-def build_roof(tmp, timeout):
-    """The roof surface (STEP, metres) and its 768-quad mesh made with the CLI; returns the paths."""
+def build_roof(tmp, timeout, cache=None):
+    """The roof surface (STEP, metres) and its 768-quad mesh made with the CLI (``cache``: the
+    surface cache the commands use, None for off); returns the paths."""
     from pqcad.cad.io import write_step
     from pqcad.cad.make import bspline_face
     from pqcad.geometry.analytic import interpolated_patch
@@ -422,7 +425,7 @@ def build_roof(tmp, timeout):
     write_step(step, bspline_face(interpolated_patch(roof_height, (-36, 36), (-12, 12), (40, 16))), unit="m")
     for args in (["topology", step, "--panel-size", "1.5", "--layout", "grid", "--levels", "2", "-o", crude],
                  ["subdivide", crude, "--surface", step, "--levels", "2", "-o", sub, "-q"]):
-        code, _, out = _cli(args, timeout)
+        code, _, out = _cli(args, timeout, cache)
         if code != 0:
             raise RuntimeError(f"pqcad {args[0]} failed ({code}): {out.strip()[-400:]}")
     return step, sub
@@ -439,35 +442,41 @@ def _result(path, surface):
 
 
 def command_table(sizes, timeout):
-    """Table 3: the planarize command per method on the largest grid (no surface) and on the roof."""
+    """Table 3: the planarize command per method on the largest grid (no surface) and on the
+    roof, its surface read by the kernel (the surface cache off) and from the cache (warmed
+    by the subdivide command that made the mesh)."""
     from pqcad.cad import load_surface
     from pqcad.mesh.io import read_obj, write_obj
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_planarize_") as d:
         tmp = Path(d)
+        cache = tmp / "cache"
         grid = tmp / "grid.obj"
         V, F = hypar_grid(max(sizes))
         write_obj(grid, V, F, unit="m")
-        step, sub = build_roof(tmp, timeout)
+        step, sub = build_roof(tmp, timeout, cache)
         roof = load_surface(step)
-        cases = [(f"hypar {len(F)}", grid, [], None),
-                 (f"roof {len(read_obj(sub)[1])}", sub, ["--surface", step, "--max-deviation", "1m"], roof)]
-        for name, mesh, extra, surface in cases:
+        nroof = len(read_obj(sub)[1])
+        cases = [(f"hypar {len(F)}", "-", grid, [], None, None),
+                 (f"roof {nroof}", "kernel", sub, ["--surface", step, "--max-deviation", "1m"], roof, None),
+                 (f"roof {nroof}", "cached", sub, ["--surface", step, "--max-deviation", "1m"], roof, cache)]
+        for name, read, mesh, extra, surface, folder in cases:
             for method in METHODS:
                 out = tmp / f"out_{method}.obj"
                 out.unlink(missing_ok=True)
                 code, sec, _ = _cli(["planarize", mesh, *extra, "--tolerance", "1%", "--method", method,
-                                     "-o", out, "-q"], timeout)
+                                     "-o", out, "-q"], timeout, folder)
                 rp, dist = _result(out, surface) if out.exists() else (math.nan, math.nan)
-                rows.append((name, method, code, sec, rp, dist))
-                print(f"  command {name} {method}: exit {code}, {sec:.1f} s", file=sys.stderr, flush=True)
+                rows.append((name, read, method, code, sec, rp, dist))
+                print(f"  command {name} ({read}) {method}: exit {code}, {sec:.1f} s", file=sys.stderr, flush=True)
     print("Table 3. python -m pqcad.cli planarize MESH.obj [--surface S.step --max-deviation 1m] "
-          "--tolerance 1% --method M -o OUT.obj -q (wall seconds, interpreter start included)")
-    print(f"{'mesh':12s} {'method':8s} {'exit':>5s} {'seconds':>8s} {'max rp':>8s} {'max dist':>9s}")
-    for name, method, code, sec, rp, dist in rows:
+          "--tolerance 1% --method M -o OUT.obj -q (wall seconds, interpreter start included); surface: "
+          "read by the kernel (PQCAD_CACHE=off) or from the surface cache")
+    print(f"{'mesh':12s} {'surface':8s} {'method':8s} {'exit':>5s} {'seconds':>8s} {'max rp':>8s} {'max dist':>9s}")
+    for name, read, method, code, sec, rp, dist in rows:
         ex = "time" if code is None else str(code)
-        print(f"{name:12s} {method:8s} {ex:>5s} {sec:8.2f} {100 * rp:7.3f}% "
+        print(f"{name:12s} {read:8s} {method:8s} {ex:>5s} {sec:8.2f} {100 * rp:7.3f}% "
               + (f"{dist:8.3g}m" if math.isfinite(dist) else f"{'-':>9s}"))
 
 

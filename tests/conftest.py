@@ -6,7 +6,8 @@
 - fixtures ``wave_roof`` (the bundled default surface, loaded once) and ``real_dir``;
 - small meshes ``cube()`` and ``mixed()`` (importable: ``from conftest import cube``);
 - ``pqcad_run(*ARGS, cwd=None)``: the command in this process, reported as ``subprocess.run``
-  would (no interpreter start: about 3 s a run saved).
+  would (no interpreter start: about 3 s a run saved);
+- the surface cache off (``PQCAD_CACHE=off``) for every test but its own.
 """
 from __future__ import annotations
 
@@ -21,6 +22,10 @@ from pqcad import mesh
 ROOT = Path(__file__).resolve().parents[1]
 FIX = ROOT / "fixtures"
 REAL = FIX / "real"
+
+# the surface cache (pqcad.pipeline.surface_cache) off: no test writes under ~/.cache, and every
+# command reads its surface as the kernel does; tests/test_surface_cache.py turns it on in a folder of its own
+os.environ["PQCAD_CACHE"] = "off"
 
 
 @pytest.fixture(scope="session")

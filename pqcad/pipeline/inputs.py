@@ -29,18 +29,19 @@ class LoadedMesh:
     foot: object = None  # pqcad.cad.ClosestPoint of V on the surface, when it was computed
 
 
-def read_mesh(src, near: float | None = None) -> LoadedMesh:
+def read_mesh(src, near: float | None = None, kernel: bool = True) -> LoadedMesh:
     """Read ``src`` (:class:`pqcad.pipeline.params.MeshInput`): the OBJ, its declared unit
     (``# unit: mm``, checked against ``src.unit``), the surface; coordinates converted to the
     surface unit. With ``near``, a mesh farther from the surface than ``near`` times its
-    mean edge is refused (wrong surface, face or unit)."""
+    mean edge is refused (wrong surface, face or unit). ``kernel=False``: the surface is
+    only evaluated, so it may come from the surface cache (:meth:`SurfaceRef.load`)."""
     V, F, obj_unit = read_obj(src.mesh, with_unit=True)
     check_coordinates(V, obj_unit or src.unit or "m", src.mesh)
     if src.unit and obj_unit and src.unit != obj_unit:
         raise InputError(f"the OBJ declares unit {obj_unit} ('# unit: {obj_unit}'), --unit says {src.unit}", src.mesh)
     if src.surface is None:
         return LoadedMesh(V, F, None, src.unit or obj_unit or "m")
-    surf = src.surface.load()
+    surf = src.surface.load(kernel=kernel)
     V, note = in_unit(V, obj_unit, surf.unit, src.mesh)
     foot = check_near(src, V, F, surf, near) if near is not None else None
     return LoadedMesh(V, F, surf, surf.unit, note, foot)

@@ -25,7 +25,7 @@ from pqcad.errors import InputError
 from pqcad.fabricate.writers import writer_names
 from pqcad.io_util import check_target
 from pqcad.job import check_outdir
-from pqcad.pipeline import guards
+from pqcad.pipeline import guards, surface_cache
 from pqcad.pipeline.inputs import read_seed_file
 from pqcad.planarize import STRATEGIES
 from pqcad.topology.registry import LAYOUTS, layout_names
@@ -136,14 +136,24 @@ class SurfaceRef:
         """Several faces joined into one design surface (``--face all`` or a list)."""
         return isinstance(self.face, (str, tuple))
 
-    def load(self, progress=None):
+    def load(self, progress=None, kernel: bool = True):
         """The surface, or the compound of several faces (``progress(message)`` hears of each
-        face read, :func:`pqcad.cad.faces.load_compound`), once :attr:`checks` accept it."""
-        from pqcad.cad import load_surface
-        from pqcad.cad.faces import load_compound
+        face read, :func:`pqcad.cad.faces.load_compound`), once :attr:`checks` accept it.
 
-        surf = load_compound(self.path, self.face, progress=progress) if self.several \
-            else load_surface(self.path, self.face)
+        ``kernel=False``: the caller only evaluates the surface (closest points, normals), so
+        one face may come from the surface cache without the kernel
+        (:mod:`pqcad.pipeline.surface_cache`)."""
+        if not self.several and not kernel:
+            surf = surface_cache.load_surface(self.path, self.face)
+        else:
+            from pqcad.cad import load_surface  # the kernel door: only where the kernel is needed
+            from pqcad.cad.faces import load_compound
+
+            if self.several:
+                surf = load_compound(self.path, self.face, progress=progress)
+            else:
+                surf = load_surface(self.path, self.face)
+                surface_cache.remember(self.path, self.face, surf)  # for the next command on it
         for check in self.checks:
             check(surf)
         return surf

@@ -372,7 +372,9 @@ def planarize(p, log=_quiet) -> PlanarizeOutcome:
     # x.NOT-REACHED.obj -o x.obj again: refused only if the target is missed again, as before)
     first = nr if not any(q is not None and same_file(nr, q) for q in protect) else None
     check_set((p.output, first, p.log, p.png), protect, names=("-o", "-o (not reached)", "--log", "--png"))
-    m = read_mesh(p.source, near=NEAR_FRACTION)
+    # the solvers only evaluate the surface (closest points, normals): from the surface cache
+    # when it holds it; control curves and points are the kernel's
+    m = read_mesh(p.source, near=NEAR_FRACTION, kernel=bool(p.source.controls))
     if m.note:
         log(m.note)
     tol = p.tolerance.value(m.unit)

@@ -1,0 +1,147 @@
+"""The surface cache (pqcad.pipeline.surface_cache) and the kernel-free patch it rebuilds
+(pqcad.geometry.patch): the same numbers as the kernel's Surface, real files, and a real
+``pqcad planarize`` that reads its surface without importing OpenCascade."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import FIX, ROOT, pqcad_run
+from pqcad.cad import Surface, load_surface
+from pqcad.geometry.patch import BSplinePatch, patch_arrays, patch_from_arrays
+from pqcad.mesh import metrics
+from pqcad.mesh.io import read_obj
+from pqcad.pipeline import surface_cache
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """The cache on, in a folder of this test's own."""
+    folder = tmp_path / "cache"
+    monkeypatch.setenv(surface_cache.ENV, str(folder))
+    return folder
+
+
+def _probe_points(s, n=400, seed=0):
+    """Points near and off the surface, some beyond its boundary."""
+    rng = np.random.default_rng(seed)
+    u0, u1, v0, v1 = s.bounds
+    uv = np.column_stack([rng.uniform(u0 - 0.1 * (u1 - u0), u1 + 0.1 * (u1 - u0), n),
+                          rng.uniform(v0 - 0.1 * (v1 - v0), v1 + 0.1 * (v1 - v0), n)])
+    uv = np.clip(uv, [u0, v0], [u1, v1])
+    return s.points(uv) + 0.02 * s.size * rng.standard_normal((n, 3)), uv
+
+
+@pytest.mark.parametrize("name", ["wave_roof", "dome_pole", "monkey_saddle"])
+def test_patch_gives_the_surfaces_numbers(name):
+    s = load_surface(FIX / f"{name}.step")
+    p = patch_from_arrays(patch_arrays(s))
+    assert type(p) is BSplinePatch and not isinstance(p, Surface)
+    assert (p.unit, p.name, p.size, p.bounds, p.sign, p.trimmed) == (s.unit, s.name, s.size, s.bounds, s.sign,
+                                                                      s.trimmed)
+    P, uv = _probe_points(s)
+    tol = 1e-12 * s.size
+    a, b = s.closest_point(P), p.closest_point(P)
+    np.testing.assert_allclose(b.points, a.points, atol=tol)
+    np.testing.assert_allclose(b.distance, a.distance, atol=tol)
+    warm_a, warm_b = s.closest_point(P, uv0=a.uv), p.closest_point(P, uv0=b.uv)
+    np.testing.assert_allclose(warm_b.points, warm_a.points, atol=tol)
+    ok = np.isfinite(s.normals(uv)).all(axis=1)  # NaN at a pole
+    np.testing.assert_allclose(p.normals(uv)[ok], s.normals(uv)[ok], atol=1e-12)
+    np.testing.assert_allclose(p.curvature(uv).k1[ok], s.curvature(uv).k1[ok], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(p.area, s.area, rtol=1e-12)
+    for la, lb in zip(s.boundary_loops, p.boundary_loops):
+        np.testing.assert_array_equal(la, lb)
+    # the patch's boundary points (on the sampled edges: chords no longer than size / 2000)
+    # agree with the kernel's on the exact edges within the chords' sagitta
+    q, _, d = p.closest_boundary_point(P[:50])
+    q0, _, d0 = s.closest_boundary_point(P[:50])
+    assert np.max(np.abs(d - d0)) < 1e-5 * s.size and np.max(np.linalg.norm(q - q0, axis=1)) < 1e-3 * s.size
+
+
+def test_cache_round_trip_and_keys(cache, tmp_path):
+    f = tmp_path / "roof.step"
+    shutil.copy(FIX / "wave_roof.step", f)
+    first = surface_cache.load_surface(f)
+    assert isinstance(first, Surface)  # a miss: the kernel's read, stored
+    (entry,) = cache.iterdir()
+    assert entry.name == surface_cache.entry_name(f, None) and entry.suffix == ".npz"
+    again = surface_cache.load_surface(f)
+    assert type(again) is BSplinePatch and again.name == first.name and again.size == first.size
+    # the key is the file's content: another surface under the same name is read again
+    shutil.copy(FIX / "hyperbolic_paraboloid.step", f)
+    other = surface_cache.load_surface(f)
+    assert isinstance(other, Surface) and abs(other.size - first.size) > 1.0
+    assert len(list(cache.iterdir())) == 2
+    # a face asked for by index is its own entry
+    surface_cache.load_surface(f, 0)
+    assert len(list(cache.iterdir())) == 3
+
+
+def test_trimmed_faces_are_not_stored(cache):
+    s = surface_cache.load_surface(FIX / "court_roof.step")
+    assert s.trimmed and isinstance(s, Surface)
+    assert not cache.exists() or not list(cache.iterdir())
+    assert isinstance(surface_cache.load_surface(FIX / "court_roof.step"), Surface)
+
+
+def test_damaged_entry_is_read_again(cache):
+    f = FIX / "wave_roof.step"
+    cache.mkdir()
+    entry = cache / surface_cache.entry_name(f, None)
+    entry.write_bytes(b"not an npz file")
+    s = surface_cache.load_surface(f)
+    assert isinstance(s, Surface)
+    assert type(surface_cache.load_surface(f)) is BSplinePatch  # replaced by a good entry
+    assert [p.name for p in cache.iterdir()] == [entry.name]  # no temporary left
+
+
+def test_unwritable_or_off(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    monkeypatch.setenv(surface_cache.ENV, str(blocker / "cache"))  # a folder under a file: cannot exist
+    assert isinstance(surface_cache.load_surface(FIX / "wave_roof.step"), Surface)
+    monkeypatch.setenv(surface_cache.ENV, "off")
+    assert surface_cache.cache_dir() is None
+    assert isinstance(surface_cache.load_surface(FIX / "wave_roof.step"), Surface)
+    assert list(tmp_path.iterdir()) == [blocker]
+
+
+def _mesh(tmp_path):
+    """A subdivided grid on the wave roof, made by the CLI (the cache on: subdivide stores it)."""
+    crude, sub = tmp_path / "crude.obj", tmp_path / "sub.obj"
+    step = FIX / "wave_roof.step"
+    for args in (["topology", step, "--panel-size", "6m", "--layout", "grid", "-o", crude],
+                 ["subdivide", crude, "--surface", step, "--levels", "1", "-o", sub, "-q"]):
+        r = pqcad_run(*args)
+        assert r.returncode == 0, r.stderr
+    return step, sub
+
+
+def test_planarize_reads_the_cached_surface_without_the_kernel(cache, tmp_path):
+    step, sub = _mesh(tmp_path)
+    assert [p.name for p in cache.iterdir()] == [surface_cache.entry_name(step, None)]
+    out_cached, out_kernel = tmp_path / "cached.obj", tmp_path / "kernel.obj"
+    args = ["planarize", str(sub), "--surface", str(step), "--tolerance", "1%", "-q"]
+    code = ("import json, sys\nfrom pqcad.cli import main\n"
+            f"rc = main({json.dumps(args + ['-o', str(out_cached)])})\n"
+            "print(json.dumps({'rc': rc, 'ocp': any(m == 'OCP' or m.startswith('OCP.') for m in sys.modules)}))")
+    env = dict(os.environ, **{surface_cache.ENV: str(cache)})
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    assert res == {"rc": 0, "ocp": False}, p.stderr
+    os.environ[surface_cache.ENV] = "off"  # the same command through the kernel (monkeypatch puts it back)
+    r = pqcad_run(*args, "-o", out_kernel)
+    assert r.returncode == 0, r.stderr
+    s = load_surface(step)
+    (Va, F), (Vb, _) = read_obj(out_cached)[:2], read_obj(out_kernel)[:2]
+    rp_a, rp_b = metrics.relative_planarity(Va, F).max(), metrics.relative_planarity(Vb, F).max()
+    assert rp_a <= 0.01 and abs(rp_a - rp_b) < 1e-6
+    da, db = s.closest_point(Va).distance.max(), s.closest_point(Vb).distance.max()
+    assert abs(da - db) < 1e-6 * s.size
