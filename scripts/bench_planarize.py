@@ -45,7 +45,10 @@ dr, shapeup; ``--tolerance 1%``) on the largest grid of ``--sizes`` written as O
 surface) and on a 768-quad wavy roof (72 m x 24 m, waves along x and a dome) with its
 surface (``--max-deviation 1m``), built with the CLI's topology and subdivide commands in a
 temporary directory: exit code, seconds, and the final max rp and max distance to the
-surface read back from the written OBJ.
+surface read back from the written OBJ. The roof's commands run twice: the surface read by
+the kernel (``PQCAD_CACHE=off``) and from the surface cache (``pqcad.pipeline.surface_cache``,
+warmed by the commands that built the mesh); the subdivide command is timed the same way.
+Run it with bytecode caching on (not ``PYTHONDONTWRITEBYTECODE``), as an installed pqcad runs.
 """
 from __future__ import annotations
 
@@ -461,6 +464,13 @@ def command_table(sizes, timeout):
         cases = [(f"hypar {len(F)}", "-", grid, [], None, None),
                  (f"roof {nroof}", "kernel", sub, ["--surface", step, "--max-deviation", "1m"], roof, None),
                  (f"roof {nroof}", "cached", sub, ["--surface", step, "--max-deviation", "1m"], roof, cache)]
+        crude = tmp / "crude.obj"
+        for read, folder in (("kernel", None), ("cached", cache)):  # step 3's command beside step 4's
+            out = tmp / f"sub_{read}.obj"
+            code, sec, _ = _cli(["subdivide", crude, "--surface", step, "--levels", "2", "-o", out, "-q"], timeout,
+                                folder)
+            rp, dist = _result(out, roof) if out.exists() else (math.nan, math.nan)
+            rows.append((f"crude {len(read_obj(crude)[1])}", read, "subdiv.", code, sec, rp, dist))
         for name, read, mesh, extra, surface, folder in cases:
             for method in METHODS:
                 out = tmp / f"out_{method}.obj"

@@ -58,11 +58,18 @@ def test_patch_gives_the_surfaces_numbers(name):
     np.testing.assert_allclose(p.area, s.area, rtol=1e-12)
     for la, lb in zip(s.boundary_loops, p.boundary_loops):
         np.testing.assert_array_equal(la, lb)
-    # the patch's boundary points (on the sampled edges: chords no longer than size / 2000)
-    # agree with the kernel's on the exact edges within the chords' sagitta
-    q, _, d = p.closest_boundary_point(P[:50])
+    # boundary points: the same, and the nearest points of the edges (every edge of these
+    # untrimmed faces a parameter line): never farther than a dense sampling of the B-spline's sides
+    q, buv, d = p.closest_boundary_point(P[:50])
     q0, _, d0 = s.closest_boundary_point(P[:50])
-    assert np.max(np.abs(d - d0)) < 1e-5 * s.size and np.max(np.linalg.norm(q - q0, axis=1)) < 1e-3 * s.size
+    np.testing.assert_allclose(d, d0, atol=tol)
+    np.testing.assert_allclose(p.points(buv), q, atol=tol)
+    u0, u1, v0, v1 = s.bounds
+    t = np.linspace(0.0, 1.0, 20001)
+    sides = np.concatenate([s.points(np.column_stack([u0 + (u1 - u0) * t, np.full_like(t, v)])) for v in (v0, v1)]
+                           + [s.points(np.column_stack([np.full_like(t, u), v0 + (v1 - v0) * t])) for u in (u0, u1)])
+    dense = np.min(np.linalg.norm(P[:50, None, :] - sides[None], axis=2), axis=1)
+    assert np.all(d <= dense + tol) and np.all(d >= dense - 1e-6 * s.size)
 
 
 def test_cache_round_trip_and_keys(cache, tmp_path):
@@ -124,18 +131,42 @@ def _mesh(tmp_path):
     return step, sub
 
 
+def _in_fresh_python(args, cache):
+    """``pqcad ARGS`` in a new interpreter with the cache at ``cache``: (exit code, whether
+    any OCP module was imported, stderr)."""
+    code = ("import json, sys\nfrom pqcad.cli import main\n"
+            f"rc = main({json.dumps([str(a) for a in args])})\n"
+            "print(json.dumps({'rc': rc, 'ocp': any(m == 'OCP' or m.startswith('OCP.') for m in sys.modules)}))")
+    env = dict(os.environ, **{surface_cache.ENV: str(cache)})
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    return res["rc"], res["ocp"], p.stderr
+
+
+def test_subdivide_reads_the_cached_surface_without_the_kernel(cache, tmp_path):
+    step, crude = FIX / "wave_roof.step", tmp_path / "crude.obj"
+    r = pqcad_run("topology", step, "--panel-size", "6m", "--layout", "grid", "-o", crude)  # stores the surface
+    assert r.returncode == 0, r.stderr
+    args = ["subdivide", crude, "--surface", step, "--levels", "2", "-q"]
+    rc, ocp, err = _in_fresh_python(args + ["-o", tmp_path / "cached.obj"], cache)
+    assert (rc, ocp) == (0, False), err
+    os.environ[surface_cache.ENV] = "off"  # the kernel's run (monkeypatch puts the variable back)
+    r = pqcad_run(*args, "-o", tmp_path / "kernel.obj")
+    assert r.returncode == 0, r.stderr
+    (Va, Fa), (Vb, Fb) = read_obj(tmp_path / "cached.obj")[:2], read_obj(tmp_path / "kernel.obj")[:2]
+    s = load_surface(step)
+    np.testing.assert_array_equal(Fa, Fb)
+    np.testing.assert_allclose(Va, Vb, atol=1e-9 * s.size)
+    assert s.closest_point(Va).distance.max() < 1e-8 * s.size  # on the surface (and its boundary)
+
+
 def test_planarize_reads_the_cached_surface_without_the_kernel(cache, tmp_path):
     step, sub = _mesh(tmp_path)
     assert [p.name for p in cache.iterdir()] == [surface_cache.entry_name(step, None)]
     out_cached, out_kernel = tmp_path / "cached.obj", tmp_path / "kernel.obj"
     args = ["planarize", str(sub), "--surface", str(step), "--tolerance", "1%", "-q"]
-    code = ("import json, sys\nfrom pqcad.cli import main\n"
-            f"rc = main({json.dumps(args + ['-o', str(out_cached)])})\n"
-            "print(json.dumps({'rc': rc, 'ocp': any(m == 'OCP' or m.startswith('OCP.') for m in sys.modules)}))")
-    env = dict(os.environ, **{surface_cache.ENV: str(cache)})
-    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    res = json.loads(p.stdout.strip().splitlines()[-1])
-    assert res == {"rc": 0, "ocp": False}, p.stderr
+    rc, ocp, err = _in_fresh_python(args + ["-o", out_cached], cache)
+    assert (rc, ocp) == (0, False), err
     os.environ[surface_cache.ENV] = "off"  # the same command through the kernel (monkeypatch puts it back)
     r = pqcad_run(*args, "-o", out_kernel)
     assert r.returncode == 0, r.stderr

@@ -233,12 +233,16 @@ class Surface(BSplinePatch):
                 "angle_deg": np.array(angs), "wire": np.array(wires, int)}
 
     def closest_boundary_point(self, P):
-        """Closest points on the face's boundary edges.
+        """Closest points on the face's boundary edges: OpenCascade's local search on the exact
+        edge from the nearest sample, or, where every edge runs along a parameter line (an
+        untrimmed face), the patch's Newton on the B-spline (:class:`BSplinePatch`).
 
         Returns
         -------
         points (N, 3), uv (N, 2), distance (N,)
         """
+        if self._iso_edges is not None:  # every edge along a parameter line: Newton on the B-spline
+            return super().closest_boundary_point(P)
         P = np.asarray(P, float).reshape(-1, 3)
         tree, edges, owner, par = self._boundary_tree
         _, idx = tree.query(P)

@@ -396,29 +396,72 @@ class BSplinePatch:
             out |= ~self.contains(uv)
         return out
 
+    @cached_property
+    def _iso_edges(self):
+        """Per non-degenerated boundary edge that runs along a parameter line (every edge of
+        an untrimmed face): the parameter box of that line ``(u0, u1, v0, v1)`` (one pair
+        equal), a KD-tree of its samples and their ``uv``; None when some edge does not."""
+        u0, u1, v0, v1 = self.bounds
+        eu, ev = 1e-12 * max(u1 - u0, 1e-300), 1e-12 * max(v1 - v0, 1e-300)
+        out = []
+        for e in self.boundary_edges:
+            if e.degenerated:
+                continue
+            lo, hi = e.uv.min(axis=0), e.uv.max(axis=0)
+            if hi[0] - lo[0] <= eu:
+                box = (float(e.uv[0, 0]),) * 2 + (float(lo[1]), float(hi[1]))
+            elif hi[1] - lo[1] <= ev:
+                box = (float(lo[0]), float(hi[0])) + (float(e.uv[0, 1]),) * 2
+            else:
+                return None
+            out.append((box, cKDTree(e.points), e.uv))
+        return out or None
+
     def closest_boundary_point(self, P):
-        """Closest points on the sampled boundary (the nearest point of the edges' polylines,
-        its ``uv`` interpolated): exact to the sampling (no chord longer than size / 2000).
-        :class:`pqcad.cad.Surface` refines them on the exact edges.
+        """Closest points on the face's boundary edges.
+
+        Where every edge runs along a parameter line (an untrimmed face), exact: Newton on
+        each edge's line of the B-spline (:func:`project_newton` in the line's box) from its
+        nearest sample, the nearest foot kept. Otherwise the nearest point of the edges'
+        sampled polylines (chords no longer than size / 2000), its ``uv`` interpolated;
+        :class:`pqcad.cad.Surface` projects those faces' points on the exact edges.
 
         Returns
         -------
         points (N, 3), uv (N, 2), distance (N,)
         """
         P = np.asarray(P, float).reshape(-1, 3)
+        iso = self._iso_edges
+        if iso is None:
+            return self._closest_sampled_boundary(P)
+        best = np.full(len(P), np.inf)
+        pts, uv = np.empty_like(P), np.empty((len(P), 2))
+        tol = 1e-12 * self.size
+        for box, tree, euv in iso:
+            _, k = tree.query(P)
+            x = project_newton(self.data, P, euv[k], box, tol, 40)
+            S = self.points(x)
+            d = np.linalg.norm(S - P, axis=1)
+            better = d < best
+            best[better], pts[better], uv[better] = d[better], S[better], x[better]
+        return pts, uv, best
+
+    def _closest_sampled_boundary(self, P):
+        """:meth:`closest_boundary_point` on the sampled polylines of the edges."""
         edges = [e for e in self.boundary_edges if not e.degenerated]
         A = np.concatenate([e.points[:-1] for e in edges])
         B = np.concatenate([e.points[1:] for e in edges])
         UA = np.concatenate([e.uv[:-1] for e in edges])
         UB = np.concatenate([e.uv[1:] for e in edges])
-        tree, _, _, _ = self._boundary_tree
+        first = np.cumsum([0] + [len(e.points) - 1 for e in edges[:-1]])
+        # the segment starting at each sample of _boundary_tree (an edge's last sample: its last segment)
+        seg_of = np.concatenate([o + np.minimum(np.arange(len(e.points)), len(e.points) - 2)
+                                 for e, o in zip(edges, first)])
+        tree = self._boundary_tree[0]
         _, idx = tree.query(P, k=min(8, len(tree.data)))
-        idx = np.atleast_2d(idx)
+        idx = np.asarray(idx).reshape(len(P), -1)
         best = np.full(len(P), np.inf)
         pts, uv = np.empty_like(P), np.empty((len(P), 2))
-        seg_of = np.minimum(np.concatenate([np.arange(len(e.points)) + o for e, o in
-                                            zip(edges, np.cumsum([0] + [len(e.points) - 1 for e in edges[:-1]]))]),
-                            len(A) - 1)
         for j in range(idx.shape[1]):
             for shift in (0, -1):
                 s = np.clip(seg_of[idx[:, j]] + shift, 0, len(A) - 1)

@@ -281,8 +281,9 @@ def _face_rows(F):
 
 
 def _vertex_rows(V, prefix):
-    for x, y, z in V.tolist():
-        yield f"{prefix}{x!r} {y!r} {z!r}\n"
+    """The vertex lines of ``V (n, 3)`` (shortest round-trip reprs), one string per vertex:
+    one ``str.format`` over the columns (a third faster than a generator of f-strings)."""
+    return map((prefix.replace("{", "{{").replace("}", "}}") + "{!r} {!r} {!r}\n").format, *np.asarray(V).T.tolist())
 
 
 def write_obj(path, V, F, header=None, protect=None, unit=None):

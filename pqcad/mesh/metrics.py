@@ -145,15 +145,7 @@ def absolute_planarity(V, F):
         (thesis eq. 2.4, all four choices of reference plane). Triangles: 0. Faces with
         more than 4 vertices: largest distance of a vertex to the least-squares plane.
     """
-    V, F = _vertices(V), _faces(F)
-    s = face_sizes(F)
-    ap = np.zeros(F.shape[0])
-    q, P = _quad_points(V, F, s)
-    if len(q):
-        ap[q] = _quad_corner_distances(P).max(axis=1)
-    for idx, _, d in _polygon_plane_distances(V, F, s, s > 4):
-        ap[idx] = d.max(axis=1)
-    return ap
+    return planarities(V, F)[0]
 
 
 def relative_planarity(V, F):
@@ -177,20 +169,38 @@ def relative_planarity(V, F):
         collinear (within ``_NEAR_STRAIGHT``, about 2.9 deg: their plane is no reference)
         counts 0; the other corners measure the quad.
     """
+    return planarities(V, F)[1]
+
+
+def planarities(V, F):
+    """:func:`absolute_planarity` and :func:`relative_planarity` of each face from one pass
+    over the corners (what a report that prints both needs).
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, k) int array
+
+    Returns
+    -------
+    ap, rp : (m,) float64 each
+    """
     V, F = _vertices(V), _faces(F)
     s = face_sizes(F)
-    rp = np.zeros(F.shape[0])
+    ap, rp = np.zeros(F.shape[0]), np.zeros(F.shape[0])
     q, P = _quad_points(V, F, s)
     if len(q):
         d = _quad_corner_distances(P)
+        ap[q] = d.max(axis=1)
         d02 = np.linalg.norm(P[:, 2] - P[:, 0], axis=1)
         d13 = np.linalg.norm(P[:, 3] - P[:, 1], axis=1)
         diag = np.stack([d02, d13, d02, d13], axis=1)
         rp[q] = np.divide(d, diag, out=np.zeros_like(d), where=diag > 0).max(axis=1)
     for idx, Pk, d in _polygon_plane_distances(V, F, s, s > 4):
+        ap[idx] = d.max(axis=1)
         chord = np.linalg.norm(Pk[:, :, None, :] - Pk[:, None, :, :], axis=-1).max(axis=2)
         rp[idx] = np.divide(d, chord, out=np.zeros_like(d), where=chord > 0).max(axis=1)
-    return rp
+    return ap, rp
 
 
 def diagonal_planarity(V, F):
@@ -561,8 +571,9 @@ def planarity_report(V, F, V_ref=None, surface_distance=None):
     s = face_sizes(F)
     poly, quad = s >= 4, s == 4
     rel_d, abs_d = diagonal_planarity(V, F)
-    metrics = {"absolute_planarity": summary(absolute_planarity(V, F)[poly]),
-               "relative_planarity": summary(relative_planarity(V, F)[poly]),
+    ap, rp = planarities(V, F)
+    metrics = {"absolute_planarity": summary(ap[poly]),
+               "relative_planarity": summary(rp[poly]),
                "diagonal_planarity_absolute": summary(abs_d[quad]),
                "diagonal_planarity_relative": summary(rel_d[quad])}
     if V_ref is not None:

@@ -323,7 +323,9 @@ def subdivide(p, log=_quiet) -> SubdivideResult:
     t0 = time.perf_counter()
     src = p.source
     check_set([p.output], src.inputs, names=["-o"])  # before any work
-    m = read_mesh(src, near=NEAR_FRACTION)
+    # the subdivision only evaluates the surface (closest points on it and on its boundary):
+    # from the surface cache when it holds it; control curves and points are the kernel's
+    m = read_mesh(src, near=NEAR_FRACTION, kernel=bool(src.controls))
     if m.note:
         log(m.note)
     warnings = [w for w in [levels_warning(src.mesh, p.levels)] if w]

@@ -41,9 +41,12 @@ def onto_surface(mesh, surface=None, levels: int = 2, smooth=None, naked: str = 
     ctrl = list(controls)
     attrs = None
     if surface is not None:
-        from pqcad.cad import as_surface
+        if hasattr(surface, "closest_point"):  # a Surface, a compound or a kernel-free patch
+            s = surface
+        else:  # a path or a kernel face: the kernel door
+            from pqcad.cad import as_surface
 
-        s = as_surface(surface)
+            s = as_surface(surface)
         base = default_controls(s, boundary=on_boundary) if on_surface else []
         ctrl = base + ctrl
         uv0 = mesh.uv if isinstance(mesh, Mesh) and mesh.uv is not None else s.closest_point(V).uv
