@@ -11,9 +11,11 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from conftest import FIX, ROOT, pqcad_run
 from pqcad.cad import Surface, load_surface
+from pqcad.geometry import bspline
 from pqcad.geometry.patch import BSplinePatch, patch_arrays, patch_from_arrays
 from pqcad.mesh import metrics
 from pqcad.mesh.io import read_obj
@@ -91,11 +93,35 @@ def test_cache_round_trip_and_keys(cache, tmp_path):
     assert len(list(cache.iterdir())) == 3
 
 
-def test_trimmed_faces_are_not_stored(cache):
-    s = surface_cache.load_surface(FIX / "court_roof.step")
+@pytest.mark.parametrize("path, face", [(FIX / "court_roof.step", None), (FIX / "trimmed_freeform.step", None),
+                                        (ROOT / "fixtures" / "real" / "neumannkelvin_optiwise_hull.step", 3)])
+def test_trimmed_faces_are_kept_with_their_pcurves(cache, path, face):
+    s = surface_cache.load_surface(path, face)
     assert s.trimmed and isinstance(s, Surface)
-    assert not cache.exists() or not list(cache.iterdir())
-    assert isinstance(surface_cache.load_surface(FIX / "court_roof.step"), Surface)
+    p = surface_cache.load_surface(path, face)
+    assert type(p) is BSplinePatch and p.trimmed and p.exact_edges
+    P, _ = _probe_points(s, n=600, seed=3)
+    a, b = s.closest_point(P), p.closest_point(P)
+    assert a.on_boundary.sum() > 50  # the probe reaches the trims
+    # the patch's feet on the boundary lie on its edges' pcurves (S(c(t))), the kernel's on the
+    # 3D edges; a file's two can disagree (the OptiWISE hull's by up to 0.34 m): the patch is
+    # never farther off than the kernel by more than that, the same inside the trims
+    edges = [e for e in p.boundary_edges if not e.degenerated]
+    gap = max(float(np.linalg.norm(p.points(e.uv) - e.points, axis=1).max()) for e in edges)
+    tol = 1e-6 * s.size
+    assert np.all(b.distance <= a.distance + gap + tol)
+    inside = ~a.on_boundary & ~b.on_boundary
+    np.testing.assert_allclose(b.distance[inside], a.distance[inside], atol=1e-9 * s.size)
+    q, quv, d = p.closest_boundary_point(P)
+    np.testing.assert_allclose(p.points(quv), q, atol=1e-12 * s.size)  # feet on S(c(t)): uv and point agree
+    assert np.all(d <= s.closest_boundary_point(P)[2] + gap + tol)
+    # against an independent computation: the nearest of 20,001 points of S(c(t)) per edge
+    dense = np.full(len(P), np.inf)
+    for e in edges:
+        t = np.linspace(min(e.t0, e.t1), max(e.t0, e.t1), 20001)
+        S = p.points(bspline.curve_evaluate(e.pcurve_data, t)[0])
+        dense = np.minimum(dense, cKDTree(S).query(P)[0])
+    assert np.all(d <= dense + 1e-9 * s.size) and np.all(d >= dense - tol)
 
 
 def test_damaged_entry_is_read_again(cache):

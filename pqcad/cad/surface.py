@@ -26,6 +26,7 @@ from OCP.Geom import Geom_BSplineSurface, Geom_RectangularTrimmedSurface
 from OCP.GeomLProp import GeomLProp_SLProps
 from OCP.gp import gp_Dir, gp_Pnt, gp_Vec
 from OCP.TColStd import TColStd_Array1OfReal
+from OCP.GeomAbs import GeomAbs_BezierCurve, GeomAbs_BSplineCurve, GeomAbs_Line
 from OCP.TopAbs import TopAbs_REVERSED, TopAbs_WIRE
 from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS
@@ -197,7 +198,8 @@ class Surface(BSplinePatch):
                     pts = self.points(uv)
                 else:
                     pts = np.array([(p.X(), p.Y(), p.Z()) for p in (c3.Value(float(t)) for t in ts)])
-                out.append(BoundaryEdge(wi, t0, t1, rev, degen, ts, pts, uv, curve=c3, pcurve=pc))
+                pdata = None if degen else _pcurve_data(pc, t0, t1, ts, uv)
+                out.append(BoundaryEdge(wi, t0, t1, rev, degen, ts, pts, uv, pdata, curve=c3, pcurve=pc))
                 wexp.Next()
             _chain_uv([e for e in out if e.wire == wi])
         if not out:
@@ -263,6 +265,44 @@ class Surface(BSplinePatch):
             w = e.pcurve.Value(t)
             uv[i] = (w.X(), w.Y())
         return pts, uv, np.linalg.norm(P - pts, axis=1)
+
+
+def _pcurve_data(pc, t0, t1, ts, uv):
+    """An edge's pcurve (``BRepAdaptor_Curve2d``) as :class:`~pqcad.geometry.bspline.BSplineCurveData`
+    in the edge's own parameter, checked on the samples ``ts``, ``uv``; None for a conic or
+    another curve whose B-spline would take another parameter."""
+    kind = pc.GetType()
+    if kind == GeomAbs_Line:
+        a, b = pc.Value(float(t0)), pc.Value(float(t1))
+        data = bspline.BSplineCurveData(1, np.array([t0, t0, t1, t1], float),
+                                        np.array([[a.X(), a.Y()], [b.X(), b.Y()]]))
+    elif kind in (GeomAbs_BSplineCurve, GeomAbs_BezierCurve):
+        c = pc.BSpline() if kind == GeomAbs_BSplineCurve else None
+        if c is None:
+            bz = pc.Bezier()
+            n = bz.NbPoles()
+            poles = np.array([(bz.Pole(i).X(), bz.Pole(i).Y()) for i in range(1, n + 1)])
+            w = np.array([bz.Weight(i) for i in range(1, n + 1)]) if bz.IsRational() else None
+            data = bspline.BSplineCurveData(n - 1, np.r_[np.zeros(n), np.ones(n)], poles, w)
+        else:
+            c = c.Copy()
+            if c.IsPeriodic():
+                c.SetNotPeriodic()
+            n, p = c.NbPoles(), c.Degree()
+            ks = TColStd_Array1OfReal(1, n + p + 1)
+            c.KnotSequence(ks)
+            poles = np.array([(c.Pole(i).X(), c.Pole(i).Y()) for i in range(1, n + 1)])
+            w = np.array([c.Weight(i) for i in range(1, n + 1)]) if c.IsRational() else None
+            data = bspline.BSplineCurveData(p, np.array([ks.Value(i) for i in range(1, n + p + 2)]), poles, w)
+    else:
+        return None
+    lo, hi = data.domain
+    if lo > min(t0, t1) + 1e-12 * abs(t1 - t0) or hi < max(t0, t1) - 1e-12 * abs(t1 - t0):
+        return None
+    scale = max(float(np.ptp(uv, axis=0).max()), 1e-300)
+    if np.max(np.abs(bspline.curve_evaluate(data, ts)[0] - uv)) > 1e-9 * max(scale, 1.0):
+        return None  # another parameter than the edge's
+    return data
 
 
 def _chain_uv(edges) -> None:

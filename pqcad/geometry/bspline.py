@@ -297,6 +297,45 @@ def evaluate(data: BSplineSurfaceData, u, v, nd: int = 0):
     return out
 
 
+@dataclass(frozen=True)
+class BSplineCurveData:
+    """Plain-array description of a (rational) B-spline curve, e.g. an edge's pcurve in a
+    face's parameter plane (``poles (k, 2)``)."""
+
+    degree: int
+    knots: np.ndarray
+    poles: np.ndarray  # (k, dim)
+    weights: np.ndarray | None = None
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        return float(self.knots[self.degree]), float(self.knots[-self.degree - 1])
+
+
+def curve_evaluate(c: BSplineCurveData, t, nd: int = 0) -> list:
+    """Points and derivatives of a B-spline curve at parameters ``t (N,)`` (clamped to its
+    domain): ``[C, C', C'']`` up to ``nd`` (each ``(N, dim)``); rational curves by the
+    quotient rule."""
+    t = np.atleast_1d(np.asarray(t, float)).ravel()
+    t0, t1 = c.domain
+    t = np.minimum(np.maximum(t, t0), t1)
+    p = c.degree
+    span = find_span(c.knots, p, t)
+    N = basis_derivatives(c.knots, p, span, t, nd)  # (N, nd + 1, p + 1)
+    idx = span[:, None] - p + np.arange(p + 1)[None, :]
+    P = c.poles if c.weights is None else np.concatenate([c.poles * c.weights[:, None], c.weights[:, None]], 1)
+    A = [np.einsum("ni,nid->nd", N[:, k, :], P[idx]) for k in range(nd + 1)]
+    if c.weights is None:
+        return A
+    w, a = [x[:, -1:] for x in A], [x[:, :-1] for x in A]
+    out = [a[0] / w[0]]
+    if nd >= 1:
+        out.append((a[1] - w[1] * out[0]) / w[0])
+    if nd >= 2:
+        out.append((a[2] - 2 * w[1] * out[1] - w[2] * out[0]) / w[0])
+    return out
+
+
 def collocation_matrix(knots, degree, t):
     """Dense matrix ``B[i, j] = N_j(t_i)`` of B-spline basis values (for fitting)."""
     t = np.asarray(t, float)

@@ -25,7 +25,7 @@ from pqcad.geometry.differential import (
     Curvature, cross, curvature_from_derivatives, frame_to_uv, project_newton, shape_operator)
 
 #: the version of :func:`patch_arrays`' layout: a cache written by another version is not read
-ARRAYS_VERSION = 1
+ARRAYS_VERSION = 2
 
 
 @dataclass
@@ -51,6 +51,9 @@ class EdgeSamples:
     params: np.ndarray  # (k,) samples in wire order
     points: np.ndarray  # (k, 3)
     uv: np.ndarray  # (k, 2)
+    #: the edge's pcurve as a B-spline in the same parameter as ``params`` (None: a degenerated
+    #: edge, or a pcurve that is not a line, a Bezier or a B-spline)
+    pcurve_data: object = None
 
 
 def _polygon_area(uv):
@@ -433,6 +436,8 @@ class BSplinePatch:
         P = np.asarray(P, float).reshape(-1, 3)
         iso = self._iso_edges
         if iso is None:
+            if self.exact_edges:
+                return self._closest_pcurve_point(P)
             return self._closest_sampled_boundary(P)
         best = np.full(len(P), np.inf)
         pts, uv = np.empty_like(P), np.empty((len(P), 2))
@@ -445,6 +450,77 @@ class BSplinePatch:
             better = d < best
             best[better], pts[better], uv[better] = d[better], S[better], x[better]
         return pts, uv, best
+
+    @property
+    def exact_edges(self) -> bool:
+        """Every non-degenerated edge runs along a parameter line or has its pcurve's
+        B-spline: the boundary's closest points are exact without the kernel."""
+        return self._iso_edges is not None or all(e.pcurve_data is not None for e in self.boundary_edges
+                                                  if not e.degenerated)
+
+    def _closest_pcurve_point(self, P, candidates: int = 4, iters: int = 30):
+        """:meth:`closest_boundary_point` on the edges' pcurves: Newton on ``|S(c(t)) - P|^2``
+        in the edge parameter ``t`` from each of the ``candidates`` nearest boundary samples
+        (so a foot beyond an edge's end is found on the next edge), the nearest foot kept."""
+        tree, edges, owner, par = self._pcurve_tree
+        _, idx = tree.query(P, k=min(candidates, len(tree.data)))
+        idx = np.asarray(idx).reshape(len(P), -1)
+        best = np.full(len(P), np.inf)
+        pts, uv = np.empty_like(P), np.empty((len(P), 2))
+        own = owner[idx]  # the edge of each candidate sample
+        for j in range(idx.shape[1]):
+            # a candidate on an edge an earlier one tried leads to the same foot: skipped
+            new = np.all(own[:, :j] != own[:, j:j + 1], axis=1) if j else np.ones(len(P), bool)
+            for ei in np.unique(own[new, j]):
+                rows = np.flatnonzero(new & (own[:, j] == ei))
+                e = edges[ei]
+                x, S = self._pcurve_newton(e, P[rows], par[idx[rows, j]], iters)
+                d = np.linalg.norm(S - P[rows], axis=1)
+                better = d < best[rows]
+                r = rows[better]
+                best[r], pts[r], uv[r] = d[better], S[better], x[better]
+        return pts, uv, best
+
+    @cached_property
+    def _pcurve_tree(self):
+        """As :attr:`_boundary_tree`, over the samples' surface points ``S(uv)`` (where a file's
+        pcurve and 3D edge disagree, its pcurve's points are the ones on the surface)."""
+        _, edges, owner, par = self._boundary_tree
+        return cKDTree(self.points(self._boundary_uv)), edges, owner, par
+
+    def _pcurve_newton(self, e, P, t, iters):
+        """Feet ``(uv (N, 2), points (N, 3))`` of ``P`` on edge ``e`` (its pcurve), from ``t (N,)``."""
+        lo, hi = min(e.t0, e.t1), max(e.t0, e.t1)
+        t = np.clip(np.asarray(t, float), lo, hi)
+        tol = 1e-13 * self.size
+        reach = 4.0 * (hi - lo) / max(len(e.params) - 1, 1)
+        c0 = bspline.curve_evaluate(e.pcurve_data, t)[0]
+        S0 = self.points(c0)
+        act = np.arange(len(t))  # the points still moving
+        for _ in range(iters):
+            if act.size == 0:
+                break
+            c, c1, c2 = bspline.curve_evaluate(e.pcurve_data, t[act], 2)
+            d = self.evaluate(c, 2)
+            St = d["Su"] * c1[:, :1] + d["Sv"] * c1[:, 1:]
+            Stt = (d["Suu"] * c1[:, :1] ** 2 + 2 * d["Suv"] * (c1[:, :1] * c1[:, 1:]) + d["Svv"] * c1[:, 1:] ** 2
+                   + d["Su"] * c2[:, :1] + d["Sv"] * c2[:, 1:])
+            r = d["S"] - P[act]
+            g = np.einsum("ij,ij->i", r, St)
+            gg = np.einsum("ij,ij->i", St, St)
+            h = gg + np.einsum("ij,ij->i", r, Stt)
+            h = np.where(h > 1e-3 * gg, h, gg)  # Gauss-Newton where the Hessian is not positive
+            step = np.divide(g, h, out=np.zeros_like(g), where=h > 0)
+            step = np.clip(step, -reach, reach)  # a trust region: a few sample spacings
+            t_new = np.clip(t[act] - step, lo, hi)
+            moving = np.abs(t_new - t[act]) * np.sqrt(gg) > tol
+            t[act] = t_new
+            act = act[moving]
+        c = bspline.curve_evaluate(e.pcurve_data, t)[0]
+        S = self.points(c)
+        off = np.linalg.norm(S - P, axis=1) > np.linalg.norm(S0 - P, axis=1)  # ran the wrong way: the start
+        c[off], S[off] = c0[off], S0[off]
+        return c, S
 
     def _closest_sampled_boundary(self, P):
         """:meth:`closest_boundary_point` on the sampled polylines of the edges."""
@@ -488,6 +564,28 @@ def patch_arrays(patch: BSplinePatch) -> dict:
     out["edge_head"] = np.array([[e.wire, e.t0, e.t1, e.reversed, e.degenerated, len(e.params)] for e in edges], float)
     for key in ("params", "points", "uv"):
         out["edge_" + key] = np.concatenate([getattr(e, key).reshape(len(e.params), -1) for e in edges])
+    pcs = [e.pcurve_data for e in edges]
+    out["pcurve_head"] = np.array([[-1, 0, 0, 0] if c is None else [c.degree, len(c.knots), len(c.poles),
+                                                                      c.weights is not None] for c in pcs], np.int64)
+    out["pcurve_knots"] = np.concatenate([c.knots for c in pcs if c is not None] or [np.zeros(0)])
+    out["pcurve_poles"] = np.concatenate([c.poles for c in pcs if c is not None] or [np.zeros((0, 2))])
+    out["pcurve_weights"] = np.concatenate([c.weights if c.weights is not None else np.ones(len(c.poles))
+                                            for c in pcs if c is not None] or [np.zeros(0)])
+    return out
+
+
+def _pcurves(a) -> list:
+    """The pcurves of :func:`patch_arrays`' arrays, one per edge (None where there is none)."""
+    out, k, m = [], 0, 0
+    for deg, nk, npl, rational in np.asarray(a["pcurve_head"]):
+        if deg < 0:
+            out.append(None)
+            continue
+        knots = np.array(a["pcurve_knots"][k:k + nk], float)
+        poles = np.array(a["pcurve_poles"][m:m + npl], float)
+        w = np.array(a["pcurve_weights"][m:m + npl], float) if rational else None
+        out.append(bspline.BSplineCurveData(int(deg), knots, poles, w))
+        k, m = k + nk, m + npl
     return out
 
 
@@ -505,12 +603,12 @@ def patch_from_arrays(a) -> BSplinePatch:
                                       np.asarray(a["vknots"], float), np.asarray(a["poles"], float),
                                       None if w is None else np.asarray(w, float))
     edges, k = [], 0
-    for wire, t0, t1, rev, degen, n in np.asarray(a["edge_head"], float):
+    for (wire, t0, t1, rev, degen, n), pc in zip(np.asarray(a["edge_head"], float), _pcurves(a)):
         n = int(n)
         sl = slice(k, k + n)
         edges.append(EdgeSamples(int(wire), float(t0), float(t1), bool(rev), bool(degen),
                                  np.array(a["edge_params"][sl]).ravel(), np.array(a["edge_points"][sl]),
-                                 np.array(a["edge_uv"][sl])))
+                                 np.array(a["edge_uv"][sl]), pc))
         k += n
     return BSplinePatch(data, float(a["sign"]), a["bounds"], a["bbox"], edges, str(a["unit"]), str(a["name"]),
                         str(a["source_type"]))

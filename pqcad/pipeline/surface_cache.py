@@ -3,14 +3,17 @@ surface (``pqcad planarize --surface``) reads it again without the kernel.
 
 Importing OpenCascade takes a second or more (its one 165 MB extension module registers
 every class at import), longer than planarising a thousand quads. The first command that
-reads an untrimmed face (``topology``, ``subdivide``, ``planarize``, ``panels`` with one
-``--surface`` face) stores it (:func:`pqcad.geometry.patch.patch_arrays`: the
-B-spline, its box and the sampled boundary) under the SHA-256 of the file's bytes and the
-face asked for; a later command on the same file and face rebuilds the
+reads a face (``topology``, ``subdivide``, ``planarize``, ``panels`` with one ``--surface``
+face) stores it (:func:`pqcad.geometry.patch.patch_arrays`: the B-spline, its box, the
+sampled boundary and the edges' pcurves) under the SHA-256 of the file's bytes and the face
+asked for; a later ``subdivide`` or ``planarize`` on the same file and face rebuilds the
 :class:`~pqcad.geometry.patch.BSplinePatch` from those arrays and never imports OCP. The
-patch and the kernel's :class:`~pqcad.cad.Surface` share every method the solvers call, so
-the results agree to the last bit. A trimmed face is not stored: the closest points on
-its boundary need the exact edges.
+patch and the kernel's :class:`~pqcad.cad.Surface` share every method the solvers call
+(evaluation, trims, closest points; on an untrimmed face the boundary's closest points
+too), so the runs agree as two runs on two machines do. On a trimmed face the patch's
+boundary feet lie on the pcurves (``S(c(t))``) where the kernel's lie on the 3D edges: they
+agree within the edges' tolerance, and the patch is never farther off. A face with a pcurve
+that is not a line, a Bezier or a B-spline (a conic) is not stored.
 
 The folder is ``$PQCAD_CACHE``, else ``$XDG_CACHE_HOME/pqcad``, else ``~/.cache/pqcad``;
 ``PQCAD_CACHE=off`` turns the cache off. Files are written atomically; a folder that
@@ -75,10 +78,11 @@ def cached(path, face=None):
 
 
 def remember(path, face, surface) -> bool:
-    """Store ``surface`` (read by the kernel from ``face`` of ``path``) when it is untrimmed;
-    True when stored."""
+    """Store ``surface`` (read by the kernel from ``face`` of ``path``) when its boundary is
+    exact without the kernel (:attr:`~pqcad.geometry.patch.BSplinePatch.exact_edges`: edges
+    along parameter lines, or pcurves that are lines or B-splines); True when stored."""
     entry = _entry(path, face)
-    if entry is None or surface.trimmed:
+    if entry is None or not surface.exact_edges:
         return False
     return store(entry, patch_arrays(surface))
 
