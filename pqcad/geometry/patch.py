@@ -156,21 +156,23 @@ class BSplinePatch:
         return c, e1, e2
 
     # ------------------------------------------------------------------ trims
+    def _loops(self, key: str) -> list[np.ndarray]:
+        """The edges' samples ``key`` (``"uv"`` or ``"points"``) joined into one array per wire,
+        outer wire first (each edge's last sample is the next one's first)."""
+        loops = {}
+        for e in self.boundary_edges:
+            loops.setdefault(e.wire, []).append(getattr(e, key)[:-1])
+        return [np.concatenate(v) for _, v in sorted(loops.items())]
+
     @cached_property
     def uv_loops(self) -> list[np.ndarray]:
         """Trim loops in the parameter domain, ``(k, 2)`` each, outer loop first."""
-        loops = {}
-        for e in self.boundary_edges:
-            loops.setdefault(e.wire, []).append(e.uv[:-1])
-        return [np.concatenate(v) for _, v in sorted(loops.items())]
+        return self._loops("uv")
 
     @cached_property
     def boundary_loops(self) -> list[np.ndarray]:
         """Boundary wires as 3D polylines ``(k, 3)`` in wire order, outer wire first."""
-        loops = {}
-        for e in self.boundary_edges:
-            loops.setdefault(e.wire, []).append(e.points[:-1])
-        return [np.concatenate(v) for _, v in sorted(loops.items())]
+        return self._loops("points")
 
     @cached_property
     def trimmed(self) -> bool:
