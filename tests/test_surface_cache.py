@@ -161,12 +161,20 @@ def _in_fresh_python(args, cache):
     """``pqcad ARGS`` in a new interpreter with the cache at ``cache``: (exit code, whether
     any OCP module was imported, stderr)."""
     code = ("import json, sys\nfrom pqcad.cli import main\n"
-            f"rc = main({json.dumps([str(a) for a in args])})\n"
+            f"try:\n    rc = main({json.dumps([str(a) for a in args])})\nexcept SystemExit as exc:\n    rc = exc.code\n"
             "print(json.dumps({'rc': rc, 'ocp': any(m == 'OCP' or m.startswith('OCP.') for m in sys.modules)}))")
     env = dict(os.environ, **{surface_cache.ENV: str(cache)})
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     res = json.loads(p.stdout.strip().splitlines()[-1])
-    return res["rc"], res["ocp"], p.stderr
+    return res["rc"], res["ocp"], p.stderr + p.stdout
+
+
+def test_help_lists_the_layouts_without_the_kernel(tmp_path):
+    """``--help`` (which lists every layout, method and writer) never imports OpenCascade."""
+    for args in (["--help"], ["topology", "--help"], ["panelize", "--help"]):
+        rc, ocp, out = _in_fresh_python(args, tmp_path / "cache")
+        assert (rc, ocp) == (0, False), out
+    assert "patches" in out and "grid" in out  # panelize --help lists the layouts
 
 
 def test_subdivide_reads_the_cached_surface_without_the_kernel(cache, tmp_path):

@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 
 from pqcad import topology as topo
-from pqcad.cad import as_surface
 from pqcad.errors import InputError
 from pqcad.mesh import Mesh, pad_faces
 from pqcad.mesh.metrics import relative_planarity
@@ -28,6 +27,9 @@ from pqcad.topology.structured import structured_layout
 
 
 def _surface(surface):
+    """The surface a layout runs on (a path read by the kernel; a surface as it is)."""
+    from pqcad.cad import as_surface  # the kernel's door: loaded when a layout runs, not with the registry
+
     return as_surface(surface)
 
 
