@@ -83,6 +83,8 @@ def test_cache_round_trip_and_keys(cache, tmp_path):
     assert entry.name == surface_cache.entry_name(f, None) and entry.suffix == ".npz"
     again = surface_cache.load_surface(f)
     assert type(again) is BSplinePatch and again.name == first.name and again.size == first.size
+    stamp = entry.stat().st_mtime_ns
+    assert surface_cache.remember(f, None, first) and entry.stat().st_mtime_ns == stamp  # not written again
     # the key is the file's content: another surface under the same name is read again
     shutil.copy(FIX / "hyperbolic_paraboloid.step", f)
     other = surface_cache.load_surface(f)

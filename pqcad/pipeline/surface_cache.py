@@ -67,7 +67,11 @@ def _entry(path, face) -> Path | None:
 def cached(path, face=None):
     """The :class:`~pqcad.geometry.patch.BSplinePatch` of ``face`` of ``path`` from the cache,
     or None (not there, the cache off, an entry of another version or damaged)."""
-    entry = _entry(path, face)
+    return _read(_entry(path, face))
+
+
+def _read(entry: Path | None):
+    """The patch stored at ``entry``, or None (no entry, another version, damaged)."""
     if entry is None or not entry.is_file():
         return None
     try:
@@ -84,6 +88,8 @@ def remember(path, face, surface) -> bool:
     entry = _entry(path, face)
     if entry is None or not surface.exact_edges:
         return False
+    if _read(entry) is not None:
+        return True  # there already (a command run again on the same file)
     return store(entry, patch_arrays(surface))
 
 
